@@ -1,0 +1,246 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Tests of ballscrew_thermal.io.bag: writer, reader, crash safety, recovery."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader
+import yaml
+
+from ballscrew_thermal.core.errors import BagError
+from ballscrew_thermal.io.bag import (
+    BagReader, BagWriter, jazzy_typestore, read_bag, recover_bag, STORAGE_SUFFIX)
+
+TS = jazzy_typestore()
+TEMPERATURE = 'sensor_msgs/msg/Temperature'
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+REPO = Path(__file__).resolve().parents[2]
+
+
+def temperature_msg(stamp_ns: int, value: float, frame_id: str = 'nut'):
+    """Return a Temperature message object."""
+    header = TS.types['std_msgs/msg/Header'](
+        stamp=TS.types['builtin_interfaces/msg/Time'](
+            sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
+        frame_id=frame_id)
+    return TS.types[TEMPERATURE](header=header, temperature=value, variance=0.0)
+
+
+def write_small_bag(path: Path, storage: str, count: int = 30, split_s: float = 0.05) -> None:
+    """Write count Temperature messages, half as objects and half as CDR bytes."""
+    with BagWriter(path, storage=storage, split_s=split_s) as writer:
+        writer.add_topic('/axis/temperature/nut', TEMPERATURE)
+        for k in range(count):
+            msg = temperature_msg(10**18 + k * 10**9, 20.0 + k)
+            if k % 2:
+                msg = TS.serialize_cdr(msg, TEMPERATURE)
+            writer.write('/axis/temperature/nut', 10**18 + k * 10**9, msg)
+            time.sleep(0.005)
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_round_trip_multi_file(tmp_path: Path, storage: str) -> None:
+    """Split bags hold every message; metadata.yaml is Jazzy-complete."""
+    bag = tmp_path / 'bag'
+    write_small_bag(bag, storage)
+    files = sorted(bag.glob('*' + STORAGE_SUFFIX[storage]))
+    assert len(files) > 1, 'expected several splits'
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['version'] == 9
+    assert info['storage_identifier'] == storage
+    assert info['relative_file_paths'] == [f.name for f in files]
+    assert info['message_count'] == 30
+    assert sum(f['message_count'] for f in info['files']) == 30
+    assert info['starting_time']['nanoseconds_since_epoch'] == 10**18
+    assert info['duration']['nanoseconds'] == 29 * 10**9
+    topic = info['topics_with_message_count'][0]['topic_metadata']
+    assert topic['type_description_hash'] == TS.hash_rihs01(TEMPERATURE)
+    assert topic['offered_qos_profiles'] == []
+    assert not (bag / '.writing').exists()
+
+    ours = list(read_bag(bag))
+    assert [m.stamp_ns for m in ours] == [10**18 + k * 10**9 for k in range(30)]
+    assert [m.data.temperature for m in ours] == [20.0 + k for k in range(30)]
+    raw = list(read_bag(bag, raw=True))
+    assert bytes(raw[3].data) == bytes(TS.serialize_cdr(ours[3].data, TEMPERATURE))
+    with Reader(bag) as reader:  # rosbags' own directory reader
+        values = [TS.deserialize_cdr(d, c.msgtype).temperature for c, _, d in reader.messages()]
+        assert values == [20.0 + k for k in range(30)]
+        assert reader.message_count == 30
+
+
+def test_empty_bag_is_valid(tmp_path: Path) -> None:
+    """A bag closed without messages is still a readable bag."""
+    with BagWriter(tmp_path / 'bag') as writer:
+        writer.add_topic('/a', TEMPERATURE)
+    assert list(read_bag(tmp_path / 'bag')) == []
+    with Reader(tmp_path / 'bag') as reader:
+        assert reader.message_count == 0
+
+
+def test_writer_refusals(tmp_path: Path) -> None:
+    """The writer refuses to overwrite, unknown topics and float stamps."""
+    (tmp_path / 'exists').mkdir()
+    with pytest.raises(BagError, match='exists already'):
+        with BagWriter(tmp_path / 'exists'):
+            pass
+    with pytest.raises(BagError, match='storage'):
+        BagWriter(tmp_path / 'x', storage='rosbag1')
+    with BagWriter(tmp_path / 'bag') as writer:
+        writer.add_topic('/a', TEMPERATURE)
+        with pytest.raises(BagError, match='call add_topic'):
+            writer.write('/b', 1, b'')
+        with pytest.raises(TypeError, match='integer nanoseconds'):
+            writer.write('/a', 1.5, temperature_msg(1, 1.0))
+        with pytest.raises(BagError, match='not in the typestore'):
+            writer.add_topic('/c', 'foo_msgs/msg/Bar')
+        writer.write('/a', np.int64(5), temperature_msg(5, 1.0))
+    assert [m.stamp_ns for m in read_bag(tmp_path / 'bag')] == [5]
+
+
+def test_reader_refusals(tmp_path: Path) -> None:
+    """Missing, non-directory and metadata-less bags are refused clearly."""
+    with pytest.raises(BagError, match='does not exist'):
+        BagReader(tmp_path / 'nope')
+    (tmp_path / 'file.mcap').write_bytes(b'x')
+    with pytest.raises(BagError, match='not a directory'):
+        BagReader(tmp_path / 'file.mcap')
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(BagError, match='no metadata.yaml.*ballscrew-thermal recover'):
+        BagReader(tmp_path / 'empty')
+    (tmp_path / 'empty' / 'metadata.yaml').write_text('{{{not yaml')
+    with pytest.raises(BagError, match='not a valid rosbag2 metadata'):
+        BagReader(tmp_path / 'empty')
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_truncated_storage_named(tmp_path: Path, storage: str) -> None:
+    """A truncated or missing storage file is named in the error."""
+    bag = tmp_path / 'bag'
+    write_small_bag(bag, storage, count=400, split_s=100.0)
+    (victim,) = bag.glob('*' + STORAGE_SUFFIX[storage])
+    data = victim.read_bytes()
+    victim.write_bytes(data[: len(data) // 2])
+    with pytest.raises(BagError, match=victim.name):
+        list(read_bag(bag))
+    victim.unlink()
+    with pytest.raises(BagError, match='missing.*' + victim.name):
+        BagReader(bag)
+
+
+def test_recover_salvages_truncated_mcap_and_unlisted_split(tmp_path: Path) -> None:
+    """Recovery salvages a truncated MCAP and lists an unlisted split."""
+    bag = tmp_path / 'bag'
+    write_small_bag(bag, 'mcap', count=40, split_s=0.05)
+    files = sorted(bag.glob('*.mcap'))
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    info = meta['rosbag2_bagfile_information']
+    # as if killed just after the last split was renamed into place
+    info['relative_file_paths'] = info['relative_file_paths'][:-1]
+    info['files'] = info['files'][:-1]
+    (bag / 'metadata.yaml').write_text(yaml.safe_dump(meta))
+    # and a truncated first file (e.g. from another writer)
+    first = files[0]
+    data = first.read_bytes()
+    first.write_bytes(data[: len(data) - 40])   # footer and summary gone
+    with pytest.raises(BagError, match=first.name):
+        list(read_bag(bag))
+    recover_bag(bag)
+    values = [m.data.temperature for m in read_bag(bag)]
+    assert sorted(values) == [20.0 + k for k in range(40)]
+    assert (bag / 'set_aside' / first.name).exists()
+    assert first.name in (bag / 'set_aside' / 'REPORT.txt').read_text()
+    with Reader(bag) as reader:
+        assert reader.message_count == 40
+
+
+def test_recover_refusals(tmp_path: Path) -> None:
+    """Recovery refuses a missing or empty directory."""
+    with pytest.raises(BagError, match='not a directory'):
+        recover_bag(tmp_path / 'nope')
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(BagError, match='no .mcap or .db3'):
+        recover_bag(tmp_path / 'empty')
+
+
+def _start_writer(bag: Path, storage: str) -> tuple[subprocess.Popen, list[int]]:
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(
+        [str(REPO)] + ([env['PYTHONPATH']] if env.get('PYTHONPATH') else []))
+    proc = subprocess.Popen(
+        [sys.executable, str(Path(__file__).with_name('_kill_writer.py')), str(bag), storage],
+        stdout=subprocess.PIPE, text=True, env=env)
+    stamps: list[int] = []
+    assert proc.stdout is not None
+    assert proc.stdout.readline().strip() == 'ready'
+
+    def collect() -> None:
+        for line in proc.stdout:
+            stamps.append(int(line))
+
+    threading.Thread(target=collect, daemon=True).start()
+    return proc, stamps
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_sigkill_loses_at_most_last_second(tmp_path: Path, storage: str) -> None:
+    """A SIGKILLed writer loses nothing older than 1 s after recovery."""
+    bag = tmp_path / 'killed'
+    proc, stamps = _start_writer(bag, storage)
+    time.sleep(2.5)
+    kill_ns = time.time_ns()
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    time.sleep(0.2)  # let the collector thread drain the pipe
+    written = sorted(stamps)
+    assert len(written) > 200
+
+    # Even before recovery, the bag is readable up to its last listed split.
+    before = {m.stamp_ns for m in read_bag(bag)}
+    recover_bag(bag)
+    after = [m.stamp_ns for m in read_bag(bag)]
+    assert len(after) == len(set(after))
+    got = set(after)
+    assert before <= got
+    old = [s for s in written if s < kill_ns - 10**9]
+    missing = [s for s in old if s not in got]
+    assert not missing, f'{len(missing)} messages older than 1 s before the kill were lost'
+    print(f'\n{storage}: {len(written)} written, {len(got)} readable after recovery, '
+          f'newest readable {(kill_ns - max(got)) / 1e9:.2f} s before the kill')
+
+    # rosbags' Reader and an MCAP tool (stand-in for Foxglove) read it too.
+    with Reader(bag) as reader:
+        assert reader.message_count == len(got)
+    if storage == 'mcap':
+        decoded = 0
+        for path in sorted(bag.glob('*.mcap')):
+            with path.open('rb') as stream:
+                reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+                for _, _, _, ros_msg in reader.iter_decoded_messages():
+                    assert ros_msg.header.stamp.sec > 0
+                    decoded += 1
+        assert decoded == len(got)

@@ -1,0 +1,71 @@
+"""Setup of ballscrew_thermal: an ament_python package that also installs with plain pip."""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'ballscrew_thermal'
+
+# ROS 2 Jazzy from PyPI wheels, for machines without a ROS install. A real ROS
+# install provides these through package.xml instead, so they are an extra.
+# Keep in step with config/constraints-jazzy.txt.
+ROS_WHEELS = [
+    'ros-rclpy[fastrtps]==7.1.6',
+    'ros-sensor-msgs==5.3.6',
+    'ros-std-msgs==5.3.6',
+    'ros-diagnostic-msgs==5.3.6',
+    'ros-rosgraph-msgs==2.0.3',
+    'ros-builtin-interfaces==2.0.3',
+]
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        (os.path.join('share', package_name, 'config'), sorted(glob('config/*'))),
+    ],
+    python_requires='>=3.10',
+    install_requires=[
+        'numpy>=1.24',
+        'scipy>=1.10',
+        'pyyaml>=6',
+        'matplotlib>=3.7',
+        'tqdm>=4.60',
+        'rosbags>=0.11,<0.12',
+    ],
+    extras_require={
+        'ros': ROS_WHEELS,
+        'test': [
+            'pytest>=7',
+            'hypothesis>=6',
+            'mcap>=1.1',
+            'mcap-ros2-support>=0.5',
+            'flake8>=7',
+            'flake8-builtins',
+            'flake8-comprehensions',
+            'flake8-docstrings',
+            'flake8-import-order',
+            'flake8-quotes',
+            'pydocstyle>=6.3',
+            'ros-ament-flake8==0.17.3',
+            'ros-ament-pep257==0.17.3',
+        ],
+    },
+    zip_safe=True,
+    maintainer='ballscrew_thermal maintainers',
+    maintainer_email='maintainers@ballscrew-thermal.invalid',
+    description='Live thermal twin of a machine-tool ball-screw axis (ROS 2 Jazzy).',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'ballscrew-thermal = ballscrew_thermal.cli:main',
+            'thermal_model = ballscrew_thermal.nodes.thermal_model:main',
+            'duty_cycle_sim = ballscrew_thermal.nodes.duty_cycle_sim:main',
+        ],
+    },
+)

@@ -457,7 +457,7 @@ class BagWriter:
                     remaining = self._deadline - time.monotonic()
                     if remaining <= 0.0:
                         break
-                    self._cond.wait(remaining)
+                    self._cond.wait(min(remaining, 60.0))
                 if self._state != 'open':
                     return  # close() writes what is left
                 batch, self._pending = self._pending, []

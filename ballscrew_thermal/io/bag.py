@@ -256,6 +256,12 @@ class BagWriter:
     fsync
         Fsync every closed storage file and metadata.yaml (survives power
         loss, not only a killed process).
+    consolidate
+        On a clean close, merge the splits into one storage file
+        ``<name>.mcap`` (or ``.db3``), so that tools that open one file
+        (PlotJuggler, ``mcap`` CLI) see the whole recording. Crash-safe: the
+        splits stay listed until the merged file is complete, and
+        :func:`recover_bag` recognises a merged file that supersedes them.
     typestore
         rosbags typestore for message types and for serialising message
         objects; default Jazzy.
@@ -275,6 +281,7 @@ class BagWriter:
         storage: str = 'mcap',
         split_s: float = 1.0,
         fsync: bool = True,
+        consolidate: bool = True,
         typestore: Typestore | None = None,
     ) -> None:
         """Set the writer up; nothing is created before :meth:`start`."""
@@ -288,6 +295,7 @@ class BagWriter:
         self.storage = storage
         self.split_s = float(split_s)
         self.fsync = fsync
+        self.consolidate = consolidate
         self.typestore = typestore if typestore is not None else jazzy_typestore()
         self._topics: dict[str, _TopicMeta] = {}
         self._msgdefs: dict[str, str] = {}
@@ -345,6 +353,8 @@ class BagWriter:
         if self._pending or not self._files:  # an empty bag still gets one file
             self._flush(self._pending, dict(self._topics))
             self._pending = []
+        if self.consolidate and len(self._files) > 1:
+            self._consolidate()
         with contextlib.suppress(OSError):
             (self.path / WRITING_DIR).rmdir()
 
@@ -499,6 +509,43 @@ class BagWriter:
         self._index += 1
         metadata = _metadata_dict(self.storage, self._files, topics.values())
         _write_metadata(self.path, metadata, fsync=self.fsync)
+
+    def _consolidate(self) -> None:
+        """Merge all splits into <name><suffix>, then list only that file."""
+        suffix = STORAGE_SUFFIX[self.storage]
+        name = self.path.name
+        tmpdir = self.path / WRITING_DIR / name
+        merged = _FileInfo(name + suffix, 2**63 - 1, 0, {})
+        try:
+            with Writer(tmpdir, version=9, storage_plugin=_PLUGIN[self.storage]) as writer:
+                conns = {
+                    meta.name: writer.add_connection(
+                        meta.name, meta.msgtype, msgdef=self._msgdefs[meta.name],
+                        rihs01=meta.rihs01, offered_qos_profiles=list(meta.qos))
+                    for meta in self._topics.values()
+                }
+                for info in self._files:
+                    with Reader(self.path / info.name) as reader:
+                        for conn, stamp_ns, data in reader.messages():
+                            writer.write(conns[conn.topic], stamp_ns, data)
+                merged.start_ns = min(f.start_ns for f in self._files)
+                merged.end_ns = max(f.end_ns for f in self._files)
+                for info in self._files:
+                    for topic, count in info.counts.items():
+                        merged.counts[topic] = merged.counts.get(topic, 0) + count
+        except (WriterError, ReaderError) as err:
+            msg = f'Cannot merge the splits of {self.path}: {err}'
+            raise BagError(msg) from None
+        src = tmpdir / merged.name
+        if self.fsync:
+            _file_fsync(src)
+        os.replace(src, self.path / merged.name)
+        shutil.rmtree(tmpdir)
+        parts, self._files = self._files, [merged]
+        metadata = _metadata_dict(self.storage, self._files, self._topics.values())
+        _write_metadata(self.path, metadata, fsync=self.fsync)
+        for info in parts:  # every message of these is in the merged file now
+            (self.path / info.name).unlink()
 
 
 # -- reading --------------------------------------------------------------------
@@ -847,7 +894,8 @@ def _write_salvaged(
     lost = []
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         bag = Path(tmp) / target.stem
-        writer = BagWriter(bag, storage=storage, split_s=1e9, fsync=True, typestore=typestore)
+        writer = BagWriter(bag, storage=storage, split_s=1e9, fsync=True,
+                           consolidate=False, typestore=typestore)
         count = 0
         with writer:
             for topic, (msgtype, msgdef, rihs01, qos) in salvaged.topics.items():
@@ -927,6 +975,10 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
     candidates: list[tuple[Path, Path]] = []  # (storage file, piece to move aside)
     if writing.is_dir():
         for part in sorted(p for p in writing.iterdir() if p.is_dir()):
+            if part.name == bag.name:
+                _move_aside(bag, part, report, 'unfinished merge of the splits, which hold '
+                            'the same messages')
+                continue
             for storage_file in _storage_files(part):
                 candidates.append((storage_file, part))
             if not _storage_files(part):
@@ -944,6 +996,7 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
 
     files: list[_FileInfo] = []
     topics: dict[str, _TopicMeta] = {}
+    merged_name = bag.name + suffix
     for storage_file in top:
         try:
             info, metas = _scan_complete(storage_file, typestore)
@@ -954,12 +1007,13 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
         files.append(info)
         for meta in metas:
             topics.setdefault(meta.name, meta)
+    files = _drop_superseded(bag, files, merged_name, report)
 
     for storage_file, piece in candidates:
         salvage = _salvage_mcap if suffix == '.mcap' else _salvage_sqlite3
         salvaged = salvage(storage_file)
         target = bag / storage_file.name
-        if piece == storage_file:
+        if piece == storage_file or target.exists():
             target = bag / f'{storage_file.stem}_salvaged{suffix}'
         count, lost = _write_salvaged(salvaged, target, storage, typestore)
         why = 'incomplete storage file'
@@ -999,6 +1053,29 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
                   f'{sum(f.message_count for f in files)} message(s)')
     _write_report(bag, report)
     return bag
+
+
+def _drop_superseded(
+    bag: Path, files: list[_FileInfo], merged_name: str, report: list[str]
+) -> list[_FileInfo]:
+    """Set aside splits whose messages a complete merged file holds."""
+    merged = next((f for f in files if f.name == merged_name), None)
+    if merged is None:
+        return files
+    parts = [f for f in files if f is not merged]
+    counts: dict[str, int] = {}
+    for info in parts:
+        for topic, count in info.counts.items():
+            counts[topic] = counts.get(topic, 0) + count
+    inside = all(merged.start_ns <= f.start_ns and f.end_ns <= merged.end_ns
+                 for f in parts if f.message_count)
+    if not parts or not inside or any(
+            count > merged.counts.get(topic, 0) for topic, count in counts.items()):
+        return files
+    for info in parts:
+        _move_aside(bag, bag / info.name, report, f'split superseded by {merged_name}, '
+                    'which holds the same messages')
+    return [merged]
 
 
 def _write_report(bag: Path, report: list[str]) -> None:

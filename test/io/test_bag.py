@@ -50,9 +50,10 @@ def temperature_msg(stamp_ns: int, value: float, frame_id: str = 'nut'):
     return TS.types[TEMPERATURE](header=header, temperature=value, variance=0.0)
 
 
-def write_small_bag(path: Path, storage: str, count: int = 30, split_s: float = 0.05) -> None:
+def write_small_bag(path: Path, storage: str, count: int = 30, split_s: float = 0.05,
+                    consolidate: bool = False) -> None:
     """Write count Temperature messages, half as objects and half as CDR bytes."""
-    with BagWriter(path, storage=storage, split_s=split_s) as writer:
+    with BagWriter(path, storage=storage, split_s=split_s, consolidate=consolidate) as writer:
         writer.add_topic('/axis/temperature/nut', TEMPERATURE)
         for k in range(count):
             msg = temperature_msg(10**18 + k * 10**9, 20.0 + k)
@@ -91,6 +92,38 @@ def test_round_trip_multi_file(tmp_path: Path, storage: str) -> None:
         values = [TS.deserialize_cdr(d, c.msgtype).temperature for c, _, d in reader.messages()]
         assert values == [20.0 + k for k in range(30)]
         assert reader.message_count == 30
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_consolidated_on_clean_close(tmp_path: Path, storage: str) -> None:
+    """By default a clean close merges the splits into one <name> storage file."""
+    bag = tmp_path / 'rec'
+    write_small_bag(bag, storage, consolidate=True)
+    merged = 'rec' + STORAGE_SUFFIX[storage]
+    assert sorted(p.name for p in bag.iterdir()) == ['metadata.yaml', merged]
+    assert [m.data.temperature for m in read_bag(bag)] == [20.0 + k for k in range(30)]
+    with Reader(bag) as reader:
+        assert reader.message_count == 30
+    if storage == 'mcap':  # one standalone file for PlotJuggler-like tools
+        with (bag / 'rec.mcap').open('rb') as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            assert len(list(reader.iter_decoded_messages())) == 30
+
+
+def test_recover_after_kill_during_merge(tmp_path: Path) -> None:
+    """A merged file renamed in before metadata.yaml was rewritten supersedes the splits."""
+    bag = tmp_path / 'rec'
+    write_small_bag(bag, 'mcap')
+    write_small_bag(tmp_path / 'other', 'mcap', consolidate=True)
+    splits = sorted(p.name for p in bag.glob('rec_*.mcap'))
+    (bag / splits[0]).unlink()  # killed while deleting the splits, too
+    (tmp_path / 'other' / 'other.mcap').rename(bag / 'rec.mcap')
+    (bag / '.writing' / 'rec').mkdir(parents=True)  # leftover of the merge
+    recover_bag(bag)
+    assert yaml.safe_load((bag / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']['relative_file_paths'] == ['rec.mcap']
+    assert [m.data.temperature for m in read_bag(bag)] == [20.0 + k for k in range(30)]
+    assert all((bag / 'set_aside' / name).exists() for name in splits[1:])
 
 
 def test_empty_bag_is_valid(tmp_path: Path) -> None:

@@ -75,11 +75,11 @@ def forced_nusselt(reynolds: float, prandtl: float = AIR_PRANDTL) -> float:
 
 
 def forced_convection_w_per_m2_k(speed_rpm: float, diameter_m: float) -> float:
-    """Forced convection coefficient of a rotating shaft (Eq 17)."""
+    """Return the forced convection coefficient of a rotating shaft (Eq 17)."""
     nu = forced_nusselt(rotating_reynolds(speed_rpm, diameter_m))
     return convection_coefficient(nu, AIR_CONDUCTIVITY_W_PER_M_K, diameter_m)
 
 
 def forced_speed_scale(speed_rpm: ArrayLike, reference_rpm: float) -> Any:
-    """Forced convection at ``speed_rpm`` relative to the reference speed (Eq 17)."""
+    """Scale forced convection from the reference speed to ``speed_rpm`` (Eq 17)."""
     return (np.abs(np.asarray(speed_rpm, dtype=float)) / reference_rpm) ** (2.0 / 3.0)

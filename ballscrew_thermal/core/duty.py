@@ -134,7 +134,7 @@ class Trajectory:
         return v
 
     def shifted(self, offset_s: float) -> 'Trajectory':
-        """The same motion with every knot time shifted by ``offset_s``."""
+        """Return the same motion with every knot time shifted by ``offset_s``."""
         return Trajectory(self.t_s + offset_s, self.x_m)
 
     @classmethod

@@ -186,7 +186,7 @@ class MachineModel:
 
     @property
     def initial_temperature_c(self) -> float:
-        """Initial uniform screw temperature [degC]."""
+        """Return the initial uniform screw temperature [degC]."""
         return self.ambient_c if self.initial_c is None else self.initial_c
 
     def with_boundary(self, **changes: float) -> 'MachineModel':
@@ -218,7 +218,7 @@ class Segment:
 
     @property
     def idle(self) -> bool:
-        """True when the nut does not move in this segment."""
+        """Tell whether the nut rests in this segment."""
         return self.feed_m_per_min == 0.0
 
 

@@ -1,0 +1,74 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+The ``ballscrew-thermal`` command line: one console script, subcommands.
+
+Each area of the package registers its subcommands from its own module in
+:mod:`ballscrew_thermal.commands` (``register(subparsers)``; each parser sets
+``func(args) -> int``). Errors a user can cause (:class:`ThermalModelError`,
+bad arguments) print ``ERROR: ...`` on stderr and exit 1; logging is
+configured here and nowhere else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from typing import Sequence
+
+from ballscrew_thermal import __version__
+from ballscrew_thermal.core.errors import ThermalModelError
+
+#: Modules that register subcommands, in the order they appear in ``--help``.
+COMMAND_MODULES = (
+    'ballscrew_thermal.commands.sim',
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(
+        prog='ballscrew-thermal',
+        description='Thermal twin of a ball-screw axis (Li et al. FDM model) and its tools.')
+    parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
+    parser.add_argument('-v', '--verbose', action='store_true', help='debug logging')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    sub.required = True
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format='%(levelname)s %(name)s: %(message)s')
+    try:
+        return int(args.func(args) or 0)
+    except ThermalModelError as exc:
+        print(f'ERROR: {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print('interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

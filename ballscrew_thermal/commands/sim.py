@@ -1,0 +1,310 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Subcommands ``simulate``, ``bench`` and ``reproduce`` (the paper's model).
+
+``simulate`` writes ``summary.json`` and plots like the paper's Figs. 10-11;
+``bench`` measures speed and accuracy of both solvers side by side;
+``reproduce`` prints the comparison with the paper's reported figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+from pathlib import Path
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from ballscrew_thermal.core.duty import Trajectory
+from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.params import (
+    check_condition, Condition, load_conditions, load_machine, MachineModel)
+from ballscrew_thermal.core.solver import (
+    DEFAULT_DT_S, DEFAULT_DX_M, ScrewModel, simulate, SimulationResult)
+
+DEVIATION_TARGETS_M = np.round(np.arange(0.0, 0.8001, 0.05), 3)
+TIME_SERIES_STEP_S = 60.0
+
+
+def positive_float(text: str) -> float:
+    """Argparse type: a positive finite number."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not (value > 0.0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f'{text!r} must be positive')
+    return value
+
+
+def time_list(text: str) -> list[float]:
+    """Argparse type: comma separated output times in seconds."""
+    try:
+        values = [float(v) for v in text.split(',') if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f'{text!r}: expected comma separated seconds, e.g. 1800,3600') from None
+    if not values or any(v < 0.0 or not math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f'{text!r}: times must be >= 0 s')
+    return sorted(values)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``simulate``, ``bench`` and ``reproduce``."""
+    p = sub.add_parser('simulate', help='simulate a working condition, write summary and plots',
+                       description='Simulate a working condition of the paper (Tables 4-5) or '
+                       'of a conditions file; write DIR/summary.json and PNG plots.')
+    p.add_argument('--condition', required=True, help='condition name, e.g. 2 or B')
+    _add_model_args(p)
+    p.add_argument('--times', type=time_list, default=None,
+                   help='output times [s], comma separated (default: every 1800 s and the end)')
+    p.add_argument('--out', required=True, type=Path, help='output directory')
+    p.add_argument('--no-plots', action='store_true', help='write summary.json only')
+    p.add_argument('--progress', action='store_true', help='show a progress bar')
+    p.set_defaults(func=cmd_simulate)
+
+    b = sub.add_parser('bench', help='speed and accuracy of the solvers, side by side',
+                       description='Paper condition 1 (3 h) at 1 mm cells: explicit at its '
+                       'largest stable step vs implicit at its defaults, both against a '
+                       'converged run; cost against cell count and duration.')
+    b.add_argument('--json', action='store_true', help='print one JSON object')
+    b.add_argument('--quick', action='store_true',
+                   help='shorter runs (30 min simulated) for a smoke test')
+    b.set_defaults(func=cmd_bench)
+
+    r = sub.add_parser('reproduce', help="compare with the paper's reported figures",
+                       description='Run conditions 1-5, A and B with Tables 1-3 taken '
+                       'literally and print them beside the figures the paper reports.')
+    r.add_argument('--config', type=Path, default=None, help='machine parameter file')
+    r.add_argument('--json', action='store_true', help='print one JSON object')
+    r.set_defaults(func=cmd_reproduce)
+
+
+def _add_model_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--config', type=Path, default=None,
+                   help='machine parameter file (default: config/dk1200_x_axis.yaml)')
+    p.add_argument('--conditions', type=Path, default=None,
+                   help='working conditions file (default: config/working_conditions.yaml)')
+    p.add_argument('--solver', choices=('implicit', 'explicit'), default='implicit')
+    p.add_argument('--dx', type=positive_float, default=DEFAULT_DX_M, help='cell size [m]')
+    p.add_argument('--dt', type=positive_float, default=None,
+                   help=f'time step [s] (implicit default {DEFAULT_DT_S:g}; explicit: largest '
+                   'stable)')
+    p.add_argument('--boundary', choices=('after', 'before'), default='after',
+                   help='Table 3 boundary values after (default) or before optimisation')
+
+
+def resolve_condition(args: argparse.Namespace) -> tuple[MachineModel, Condition]:
+    """Load machine and condition named by the arguments, overrides applied."""
+    machine = load_machine(args.config)
+    conditions = load_conditions(args.conditions)
+    if args.condition not in conditions:
+        raise ParameterError(
+            f'--condition: {args.condition!r} is not in '
+            f'{args.conditions or "config/working_conditions.yaml"} '
+            f'(known: {", ".join(conditions)})')
+    cond = conditions[args.condition]
+    if getattr(args, 'boundary', 'after') == 'before':
+        if machine.boundary_before_optimisation is None:
+            raise ParameterError(f'{args.config}: boundary_before_optimisation: missing key')
+        machine = dataclasses.replace(machine, boundary=machine.boundary_before_optimisation)
+    check_condition(cond, machine, f'{args.conditions or "working_conditions.yaml"}: ')
+    return cond.apply(machine), cond
+
+
+def run_condition(machine: MachineModel, cond: Condition, out_times: list[float], *,
+                  solver: str = 'implicit', dx_m: float = DEFAULT_DX_M,
+                  dt_s: float | None = None, progress: bool = False
+                  ) -> tuple[SimulationResult, np.ndarray]:
+    """Simulate a condition on a 60 s time grid that contains the output times."""
+    grid = np.arange(0.0, cond.duration_s + 1e-9, TIME_SERIES_STEP_S)
+    times = np.unique(np.concatenate((grid[1:], out_times, [cond.duration_s])))
+    times = times[(times > 0.0) & (times <= cond.duration_s + 1e-9)]
+    res = simulate(machine, Trajectory.from_condition(cond), times, solver=solver, dx_m=dx_m,
+                   dt_s=dt_s, progress=progress)
+    pick = np.searchsorted(times, out_times)
+    return res, pick
+
+
+def summary_dict(res: SimulationResult, pick: np.ndarray, cond: Condition,
+                 args: argparse.Namespace) -> dict[str, Any]:
+    """Build the ``summary.json`` content (keys documented in the README)."""
+    growth = res.growth_m
+    dev = res.deviation_um(DEVIATION_TARGETS_M)
+    return {
+        'condition': cond.name,
+        'description': cond.description,
+        'solver': args.solver,
+        'dx_m': float(res.s_m[1] - res.s_m[0]),
+        'dt_s': args.dt,
+        'boundary': dict(res.machine.boundary.__dict__),
+        's_m': res.s_m.round(6).tolist(),
+        't_s': res.t_s[pick].tolist(),
+        'T_C': res.temperature_c[pick].round(5).tolist(),
+        'E_um': (1e6 * growth[pick]).round(4).tolist(),
+        'sensors': {k: v[pick].round(5).tolist() for k, v in res.sensors_c.items()},
+        'targets_m': DEVIATION_TARGETS_M.tolist(),
+        'deviation_um': dev[pick].round(4).tolist(),
+        'nut_x_m': res.nut_x_m[pick].round(6).tolist(),
+        'energy_j': {k: round(v, 3) for k, v in res.energy.items()},
+    }
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run ``simulate``."""
+    machine, cond = resolve_condition(args)
+    if args.times is None:
+        out_times = sorted({*np.arange(1800.0, cond.duration_s, 1800.0).tolist(),
+                            cond.duration_s})
+    else:
+        out_times = [t for t in args.times if t <= cond.duration_s]
+        if len(out_times) < len(args.times):
+            raise ParameterError(f'--times: condition {cond.name} lasts only '
+                                 f'{cond.duration_s:g} s')
+    t0 = time.perf_counter()
+    res, pick = run_condition(machine, cond, out_times, solver=args.solver, dx_m=args.dx,
+                              dt_s=args.dt, progress=args.progress)
+    elapsed = time.perf_counter() - t0
+    args.out.mkdir(parents=True, exist_ok=True)
+    summary = summary_dict(res, pick, cond, args)
+    summary['elapsed_s'] = round(elapsed, 4)
+    (args.out / 'summary.json').write_text(json.dumps(summary, indent=1))
+    written = ['summary.json']
+    if not args.no_plots:
+        from ballscrew_thermal.commands.plots import plot_simulation
+        written += plot_simulation(res, pick, DEVIATION_TARGETS_M, args.out,
+                                   title=f'Condition {cond.name}: {cond.description}')
+    last = summary['deviation_um'][-1]
+    band = _moving_range_mask(res.machine, cond, res.s_m)
+    print(f'condition {cond.name}: {len(out_times)} outputs in {elapsed:.3f} s '
+          f'({args.solver}); at {out_times[-1]:g} s: peak {res.temperature_c[-1].max():.2f} '
+          f'degC, peak in moving range {res.temperature_c[-1][band].max():.2f} degC, '
+          f'deviation at 0.8 m {last[-1]:.1f} um')
+    print(f'wrote {", ".join(str(args.out / w) for w in written)}')
+    return 0
+
+
+def _moving_range_mask(machine: MachineModel, cond: Condition, s_m: np.ndarray) -> np.ndarray:
+    """Cells swept by the nut in any segment of the condition."""
+    start, ln = machine.screw.travel_start_m, machine.nut.length_m
+    lo = min(seg.p1_m for seg in cond.segments)
+    hi = max(max(seg.p1_m, seg.p2_m) for seg in cond.segments)
+    return (s_m >= start + lo) & (s_m <= start + hi + ln)
+
+
+# ------------------------------------------------------------------ bench
+
+def _best_time(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
+    best, out = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def _errors(res: SimulationResult, ref: SimulationResult) -> tuple[float, float]:
+    """Max |dT| [K] on the coarse cells and max |dE| [um] at the coarse faces."""
+    factor = ref.s_m.size // res.s_m.size
+    t_ref = ref.temperature_c.reshape(ref.t_s.size, res.s_m.size, factor).mean(axis=2)
+    e_ref = ref.growth_faces_m[:, ::factor]
+    return (float(np.abs(res.temperature_c - t_ref).max()),
+            float(1e6 * np.abs(res.growth_faces_m - e_ref).max()))
+
+
+def bench_figures(quick: bool = False) -> dict[str, Any]:
+    """Measure the figures of ``bench`` (see the README)."""
+    machine = load_machine()
+    cond = load_conditions()['1']
+    machine = cond.apply(machine)
+    duration = 1800.0 if quick else cond.duration_s
+    traj = Trajectory.from_condition(cond)
+    times = np.arange(600.0, duration + 1.0, 600.0)
+    ref_dx, ref_dt = (0.0005, 2.0) if quick else (0.00025, 0.5)
+    t_ref, ref = _best_time(lambda: simulate(machine, traj, times, dx_m=ref_dx, dt_s=ref_dt), 1)
+    t_imp, imp = _best_time(lambda: simulate(machine, traj, times), 5)
+    explicit_model = ScrewModel(machine, solver='explicit', dx_m=DEFAULT_DX_M)
+    t_exp, exp = _best_time(lambda: simulate(machine, traj, times, solver='explicit'), 1)
+    imp_dt, imp_de = _errors(imp, ref)
+    exp_dt, exp_de = _errors(exp, ref)
+    cells, cell_cost = [], []
+    for dx in (0.004, 0.002, 0.001, 0.0005):
+        t, _ = _best_time(lambda: simulate(machine, traj, [duration], dx_m=dx), 3)
+        cells.append(int(round(machine.screw.length_m / dx)))
+        cell_cost.append(t)
+    durations, dur_cost = [], []
+    for frac in (0.125, 0.25, 0.5, 1.0):
+        t, _ = _best_time(lambda: simulate(machine, traj, [duration * frac]), 3)
+        durations.append(duration * frac)
+        dur_cost.append(t)
+    return {
+        'condition': '1', 'duration_s': duration, 'dx_m': DEFAULT_DX_M,
+        'implicit_s': t_imp, 'implicit_dt_s': DEFAULT_DT_S,
+        'explicit_s': t_exp, 'explicit_dt_s': explicit_model.dt_s,
+        'speedup': t_exp / t_imp,
+        'max_abs_dT_K': imp_dt, 'max_abs_dE_um': imp_de,
+        'explicit_max_abs_dT_K': exp_dt, 'explicit_max_abs_dE_um': exp_de,
+        'reference': {'dx_m': ref_dx, 'dt_s': ref_dt, 'seconds': t_ref},
+        'energy_residual': (imp.energy['heat_in_j'] - imp.energy['convected_j']
+                            - imp.energy['stored_j']) / imp.energy['heat_in_j'],
+        'cost_vs_cells': {'cells': cells, 'seconds': cell_cost,
+                          'loglog_slope': float(np.polyfit(np.log(cells), np.log(cell_cost),
+                                                           1)[0])},
+        'cost_vs_duration': {'duration_s': durations, 'seconds': dur_cost,
+                             'loglog_slope': float(np.polyfit(np.log(durations),
+                                                              np.log(dur_cost), 1)[0])},
+    }
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Run ``bench``."""
+    fig = bench_figures(quick=args.quick)
+    if args.json:
+        print(json.dumps(fig, indent=1))
+        return 0
+    print(f"bench: condition {fig['condition']}, {fig['duration_s']:g} s simulated, "
+          f"{fig['dx_m'] * 1e3:g} mm cells, against a converged run "
+          f"(dx {fig['reference']['dx_m'] * 1e3:g} mm, dt {fig['reference']['dt_s']:g} s)")
+    print(f"{'solver':10} {'dt [s]':>10} {'wall [s]':>10} {'max|dT| [K]':>12} "
+          f"{'max|dE| [um]':>13}")
+    print(f"{'explicit':10} {fig['explicit_dt_s']:10.4g} {fig['explicit_s']:10.3f} "
+          f"{fig['explicit_max_abs_dT_K']:12.4f} {fig['explicit_max_abs_dE_um']:13.4f}")
+    print(f"{'implicit':10} {fig['implicit_dt_s']:10.4g} {fig['implicit_s']:10.4f} "
+          f"{fig['max_abs_dT_K']:12.4f} {fig['max_abs_dE_um']:13.4f}")
+    print(f"speedup implicit vs explicit: {fig['speedup']:.0f}x; "
+          f"energy residual {fig['energy_residual']:.1e}")
+    c, d = fig['cost_vs_cells'], fig['cost_vs_duration']
+    print('cost vs cells:    ' + ', '.join(f'{n}: {t * 1e3:.1f} ms'
+                                           for n, t in zip(c['cells'], c['seconds']))
+          + f"  (log-log slope {c['loglog_slope']:.2f})")
+    print('cost vs duration: ' + ', '.join(f'{n / 3600:g} h: {t * 1e3:.1f} ms'
+                                           for n, t in zip(d['duration_s'], d['seconds']))
+          + f"  (log-log slope {d['loglog_slope']:.2f})")
+    return 0
+
+
+# ------------------------------------------------------------------ reproduce
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """Run ``reproduce``."""
+    from ballscrew_thermal.commands.paper import reproduction_table, format_table
+    table = reproduction_table(args.config)
+    print(json.dumps(table, indent=1) if args.json else format_table(table))
+    return 0

@@ -26,17 +26,21 @@ close, the sqlite3 writer commits only on close, and ``metadata.yaml`` is
 written last. :class:`BagWriter` therefore writes the bag as a sequence of
 short *splits*, the way ``ros2 bag record --max-bag-duration`` does:
 
-* each split is written by its own, ordinary rosbags ``Writer`` into a
-  private directory ``<bag>/.writing/<name>_<i>/``, and closed (footer,
-  summary, rosbag2 metadata record; or the sqlite3 commit) at the latest
-  ``split_s`` seconds (wall clock) after its first message, by a background
-  thread if no further message arrives;
+* messages are kept in memory; at the latest ``0.9 * split_s`` seconds
+  (wall clock) after the first message of a split, a background thread
+  writes them with an ordinary rosbags ``Writer`` into the private
+  directory ``<bag>/.writing/<name>_<i>/`` and closes it (footer, summary,
+  rosbag2 metadata record; or the sqlite3 commit);
 * the closed storage file is fsynced and renamed into the bag directory
   as ``<name>_<i>.mcap`` (or ``.db3``), the name rosbag2 gives its splits;
 * ``metadata.yaml`` is then rebuilt (every topic with its
   ``offered_qos_profiles`` and ``type_description_hash``, one ``files``
   entry per split with its own start, duration and message count,
-  ``relative_file_paths``) and replaced atomically (write, fsync, rename).
+  ``relative_file_paths``) and replaced atomically (write, fsync, rename);
+* on a clean close the splits are merged into one file ``<name>.mcap``,
+  which replaces them in metadata.yaml before they are removed, so that a
+  finished recording is a single standalone file (PlotJuggler opens one
+  file; a 3.5-h recording would otherwise be 12 600 files).
 
 At every instant the bag directory is a valid multi-file rosbag2 bag,
 version 9, holding every message older than ``split_s``. Each storage file
@@ -49,8 +53,9 @@ tools that recover summary-less files (rosbags' reader needs the footer),
 and a sqlite3 database committed every second would be readable but leaves
 ``metadata.yaml`` stale, which Jazzy's ``ros2 bag info`` trusts.
 
-A kill can leave (a) the partial split under ``.writing/`` and (b) a split
-that was renamed into place just before ``metadata.yaml`` was rewritten.
+A kill can leave (a) a partial split or merge under ``.writing/``, (b) a
+split renamed into place just before ``metadata.yaml`` was rewritten and
+(c) a merged file next to the splits it holds.
 :func:`recover_bag` rebuilds ``metadata.yaml`` from the complete storage
 files, salvages what it can from incomplete ones, and moves every piece it
 cannot read into ``<bag>/set_aside/`` with a ``REPORT.txt``; it never
@@ -63,8 +68,10 @@ import contextlib
 import dataclasses
 import io
 import logging
+import math
 import os
 from pathlib import Path
+import re
 import shutil
 import sqlite3
 import struct
@@ -145,6 +152,11 @@ class _FileInfo:
     start_ns: int
     end_ns: int
     counts: dict[str, int]
+    #: 0 for a split, n + 1 for a merge of files of level n
+    level: int = 0
+    #: indices of the first and last split it holds
+    first: int = 0
+    last: int = 0
 
     @property
     def message_count(self) -> int:
@@ -262,6 +274,12 @@ class BagWriter:
         (PlotJuggler, ``mcap`` CLI) see the whole recording. Crash-safe: the
         splits stay listed until the merged file is complete, and
         :func:`recover_bag` recognises a merged file that supersedes them.
+    merge_every
+        While recording, every ``merge_every`` consecutive files of one
+        level are merged into one file of the next level
+        (``<name>_<first>-<last>``), in the same crash-safe way; this keeps
+        the bag at a few hundred files and metadata.yaml small (rewriting
+        it every second must stay cheap).
     typestore
         rosbags typestore for message types and for serialising message
         objects; default Jazzy.
@@ -282,6 +300,7 @@ class BagWriter:
         split_s: float = 1.0,
         fsync: bool = True,
         consolidate: bool = True,
+        merge_every: int = 60,
         typestore: Typestore | None = None,
     ) -> None:
         """Set the writer up; nothing is created before :meth:`start`."""
@@ -296,6 +315,10 @@ class BagWriter:
         self.split_s = float(split_s)
         self.fsync = fsync
         self.consolidate = consolidate
+        if merge_every < 2:
+            msg = f'merge_every must be at least 2, got {merge_every!r}.'
+            raise BagError(msg)
+        self.merge_every = int(merge_every)
         self.typestore = typestore if typestore is not None else jazzy_typestore()
         self._topics: dict[str, _TopicMeta] = {}
         self._msgdefs: dict[str, str] = {}
@@ -483,7 +506,8 @@ class BagWriter:
         """Write one complete split, move it into the bag, rewrite metadata.yaml."""
         name = f'{self.path.name}_{self._index}'
         tmpdir = self.path / WRITING_DIR / name
-        info = _FileInfo(name + STORAGE_SUFFIX[self.storage], 2**63 - 1, 0, {})
+        info = _FileInfo(name + STORAGE_SUFFIX[self.storage], 2**63 - 1, 0, {},
+                         level=0, first=self._index, last=self._index)
         try:
             with Writer(tmpdir, version=9, storage_plugin=_PLUGIN[self.storage]) as writer:
                 conns = {
@@ -509,40 +533,61 @@ class BagWriter:
         self._index += 1
         metadata = _metadata_dict(self.storage, self._files, topics.values())
         _write_metadata(self.path, metadata, fsync=self.fsync)
+        self._compact(topics)
+
+    def _compact(self, topics: dict[str, _TopicMeta]) -> None:
+        """Merge the trailing run of files of one level once it is merge_every long."""
+        while self._files:
+            level = self._files[-1].level
+            run = 0
+            for info in reversed(self._files):
+                if info.level != level:
+                    break
+                run += 1
+            if run < self.merge_every:
+                return
+            parts = self._files[-self.merge_every:]
+            self._merge(parts, f'{self.path.name}_{parts[0].first}-{parts[-1].last}',
+                        level + 1, topics)
 
     def _consolidate(self) -> None:
-        """Merge all splits into <name><suffix>, then list only that file."""
-        suffix = STORAGE_SUFFIX[self.storage]
-        name = self.path.name
-        tmpdir = self.path / WRITING_DIR / name
-        merged = _FileInfo(name + suffix, 2**63 - 1, 0, {})
+        """Merge all files into <name><suffix>, then list only that file."""
+        self._merge(list(self._files), self.path.name, 99, dict(self._topics))
+
+    def _merge(
+        self, parts: list[_FileInfo], stem: str, level: int, topics: dict[str, _TopicMeta]
+    ) -> None:
+        """Write parts (consecutive in self._files) as one file, then replace them."""
+        tmpdir = self.path / WRITING_DIR / stem
+        merged = _FileInfo(stem + STORAGE_SUFFIX[self.storage],
+                           min(f.start_ns for f in parts), max(f.end_ns for f in parts), {},
+                           level=level, first=parts[0].first, last=parts[-1].last)
+        for info in parts:
+            for topic, count in info.counts.items():
+                merged.counts[topic] = merged.counts.get(topic, 0) + count
         try:
             with Writer(tmpdir, version=9, storage_plugin=_PLUGIN[self.storage]) as writer:
                 conns = {
                     meta.name: writer.add_connection(
                         meta.name, meta.msgtype, msgdef=self._msgdefs[meta.name],
                         rihs01=meta.rihs01, offered_qos_profiles=list(meta.qos))
-                    for meta in self._topics.values()
+                    for meta in topics.values()
                 }
-                for info in self._files:
+                for info in parts:
                     with Reader(self.path / info.name) as reader:
                         for conn, stamp_ns, data in reader.messages():
                             writer.write(conns[conn.topic], stamp_ns, data)
-                merged.start_ns = min(f.start_ns for f in self._files)
-                merged.end_ns = max(f.end_ns for f in self._files)
-                for info in self._files:
-                    for topic, count in info.counts.items():
-                        merged.counts[topic] = merged.counts.get(topic, 0) + count
         except (WriterError, ReaderError) as err:
-            msg = f'Cannot merge the splits of {self.path}: {err}'
+            msg = f'Cannot merge files of {self.path} into {stem}: {err}'
             raise BagError(msg) from None
         src = tmpdir / merged.name
         if self.fsync:
             _file_fsync(src)
         os.replace(src, self.path / merged.name)
         shutil.rmtree(tmpdir)
-        parts, self._files = self._files, [merged]
-        metadata = _metadata_dict(self.storage, self._files, self._topics.values())
+        start = self._files.index(parts[0])
+        self._files[start:start + len(parts)] = [merged]
+        metadata = _metadata_dict(self.storage, self._files, topics.values())
         _write_metadata(self.path, metadata, fsync=self.fsync)
         for info in parts:  # every message of these is in the merged file now
             (self.path / info.name).unlink()
@@ -975,8 +1020,9 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
     candidates: list[tuple[Path, Path]] = []  # (storage file, piece to move aside)
     if writing.is_dir():
         for part in sorted(p for p in writing.iterdir() if p.is_dir()):
-            if part.name == bag.name:
-                _move_aside(bag, part, report, 'unfinished merge of the splits, which hold '
+            span = _span(bag.name, part.name)
+            if span is not None and span[0] != span[1]:
+                _move_aside(bag, part, report, 'unfinished merge of files that still hold '
                             'the same messages')
                 continue
             for storage_file in _storage_files(part):
@@ -996,7 +1042,6 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
 
     files: list[_FileInfo] = []
     topics: dict[str, _TopicMeta] = {}
-    merged_name = bag.name + suffix
     for storage_file in top:
         try:
             info, metas = _scan_complete(storage_file, typestore)
@@ -1007,7 +1052,7 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
         files.append(info)
         for meta in metas:
             topics.setdefault(meta.name, meta)
-    files = _drop_superseded(bag, files, merged_name, report)
+    files = _drop_superseded(bag, files, report)
 
     for storage_file, piece in candidates:
         salvage = _salvage_mcap if suffix == '.mcap' else _salvage_sqlite3
@@ -1055,27 +1100,50 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
     return bag
 
 
-def _drop_superseded(
-    bag: Path, files: list[_FileInfo], merged_name: str, report: list[str]
-) -> list[_FileInfo]:
-    """Set aside splits whose messages a complete merged file holds."""
-    merged = next((f for f in files if f.name == merged_name), None)
-    if merged is None:
-        return files
-    parts = [f for f in files if f is not merged]
-    counts: dict[str, int] = {}
-    for info in parts:
-        for topic, count in info.counts.items():
-            counts[topic] = counts.get(topic, 0) + count
-    inside = all(merged.start_ns <= f.start_ns and f.end_ns <= merged.end_ns
-                 for f in parts if f.message_count)
-    if not parts or not inside or any(
-            count > merged.counts.get(topic, 0) for topic, count in counts.items()):
-        return files
-    for info in parts:
-        _move_aside(bag, bag / info.name, report, f'split superseded by {merged_name}, '
-                    'which holds the same messages')
-    return [merged]
+def _span(bag_name: str, stem: str) -> tuple[float, float] | None:
+    """Split indices a file name says it holds (BagWriter's naming), or None."""
+    if stem == bag_name:
+        return (0.0, math.inf)
+    match = re.fullmatch(re.escape(bag_name) + r'_(\d+)(?:-(\d+))?', stem)
+    if match is None:
+        return None
+    first = float(match.group(1))
+    return (first, float(match.group(2)) if match.group(2) else first)
+
+
+def _drop_superseded(bag: Path, files: list[_FileInfo], report: list[str]) -> list[_FileInfo]:
+    """Set aside files whose messages a complete merged file holds too."""
+    spans = {f.name: _span(bag.name, Path(f.name).stem) for f in files}
+    merges = sorted((f for f in files if spans[f.name] and spans[f.name][0] != spans[f.name][1]),
+                    key=lambda f: spans[f.name][0] - spans[f.name][1])  # widest first
+    gone: set[str] = set()
+    for merged in merges:
+        if merged.name in gone:
+            continue
+        low, high = spans[merged.name]
+        inside = [f for f in files if f is not merged and f.name not in gone
+                  and spans[f.name] and low <= spans[f.name][0] and spans[f.name][1] <= high]
+        counts: dict[str, int] = {}
+        for info in inside:
+            for topic, count in info.counts.items():
+                counts[topic] = counts.get(topic, 0) + count
+        nested = [f for f in inside if any(
+            g is not f and spans[g.name][0] <= spans[f.name][0] and spans[f.name][1]
+            <= spans[g.name][1] for g in inside)]
+        if nested:  # count each message once: only the outermost files inside
+            counts = {}
+            for info in inside:
+                if info in nested:
+                    continue
+                for topic, count in info.counts.items():
+                    counts[topic] = counts.get(topic, 0) + count
+        if any(count > merged.counts.get(topic, 0) for topic, count in counts.items()):
+            continue
+        for info in inside:
+            gone.add(info.name)
+            _move_aside(bag, bag / info.name, report,
+                        f'superseded by {merged.name}, which holds the same messages')
+    return [f for f in files if f.name not in gone]
 
 
 def _write_report(bag: Path, report: list[str]) -> None:

@@ -15,7 +15,7 @@
 """
 Helper process of test_bag.py: write a bag until killed.
 
-Usage: ``python _kill_writer.py BAG STORAGE``. Prints ``ready`` once the
+Usage: ``python _kill_writer.py BAG STORAGE [MERGE_EVERY]``. Prints ``ready`` once the
 bag is open, then ``<stamp_ns>`` after every message written; the stamps
 are wall-clock times (``time.time_ns()``), used both as receive time and
 as ``header.stamp``.
@@ -34,12 +34,13 @@ from ballscrew_thermal.io.bag import BagWriter, jazzy_typestore
 def main() -> None:
     """Write JointState at 200 Hz and a Temperature at 10 Hz forever."""
     bag, storage = sys.argv[1], sys.argv[2]
+    merge_every = int(sys.argv[3]) if len(sys.argv) > 3 else 60
     ts = jazzy_typestore()
     joint_state = ts.types['sensor_msgs/msg/JointState']
     temperature = ts.types['sensor_msgs/msg/Temperature']
     header = ts.types['std_msgs/msg/Header']
     stamp = ts.types['builtin_interfaces/msg/Time']
-    with BagWriter(bag, storage=storage) as writer:
+    with BagWriter(bag, storage=storage, merge_every=merge_every) as writer:
         writer.add_topic('/axis/joint_states', 'sensor_msgs/msg/JointState')
         writer.add_topic('/axis/temperature/nut', 'sensor_msgs/msg/Temperature')
         print('ready', flush=True)

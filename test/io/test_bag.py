@@ -51,9 +51,10 @@ def temperature_msg(stamp_ns: int, value: float, frame_id: str = 'nut'):
 
 
 def write_small_bag(path: Path, storage: str, count: int = 30, split_s: float = 0.05,
-                    consolidate: bool = False) -> None:
+                    consolidate: bool = False, merge_every: int = 60) -> None:
     """Write count Temperature messages, half as objects and half as CDR bytes."""
-    with BagWriter(path, storage=storage, split_s=split_s, consolidate=consolidate) as writer:
+    with BagWriter(path, storage=storage, split_s=split_s, consolidate=consolidate,
+                   merge_every=merge_every) as writer:
         writer.add_topic('/axis/temperature/nut', TEMPERATURE)
         for k in range(count):
             msg = temperature_msg(10**18 + k * 10**9, 20.0 + k)
@@ -108,6 +109,40 @@ def test_consolidated_on_clean_close(tmp_path: Path, storage: str) -> None:
         with (bag / 'rec.mcap').open('rb') as stream:
             reader = make_reader(stream, decoder_factories=[DecoderFactory()])
             assert len(list(reader.iter_decoded_messages())) == 30
+
+
+def test_files_merged_while_recording(tmp_path: Path) -> None:
+    """Runs of merge_every files are merged into one file of the next level."""
+    bag = tmp_path / 'rec'
+    write_small_bag(bag, 'mcap', count=60, split_s=0.02, merge_every=3)
+    names = yaml.safe_load((bag / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']['relative_file_paths']
+    assert any('-' in name for name in names)
+    assert len(names) < 12
+    assert sorted(p.name for p in bag.glob('*.mcap')) == sorted(names)
+    assert [m.data.temperature for m in read_bag(bag)] == [20.0 + k for k in range(60)]
+    assert not (bag / '.writing').exists()
+
+
+def test_recover_sets_aside_files_a_merge_holds(tmp_path: Path) -> None:
+    """A merged file left next to the files it holds (kill before the unlinks)."""
+    bag = tmp_path / 'rec'
+    write_small_bag(bag, 'mcap', count=60, split_s=0.02)
+    splits = sorted(bag.glob('rec_*.mcap'), key=lambda p: int(p.stem.split('_')[1]))
+    assert len(splits) >= 4
+    held = splits[1:3]
+    with BagWriter(tmp_path / 'm', split_s=1e9) as writer:
+        writer.add_topic('/axis/temperature/nut', TEMPERATURE)
+        for path in held:
+            with Reader(path) as reader:
+                for conn, stamp_ns, data in reader.messages():
+                    writer.write(conn.topic, stamp_ns, data)
+    first, last = (int(p.stem.split('_')[1]) for p in (held[0], held[-1]))
+    (tmp_path / 'm' / 'm_0.mcap').rename(bag / f'rec_{first}-{last}.mcap')
+    recover_bag(bag)
+    assert [m.data.temperature for m in read_bag(bag)] == [20.0 + k for k in range(60)]
+    assert all((bag / 'set_aside' / p.name).exists() for p in held)
+    assert (bag / splits[0].name).exists()
 
 
 def test_recover_after_kill_during_merge(tmp_path: Path) -> None:
@@ -220,12 +255,15 @@ def test_recover_refusals(tmp_path: Path) -> None:
         recover_bag(tmp_path / 'empty')
 
 
-def _start_writer(bag: Path, storage: str) -> tuple[subprocess.Popen, list[int]]:
+def _start_writer(
+    bag: Path, storage: str, merge_every: int
+) -> tuple[subprocess.Popen, list[int]]:
     env = dict(os.environ)
     env['PYTHONPATH'] = os.pathsep.join(
         [str(REPO)] + ([env['PYTHONPATH']] if env.get('PYTHONPATH') else []))
     proc = subprocess.Popen(
-        [sys.executable, str(Path(__file__).with_name('_kill_writer.py')), str(bag), storage],
+        [sys.executable, str(Path(__file__).with_name('_kill_writer.py')), str(bag), storage,
+         str(merge_every)],
         stdout=subprocess.PIPE, text=True, env=env)
     stamps: list[int] = []
     assert proc.stdout is not None
@@ -239,11 +277,14 @@ def _start_writer(bag: Path, storage: str) -> tuple[subprocess.Popen, list[int]]
     return proc, stamps
 
 
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_sigkill_loses_at_most_last_second(tmp_path: Path, storage: str) -> None:
+@pytest.mark.parametrize(('storage', 'merge_every'),
+                         [('mcap', 60), ('sqlite3', 60), ('mcap', 2)])
+def test_sigkill_loses_at_most_last_second(
+    tmp_path: Path, storage: str, merge_every: int
+) -> None:
     """A SIGKILLed writer loses nothing older than 1 s after recovery."""
     bag = tmp_path / 'killed'
-    proc, stamps = _start_writer(bag, storage)
+    proc, stamps = _start_writer(bag, storage, merge_every)
     time.sleep(2.5)
     kill_ns = time.time_ns()
     os.kill(proc.pid, signal.SIGKILL)
@@ -262,8 +303,9 @@ def test_sigkill_loses_at_most_last_second(tmp_path: Path, storage: str) -> None
     old = [s for s in written if s < kill_ns - 10**9]
     missing = [s for s in old if s not in got]
     assert not missing, f'{len(missing)} messages older than 1 s before the kill were lost'
-    print(f'\n{storage}: {len(written)} written, {len(got)} readable after recovery, '
-          f'newest readable {(kill_ns - max(got)) / 1e9:.2f} s before the kill')
+    print(f'\n{storage}, merge_every={merge_every}: {len(written)} written, '
+          f'{len(got)} readable after recovery, newest readable '
+          f'{(kill_ns - max(got)) / 1e9:.2f} s before the kill')
 
     # rosbags' Reader and an MCAP tool (stand-in for Foxglove) read it too.
     with Reader(bag) as reader:

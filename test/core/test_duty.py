@@ -1,0 +1,114 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""Duty cycles (Eq 30), recorded trajectories and the swept-coverage integral."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ballscrew_thermal.core.duty import (
+    overlap_m, swept_overlap_m, Trajectory, triangle_position_m)
+from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.params import Condition, load_conditions, Segment
+
+
+def test_eq30_by_hand():
+    v = 0.09  # 5.4 m/min
+    # 0.2 m stroke from 0.6: 2.222 s up, then down
+    assert triangle_position_m(0.0, 0.6, 0.8, v) == pytest.approx(0.6)
+    assert triangle_position_m(1.0, 0.6, 0.8, v) == pytest.approx(0.69)
+    assert triangle_position_m(3.0, 0.6, 0.8, v) == pytest.approx(0.8 - (0.27 - 0.2))
+    assert triangle_position_m(200.0 / 90.0 * 2, 0.6, 0.8, v) == pytest.approx(0.6)
+
+
+@pytest.mark.parametrize('name', ['1', '2', '3', '4'])
+def test_condition_knots_follow_eq30(name):
+    cond = load_conditions()[name]
+    seg = cond.segments[0]
+    traj = Trajectory.from_condition(cond)
+    t = np.linspace(0.0, cond.duration_s, 20001)
+    expected = triangle_position_m(t, seg.p1_m, seg.p2_m, seg.feed_m_per_min / 60.0)
+    assert np.abs(traj.position_m(t) - expected).max() < 1e-9
+    assert traj.end_s == cond.duration_s
+    v = np.abs(traj.speed_m_per_s(t[:-1] + 1e-3))
+    assert np.allclose(v, 0.09)
+
+
+def test_multi_segment_condition_5_moves_on_to_each_range():
+    cond = load_conditions()['5']
+    traj = Trajectory.from_condition(cond)
+    for k, seg in enumerate(cond.segments):
+        # a little after the start (the traverse to p1 takes at most 0.8 / 0.09 s)
+        t = np.linspace(1800.0 * k + 10.0, 1800.0 * (k + 1), 5000)
+        x = traj.position_m(t)
+        assert x.min() >= seg.p1_m - 1e-9 and x.max() <= seg.p2_m + 1e-9
+        assert x.max() - x.min() > 0.9 * (seg.p2_m - seg.p1_m)
+    assert traj.end_s == 5400.0
+
+
+def test_idle_segment_rests_where_the_nut_was():
+    cond = Condition('idle', (Segment(100.0, 5.4, 0.0, 0.3), Segment(50.0), Segment(10.0, 5.4,
+                                                                              0.0, 0.3)))
+    traj = Trajectory.from_condition(cond)
+    x_end = traj.position_m(100.0)
+    assert np.allclose(traj.position_m(np.linspace(100.0, 150.0, 11)), x_end)
+    assert np.all(traj.speed_m_per_s(np.linspace(100.5, 149.5, 11)) == 0.0)
+    assert traj.end_s == 160.0
+
+
+def test_recorded_samples_compress_to_the_reversals():
+    cond = load_conditions()['4']
+    t = np.arange(0.0, 600.0, 0.1)  # 10 Hz, as a JointState recording
+    x = Trajectory.from_condition(cond).position_m(t)
+    traj = Trajectory.from_samples(t, x, tolerance_m=1e-6)
+    reversals = int(600.0 / (0.2 / 0.09))
+    # the samples either side of each reversal are left, the straight runs merged
+    assert traj.t_s.size <= 2 * reversals + 2
+    assert np.abs(traj.position_m(t) - x).max() <= 2e-6
+
+
+def test_recorded_samples_are_cleaned():
+    t = np.array([0.0, 2.0, 1.0, 1.0, np.nan, 3.0])
+    x = np.array([0.0, 0.2, 0.1, 0.15, 0.5, np.inf])
+    traj = Trajectory.from_samples(t, x)
+    assert traj.t_s.tolist() == [0.0, 1.0, 2.0]
+    with pytest.raises(ParameterError, match='no finite'):
+        Trajectory.from_samples([np.nan], [0.0])
+    with pytest.raises(ParameterError, match='strictly increasing'):
+        Trajectory(np.array([0.0, 0.0]), np.array([0.0, 1.0]))
+
+
+def test_swept_overlap_against_quadrature():
+    faces = np.linspace(0.0, 1.8, 1801)
+    a, b = faces[:-1], faces[1:]
+    rng = np.random.default_rng(3)
+    u0 = rng.uniform(0.3, 1.2, 6)
+    u1 = u0 + rng.uniform(-0.3, 0.3, 6)
+    exact = swept_overlap_m(u0, u1, 0.12, a, b)
+    # independent: the midpoint rule over 20000 nut positions
+    s = (np.arange(20000) + 0.5) / 20000
+    for k in range(u0.size):
+        quad = overlap_m(u0[k] + s * (u1[k] - u0[k]), 0.12, a, b).mean(axis=0)
+        assert np.abs(exact[k] - quad).max() < 2e-9
+        assert exact[k].sum() == pytest.approx(0.12, abs=1e-12)  # the nut's whole length
+
+
+def test_swept_overlap_of_a_resting_nut():
+    faces = np.linspace(0.0, 1.0, 11)
+    got = swept_overlap_m(np.array([0.25]), np.array([0.25]), 0.12, faces[:-1], faces[1:])[0]
+    assert got[2] == pytest.approx(0.05) and got[3] == pytest.approx(0.07)
+    assert got.sum() == pytest.approx(0.12)

@@ -1,0 +1,168 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""Parameters: the bundled files load, and every bad file is refused by name."""
+
+from __future__ import annotations
+
+from pathlib import Path
+import textwrap
+
+import pytest
+import yaml
+
+from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.params import (
+    check_condition, default_config, load_conditions, load_machine, machine_from_mapping,
+    machine_to_mapping)
+
+
+def test_bundled_machine_holds_the_paper_tables():
+    m = load_machine()
+    assert (m.screw.length_m, m.screw.diameter_m, m.screw.lead_m) == (1.8, 0.037, 0.012)
+    assert (m.screw.travel_start_m, m.screw.travel_m, m.nut.length_m) == (0.46, 0.8, 0.12)
+    mat = m.material
+    assert (mat.density_kg_per_m3, mat.specific_heat_j_per_kg_k,
+            mat.conductivity_w_per_m_k) == (7850.0, 448.0, 70.0)
+    assert mat.expansion_per_k == pytest.approx(12e-6)
+    assert mat.youngs_modulus_pa == pytest.approx(200e9)
+    b, b0 = m.boundary, m.boundary_before_optimisation
+    assert (b.q_front_w_per_m2, b.q_rear_w_per_m2, b.q_nut_w_per_m2,
+            b.h_forced_w_per_m2_k) == (1788.6, 1027.3, 605.7, 67.2)
+    assert (b0.q_front_w_per_m2, b0.q_rear_w_per_m2, b0.q_nut_w_per_m2,
+            b0.h_forced_w_per_m2_k) == (2015.0, 1200.0, 565.2, 70.0)
+    assert b.h_free_w_per_m2_k == 9.0
+    assert (m.front_bearing.width_m, m.rear_bearing.width_m) == (0.026, 0.009)
+    assert m.installation.method == 'fixed_supported'
+
+
+def test_bundled_conditions_hold_tables_4_and_5():
+    c = load_conditions()
+    assert set(c) == {'1', '2', '3', '4', '5', 'A', 'B'}
+    ranges = {k: (c[k].segments[0].p1_m, c[k].segments[0].p2_m) for k in '1234'}
+    assert ranges == {'1': (0.0, 0.4), '2': (0.0, 0.8), '3': (0.2, 0.8), '4': (0.6, 0.8)}
+    assert all(c[k].duration_s == 10800.0 for k in '1234')
+    assert [(s.p1_m, s.p2_m, s.duration_s) for s in c['5'].segments] == [
+        (0.1, 0.6, 1800.0), (0.3, 0.4, 1800.0), (0.2, 0.8, 1800.0)]
+    assert c['B'].overrides['q_nut_w_per_m2'] == 865.2
+    assert c['A'].overrides['q_nut_w_per_m2'] == 0.0
+
+
+def test_machine_round_trips_through_a_mapping():
+    m = load_machine()
+    again = machine_from_mapping(yaml.safe_load(yaml.safe_dump(machine_to_mapping(m))), 'x')
+    assert again == m
+
+
+def _machine_file(tmp_path: Path, edit) -> Path:
+    data = yaml.safe_load(default_config('dk1200_x_axis.yaml').read_text())
+    edit(data)
+    path = tmp_path / 'machine.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize('edit, match', [
+    (lambda d: d['screw'].update(length_m=-1.8), r'screw\.length_m: -1\.8 m is negative'),
+    (lambda d: d['screw'].update(diameter_m=37), r'screw\.diameter_m: 37 m .*given in mm'),
+    (lambda d: d['screw'].pop('lead_m'), r'screw\.lead_m: missing key'),
+    (lambda d: d['screw'].update(pitch_m=0.01), r"screw: unknown key 'pitch_m'"),
+    (lambda d: d.update(colour='red'), r"unknown key 'colour'"),
+    (lambda d: d['material'].update(density_kg_per_m3='heavy'),
+     r'material\.density_kg_per_m3: expected a number'),
+    (lambda d: d['nut'].update(length_m=1.5), r'nut.*beyond the rear bearing'),
+    (lambda d: d['screw'].update(travel_m=1.5), r'screw\.travel_m: .*beyond the rear bearing'),
+    (lambda d: d['screw'].update(travel_start_m=0.01), r'travel_start_m.*front bearing'),
+    (lambda d: d['installation'].update(method='glued'), r"installation.*'glued'"),
+    (lambda d: d['boundary'].update(q_nut_w_per_m2=float('nan')), r'q_nut_w_per_m2.*finite'),
+    (lambda d: d.pop('boundary'), r'boundary: missing key'),
+])
+def test_bad_machine_file_is_refused_naming_file_and_key(tmp_path, edit, match):
+    path = _machine_file(tmp_path, edit)
+    with pytest.raises(ParameterError, match=match) as err:
+        load_machine(path)
+    assert str(path) in str(err.value)
+
+
+def test_missing_and_invalid_yaml_files(tmp_path):
+    with pytest.raises(ParameterError, match='no such file'):
+        load_machine(tmp_path / 'nope.yaml')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('screw: [1, 2\n')
+    with pytest.raises(ParameterError, match=r'bad\.yaml: not valid YAML at line'):
+        load_machine(bad)
+
+
+def _conditions_file(tmp_path: Path, body: str) -> Path:
+    path = tmp_path / 'conditions.yaml'
+    path.write_text(textwrap.dedent(body))
+    return path
+
+
+@pytest.mark.parametrize('body, match', [
+    ("""
+     conditions:
+       x: {segments: [{p1_m: 0.5, p2_m: 0.2, feed_m_per_min: 5.4, duration_s: 60}]}
+     """, r'conditions\.x\.segments\[0\]\.p2_m: a moving segment needs p2_m > p1_m'),
+    ("""
+     conditions:
+       x: {segments: [{p1_m: 0.0, p2_m: 0.2, feed_m_per_min: 5.4, duration_s: -60}]}
+     """, r'conditions\.x\.segments\[0\]\.duration_s: -60 s is negative'),
+    ("""
+     conditions:
+       x: {segments: [{p1_m: 0.0, p2_m: 0.2, feed_m_per_min: 5.4}]}
+     """, r'conditions\.x\.segments\[0\]\.duration_s: missing key'),
+    ("""
+     conditions:
+       x: {segments: [{p1_m: 0.0, p2_m: 0.2, speed: 5.4, duration_s: 60}]}
+     """, r"conditions\.x\.segments\[0\]: unknown key 'speed'"),
+    ("""
+     conditions:
+       x:
+         overrides: {q9: 3.0}
+         segments: [{p1_m: 0.0, p2_m: 0.2, feed_m_per_min: 5.4, duration_s: 60}]
+     """, r"conditions\.x\.overrides: unknown key 'q9'"),
+    ("""
+     conditions:
+       x: {segments: []}
+     """, r'conditions\.x\.segments: missing key or empty list'),
+    ("""
+     condition: {}
+     """, r'conditions: missing key'),
+])
+def test_bad_conditions_file_is_refused_naming_file_and_key(tmp_path, body, match):
+    path = _conditions_file(tmp_path, body)
+    with pytest.raises(ParameterError, match=match) as err:
+        load_conditions(path)
+    assert str(path) in str(err.value)
+
+
+def test_condition_beyond_the_travel_is_refused(tmp_path):
+    path = _conditions_file(tmp_path, """
+        conditions:
+          far: {segments: [{p1_m: 0.0, p2_m: 0.9, feed_m_per_min: 5.4, duration_s: 60}]}
+        """)
+    cond = load_conditions(path)['far']
+    with pytest.raises(ParameterError, match=r'far\.segments\[0\]\.p2_m: 0\.9 m is beyond'):
+        check_condition(cond, load_machine(), f'{path}: ')
+
+
+def test_overrides_replace_boundary_values():
+    m = load_machine()
+    b = load_conditions()['B'].apply(m).boundary
+    assert (b.q_front_w_per_m2, b.q_rear_w_per_m2, b.q_nut_w_per_m2,
+            b.h_forced_w_per_m2_k) == (1332.5, 1200.0, 865.2, 70.0)
+    with pytest.raises(ParameterError, match='negative'):
+        m.with_boundary(q_nut_w_per_m2=-5.0)

@@ -1,0 +1,73 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""The ``simulate``, ``bench`` and ``reproduce`` subcommands, called as ``main([...])``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ballscrew_thermal.cli import main
+
+
+def test_simulate_writes_summary_and_plots(tmp_path, capsys):
+    out = tmp_path / 'c2'
+    assert main(['simulate', '--condition', '2', '--dx', '0.002', '--times', '1800,10800',
+                 '--out', str(out)]) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    for key in ('s_m', 't_s', 'T_C', 'E_um', 'sensors', 'deviation_um', 'targets_m'):
+        assert key in summary
+    assert summary['t_s'] == [1800.0, 10800.0]
+    assert len(summary['s_m']) == 900 and len(summary['T_C'][0]) == 900
+    assert summary['targets_m'] == pytest.approx(np.arange(0, 0.801, 0.05).tolist())
+    dev = np.array(summary['deviation_um'])
+    assert dev.shape == (2, 17)
+    # deviation = growth at the nut mid-length s = 0.46 + x + 0.06 (DATA_CONTRACT)
+    s = np.array(summary['s_m'])
+    e = np.array(summary['E_um'][-1])
+    assert dev[-1, -1] == pytest.approx(np.interp(1.32, s, e), abs=0.05)
+    assert set(summary['sensors']) == {'front_bearing', 'rear_bearing', 'nut'}
+    assert (out / 'temperature_deviation.png').stat().st_size > 10000
+    assert (out / 'sensors.png').stat().st_size > 10000
+    assert 'deviation at 0.8 m' in capsys.readouterr().out
+
+
+def test_simulate_refuses_bad_input_without_traceback(tmp_path, capsys):
+    assert main(['simulate', '--condition', '9', '--out', str(tmp_path)]) == 1
+    assert "ERROR: --condition: '9' is not in" in capsys.readouterr().err
+    assert main(['simulate', '--condition', '2', '--solver', 'explicit', '--dt', '1',
+                 '--out', str(tmp_path)]) == 1
+    assert 'largest stable step is dt_s = 0.02511' in capsys.readouterr().err
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('screw: {length_m: 1.8}\n')
+    assert main(['simulate', '--condition', '2', '--config', str(bad),
+                 '--out', str(tmp_path)]) == 1
+    assert f'ERROR: {bad}: screw.diameter_m: missing key' in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(['simulate', '--condition', '2', '--dx', '-1', '--out', str(tmp_path)])
+    assert 'must be positive' in capsys.readouterr().err
+
+
+def test_bench_quick_prints_the_figures(capsys):
+    assert main(['bench', '--quick', '--json']) == 0
+    fig = json.loads(capsys.readouterr().out)
+    for key in ('implicit_s', 'explicit_s', 'speedup', 'max_abs_dT_K', 'max_abs_dE_um'):
+        assert key in fig
+    assert fig['speedup'] > 20.0
+    assert fig['max_abs_dT_K'] < 0.05 and fig['max_abs_dE_um'] < 0.2
+    assert abs(fig['energy_residual']) < 1e-6

@@ -246,6 +246,28 @@ def test_recover_salvages_truncated_mcap_and_unlisted_split(tmp_path: Path) -> N
         assert reader.message_count == 40
 
 
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_recover_partial_split_in_writing_dir(tmp_path: Path, storage: str) -> None:
+    """A split its writer left in .writing/ is salvaged or set aside, never deleted."""
+    suffix = STORAGE_SUFFIX[storage]
+    bag = tmp_path / 'rec'
+    write_small_bag(bag, storage, count=10, split_s=1e9)
+    write_small_bag(tmp_path / 'late', storage, count=10, split_s=1e9)
+    part = bag / '.writing' / 'rec_1'
+    part.mkdir(parents=True)
+    data = (tmp_path / 'late' / f'late_0{suffix}').read_bytes()
+    if storage == 'mcap':
+        data = data[: len(data) - 200]  # cut into the summary, as if killed in close()
+    (part / f'rec_1{suffix}').write_bytes(data)
+    recover_bag(bag)
+    assert not (bag / '.writing').exists()
+    assert (bag / 'set_aside' / 'rec_1' / f'rec_1{suffix}').exists()
+    stamps = [m.stamp_ns for m in read_bag(bag)]
+    # the 'late' messages repeat the stamps of the first ten, salvaged from the partial file
+    assert sorted(stamps) == sorted(2 * [10**18 + k * 10**9 for k in range(10)])
+    assert 'salvaged' in (bag / 'set_aside' / 'REPORT.txt').read_text()
+
+
 def test_recover_refusals(tmp_path: Path) -> None:
     """Recovery refuses a missing or empty directory."""
     with pytest.raises(BagError, match='not a directory'):

@@ -152,13 +152,17 @@ class ScrewModel:
     heat_scale
         Optional ``f(temperature_c) -> (front, rear, nut)`` multipliers of the
         three heat sources, evaluated at the start of each step (effects).
+    extra_heat_fn
+        Optional ``f(ta_s, tb_s) -> heat per cell [W]``, the mean over the
+        step, added to ``extra_heat_w`` (time-dependent effects).
 
     """
 
     def __init__(self, machine: MachineModel, *, solver: str = 'implicit',
                  dx_m: float = DEFAULT_DX_M, dt_s: float | None = None,
                  theta: float = DEFAULT_THETA, extra_heat_w: FloatArray | None = None,
-                 heat_scale: Callable[[FloatArray], tuple[float, float, float]] | None = None
+                 heat_scale: Callable[[FloatArray], tuple[float, float, float]] | None = None,
+                 extra_heat_fn: Callable[[float, float], FloatArray] | None = None
                  ) -> None:
         if solver not in SOLVERS:
             raise ParameterError(f"solver: '{solver}' is not one of {', '.join(SOLVERS)}")
@@ -195,6 +199,7 @@ class ScrewModel:
         if self.extra_heat_w.shape != (n,):
             raise ParameterError(f'extra_heat_w: expected {n} values, one per cell')
         self.heat_scale = heat_scale
+        self.extra_heat_fn = extra_heat_fn
         self.temperature_c = np.full(n, machine.initial_temperature_c)
         self.initial_c = machine.initial_temperature_c
         self.time_s = 0.0
@@ -311,6 +316,8 @@ class ScrewModel:
         heat_w = pdx * (float(w @ f_front) * scale[0] * bc.q_front_w_per_m2 * self.front_frac
                         + float(w @ f_rear) * scale[1] * bc.q_rear_w_per_m2 * self.rear_frac)
         heat_w += self.extra_heat_w
+        if self.extra_heat_fn is not None:
+            heat_w += self.extra_heat_fn(ta_s, tb_s)
         cond = pdx * h_mean * self.free_frac
         # the nut: exact mean overlap of each cell over each linear piece
         q_nut = self.perimeter_m * bc.q_nut_w_per_m2 * scale[2]
@@ -417,6 +424,9 @@ class ScrewModel:
                 lat[i0:i1] = 0.0
                 q[i0:i1] += f_nut[j] * scale[2] * bc.q_nut_w_per_m2
                 q += self.extra_heat_w / (self.perimeter_m * self.dx_m)
+                if self.extra_heat_fn is not None:
+                    q += self.extra_heat_fn(times[j], times[j] + dt) / (
+                        self.perimeter_m * self.dx_m)
                 self.energy.heat_in_j += pdx_dt * float(np.sum(q))
                 loss = h[j] * lat * (t - amb[j])
                 self.energy.convected_j += pdx_dt * float(np.sum(loss)) + (

@@ -245,7 +245,7 @@ def bench_figures(quick: bool = False) -> dict[str, Any]:
     imp_dt, imp_de = _errors(imp, ref)
     exp_dt, exp_de = _errors(exp, ref)
     cells, cell_cost = [], []
-    for dx in (0.004, 0.002, 0.001, 0.0005):
+    for dx in (0.004, 0.002, 0.001, 0.0005, 0.00025):
         t, _ = _best_time(lambda: simulate(machine, traj, [duration], dx_m=dx), 3)
         cells.append(int(round(machine.screw.length_m / dx)))
         cell_cost.append(t)
@@ -254,6 +254,14 @@ def bench_figures(quick: bool = False) -> dict[str, Any]:
         t, _ = _best_time(lambda: simulate(machine, traj, [duration * frac]), 3)
         durations.append(duration * frac)
         dur_cost.append(t)
+
+    def linear(x: list[float], y: list[float]) -> dict[str, float]:
+        slope, icpt = np.polyfit(x, y, 1)
+        fit = icpt + slope * np.asarray(x)
+        return {'intercept_s': float(icpt), 'per_unit_s': float(slope),
+                'max_rel_dev': float(np.max(np.abs(fit - y) / np.asarray(y))),
+                'loglog_slope': float(np.polyfit(np.log(x), np.log(y), 1)[0])}
+
     return {
         'condition': '1', 'duration_s': duration, 'dx_m': DEFAULT_DX_M,
         'implicit_s': t_imp, 'implicit_dt_s': DEFAULT_DT_S,
@@ -264,12 +272,9 @@ def bench_figures(quick: bool = False) -> dict[str, Any]:
         'reference': {'dx_m': ref_dx, 'dt_s': ref_dt, 'seconds': t_ref},
         'energy_residual': (imp.energy['heat_in_j'] - imp.energy['convected_j']
                             - imp.energy['stored_j']) / imp.energy['heat_in_j'],
-        'cost_vs_cells': {'cells': cells, 'seconds': cell_cost,
-                          'loglog_slope': float(np.polyfit(np.log(cells), np.log(cell_cost),
-                                                           1)[0])},
+        'cost_vs_cells': {'cells': cells, 'seconds': cell_cost, **linear(cells, cell_cost)},
         'cost_vs_duration': {'duration_s': durations, 'seconds': dur_cost,
-                             'loglog_slope': float(np.polyfit(np.log(durations),
-                                                              np.log(dur_cost), 1)[0])},
+                             **linear(durations, dur_cost)},
     }
 
 
@@ -292,11 +297,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
           f"energy residual {fig['energy_residual']:.1e}")
     c, d = fig['cost_vs_cells'], fig['cost_vs_duration']
     print('cost vs cells:    ' + ', '.join(f'{n}: {t * 1e3:.1f} ms'
-                                           for n, t in zip(c['cells'], c['seconds']))
-          + f"  (log-log slope {c['loglog_slope']:.2f})")
+                                           for n, t in zip(c['cells'], c['seconds'])))
+    print(f"  linear fit {c['intercept_s'] * 1e3:.1f} ms + {c['per_unit_s'] * 1e6:.2f} us "
+          f"per cell, largest deviation from it {c['max_rel_dev']:.0%}")
     print('cost vs duration: ' + ', '.join(f'{n / 3600:g} h: {t * 1e3:.1f} ms'
-                                           for n, t in zip(d['duration_s'], d['seconds']))
-          + f"  (log-log slope {d['loglog_slope']:.2f})")
+                                           for n, t in zip(d['duration_s'], d['seconds'])))
+    print(f"  linear fit {d['intercept_s'] * 1e3:.1f} ms + {d['per_unit_s'] * 3.6e6:.2f} ms "
+          f"per simulated hour, largest deviation from it {d['max_rel_dev']:.0%}")
     return 0
 
 

@@ -61,8 +61,8 @@ def test_multi_segment_condition_5_moves_on_to_each_range():
 
 
 def test_idle_segment_rests_where_the_nut_was():
-    cond = Condition('idle', (Segment(100.0, 5.4, 0.0, 0.3), Segment(50.0), Segment(10.0, 5.4,
-                                                                              0.0, 0.3)))
+    segments = (Segment(100.0, 5.4, 0.0, 0.3), Segment(50.0), Segment(10.0, 5.4, 0.0, 0.3))
+    cond = Condition('idle', segments)
     traj = Trajectory.from_condition(cond)
     x_end = traj.position_m(100.0)
     assert np.allclose(traj.position_m(np.linspace(100.0, 150.0, 11)), x_end)

@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -92,14 +93,14 @@ def test_bad_solver_settings():
 @pytest.mark.parametrize('solver, tol', [('implicit', 1e-9), ('explicit', 0.01)])
 def test_adiabatic_screw_stores_exactly_the_heat_put_in(solver, tol):
     """With no convection, stored heat = q pi d L t of each source (Eqs 10, 20)."""
-    m = M.with_boundary(h_forced_w_per_m2_k=0.0)
-    m = m.__class__(**{**m.__dict__, 'boundary': m.boundary.__class__(
-        **{**m.boundary.__dict__, 'h_free_w_per_m2_k': 0.0})})
+    m = dataclasses.replace(M, boundary=dataclasses.replace(
+        M.boundary, h_forced_w_per_m2_k=0.0, h_free_w_per_m2_k=0.0))
     t_end = 300.0
     res = _run(m, '4', [t_end], solver=solver)
     b = m.boundary
-    expected = math.pi * 0.037 * t_end * (b.q_front_w_per_m2 * 0.026 + b.q_rear_w_per_m2 * 0.009
-                                           + b.q_nut_w_per_m2 * 0.12)
+    watts = (b.q_front_w_per_m2 * 0.026 + b.q_rear_w_per_m2 * 0.009
+             + b.q_nut_w_per_m2 * 0.12) * math.pi * 0.037
+    expected = watts * t_end
     stored = res.energy['stored_j']
     assert stored == pytest.approx(expected, rel=tol)
     assert res.energy['convected_j'] == pytest.approx(0.0, abs=1e-9)
@@ -214,7 +215,7 @@ def test_installation_methods():
 
 
 def test_fixed_fixed_model_deviation_is_smaller():
-    ff = M.__class__(**{**M.__dict__, 'installation': Installation('fixed_fixed', 40e-6)})
+    ff = dataclasses.replace(M, installation=Installation('fixed_fixed', 40e-6))
     free = _run(M, '2', [10800.0], dx_m=0.002).deviation_um([0.8])[0, 0]
     held = _run(ff, '2', [10800.0], dx_m=0.002).deviation_um([0.8])[0, 0]
     assert 0.0 < held < free - 10.0

@@ -1,0 +1,458 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+ROS subcommands: ``bringup``, ``record``, ``recover``, ``play``, ``replay``, ``node-bench``.
+
+``bringup`` starts each node in its own process, the way ``launch`` would
+(parameters files, remaps, ``[name]`` log prefixes, SIGINT/SIGTERM
+forwarded, all stopped when one exits, non-zero exit when one fails).
+``record``/``play`` are small stand-ins for ``ros2 bag`` built on rosbags;
+``replay`` runs the twin offline over a data set (no DDS) into a new bag.
+rclpy is imported only by the subcommands that need it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+from typing import Any, Sequence
+
+import yaml
+
+from ballscrew_thermal.core.errors import BagError, ParameterError
+from ballscrew_thermal.core.params import default_config, load_machine
+
+#: Nodes of ``bringup`` in start order (the recorder, if any, starts first).
+NODE_MODULES = {
+    'thermal_model': 'ballscrew_thermal.nodes.thermal_model',
+    'duty_cycle_sim': 'ballscrew_thermal.nodes.duty_cycle_sim',
+}
+STOP_TIMEOUT_S = 10.0
+
+
+def positive_float(text: str) -> float:
+    """Argparse type: a number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f'{text!r} is not positive')
+    return value
+
+
+def register(subparsers: Any) -> None:
+    """Add the ROS subcommands."""
+    p = subparsers.add_parser('bringup', help='start duty_cycle_sim, thermal_model (and record)')
+    p.add_argument('--condition', default='2', help='working condition (default 2)')
+    p.add_argument('--time-scale', type=positive_float, default=120.0,
+                   help='simulated seconds per wall second (default 120)')
+    p.add_argument('--record', metavar='DIR', help='record every topic into this new bag')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--params', metavar='FILE', action='append', default=[],
+                   help='ROS params file for every node (after the package defaults)')
+    p.add_argument('--remap', metavar='FROM:=TO', action='append', default=[],
+                   help='topic remap for every node')
+    p.add_argument('--grace', type=positive_float, default=2.0,
+                   help='seconds the others run on after the simulator ends (default 2)')
+    p.set_defaults(func=cmd_bringup)
+
+    p = subparsers.add_parser('record', help='record topics into a crash-safe rosbag2')
+    p.add_argument('-o', '--output', required=True, metavar='DIR', help='new bag directory')
+    p.add_argument('topics', nargs='*', help='topics (default: all)')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--split', type=positive_float, default=1.0, metavar='S',
+                   help='seconds per split: at most this is lost on a kill (default 1)')
+    p.set_defaults(func=cmd_record)
+
+    p = subparsers.add_parser('recover', help='make a bag whose writer died readable')
+    p.add_argument('bag', metavar='DIR')
+    p.set_defaults(func=cmd_recover)
+
+    p = subparsers.add_parser('play', help="publish a bag's messages with their timing")
+    p.add_argument('bag', metavar='DIR')
+    p.add_argument('--rate', type=positive_float, default=1.0, help='speed factor (default 1)')
+    p.add_argument('--clock', action='store_true', help='publish /clock from the bag time')
+    p.add_argument('--loop', action='store_true', help='play again and again')
+    p.add_argument('--topics', nargs='+', help='only these topics')
+    p.set_defaults(func=cmd_play)
+
+    p = subparsers.add_parser('replay', help='run the model over a data set into a new bag')
+    p.add_argument('dataset', metavar='DATASET')
+    p.add_argument('--out', required=True, metavar='DIR', help='new bag: inputs and outputs')
+    p.add_argument('--params', metavar='FILE', help='thermal_model params file')
+    p.add_argument('--period', type=positive_float, default=1.0,
+                   help='stamp seconds between offset/compensation/predicted outputs')
+    p.add_argument('--profile-period', type=positive_float, default=10.0,
+                   help='stamp seconds between temperature/growth profiles')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.set_defaults(func=cmd_replay)
+
+    p = subparsers.add_parser('node-bench',
+                              help='CPU share and latency of thermal_model (prints figures)')
+    p.add_argument('--duration', type=positive_float, default=30.0, help='seconds measured')
+    p.add_argument('--joint-rate', type=positive_float, default=100.0, help='JointState Hz')
+    p.add_argument('--temperature-rate', type=positive_float, default=1.0,
+                   help='Hz per temperature sensor (8 sensors)')
+    p.set_defaults(func=cmd_node_bench)
+
+
+# -- processes ------------------------------------------------------------------------
+
+
+def child_env() -> dict[str, str]:
+    """
+    Environment for a child Python that may belong to another venv.
+
+    The ROS wheels' bootstrapper marks a process with
+    ``_ROS_WHEELS_BOOTSTRAP_COMPLETE`` after setting LD_LIBRARY_PATH for
+    *its* venv; a child inheriting both would skip its own bootstrap and
+    load this venv's libraries. Both are undone so that the child
+    bootstraps itself; on a ROS install (no marker) nothing changes.
+    """
+    env = dict(os.environ)
+    if env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None) is None:
+        return env
+    prefix = os.path.realpath(sys.prefix)
+    ours = {os.path.join(prefix, 'lib'), os.path.join(sys.prefix, 'lib')}
+    parts = [part for part in env.get('LD_LIBRARY_PATH', '').split(os.pathsep)
+             if part and part not in ours
+             and not (os.path.realpath(part).startswith(prefix)
+                      and os.path.basename(part).startswith('ros_')
+                      and part.endswith('.libs'))]
+    if parts:
+        env['LD_LIBRARY_PATH'] = os.pathsep.join(parts)
+    else:
+        env.pop('LD_LIBRARY_PATH', None)
+    return env
+
+
+class Child:
+    """One node process with a log prefix."""
+
+    def __init__(self, name: str, argv: Sequence[str], out: Any = None) -> None:
+        self.name = name
+        self.argv = list(argv)
+        self._out = out if out is not None else sys.stdout
+        self.proc = subprocess.Popen(
+            self.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=child_env(),
+            start_new_session=True, text=True, bufsize=1)
+        self.ready = threading.Event()
+        self._thread = threading.Thread(target=self._pump, name=f'log {name}', daemon=True)
+        self._thread.start()
+
+    def _pump(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.ready.set()
+            self._out.write(f'[{self.name}] {line}')
+            self._out.flush()
+        self.ready.set()
+
+    def signal(self, sig: int) -> None:
+        """Send a signal if the process still runs."""
+        if self.proc.poll() is None:
+            try:
+                self.proc.send_signal(sig)
+            except ProcessLookupError:
+                pass
+
+    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> int:
+        """SIGINT, then SIGTERM, then SIGKILL; return the exit code."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            self.signal(sig)
+            try:
+                self.proc.wait(timeout_s)
+                break
+            except subprocess.TimeoutExpired:
+                continue
+        self._thread.join(2.0)
+        return self.proc.returncode
+
+
+def node_argv(module: str, params: Sequence[str | Path], overrides: dict[str, str],
+              remaps: Sequence[str]) -> list[str]:
+    """Command line of one node process."""
+    argv = [sys.executable, '-m', module, '--ros-args']
+    for path in params:
+        argv += ['--params-file', str(path)]
+    for key, value in overrides.items():
+        argv += ['-p', f'{key}:={value}']
+    for remap in remaps:
+        argv += ['-r', remap]
+    return argv
+
+
+def _check_files(paths: Sequence[str | Path], what: str) -> None:
+    for path in paths:
+        if not Path(path).is_file():
+            raise ParameterError(f'{path}: no such {what}')
+
+
+def cmd_bringup(args: argparse.Namespace) -> int:
+    """Start the nodes, supervise them, stop them all when one exits."""
+    _check_files(args.params, 'params file')
+    for remap in args.remap:
+        if ':=' not in remap:
+            raise ParameterError(f'--remap {remap!r}: expected FROM:=TO')
+    if args.record and Path(args.record).exists():
+        raise BagError(f'{args.record} exists already; a bag is never overwritten.')
+    sim_clock = args.time_scale != 1.0
+    subscribers = 2 if args.record else 1
+    specs = [
+        ('thermal_model', [default_config('thermal_model.yaml'), *args.params],
+         {'use_sim_time': str(sim_clock).lower()}),
+        ('duty_cycle_sim', [default_config('duty_cycle_sim.yaml'), *args.params],
+         {'condition': f"'{args.condition}'", 'time_scale': repr(float(args.time_scale)),
+          'publish_clock': str(sim_clock).lower(),
+          'wait_for_subscribers': str(subscribers)}),
+    ]
+    children: list[Child] = []
+    stopping = threading.Event()
+
+    def forward(signum: int, _frame: Any) -> None:
+        print(f'bringup: {signal.Signals(signum).name}, stopping all nodes', file=sys.stderr)
+        stopping.set()
+
+    old = {sig: signal.signal(sig, forward) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        if args.record:
+            rec = Child('recorder', [sys.executable, '-m', 'ballscrew_thermal.cli', 'record',
+                                     '-o', args.record, '--storage', args.storage])
+            children.append(rec)
+            rec.ready.wait(20.0)
+        for name, params, overrides in specs:
+            if stopping.is_set():
+                break
+            child = Child(name, node_argv(NODE_MODULES[name], params, overrides, args.remap))
+            children.append(child)
+            child.ready.wait(20.0)
+        return _supervise(children, stopping, args.grace)
+    finally:
+        for child in reversed(children):
+            child.stop()
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+def _supervise(children: list[Child], stopping: threading.Event, grace_s: float) -> int:
+    """Wait until a child exits or a signal comes; stop the others; return the exit code."""
+    sim = next((c for c in children if c.name == 'duty_cycle_sim'), None)
+    first: Child | None = None
+    while not stopping.wait(0.1):
+        first = next((c for c in children if c.proc.poll() is not None), None)
+        if first is not None:
+            break
+    failed = []
+    if first is not None:
+        code = first.proc.returncode
+        print(f'bringup: {first.name} exited with code {code}', file=sys.stderr)
+        if code != 0:
+            failed.append((first.name, code))
+        elif first is sim:
+            stopping.wait(grace_s)
+    for child in children[::-1]:  # the recorder stops last
+        if child.proc.poll() is None:
+            code = child.stop()
+            if code not in (0, -signal.SIGINT):
+                failed.append((child.name, code))
+    if failed:
+        print('bringup: failed: ' + ', '.join(f'{n} (exit {c})' for n, c in failed),
+              file=sys.stderr)
+        return 1
+    if first is None:  # stopped by a signal
+        return 130
+    return 0
+
+
+# -- record, recover, play ------------------------------------------------------------------
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    """Record until SIGINT/SIGTERM; the bag is complete up to the last split."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from ballscrew_thermal.io.bag import BagWriter
+    from ballscrew_thermal.nodes.recorder import Recorder
+
+    writer = BagWriter(args.output, storage=args.storage, split_s=args.split)
+    writer.start()
+    rclpy.init()
+    node = None
+    counts: dict[str, int] = {}
+    executor = SingleThreadedExecutor()
+    try:
+        node = Recorder(writer, args.topics or None)
+        executor.add_node(node)
+        print(f'recording to {args.output} ({args.storage}, splits of {args.split:g} s)',
+              flush=True)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            counts = dict(node.counts)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+        writer.close()
+    print(f'recorded {sum(counts.values())} messages on {len(counts)} topics to '
+          f'{args.output}', flush=True)
+    return 0
+
+
+def cmd_recover(args: argparse.Namespace) -> int:
+    """Rebuild a bag's metadata and salvage its last split."""
+    from ballscrew_thermal.io.bag import BagReader, recover_bag
+
+    path = recover_bag(args.bag)
+    reader = BagReader(path)
+    info = reader.metadata
+    print(f'{path}: readable, {info["message_count"]} messages on {len(reader.topics)} topics')
+    return 0
+
+
+def cmd_play(args: argparse.Namespace) -> int:
+    """Publish a bag's messages with their original timing, scaled by --rate."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from ballscrew_thermal.io.bag import BagReader
+    from ballscrew_thermal.nodes import messages
+
+    reader = BagReader(args.bag)
+    topics = reader.topics if not args.topics else {
+        t: reader.topics[t] for t in args.topics if t in reader.topics}
+    missing = sorted(set(args.topics or ()) - set(topics))
+    if missing:
+        raise BagError(f'{args.bag}: no topic {missing[0]} (topics: {", ".join(reader.topics)})')
+    rclpy.init()
+    node = rclpy.create_node('player')
+    try:
+        pubs = {t: node.create_publisher(messages.rclpy_type(ty), t, 1000)
+                for t, ty in topics.items()}
+        clock_pub = node.create_publisher(messages.rclpy_type(messages.CLOCK), '/clock', 10) \
+            if args.clock else None
+        kit = messages.rclpy_kit()
+        time.sleep(0.5)  # let subscribers discover the publishers
+        count = 0
+        while True:
+            count += _play_once(reader, topics, pubs, clock_pub, kit, args.rate)
+            if not args.loop:
+                break
+        print(f'played {count} messages from {args.bag}')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _play_once(reader: Any, topics: dict[str, str], pubs: dict[str, Any], clock_pub: Any,
+               kit: Any, rate: float) -> int:
+    from ballscrew_thermal.nodes import messages
+
+    start_wall = time.monotonic()
+    first_ns = None
+    last_clock = -1.0
+    count = 0
+    for msg in reader.messages(topics, raw=True):
+        if first_ns is None:
+            first_ns = msg.stamp_ns
+        bag_s = (msg.stamp_ns - first_ns) * 1e-9
+        delay = start_wall + bag_s / rate - time.monotonic()
+        if delay > 0.0:
+            time.sleep(delay)
+        if clock_pub is not None and bag_s - last_clock >= 0.01 * rate:
+            clock_pub.publish(messages.clock(kit, msg.stamp_ns * 1e-9))
+            last_clock = bag_s
+        pubs[msg.topic].publish(bytes(msg.data))
+        count += 1
+    return count
+
+
+# -- replay ------------------------------------------------------------------------------
+
+
+def read_params_file(path: str | Path, node_name: str) -> dict[str, Any]:
+    """Return the ``ros__parameters`` of ``node_name`` (and ``/**``) in a ROS params file."""
+    try:
+        data = yaml.safe_load(Path(path).read_text(encoding='utf8'))
+    except FileNotFoundError:
+        raise ParameterError(f'{path}: no such file') from None
+    except yaml.YAMLError as err:
+        raise ParameterError(f'{path}: not valid YAML: {err}') from None
+    if not isinstance(data, dict):
+        raise ParameterError(f'{path}: not a ROS params file (expected node: ros__parameters)')
+    values: dict[str, Any] = {}
+    for key in ('/**', node_name, f'/{node_name}'):
+        section = data.get(key)
+        if section is None:
+            continue
+        if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'),
+                                                           dict):
+            raise ParameterError(f'{path}: {key}: expected a ros__parameters mapping')
+        values.update(section['ros__parameters'])
+    for key, value in values.items():
+        if isinstance(value, list):
+            values[key] = tuple(value)
+    return values
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Run the twin offline over a data set; write inputs and outputs into a new bag."""
+    from ballscrew_thermal.io.dataset import load_dataset
+    from ballscrew_thermal.nodes.replay import replay_dataset
+    from ballscrew_thermal.nodes.twin import TwinParams
+
+    values = read_params_file(args.params, 'thermal_model') if args.params else {}
+    values.pop('use_sim_time', None)
+    params = TwinParams.from_values(values, f'{args.params}: ' if args.params else 'defaults: ')
+    if Path(args.out).exists():
+        raise BagError(f'{args.out} exists already; a bag is never overwritten.')
+    dataset = load_dataset(args.dataset, joint=params.joint_name)
+    machine = None
+    if not params.machine_file and dataset.machine_file:
+        candidate = Path(args.dataset) / dataset.machine_file
+        machine = load_machine(candidate if candidate.is_file()
+                               else default_config(dataset.machine_file))
+    summary = replay_dataset(dataset, params, args.out, machine=machine,
+                             period_s=args.period, profile_period_s=args.profile_period,
+                             storage=args.storage)
+    for topic, count in sorted(summary.items()):
+        print(f'{topic}: {count}')
+    print(f'wrote {args.out}')
+    return 0
+
+
+# -- benchmark ---------------------------------------------------------------------------
+
+
+def cmd_node_bench(args: argparse.Namespace) -> int:
+    """Measure thermal_model's CPU share and JointState -> offset latency; print them."""
+    from ballscrew_thermal.nodes.bench import run_bench
+
+    figures = run_bench(args.duration, args.joint_rate, args.temperature_rate)
+    for key, value in figures.items():
+        print(f'{key}: {value}')
+    return 0

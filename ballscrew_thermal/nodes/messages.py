@@ -1,0 +1,195 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Output messages of the thermal twin, for rclpy and for rosbags alike.
+
+One set of builders makes every output message; a :class:`MessageKit` says
+how message objects of a type are made: :func:`rclpy_kit` with the rclpy
+message classes (the live node), :func:`rosbags_kit` with the rosbags
+typestore (offline replay into a bag). No rclpy import at module level.
+
+Topics (under ``output_prefix``, default ``/axis/thermal/``):
+
+=========================== ============================ ==========================
+``temperature_profile``     std_msgs/Float64MultiArray   degC per cell
+``growth_profile``          std_msgs/Float64MultiArray   m per cell centre
+``cell_positions``          std_msgs/Float64MultiArray   m, cell centres (latched)
+``offset``                  std_msgs/Float64             m at the current position
+``linear_compensation``     std_msgs/Float64MultiArray   [m, m/m, m]
+``predicted/<sensor>``      sensor_msgs/Temperature      degC
+=========================== ============================ ==========================
+
+The one dimension of the profiles is labelled ``cell``; the label of the
+``cell_positions`` dimension is ``s_m`` and its data are the screw
+coordinates of the cell centres, ``s = (i + 0.5) * dx`` from the fixed
+(motor) end.
+"""
+
+from __future__ import annotations
+
+import array
+import importlib
+import math
+from typing import Any, Callable, Iterable, NamedTuple, TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from ballscrew_thermal.nodes.twin import DiagStatus, Outputs, TwinParams
+
+FLOAT64 = 'std_msgs/msg/Float64'
+FLOAT64_ARRAY = 'std_msgs/msg/Float64MultiArray'
+TEMPERATURE = 'sensor_msgs/msg/Temperature'
+DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+CLOCK = 'rosgraph_msgs/msg/Clock'
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+
+#: Output topic names (under the output prefix) and their types.
+OUTPUT_TYPES = {
+    'temperature_profile': FLOAT64_ARRAY,
+    'growth_profile': FLOAT64_ARRAY,
+    'cell_positions': FLOAT64_ARRAY,
+    'offset': FLOAT64,
+    'linear_compensation': FLOAT64_ARRAY,
+}
+COMPENSATION_LABELS = ('offset_at_reference_m', 'slope_m_per_m', 'reference_position_m')
+
+
+class MessageKit(NamedTuple):
+    """How to make message objects: by type name, float arrays and byte fields."""
+
+    new: Callable[..., Any]               #: new(typename, **fields)
+    floats: Callable[[Any], Any]          #: float64[] field value from an array
+    byte: Callable[[int], Any]            #: byte field value from an int
+
+
+def rclpy_type(typename: str) -> Any:
+    """Return the rclpy message class of a type name such as ``std_msgs/msg/Float64``."""
+    pkg, _, name = typename.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+def rclpy_kit() -> MessageKit:
+    """Kit of the rclpy message classes."""
+    cache: dict[str, Any] = {}
+
+    def new(typename: str, **fields: Any) -> Any:
+        cls = cache.get(typename)
+        if cls is None:
+            cls = cache[typename] = rclpy_type(typename)
+        return cls(**fields)
+
+    def floats(values: Any) -> array.array:
+        return array.array('d', np.ascontiguousarray(values, dtype=np.float64).tobytes())
+
+    return MessageKit(new, floats, lambda value: bytes([value]))
+
+
+def rosbags_kit(typestore: Any) -> MessageKit:
+    """Kit of a rosbags typestore (messages for ``serialize_cdr`` and bags)."""
+    def new(typename: str, **fields: Any) -> Any:
+        return typestore.types[typename](**fields)
+
+    def floats(values: Any) -> np.ndarray:
+        return np.ascontiguousarray(values, dtype=np.float64)
+
+    return MessageKit(new, floats, int)
+
+
+def stamp(kit: MessageKit, t_s: float) -> Any:
+    """builtin_interfaces/Time of seconds since the epoch."""
+    sec = math.floor(t_s)
+    nanosec = min(int(round((t_s - sec) * 1e9)), 999_999_999)
+    return kit.new('builtin_interfaces/msg/Time', sec=int(sec), nanosec=nanosec)
+
+
+def header(kit: MessageKit, t_s: float, frame_id: str = '') -> Any:
+    """std_msgs/Header."""
+    return kit.new('std_msgs/msg/Header', stamp=stamp(kit, t_s), frame_id=frame_id)
+
+
+def float_array(kit: MessageKit, values: Any, label: str) -> Any:
+    """std_msgs/Float64MultiArray with one labelled dimension."""
+    data = kit.floats(values)
+    dim = kit.new('std_msgs/msg/MultiArrayDimension', label=label, size=len(data),
+                  stride=len(data))
+    layout = kit.new('std_msgs/msg/MultiArrayLayout', dim=[dim], data_offset=0)
+    return kit.new(FLOAT64_ARRAY, layout=layout, data=data)
+
+
+def float64(kit: MessageKit, value: float) -> Any:
+    """std_msgs/Float64."""
+    return kit.new(FLOAT64, data=float(value))
+
+
+def temperature(kit: MessageKit, t_s: float, sensor: str, value_c: float,
+                variance_c2: float = 0.0) -> Any:
+    """sensor_msgs/Temperature with frame_id = sensor."""
+    return kit.new(TEMPERATURE, header=header(kit, t_s, sensor), temperature=float(value_c),
+                   variance=float(variance_c2))
+
+
+def joint_state(kit: MessageKit, t_s: float, joint: str, position_m: float,
+                velocity_m_per_s: float) -> Any:
+    """sensor_msgs/JointState of one joint (no effort)."""
+    return kit.new(JOINT_STATE, header=header(kit, t_s), name=[joint],
+                   position=kit.floats([position_m]), velocity=kit.floats([velocity_m_per_s]),
+                   effort=kit.floats([]))
+
+
+def clock(kit: MessageKit, t_s: float) -> Any:
+    """rosgraph_msgs/Clock."""
+    return kit.new(CLOCK, clock=stamp(kit, t_s))
+
+
+def diagnostic_array(kit: MessageKit, t_s: float, statuses: Iterable[DiagStatus],
+                     hardware_id: str = 'ballscrew') -> Any:
+    """diagnostic_msgs/DiagnosticArray of the twin's statuses."""
+    status = [
+        kit.new('diagnostic_msgs/msg/DiagnosticStatus', level=kit.byte(s.level), name=s.name,
+                message=s.message, hardware_id=hardware_id,
+                values=[kit.new('diagnostic_msgs/msg/KeyValue', key=k, value=v)
+                        for k, v in s.values])
+        for s in statuses]
+    return kit.new(DIAGNOSTIC_ARRAY, header=header(kit, t_s), status=status)
+
+
+def output_topics(params: TwinParams, sensors: Iterable[str]) -> dict[str, str]:
+    """Every output topic of the twin and its type."""
+    topics = {params.topic(name): typename for name, typename in OUTPUT_TYPES.items()}
+    for sensor in sensors:
+        topics[params.topic(f'predicted/{sensor}')] = TEMPERATURE
+    return topics
+
+
+def output_messages(kit: MessageKit, params: TwinParams,
+                    outputs: Outputs) -> list[tuple[str, Any]]:
+    """Build the periodic output messages of one model state, as (topic, message)."""
+    out = [
+        (params.topic('temperature_profile'), float_array(kit, outputs.temperature_c, 'cell')),
+        (params.topic('growth_profile'), float_array(kit, outputs.growth_m, 'cell')),
+        (params.topic('offset'), float64(kit, outputs.offset_m)),
+        (params.topic('linear_compensation'),
+         float_array(kit, outputs.compensation, ','.join(COMPENSATION_LABELS))),
+    ]
+    for sensor, value in outputs.predicted_c.items():
+        out.append((params.topic(f'predicted/{sensor}'),
+                    temperature(kit, outputs.stamp_s, sensor, value)))
+    return out
+
+
+def cell_positions(kit: MessageKit, s_m: Any) -> Any:
+    """Build the latched message of the cell centres [m]."""
+    return float_array(kit, s_m, 's_m')

@@ -1,0 +1,120 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+ROS parameters declared from a parameter dataclass, one per field.
+
+:func:`declare_params` declares a read-only parameter per field of a frozen
+dataclass (``core.params`` style: fields carry ``unit``, ``lo``, ``hi`` and
+``doc`` metadata), with a descriptor that states the unit and, for numbers,
+a ``FloatingPointRange``; it then builds the dataclass with
+:func:`~ballscrew_thermal.core.params.from_mapping`, so every value is
+checked once, and a bad value raises
+:class:`~ballscrew_thermal.core.errors.ParameterError` naming the node and
+the parameter.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from typing import Any, TypeVar
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import (
+    InvalidParameterTypeException, InvalidParameterValueException,
+    ParameterUninitializedException)
+from rclpy.node import Node
+
+from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.params import from_mapping
+
+T = TypeVar('T')
+
+_TYPES = {
+    float: ParameterType.PARAMETER_DOUBLE,
+    str: ParameterType.PARAMETER_STRING,
+    bool: ParameterType.PARAMETER_BOOL,
+    int: ParameterType.PARAMETER_INTEGER,
+}
+
+
+def _ros_type(hint: Any) -> int:
+    if typing.get_origin(hint) in (tuple, list):
+        return ParameterType.PARAMETER_STRING_ARRAY
+    return _TYPES[hint]
+
+
+def descriptor(fld: dataclasses.Field, hint: Any) -> ParameterDescriptor:
+    """Descriptor of the parameter of a dataclass field: unit, range, read-only."""
+    meta = fld.metadata
+    unit = meta.get('unit')
+    text = meta.get('doc', fld.name) + (f' [{unit}]' if unit else '')
+    desc = ParameterDescriptor(name=fld.name, type=_ros_type(hint), description=text,
+                               read_only=True)
+    if hint is str:  # names like condition '2' may come typed as integers
+        desc.type = ParameterType.PARAMETER_NOT_SET
+        desc.dynamic_typing = True
+    if unit:
+        desc.additional_constraints = f'unit: {unit}'
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(meta['lo']), to_value=float(meta['hi']), step=0.0)]
+    return desc
+
+
+def _ros_default(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def declare_params(node: Node, cls: type[T]) -> T:
+    """
+    Declare one read-only parameter per field of ``cls`` and build it.
+
+    Parameters
+    ----------
+    node
+        The node that owns the parameters.
+    cls
+        A frozen parameter dataclass whose fields all have defaults.
+
+    Returns
+    -------
+    T
+        The validated parameter object.
+
+    Raises
+    ------
+    ParameterError
+        A parameter has the wrong type or an implausible value; the message
+        names the node and the parameter.
+
+    """
+    hints = typing.get_type_hints(cls)
+    where = f'node {node.get_fully_qualified_name()} parameters: '
+    values: dict[str, Any] = {}
+    for fld in dataclasses.fields(cls):
+        try:
+            param = node.declare_parameter(fld.name, _ros_default(fld.default),
+                                           descriptor(fld, hints[fld.name]))
+            value = param.value
+        except (InvalidParameterTypeException, InvalidParameterValueException,
+                ParameterUninitializedException) as err:
+            raise ParameterError(f'{where}{fld.name}: {err}') from None
+        if isinstance(value, (list, tuple)):
+            value = tuple(value)
+        elif hints[fld.name] is str and isinstance(value, (int, float)) \
+                and not isinstance(value, bool):
+            value = str(value)
+        values[fld.name] = value
+    return from_mapping(cls, values, where)

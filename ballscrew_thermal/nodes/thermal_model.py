@@ -1,0 +1,150 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ``thermal_model`` node: the live thermal twin of the axis.
+
+Subscribes to the axis JointState and the sensor temperatures (raw CDR,
+decoded by :class:`~ballscrew_thermal.nodes.twin.Twin`), advances the model
+on the message stamps, and publishes the outputs listed in
+:mod:`ballscrew_thermal.nodes.messages` at ``publish_rate_hz`` (wall clock),
+the offset on every JointState, and ``/diagnostics`` once a second. The
+state is checkpointed every ``checkpoint_period_s`` and on shutdown.
+
+Run: ``thermal_model --ros-args --params-file config/thermal_model.yaml``
+(or ``ros2 run ballscrew_thermal thermal_model ...`` on a ROS install).
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from typing import Any
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState, Temperature
+
+from ballscrew_thermal.nodes import messages
+from ballscrew_thermal.nodes.ros_params import declare_params
+from ballscrew_thermal.nodes.runtime import run_node
+from ballscrew_thermal.nodes.twin import (
+    default_checkpoint_path, predicted_sensors, Twin, TwinParams)
+
+#: Queue depth of the inputs: a burst of this many messages is not dropped.
+INPUT_DEPTH = 1000
+DIAGNOSTICS_PERIOD_S = 1.0
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     reliability=ReliabilityPolicy.RELIABLE)
+
+
+class ThermalModel(Node):
+    """
+    Live thermal twin: inputs -> :class:`Twin` -> outputs.
+
+    Subclassing :class:`~rclpy.node.Node` keeps the node importable and
+    composable (``**kwargs`` go to ``Node``, e.g. ``parameter_overrides``).
+    """
+
+    def __init__(self, node_name: str = 'thermal_model', **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self.params = declare_params(self, TwinParams)
+        p = self.params
+        path = p.checkpoint_file or default_checkpoint_path(self.get_name())
+        self.twin = Twin(p, log=self._log, checkpoint_path=path)
+        self.kit = messages.rclpy_kit()
+        self._pubs: dict[str, Any] = {}
+        for topic, typename in messages.output_topics(p, predicted_sensors()).items():
+            qos = LATCHED if topic == p.topic('cell_positions') else 10
+            self._pubs[topic] = self.create_publisher(
+                messages.rclpy_type(typename), topic, qos)
+        self._offset_topic = p.topic('offset')
+        self._diagnostics = self.create_publisher(
+            messages.rclpy_type(messages.DIAGNOSTIC_ARRAY), '/diagnostics', 10)
+        self.create_subscription(JointState, p.joint_topic, self._on_joint_state,
+                                 INPUT_DEPTH, raw=True)
+        for sensor in p.sensors:
+            self.create_subscription(
+                Temperature, p.temperature_prefix + sensor,
+                functools.partial(self._on_temperature, sensor), INPUT_DEPTH, raw=True)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0 / p.publish_rate_hz, self.publish_outputs, clock=steady)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self.publish_diagnostics, clock=steady)
+        if p.checkpoint_period_s > 0.0:
+            self.create_timer(p.checkpoint_period_s, self.save_checkpoint, clock=steady)
+        self._pubs[p.topic('cell_positions')].publish(
+            messages.cell_positions(self.kit, self.twin.model.s_m))
+        self.get_logger().info(
+            f'{self.twin.model.s_m.size} cells of {self.twin.model.dx_m * 1e3:g} mm, '
+            f'solver {p.solver}; axis {p.joint_topic} joint {p.joint_name!r}; sensors '
+            f'{", ".join(p.sensors)}; checkpoint {path}'
+            + (' (found, restored if it fits the first stamp)' if self.twin.saved else ''))
+
+    def _log(self, level: str, text: str) -> None:
+        logger = self.get_logger()
+        {'info': logger.info, 'warn': logger.warning, 'error': logger.error}[level](text)
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_joint_state(self, data: bytes) -> None:
+        verdict = self.twin.on_joint_state_cdr(data, self._now_s())
+        if verdict.accepted and self.params.offset_on_joint_state:
+            self._pubs[self._offset_topic].publish(
+                messages.float64(self.kit, self.twin.offset_m()))
+
+    def _on_temperature(self, sensor: str, data: bytes) -> None:
+        self.twin.on_temperature_cdr(sensor, data, self._now_s())
+
+    def publish_outputs(self) -> None:
+        """Advance the model through the buffered samples and publish the outputs."""
+        self.twin.update()
+        outputs = self.twin.outputs()
+        if outputs is None:
+            return
+        for topic, msg in messages.output_messages(self.kit, self.params, outputs):
+            self._pubs[topic].publish(msg)
+
+    def publish_diagnostics(self) -> None:
+        """Publish the per-input health and model state."""
+        now = self._now_s()
+        self._diagnostics.publish(messages.diagnostic_array(
+            self.kit, now, self.twin.diagnostics(now, self.get_name())))
+
+    def save_checkpoint(self) -> None:
+        """Write the checkpoint; a failure is logged, never fatal."""
+        try:
+            ckpt = self.twin.save()
+        except OSError as err:
+            self.get_logger().error(f'cannot write checkpoint {self.twin.checkpoint_path}: '
+                                    f'{err}')
+            return
+        if ckpt is not None:
+            self.get_logger().debug(f'checkpoint of stamp {ckpt.time_s:.3f} s written')
+
+    def close(self) -> None:
+        """Save the final checkpoint (called before destroy_node)."""
+        self.save_checkpoint()
+        if self.twin.started:
+            self.get_logger().info(f'checkpoint written to {self.twin.checkpoint_path}')
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``thermal_model``."""
+    return run_node(ThermalModel, sys.argv if args is None else args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

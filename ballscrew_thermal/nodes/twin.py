@@ -1,0 +1,618 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The thermal twin of the axis without ROS: what the ``thermal_model`` node does.
+
+:class:`Twin` takes the raw CDR bytes of the input topics
+(``sensor_msgs/JointState`` of the axis, ``sensor_msgs/Temperature`` per
+sensor; see ``DATA_CONTRACT.md``), checks every message, buffers the axis
+positions and advances a :class:`~ballscrew_thermal.core.solver.ScrewModel`
+on the message stamps along the piecewise linear path through them. It
+computes the outputs (temperature and growth profiles, the offset at the
+current position, the straight-line compensation, the predicted sensors),
+the per-input health for ``/diagnostics``, and checkpoints its state.
+
+What bad input gets (each rejected or handled, counted per reason, logged
+at most once per ``log_period_s`` per input and reason):
+
+* temperatures that are NaN/inf or outside ``[min_temperature_c,
+  max_temperature_c]``, and ``frame_id`` values that do not name the
+  topic's sensor: rejected;
+* JointState without the configured joint, with a non-finite position or a
+  position outside the travel (by more than ``travel_margin_m``):
+  rejected;
+* a stamp not after the previous one: rejected (a duplicate, or a small step
+  back); a step back by more than ``max_backward_jump_s`` (a bag played in a
+  loop) or forward by more than ``max_forward_jump_s``: a clock jump, the
+  model restarts from the checkpoint when it fits the new time, else from
+  the initial state, and says so;
+* a gap between axis samples longer than ``max_gap_s``: the nut is taken to
+  rest at its last position over the gap;
+* bursts: samples are buffered and applied in one model step.
+
+Times are seconds (float): message stamps for the model, the node's clock
+(``receive_s``) for staleness.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import hashlib
+import math
+import os
+from pathlib import Path
+import struct
+import tempfile
+import time
+from typing import Any, Callable, NamedTuple, TYPE_CHECKING
+
+import numpy as np
+
+from ballscrew_thermal.core.duty import Trajectory
+from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.params import (
+    _opt, _q, from_mapping, load_machine, machine_to_mapping, MachineModel)
+from ballscrew_thermal.core.solver import ScrewModel, SENSORS, SOLVERS
+from ballscrew_thermal.io.dataset import (
+    decode_joint_state, decode_temperature, KNOWN_SENSORS)
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    import numpy.typing as npt
+
+    FloatArray = npt.NDArray[np.float64]
+
+#: diagnostic_msgs/DiagnosticStatus levels.
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+#: Name of the axis input in counters and diagnostics.
+JOINT_INPUT = 'joint_states'
+#: Points over the travel at which the straight-line compensation is fitted.
+COMPENSATION_POINTS = 81
+#: Pending axis samples after which the model is advanced without waiting.
+MAX_PENDING = 10000
+
+Log = Callable[[str, str], None]
+
+
+@dataclass(frozen=True)
+class TwinParams:
+    """Parameters of the ``thermal_model`` node (one ROS parameter per field)."""
+
+    machine_file: str = _opt("machine parameter file ('' = the package's DK-1200 X axis)", '')
+    solver: str = _opt("FDM solver: 'implicit' or 'explicit'", 'implicit')
+    dx_m: float = _q('m', 1e-4, 0.2, 'cell size of the FDM grid', default=0.001)
+    dt_s: float = _q('s', 1e-3, 3600.0, 'largest model time step', default=60.0)
+    theta: float = _q('1', 0.5, 1.0, 'implicitness (0.5 Crank-Nicolson, 1 backward Euler)',
+                      default=0.5)
+    joint_name: str = _opt('name of the axis joint in JointState.name', 'x')
+    sensors: tuple[str, ...] = _opt('temperature sensors to subscribe to', KNOWN_SENSORS)
+    ambient_sensors: tuple[str, ...] = _opt(
+        'sensors whose mean is the boundary (ambient) temperature', ('ambient_1', 'ambient_2'))
+    joint_topic: str = _opt('axis JointState topic', '/axis/joint_states')
+    temperature_prefix: str = _opt('prefix of the temperature topics (+ sensor name)',
+                                   '/axis/temperature/')
+    output_prefix: str = _opt('prefix of the output topics', '/axis/thermal/')
+    publish_rate_hz: float = _q('Hz', 0.01, 1000.0, 'rate of the profile outputs',
+                                default=10.0)
+    offset_on_joint_state: bool = _opt('publish the offset on every JointState', True)
+    min_temperature_c: float = _q('degC', -273.15, 1000.0,
+                                  'lowest plausible sensor temperature', default=-50.0)
+    max_temperature_c: float = _q('degC', -273.15, 1000.0,
+                                  'highest plausible sensor temperature', default=200.0)
+    travel_margin_m: float = _q('m', 0.0, 1.0,
+                                'tolerance on positions outside the travel', default=0.005)
+    joint_stale_s: float = _q('s', 0.01, 3600.0, 'joint states older than this are stale',
+                              default=1.0)
+    temperature_stale_s: float = _q('s', 0.01, 86400.0,
+                                    'temperatures older than this are stale', default=5.0)
+    max_gap_s: float = _q('s', 0.01, 86400.0,
+                          'longer gaps between axis samples: the nut rests', default=5.0)
+    max_backward_jump_s: float = _q(
+        's', 0.0, 86400.0, 'a stamp further back than this resets the model', default=1.0)
+    max_forward_jump_s: float = _q(
+        's', 1.0, 3.2e7, 'a stamp further ahead than this resets the model', default=604800.0)
+    checkpoint_file: str = _opt(
+        "checkpoint file ('' = $ROS_HOME/ballscrew_thermal/<node>.checkpoint.npz)", '')
+    checkpoint_period_s: float = _q('s', 0.0, 86400.0,
+                                    'wall-clock period of checkpoints (0 = only on shutdown)',
+                                    default=60.0)
+    checkpoint_max_age_s: float = _q(
+        's', 0.0, 3.2e7, 'a checkpoint older than this (in stamp time) is not restored',
+        default=3600.0)
+    restore_checkpoint: bool = _opt('restore the checkpoint on start when it fits', True)
+    reference_position_m: float = _q(
+        'm', -20.0, 20.0, 'axis position x of the reference of the linear compensation',
+        default=0.0)
+    log_period_s: float = _q('s', 0.0, 3600.0,
+                             'at most one log line per input and reason this often',
+                             default=5.0)
+
+    def __post_init__(self) -> None:
+        """Check the non-numeric fields."""
+        if self.solver not in SOLVERS:
+            raise ParameterError(f"solver: '{self.solver}' is not one of {', '.join(SOLVERS)}")
+        for name in ('sensors', 'ambient_sensors'):
+            value = tuple(getattr(self, name))
+            bad = [s for s in value if not s or not isinstance(s, str) or '/' in s]
+            if bad:
+                raise ParameterError(f'{name}: {bad[0]!r} is not a sensor name')
+            object.__setattr__(self, name, value)
+        missing = [s for s in self.ambient_sensors if s not in self.sensors]
+        if missing:
+            raise ParameterError(f'ambient_sensors: {missing[0]!r} is not in sensors')
+        if not self.joint_name:
+            raise ParameterError('joint_name: must not be empty')
+        for name in ('joint_topic', 'temperature_prefix', 'output_prefix'):
+            if not getattr(self, name):
+                raise ParameterError(f'{name}: must not be empty')
+        if self.min_temperature_c >= self.max_temperature_c:
+            raise ParameterError('min_temperature_c: must be below max_temperature_c')
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any], where: str) -> TwinParams:
+        """Build and validate from a mapping; errors name ``where`` and the key."""
+        return from_mapping(cls, values, where)
+
+    def topic(self, name: str) -> str:
+        """Output topic ``name`` under ``output_prefix``."""
+        return self.output_prefix.rstrip('/') + '/' + name
+
+
+class Verdict(NamedTuple):
+    """What happened to one input message."""
+
+    accepted: bool
+    reason: str = ''
+
+
+@dataclass
+class InputHealth:
+    """Counters and last value of one input."""
+
+    name: str
+    accepted: int = 0
+    rejected: dict[str, int] = field(default_factory=dict)
+    last_receive_s: float | None = None
+    last_stamp_s: float | None = None
+    last_value: float = math.nan
+    last_reason: str = ''
+    stale: bool | None = None
+    went_stale: bool = False
+    reported_rejected: int = 0
+
+    @property
+    def rejected_total(self) -> int:
+        """Rejected messages, all reasons."""
+        return sum(self.rejected.values())
+
+
+class DiagStatus(NamedTuple):
+    """One diagnostic_msgs/DiagnosticStatus, message-type free."""
+
+    level: int
+    name: str
+    message: str
+    values: tuple[tuple[str, str], ...]
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """What the model says at its current time."""
+
+    stamp_s: float                  #: model time [s]
+    x_m: float                      #: axis position the offset is for [m]
+    temperature_c: FloatArray       #: per cell [degC]
+    growth_m: FloatArray            #: per cell centre [m]
+    offset_m: float                 #: positioning offset at x_m [m]
+    compensation: FloatArray        #: offset at reference [m], slope [m/m], reference x [m]
+    predicted_c: Mapping[str, float]  #: model temperature of each modelled sensor [degC]
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """Thermal state saved to disk."""
+
+    time_s: float                   #: model time (stamp clock) [s]
+    x_m: float                      #: axis position at that time [m]
+    temperature_c: FloatArray       #: per cell [degC]
+    fingerprint: str                #: configuration the state belongs to
+    saved_wall_s: float             #: wall-clock time of saving [s]
+
+
+def model_fingerprint(model: ScrewModel) -> str:
+    """Hash of everything a saved state depends on (machine, grid, solver)."""
+    text = repr((sorted(machine_to_mapping(model.machine).items()), model.solver,
+                 model.theta, model.s_m.size, model.dx_m))
+    return hashlib.sha256(text.encode('utf8')).hexdigest()[:16]
+
+
+def default_checkpoint_path(node_name: str) -> Path:
+    """``$ROS_HOME/ballscrew_thermal/<node>.checkpoint.npz`` (ROS_HOME: ~/.ros)."""
+    home = os.environ.get('ROS_HOME') or os.path.join(os.path.expanduser('~'), '.ros')
+    return Path(home) / 'ballscrew_thermal' / f'{node_name}.checkpoint.npz'
+
+
+def save_checkpoint(path: str | os.PathLike[str], checkpoint: Checkpoint) -> None:
+    """Write a checkpoint atomically (temporary file, fsync, rename)."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f'.{target.name}.', dir=target.parent)
+    try:
+        with os.fdopen(fd, 'wb') as stream:
+            np.savez(stream, time_s=checkpoint.time_s, x_m=checkpoint.x_m,
+                     temperature_c=checkpoint.temperature_c,
+                     fingerprint=checkpoint.fingerprint, saved_wall_s=checkpoint.saved_wall_s)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
+    """
+    Read a checkpoint.
+
+    Raises
+    ------
+    FileNotFoundError
+        There is none.
+    ValueError
+        The file is not a checkpoint (the message names it).
+
+    """
+    target = Path(path)
+    try:
+        with np.load(target, allow_pickle=False) as data:
+            return Checkpoint(float(data['time_s']), float(data['x_m']),
+                              np.array(data['temperature_c'], dtype=float),
+                              str(data['fingerprint']), float(data['saved_wall_s']))
+    except FileNotFoundError:
+        raise
+    except Exception as err:  # numpy raises assorted errors on a bad file
+        raise ValueError(f'{target}: not a thermal_model checkpoint ({err})') from None
+
+
+class Twin:
+    """
+    Input checking, sample buffering and the model of the ``thermal_model`` node.
+
+    Parameters
+    ----------
+    params
+        Validated node parameters.
+    machine
+        The machine model; default: loaded from ``params.machine_file``.
+    log
+        ``log(level, text)`` with level ``'info'``, ``'warn'`` or ``'error'``;
+        rate limiting is done here.
+    checkpoint_path
+        Where checkpoints are read and written (None: never).
+    monotonic
+        Clock of the log rate limiter [s].
+
+    """
+
+    def __init__(self, params: TwinParams, machine: MachineModel | None = None, *,
+                 log: Log | None = None, checkpoint_path: str | os.PathLike[str] | None = None,
+                 monotonic: Callable[[], float] = time.monotonic) -> None:
+        self.params = params
+        self.machine = machine if machine is not None else load_machine(
+            params.machine_file or None)
+        self.model = ScrewModel(self.machine, solver=params.solver, dx_m=params.dx_m,
+                                dt_s=params.dt_s, theta=params.theta)
+        self.fingerprint = model_fingerprint(self.model)
+        self._log_fn = log
+        self._monotonic = monotonic
+        self._log_last: dict[str, tuple[float, int]] = {}
+        self.inputs = {JOINT_INPUT: InputHealth(JOINT_INPUT)}
+        for sensor in params.sensors:
+            self.inputs[sensor] = InputHealth(sensor)
+        self.checkpoint_path = None if checkpoint_path is None else Path(checkpoint_path)
+        self.saved: Checkpoint | None = None
+        if self.checkpoint_path is not None and params.restore_checkpoint:
+            self.saved = self._read_checkpoint()
+        self.started = False
+        self.x_m = 0.0
+        self._anchor_t = 0.0
+        self._anchor_x = 0.0
+        self._pending_t: list[float] = []
+        self._pending_x: list[float] = []
+        self.resets = 0
+        self.restored = 0
+        self.state_origin = 'not started'
+        travel = self.machine.screw.travel_m
+        self._x_lo, self._x_hi = -params.travel_margin_m, travel + params.travel_margin_m
+        self._targets_m = np.linspace(0.0, travel, COMPENSATION_POINTS)
+
+    # -- logging --------------------------------------------------------------------
+
+    def _log(self, level: str, key: str, text: str) -> None:
+        """Log ``text`` at most once per ``log_period_s`` for ``key``."""
+        if self._log_fn is None:
+            return
+        now = self._monotonic()
+        last, suppressed = self._log_last.get(key, (-math.inf, 0))
+        if now - last < self.params.log_period_s:
+            self._log_last[key] = (last, suppressed + 1)
+            return
+        if suppressed:
+            text += f' ({suppressed} more like it since the last report)'
+        self._log_last[key] = (now, 0)
+        self._log_fn(level, text)
+
+    def _reject(self, health: InputHealth, reason: str, text: str) -> Verdict:
+        health.rejected[reason] = health.rejected.get(reason, 0) + 1
+        health.last_reason = f'{reason}: {text}'
+        self._log('warn', f'{health.name}/{reason}', f'{health.name}: rejected: {text}')
+        return Verdict(False, reason)
+
+    # -- inputs ---------------------------------------------------------------------
+
+    def on_joint_state_cdr(self, data: bytes | memoryview, receive_s: float) -> Verdict:
+        """Check and buffer one serialised ``sensor_msgs/JointState``."""
+        health = self.inputs[JOINT_INPUT]
+        try:
+            decoded = decode_joint_state(data, self.params.joint_name)
+        except (ValueError, struct.error) as err:
+            return self._reject(health, 'undecodable', f'cannot decode JointState: {err}')
+        if decoded is None:
+            return self._reject(health, 'no_joint',
+                                f'JointState has no joint named {self.params.joint_name!r}')
+        sec, nanosec, position, _ = decoded
+        return self.on_joint_sample(sec + nanosec * 1e-9, position, receive_s)
+
+    def on_joint_sample(self, stamp_s: float, x_m: float, receive_s: float) -> Verdict:
+        """Check and buffer one axis sample (header.stamp [s], position x [m])."""
+        health = self.inputs[JOINT_INPUT]
+        if not (math.isfinite(x_m) and math.isfinite(stamp_s)):
+            return self._reject(health, 'non_finite', f'position {x_m} m is not finite')
+        if not self._x_lo <= x_m <= self._x_hi:
+            return self._reject(health, 'outside_travel',
+                                f'position {x_m:g} m is outside the travel 0..'
+                                f'{self.machine.screw.travel_m:g} m')
+        if not self.started:
+            self._restart(stamp_s, x_m, 'start')
+        else:
+            last_t = self._pending_t[-1] if self._pending_t else self._anchor_t
+            step = stamp_s - last_t
+            if step <= 0.0 and -step <= self.params.max_backward_jump_s:
+                reason = 'duplicate_stamp' if step == 0.0 else 'stamp_backwards'
+                return self._reject(health, reason, f'stamp {stamp_s:.6f} s is not after the '
+                                    f'previous one ({last_t:.6f} s)')
+            if step < 0.0 or step > self.params.max_forward_jump_s:
+                direction = 'back' if step < 0.0 else 'forward'
+                health.rejected['clock_jump'] = health.rejected.get('clock_jump', 0) + 1
+                self._restart(stamp_s, x_m, f'clock jump {direction} by {abs(step):.3f} s')
+            elif step > self.params.max_gap_s:
+                health.rejected['gap'] = health.rejected.get('gap', 0) + 1
+                self._log('warn', f'{JOINT_INPUT}/gap',
+                          f'{JOINT_INPUT}: gap of {step:.3f} s between axis samples; the nut '
+                          f'is taken to rest at x = {self.x_m:g} m over it')
+                self.update()
+                self._advance_resting(stamp_s)
+                self._anchor_t, self._anchor_x = stamp_s, x_m
+            else:
+                self._pending_t.append(stamp_s)
+                self._pending_x.append(x_m)
+                if len(self._pending_t) >= MAX_PENDING:
+                    self.update()
+        self.x_m = x_m
+        health.accepted += 1
+        health.last_receive_s = receive_s
+        health.last_stamp_s = stamp_s
+        health.last_value = x_m
+        return Verdict(True)
+
+    def on_temperature_cdr(self, sensor: str, data: bytes | memoryview,
+                           receive_s: float) -> Verdict:
+        """Check and store one serialised ``sensor_msgs/Temperature`` of a sensor topic."""
+        health = self.inputs[sensor]
+        try:
+            sec, nanosec, frame_id, value, _ = decode_temperature(data)
+        except (ValueError, struct.error, UnicodeDecodeError) as err:
+            return self._reject(health, 'undecodable', f'cannot decode Temperature: {err}')
+        return self.on_temperature(sensor, frame_id, sec + nanosec * 1e-9, value, receive_s)
+
+    def on_temperature(self, sensor: str, frame_id: str, stamp_s: float, value_c: float,
+                       receive_s: float) -> Verdict:
+        """Check and store one temperature of ``sensor`` (the topic's sensor name)."""
+        health = self.inputs[sensor]
+        p = self.params
+        if frame_id != sensor:
+            return self._reject(health, 'unknown_frame_id',
+                                f'frame_id {frame_id!r} on the topic of sensor {sensor!r}')
+        if not math.isfinite(value_c):
+            return self._reject(health, 'non_finite', f'temperature {value_c} is not finite')
+        if not p.min_temperature_c <= value_c <= p.max_temperature_c:
+            return self._reject(health, 'out_of_range',
+                                f'temperature {value_c:g} degC is outside '
+                                f'{p.min_temperature_c:g}..{p.max_temperature_c:g} degC')
+        last = health.last_stamp_s
+        if last is not None and stamp_s <= last and last - stamp_s <= p.max_backward_jump_s:
+            reason = 'duplicate_stamp' if stamp_s == last else 'stamp_backwards'
+            return self._reject(health, reason, f'stamp {stamp_s:.6f} s is not after the '
+                                f'previous one ({last:.6f} s)')
+        health.accepted += 1
+        health.last_receive_s = receive_s
+        health.last_stamp_s = stamp_s
+        health.last_value = value_c
+        return Verdict(True)
+
+    # -- model ----------------------------------------------------------------------
+
+    def ambient_c(self) -> float:
+        """Boundary temperature: mean of the ambient sensors heard from, else the machine's."""
+        values = [self.inputs[s].last_value for s in self.params.ambient_sensors
+                  if self.inputs[s].accepted]
+        return float(np.mean(values)) if values else self.machine.ambient_c
+
+    def _advance_resting(self, t_end_s: float) -> None:
+        rest = Trajectory(np.array([self.model.time_s]), np.array([self._anchor_x]))
+        self.model.advance(rest, t_end_s, self.ambient_c())
+
+    def _checkpoint_fits(self, stamp_s: float) -> bool:
+        saved = self.saved
+        return (saved is not None and saved.fingerprint == self.fingerprint
+                and 0.0 <= stamp_s - saved.time_s <= self.params.checkpoint_max_age_s)
+
+    def _restart(self, stamp_s: float, x_m: float, why: str) -> None:
+        """(Re)start the model at ``stamp_s``: from the checkpoint if it fits, else cold."""
+        self._pending_t.clear()
+        self._pending_x.clear()
+        saved = self.saved
+        if self._checkpoint_fits(stamp_s):
+            assert saved is not None
+            self.model.reset(saved.temperature_c, time_s=saved.time_s)
+            self._anchor_x = saved.x_m
+            self._advance_resting(stamp_s)
+            self.restored += 1
+            self.state_origin = (f'checkpoint of stamp {saved.time_s:.3f} s '
+                                 f'({stamp_s - saved.time_s:.1f} s before, nut resting since)')
+        else:
+            self.model.reset(time_s=stamp_s)
+            self.state_origin = f'initial state ({self.machine.initial_temperature_c:g} degC)'
+        if self.started:
+            self.resets += 1
+        self.started = True
+        self._anchor_t, self._anchor_x = stamp_s, x_m
+        if self._log_fn is not None:
+            self._log_fn('info' if why == 'start' else 'warn',
+                         f'{why}: model starts at stamp {stamp_s:.3f} s from the '
+                         f'{self.state_origin}')
+
+    def update(self) -> bool:
+        """Advance the model through the buffered axis samples; True if it moved on."""
+        if not self._pending_t:
+            return False
+        t = np.array([self._anchor_t, *self._pending_t])
+        x = np.array([self._anchor_x, *self._pending_x])
+        self._pending_t.clear()
+        self._pending_x.clear()
+        self.model.advance(Trajectory(t, x), float(t[-1]), self.ambient_c())
+        self._anchor_t, self._anchor_x = float(t[-1]), float(x[-1])
+        return True
+
+    # -- outputs --------------------------------------------------------------------
+
+    def offset_m(self, x_m: float | None = None) -> float:
+        """Positioning offset at axis position x (default: the latest) [m]."""
+        return float(self.model.deviation_m([self.x_m if x_m is None else x_m])[0])
+
+    def compensation(self) -> FloatArray:
+        """Straight-line fit of the deviation over the travel: offset at ref, slope, ref."""
+        ref = self.params.reference_position_m
+        dev = self.model.deviation_m(self._targets_m)
+        slope, offset = np.polyfit(self._targets_m - ref, dev, 1)
+        return np.array([offset, slope, ref])
+
+    def outputs(self) -> Outputs | None:
+        """Return the outputs at the model time (None before the first axis sample)."""
+        if not self.started:
+            return None
+        x = self._anchor_x
+        return Outputs(self.model.time_s, x, self.model.temperature_c.copy(),
+                       self.model.growth_m(), self.offset_m(x), self.compensation(),
+                       self.model.sensors_c(x))
+
+    # -- health ---------------------------------------------------------------------
+
+    def diagnostics(self, now_s: float, prefix: str = 'thermal_model') -> list[DiagStatus]:
+        """Per-input health and model state at node time ``now_s`` [s]."""
+        out = []
+        for health in self.inputs.values():
+            limit = (self.params.joint_stale_s if health.name == JOINT_INPUT
+                     else self.params.temperature_stale_s)
+            age = None if health.last_receive_s is None else now_s - health.last_receive_s
+            stale = age is None or age > limit
+            if stale and health.stale is False:
+                health.went_stale = True
+                self._log('warn', f'{health.name}/stale',
+                          f'{health.name}: stale, no message for {age:.1f} s')
+            elif not stale and health.stale and health.went_stale:
+                self._log('info', f'{health.name}/fresh', f'{health.name}: receiving again')
+            health.stale = stale
+            new_rejects = health.rejected_total - health.reported_rejected
+            health.reported_rejected = health.rejected_total
+            if stale:
+                level = STALE
+                message = 'no message yet' if age is None else f'stale: last {age:.1f} s ago'
+            elif new_rejects:
+                level, message = WARN, f'{new_rejects} rejected, last: {health.last_reason}'
+            else:
+                level, message = OK, 'ok'
+            values = [('accepted', str(health.accepted)),
+                      ('rejected', str(health.rejected_total)),
+                      *((f'rejected_{k}', str(v)) for k, v in sorted(health.rejected.items())),
+                      ('last_value', f'{health.last_value:.6g}'),
+                      ('age_s', 'never' if age is None else f'{age:.3f}')]
+            out.append(DiagStatus(level, f'{prefix}: input {health.name}', message,
+                                  tuple(values)))
+        model = self.model
+        level = OK if self.started else STALE
+        message = 'running' if self.started else 'waiting for the first axis sample'
+        out.append(DiagStatus(level, f'{prefix}: model', message, (
+            ('model_time_s', f'{model.time_s:.3f}'),
+            ('state_origin', self.state_origin),
+            ('resets', str(self.resets)),
+            ('restored_from_checkpoint', str(self.restored)),
+            ('max_temperature_c', f'{float(model.temperature_c.max()):.4f}'),
+            ('offset_m', f'{self.offset_m():.9f}' if self.started else 'nan'),
+            ('ambient_c', f'{self.ambient_c():.3f}'),
+            ('solver', model.solver), ('cells', str(model.s_m.size)),
+            ('cell_size_m', f'{model.dx_m:.9g}'))))
+        return out
+
+    # -- checkpoints ----------------------------------------------------------------
+
+    def checkpoint(self, wall_s: float | None = None) -> Checkpoint | None:
+        """Return the state to save (None before the first axis sample)."""
+        if not self.started:
+            return None
+        self.update()
+        return Checkpoint(self.model.time_s, self._anchor_x, self.model.temperature_c.copy(),
+                          self.fingerprint, time.time() if wall_s is None else wall_s)
+
+    def save(self) -> Checkpoint | None:
+        """Write the checkpoint file (if configured and started); return what was saved."""
+        ckpt = self.checkpoint()
+        if ckpt is None or self.checkpoint_path is None:
+            return None
+        save_checkpoint(self.checkpoint_path, ckpt)
+        self.saved = ckpt
+        return ckpt
+
+    def _read_checkpoint(self) -> Checkpoint | None:
+        assert self.checkpoint_path is not None
+        try:
+            ckpt = load_checkpoint(self.checkpoint_path)
+        except FileNotFoundError:
+            return None
+        except (ValueError, OSError) as err:
+            self._log('warn', 'checkpoint', f'checkpoint ignored: {err}')
+            return None
+        if (ckpt.fingerprint != self.fingerprint
+                or ckpt.temperature_c.shape != self.model.s_m.shape):
+            self._log('warn', 'checkpoint', f'checkpoint {self.checkpoint_path} ignored: it '
+                      'belongs to another machine or model configuration')
+            return None
+        return ckpt
+
+
+def predicted_sensors() -> tuple[str, ...]:
+    """Sensors the model predicts (the others are inputs or not modelled)."""
+    return SENSORS

@@ -71,3 +71,16 @@ def test_bench_quick_prints_the_figures(capsys):
     assert fig['speedup'] > 20.0
     assert fig['max_abs_dT_K'] < 0.05 and fig['max_abs_dE_um'] < 0.2
     assert abs(fig['energy_residual']) < 1e-6
+
+
+@pytest.mark.parametrize('name', ['1', '2', '3', '4', '5', 'A', 'B'])
+def test_simulate_every_paper_condition(tmp_path, name):
+    out = tmp_path / name
+    assert main(['simulate', '--condition', name, '--dx', '0.004', '--out', str(out)]) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    duration = 5400.0 if name == '5' else 10800.0
+    assert summary['t_s'][-1] == duration
+    temps = np.array(summary['T_C'])
+    assert temps.min() >= 20.0 - 1e-9  # nothing cools below ambient
+    assert np.all(np.diff(np.array(summary['deviation_um'])[-1]) > -1e-9)  # grows outwards
+    assert (out / 'temperature_deviation.png').exists() and (out / 'sensors.png').exists()

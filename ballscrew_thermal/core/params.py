@@ -311,6 +311,9 @@ def from_mapping(cls: type, data: Any, where: str) -> Any:
         if dataclasses.is_dataclass(tp):
             kwargs[name] = from_mapping(tp, value, key)
         elif 'unit' in fld.metadata:
+            if value is None and fld.default is not None:
+                raise ParameterError(f'{key}: expected a number in {fld.metadata["unit"]}, '
+                                     'got null')
             kwargs[name] = None if value is None else _check_number(value, fld.metadata, key)
         elif tp is str or tp == 'str':
             if not isinstance(value, str):

@@ -34,7 +34,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 import math
+import os
 from pathlib import Path
+import sys
 import typing
 from typing import Any, Mapping
 
@@ -386,11 +388,22 @@ def _read_yaml(path: Path) -> Any:
                              f'{getattr(exc, "problem", exc)}') from None
 
 
+def config_dirs() -> list[Path]:
+    """Where the package's ``config/`` may be: source tree, then install prefixes."""
+    share = Path('share') / 'ballscrew_thermal' / 'config'
+    here = Path(__file__).resolve()
+    dirs = [PACKAGE_CONFIG_DIR]
+    if len(here.parents) > 5:  # <prefix>/lib/pythonX.Y/site-packages/ballscrew_thermal/core
+        dirs.append(here.parents[5] / share)
+    dirs.append(Path(sys.prefix) / share)
+    dirs += [Path(p) / share for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+             if p]
+    return dirs
+
+
 def default_config(name: str) -> Path:
     """Path of a file in the package's ``config/`` directory (source tree or install)."""
-    import sys
-    for base in (PACKAGE_CONFIG_DIR,
-                 Path(sys.prefix) / 'share' / 'ballscrew_thermal' / 'config'):
+    for base in config_dirs():
         if (base / name).exists():
             return base / name
     return PACKAGE_CONFIG_DIR / name

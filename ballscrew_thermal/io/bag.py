@@ -502,6 +502,18 @@ class BagWriter:
                     self._failure = err
                 return
 
+    @contextlib.contextmanager
+    def _storage_writer(self, tmpdir: Path, topics: dict[str, _TopicMeta]
+                        ) -> Iterator[tuple[Writer, dict[str, Any]]]:
+        """Open a rosbags Writer in ``tmpdir`` with a connection for every topic."""
+        with Writer(tmpdir, version=9, storage_plugin=_PLUGIN[self.storage]) as writer:
+            yield writer, {
+                meta.name: writer.add_connection(
+                    meta.name, meta.msgtype, msgdef=self._msgdefs[meta.name],
+                    rihs01=meta.rihs01, offered_qos_profiles=list(meta.qos))
+                for meta in topics.values()
+            }
+
     def _flush(self, batch: list[tuple[str, int, bytes]], topics: dict[str, _TopicMeta]) -> None:
         """Write one complete split, move it into the bag, rewrite metadata.yaml."""
         name = f'{self.path.name}_{self._index}'
@@ -509,13 +521,7 @@ class BagWriter:
         info = _FileInfo(name + STORAGE_SUFFIX[self.storage], 2**63 - 1, 0, {},
                          level=0, first=self._index, last=self._index)
         try:
-            with Writer(tmpdir, version=9, storage_plugin=_PLUGIN[self.storage]) as writer:
-                conns = {
-                    meta.name: writer.add_connection(
-                        meta.name, meta.msgtype, msgdef=self._msgdefs[meta.name],
-                        rihs01=meta.rihs01, offered_qos_profiles=list(meta.qos))
-                    for meta in topics.values()
-                }
+            with self._storage_writer(tmpdir, topics) as (writer, conns):
                 for topic, stamp_ns, data in batch:
                     writer.write(conns[topic], stamp_ns, data)
                     info.counts[topic] = info.counts.get(topic, 0) + 1
@@ -566,13 +572,7 @@ class BagWriter:
             for topic, count in info.counts.items():
                 merged.counts[topic] = merged.counts.get(topic, 0) + count
         try:
-            with Writer(tmpdir, version=9, storage_plugin=_PLUGIN[self.storage]) as writer:
-                conns = {
-                    meta.name: writer.add_connection(
-                        meta.name, meta.msgtype, msgdef=self._msgdefs[meta.name],
-                        rihs01=meta.rihs01, offered_qos_profiles=list(meta.qos))
-                    for meta in topics.values()
-                }
+            with self._storage_writer(tmpdir, topics) as (writer, conns):
                 for info in parts:
                     with Reader(self.path / info.name) as reader:
                         for conn, stamp_ns, data in reader.messages():

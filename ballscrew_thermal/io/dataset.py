@@ -152,6 +152,14 @@ def _align(pos: int, size: int) -> int:
     return pos + (-(pos - 4) % size)
 
 
+def _cdr_header(buf: memoryview) -> tuple[int, int, int]:
+    """Check the CDR encapsulation; return the header stamp and frame_id length."""
+    if bytes(buf[0:2]) not in _CDR_LE:
+        msg = 'not little-endian CDR'
+        raise ValueError(msg)
+    return _HEAD.unpack_from(buf, 4)
+
+
 def decode_joint_state(
     data: bytes | memoryview, joint: str = 'x'
 ) -> tuple[int, int, float, float] | None:
@@ -181,10 +189,7 @@ def decode_joint_state(
 
     """
     buf = memoryview(data)
-    if bytes(buf[0:2]) not in _CDR_LE:
-        msg = 'not little-endian CDR'
-        raise ValueError(msg)
-    sec, nanosec, flen = _HEAD.unpack_from(buf, 4)
+    sec, nanosec, flen = _cdr_header(buf)
     pos = _align(16 + flen, 4)
     (count,) = _U32.unpack_from(buf, pos)
     pos += 4
@@ -240,10 +245,7 @@ def decode_temperature(data: bytes | memoryview) -> tuple[int, int, str, float, 
 
     """
     buf = memoryview(data)
-    if bytes(buf[0:2]) not in _CDR_LE:
-        msg = 'not little-endian CDR'
-        raise ValueError(msg)
-    sec, nanosec, flen = _HEAD.unpack_from(buf, 4)
+    sec, nanosec, flen = _cdr_header(buf)
     frame_id = bytes(buf[16:15 + flen]).decode('utf8') if flen else ''
     temperature, variance = _F64X2.unpack_from(buf, _align(16 + flen, 8))
     return sec, nanosec, frame_id, temperature, variance

@@ -171,6 +171,10 @@ class MachineModel:
         """Check the geometric consistency of screw, nut and bearings."""
         s, n = self.screw, self.nut
         end = s.travel_start_m + s.travel_m + n.length_m
+        if n.length_m > s.travel_m:
+            raise ParameterError(
+                f'nut.length_m: {n.length_m:g} m is longer than the travel '
+                f'screw.travel_m = {s.travel_m:g} m')
         if s.travel_start_m < self.front_bearing.width_m:
             raise ParameterError(
                 f'screw.travel_start_m: {s.travel_start_m} m puts the nut on the front '
@@ -180,9 +184,6 @@ class MachineModel:
                 f'screw.travel_m: the nut reaches s = {end:g} m at the end of the travel, '
                 f'beyond the rear bearing at {s.length_m - self.rear_bearing.width_m:g} m '
                 f'(nut {n.length_m} m long, travel {s.travel_m} m from {s.travel_start_m} m)')
-        if n.length_m >= s.length_m:
-            raise ParameterError(
-                f'nut.length_m: {n.length_m} m is not shorter than the screw ({s.length_m} m)')
         if self.effects is None:
             object.__setattr__(self, 'effects', {})
 

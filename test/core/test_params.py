@@ -82,7 +82,7 @@ def _machine_file(tmp_path: Path, edit) -> Path:
     (lambda d: d.update(colour='red'), r"unknown key 'colour'"),
     (lambda d: d['material'].update(density_kg_per_m3='heavy'),
      r'material\.density_kg_per_m3: expected a number'),
-    (lambda d: d['nut'].update(length_m=1.5), r'nut.*beyond the rear bearing'),
+    (lambda d: d['nut'].update(length_m=0.9), r'nut\.length_m: 0\.9 m is longer than the travel'),
     (lambda d: d['screw'].update(travel_m=1.5), r'screw\.travel_m: .*beyond the rear bearing'),
     (lambda d: d['screw'].update(travel_start_m=0.01), r'travel_start_m.*front bearing'),
     (lambda d: d['installation'].update(method='glued'), r"installation.*'glued'"),

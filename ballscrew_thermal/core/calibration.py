@@ -1,0 +1,569 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Calibration of x1..x4 and of effect parameters against measured data.
+
+Objective (paper Eq 36, weighted): for each data set and channel (front and
+rear bearing, nut, deviation) the mean squared error divided by the
+channel's noise variance, averaged over channels and summed over data sets;
+with unit weights and one sample per channel and moment it is Eq 36.
+
+* :func:`rsm_calibrate`: paper Section 3.2. A face-centred central composite
+  design over Eq 35's box, the second-order surface of Eqs 33-34 fitted by
+  least squares (R^2 reported), its minimum in the box, then the box shrunk
+  around the minimum and the design repeated (Box-Wilson sequential RSM)
+  until the minimum stops moving; the optimum is checked by a real
+  simulation (:func:`simulated_objective`).
+* :func:`fit`: direct least squares of the same four parameters plus any
+  effects: x1..x3 and the linear effect amplitudes by bounded linear least
+  squares (the model is linear in them, :mod:`~ballscrew_thermal.core.response`),
+  x4 and the nonlinear effect parameters by Powell's method around it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+import itertools
+import math
+from typing import Mapping, Sequence
+
+import numpy as np
+import numpy.typing as npt
+from scipy import optimize
+
+from ballscrew_thermal.core.effects import (
+    Activity, lowpass, REGISTRY, simulate_effects, source_params)
+from ballscrew_thermal.core.errors import CalibrationError
+from ballscrew_thermal.core.params import MachineModel
+from ballscrew_thermal.core.response import (
+    BOUNDARY_KEYS, EQ35_BOUNDS, Observations, Responses)
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Nonlinear parameters of each effect, fitted by the outer search (log scale: True).
+NONLINEAR = {'sensor_lag': (('tau_s', True), ('gain', False)), 'motor_heat': (('tau_s', True),),
+             'structure_growth': (('tau_s', True),),
+             'friction_temperature': (('coeff_per_k', False),)}
+#: Linear amplitude of each effect.
+LINEAR = {'ambient_drift': 'rate_c_per_h', 'motor_heat': 'power_w',
+          'structure_growth': 'coeff_um_per_m'}
+#: Knots of the unexplained source along the screw [m] and its smoothing.
+SOURCE_STEP_M = 0.05
+SOURCE_SMOOTHING = 3e-4
+
+
+@dataclass(frozen=True)
+class Fit:
+    """Calibrated boundary (x1..x4) and effect parameters, with the objective."""
+
+    boundary: Mapping[str, float]
+    effects: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    objective: float = math.nan           #: weighted Eq 36 over the fitted data sets
+    per_dataset: tuple[float, ...] = ()   #: its terms, one per data set
+
+    def machine(self, base: MachineModel) -> MachineModel:
+        """Return the machine with this fit's boundary and effects."""
+        return dataclasses.replace(base.with_boundary(**self.boundary),
+                                   effects={k: dict(v) for k, v in self.effects.items()})
+
+    @property
+    def n_params(self) -> int:
+        """Count the fitted parameters (x1..x4 and the effects')."""
+        return 4 + sum(len(v) - (2 if k == 'unexplained_source' else 0)
+                       for k, v in self.effects.items())
+
+
+# ----------------------------------------------------------------- design matrices
+
+def _weights(resp: Responses) -> FloatArray:
+    """Row weights: each channel's mean squared error over its noise variance."""
+    w = np.empty(resp.n_rows)
+    chans = resp.obs.channels
+    for ch in chans:
+        sl = resp.slices[ch]
+        n = sl.stop - sl.start
+        w[sl] = 1.0 / (resp.obs.sigma[ch] * math.sqrt(max(n, 1) * len(chans)))
+    return w
+
+
+def _target(resp: Responses) -> FloatArray:
+    out = np.empty(resp.n_rows)
+    for ch in resp.obs.channels:
+        out[resp.slices[ch]] = resp.obs.values(ch)
+    return out
+
+
+def _knots(machine: MachineModel) -> tuple[float, ...]:
+    n = int(round(machine.screw.length_m / SOURCE_STEP_M))
+    return tuple(np.round(np.linspace(0.0, machine.screw.length_m, n + 1), 6))
+
+
+def _snap_tau(tau: float) -> float:
+    """Motor time constants on a 5 % grid, so their marches can be cached."""
+    step = math.log(1.05)
+    return float(math.exp(round(math.log(tau) / step) * step))
+
+
+class Design:
+    """Columns of the linear part for one data set, at given nonlinear parameters."""
+
+    def __init__(self, resp: Responses, effects: Sequence[str]) -> None:
+        self.resp = resp
+        self.effects = tuple(effects)
+        self.w = _weights(resp)
+        self.y = _target(resp)
+        self.fric_hist: FloatArray | None = None
+
+    def columns(self, h: float, nl: Mapping[str, Mapping[str, float]]) -> FloatArray:
+        """Design (rows, K) at forced convection h and nonlinear parameters nl."""
+        r = self.resp
+        cols = [r.component('sources', h)]
+        offsets = [np.zeros((r.n_rows, 3))]
+        if 'friction_temperature' in self.effects and self.fric_hist is not None:
+            coeff = nl['friction_temperature']['coeff_per_k']
+            cols[0] = cols[0] - coeff * self._fric(h)
+        if 'ambient_drift' in self.effects:
+            cols.append(r.component('ramp', h))
+            offsets.append(r.ramp_offset()[:, None])
+        if 'motor_heat' in self.effects:
+            cols.append(r.component(('motor', _snap_tau(nl['motor_heat']['tau_s'])), h))
+            offsets.append(np.zeros((r.n_rows, 1)))
+        if 'structure_growth' in self.effects:
+            col = np.zeros((r.n_rows, 1))
+            if 'deviation' in r.slices:
+                act = Activity(r.obs.trajectory, nl['structure_growth']['tau_s'])
+                t = r.obs.times('deviation')
+                col[r.slices['deviation'], 0] = act.value(t) * r.dev_x
+            cols.append(col)
+            offsets.append(np.zeros((r.n_rows, 1)))
+        if 'unexplained_source' in self.effects:
+            b = r.component(('basis', _knots(r.machine)), h)
+            cols.append(b)
+            offsets.append(np.zeros(b.shape))
+        a = np.hstack(cols)
+        if 'sensor_lag' in self.effects:
+            p = nl['sensor_lag']
+            off = np.hstack(offsets)
+            for ch in r.obs.channels:
+                if ch == 'deviation':
+                    continue
+                sl = r.slices[ch]
+                a[sl] = off[sl] + p['gain'] * lowpass(r.obs.times(ch), a[sl] - off[sl],
+                                                      p['tau_s'])
+        return a
+
+    def _fric(self, h: float) -> FloatArray:
+        """Response to the sources' heat times their rise (friction feedback), (rows, 3)."""
+        r, hist = self.resp, self.fric_hist
+
+        def build(hh: float) -> FloatArray:
+            return r.rows_from_field(r.march(hh, lambda s: r.heat[:, s].T * hist[s][None, :]))
+
+        return r.interpolated(('fric', id(hist)), h, build)
+
+
+def _linear_bounds(effects: Sequence[str], n_basis: int) -> tuple[FloatArray, FloatArray]:
+    lo = [b[0] for b in EQ35_BOUNDS[:3]]
+    hi = [b[1] for b in EQ35_BOUNDS[:3]]
+    for name in ('ambient_drift', 'motor_heat', 'structure_growth'):
+        if name in effects:
+            spec = REGISTRY[name]
+            b = spec.bounds[spec.params.index(LINEAR[name])]
+            lo.append(b[0])
+            hi.append(b[1])
+    if 'unexplained_source' in effects:
+        lo += [-np.inf] * n_basis
+        hi += [np.inf] * n_basis
+    return np.array(lo), np.array(hi)
+
+
+@dataclass
+class Normal:
+    """Normal equations of one data set: G = A'WA, b = A'Wy, c = y'Wy."""
+
+    g: FloatArray
+    b: FloatArray
+    c: float
+
+    @classmethod
+    def of(cls, design: Design, a: FloatArray) -> 'Normal':
+        """Build the normal equations of a design matrix."""
+        wa = a * design.w[:, None]
+        wy = design.y * design.w
+        return cls(wa.T @ wa, wa.T @ wy, float(wy @ wy))
+
+    def value(self, theta: FloatArray) -> float:
+        """Weighted sum of squares at theta."""
+        return float(theta @ self.g @ theta - 2.0 * self.b @ theta + self.c)
+
+
+def solve(normals: Sequence[Normal], lo: FloatArray, hi: FloatArray,
+          reg: FloatArray | None = None) -> FloatArray:
+    """Bounded least squares from summed normal equations (plus a penalty ``reg``)."""
+    g = sum(n.g for n in normals)
+    b = sum(n.b for n in normals)
+    if reg is not None:
+        g = g + reg
+    scale = np.sqrt(np.maximum(np.diag(g), 1e-300))
+    gs = g / np.outer(scale, scale) + 1e-12 * np.eye(g.shape[0])
+    chol = np.linalg.cholesky(gs)  # gs = L L'
+    z = np.linalg.solve(chol, b / scale)
+    res = optimize.lsq_linear(chol.T, z, bounds=(lo * scale, hi * scale), method='bvls')
+    return res.x / scale
+
+
+def _regulariser(effects: Sequence[str], n_lin: int, n_basis: int,
+                 normals: Sequence[Normal]) -> FloatArray | None:
+    if 'unexplained_source' not in effects:
+        return None
+    k0 = n_lin - n_basis
+    d2 = np.diff(np.eye(n_basis), 2, axis=0)
+    g = sum(n.g for n in normals)
+    level = float(np.mean(np.diag(g)[k0:]))
+    reg = np.zeros((n_lin, n_lin))
+    reg[k0:, k0:] = SOURCE_SMOOTHING * level * (d2.T @ d2 + 1e-3 * np.eye(n_basis))
+    return reg
+
+
+# ----------------------------------------------------------------- fitting
+
+def _pack(effects: Sequence[str], h: float, nl: Mapping[str, Mapping[str, float]]
+          ) -> tuple[FloatArray, list[tuple[float, float]]]:
+    vec, bounds = [(h - 75.0) / 25.0], [(-1.0, 1.0)]
+    for name in effects:
+        for key, log in NONLINEAR.get(name, ()):
+            spec = REGISTRY[name]
+            lo, hi = spec.bounds[spec.params.index(key)]
+            v = nl[name][key]
+            if log:
+                vec.append(math.log(v))
+                bounds.append((math.log(lo), math.log(hi)))
+            else:
+                vec.append(v)
+                bounds.append((lo, hi))
+    return np.array(vec), bounds
+
+
+def _unpack(effects: Sequence[str], vec: FloatArray
+            ) -> tuple[float, dict[str, dict[str, float]]]:
+    h = 75.0 + 25.0 * float(vec[0])
+    nl: dict[str, dict[str, float]] = {}
+    i = 1
+    for name in effects:
+        for key, log in NONLINEAR.get(name, ()):
+            nl.setdefault(name, {})[key] = float(math.exp(vec[i]) if log else vec[i])
+            i += 1
+    return h, nl
+
+
+def _defaults(effects: Sequence[str]) -> dict[str, dict[str, float]]:
+    out = {}
+    for name in effects:
+        spec = REGISTRY[name]
+        out[name] = dict(zip(spec.params, spec.default))
+    return out
+
+
+class Fitter:
+    """Fits x1..x4 and a set of effects to several data sets (see module notes)."""
+
+    def __init__(self, responses: Sequence[Responses], effects: Sequence[str] = ()) -> None:
+        self.effects = tuple(effects)
+        self.designs = [Design(r, self.effects) for r in responses]
+        self.n_basis = len(_knots(responses[0].machine)) if 'unexplained_source' in effects \
+            else 0
+
+    def normals(self, h: float, nl: Mapping[str, Mapping[str, float]]) -> list[Normal]:
+        """Build the normal equations of every data set at (h, nl)."""
+        return [Normal.of(d, d.columns(h, nl)) for d in self.designs]
+
+    def linear(self, normals: Sequence[Normal], subset: Sequence[int] | None = None
+               ) -> FloatArray:
+        """Linear parameters fitted on the data sets ``subset`` (default all)."""
+        use = [normals[i] for i in (range(len(normals)) if subset is None else subset)]
+        n_lin = use[0].g.shape[0]
+        lo, hi = _linear_bounds(self.effects, self.n_basis)
+        return solve(use, lo, hi, _regulariser(self.effects, n_lin, self.n_basis, use))
+
+    def cost(self, vec: FloatArray) -> float:
+        """Objective after the linear solve, at packed nonlinear parameters."""
+        h, nl = _unpack(self.effects, vec)
+        normals = self.normals(h, nl)
+        theta = self.linear(normals)
+        return sum(n.value(theta) for n in normals)
+
+    def _friction_history(self, fit: Fit) -> None:
+        for d in self.designs:
+            r = d.resp
+            q = [fit.boundary[k] for k in BOUNDARY_KEYS[:3]]
+            coeff = fit.effects.get('friction_temperature', {}).get('coeff_per_k', 0.0)
+            hist = _friction_scale_history(r, fit.boundary['h_forced_w_per_m2_k'], q, coeff)
+            d.fric_hist = hist
+
+    def run(self, start: Fit | None = None, maxfev: int = 120) -> Fit:
+        """Fit; ``start`` gives x4 and effect values to start from."""
+        nl0 = _defaults(self.effects)
+        h0 = 67.0 if start is None else start.boundary['h_forced_w_per_m2_k']
+        if start is not None:
+            for k, v in start.effects.items():
+                if k in nl0:
+                    nl0[k].update({p: v[p] for p in nl0[k] if p in v})
+        rounds = 3 if 'friction_temperature' in self.effects else 1
+        fit = start
+        for _ in range(rounds):
+            if 'friction_temperature' in self.effects:
+                base = fit or self._bare(h0)
+                self._friction_history(base)
+            vec0, bounds = _pack(self.effects, h0, nl0)
+            vec0 = self._scan(vec0, bounds)
+            res = optimize.minimize(self.cost, vec0, method='Powell', bounds=bounds,
+                                    options={'maxfev': maxfev, 'xtol': 1e-3, 'ftol': 1e-6})
+            fit = self.result(res.x)
+            h0 = fit.boundary['h_forced_w_per_m2_k']
+            nl0 = {k: dict(v) for k, v in fit.effects.items() if k in NONLINEAR}
+        return fit
+
+    def _bare(self, h: float) -> Fit:
+        return Fit({**dict(zip(BOUNDARY_KEYS[:3], (1788.6, 1027.3, 605.7))),
+                    'h_forced_w_per_m2_k': h}, {'friction_temperature': {'coeff_per_k': 0.0}})
+
+    def _scan(self, vec0: FloatArray, bounds: list[tuple[float, float]]) -> FloatArray:
+        """Coarse scan of the first nonlinear effect parameter (avoids local minima)."""
+        if vec0.size < 2:
+            return vec0
+        lo, hi = bounds[1]
+        best, best_cost = vec0, self.cost(vec0)
+        for v in np.linspace(lo, hi, 6)[1:-1]:
+            cand = vec0.copy()
+            cand[1] = v
+            c = self.cost(cand)
+            if c < best_cost:
+                best, best_cost = cand, c
+        return best
+
+    def result(self, vec: FloatArray) -> Fit:
+        """Fit object at packed nonlinear parameters."""
+        h, nl = _unpack(self.effects, vec)
+        normals = self.normals(h, nl)
+        theta = self.linear(normals)
+        boundary = dict(zip(BOUNDARY_KEYS[:3], map(float, theta[:3])))
+        boundary['h_forced_w_per_m2_k'] = h
+        effects: dict[str, dict[str, float]] = {k: dict(v) for k, v in nl.items()}
+        i = 3
+        for name in ('ambient_drift', 'motor_heat', 'structure_growth'):
+            if name in self.effects:
+                effects.setdefault(name, {})[LINEAR[name]] = float(theta[i])
+                i += 1
+        if 'motor_heat' in effects:
+            effects['motor_heat']['tau_s'] = _snap_tau(effects['motor_heat']['tau_s'])
+        if 'unexplained_source' in self.effects:
+            knots = np.array(_knots(self.designs[0].resp.machine))
+            effects['unexplained_source'] = source_params(knots, theta[i:])
+        per = tuple(n.value(theta) for n in normals)
+        return Fit(boundary, {k: effects[k] for k in self.effects if k in effects},
+                   float(sum(per)), per)
+
+    def cross_validate(self, fit: Fit) -> FloatArray:
+        """Held-out objective of each data set, linear parameters refitted on the others."""
+        h = fit.boundary['h_forced_w_per_m2_k']
+        nl = {k: dict(v) for k, v in fit.effects.items() if k in NONLINEAR}
+        normals = self.normals(h, nl)
+        out = []
+        for k in range(len(normals)):
+            others = [i for i in range(len(normals)) if i != k]
+            theta = self.linear(normals, others)
+            out.append(normals[k].value(theta))
+        return np.array(out)
+
+
+def _friction_scale_history(r: Responses, h: float, q: Sequence[float], coeff: float
+                            ) -> FloatArray:
+    """Rise of each source's lubricant per step, (steps, 3), for the feedback columns."""
+    from ballscrew_thermal.core.duty import overlap_m
+    mdl, m = r.model, r.machine
+    a, b = mdl.faces_m[:-1], mdl.faces_m[1:]
+    sc = m.screw
+    travel = overlap_m(sc.travel_start_m, sc.travel_m + m.nut.length_m, a, b) > 0.0
+    qv = np.asarray(q, dtype=float)
+    rises = []
+
+    def heat(s: int, rise: FloatArray | None) -> FloatArray:
+        base = (r.heat[:, s].T * qv[None, :]).sum(axis=1, keepdims=True)
+        if rise is None:
+            return base
+        total = rise[:, 0]
+        rr = np.array((r.weights['front_bearing'] @ total, r.weights['rear_bearing'] @ total,
+                       float(np.max(total[travel]))))
+        rises.append(rr)
+        f = np.maximum(0.0, 1.0 - coeff * rr)
+        return (r.heat[:, s].T * (qv * f)[None, :]).sum(axis=1, keepdims=True)
+
+    r.march(h, lambda s: None, scale=heat)
+    return np.array(rises)
+
+
+def fit(responses: Sequence[Responses], effects: Sequence[str] = (),
+        start: Fit | None = None) -> Fit:
+    """Direct least-squares fit of x1..x4 and the effects (see :class:`Fitter`)."""
+    return Fitter(responses, effects).run(start)
+
+
+def predict_rows(resp: Responses, result: Fit) -> FloatArray:
+    """Model rows (sensor rise and deviation) of a fit on one data set."""
+    fitter = Fitter([resp], tuple(result.effects))
+    d = fitter.designs[0]
+    if 'friction_temperature' in result.effects:
+        fitter._friction_history(result)  # noqa: SLF001
+    h = result.boundary['h_forced_w_per_m2_k']
+    nl = {k: dict(v) for k, v in result.effects.items() if k in NONLINEAR}
+    theta = [result.boundary[k] for k in BOUNDARY_KEYS[:3]]
+    for name in ('ambient_drift', 'motor_heat', 'structure_growth'):
+        if name in result.effects:
+            theta.append(result.effects[name][LINEAR[name]])
+    if 'unexplained_source' in result.effects:
+        p = result.effects['unexplained_source']
+        theta += [p[k] for k in sorted(p) if k.startswith('q_')]
+    return d.columns(h, nl) @ np.array(theta)
+
+
+def rmse(resp: Responses, rows: FloatArray) -> dict[str, float]:
+    """RMSE of model rows against the measurements, per channel (um or degC)."""
+    y = _target(resp)
+    out = {}
+    for ch in resp.obs.channels:
+        sl = resp.slices[ch]
+        out[ch] = float(np.sqrt(np.mean((rows[sl] - y[sl]) ** 2)))
+    return out
+
+
+# ----------------------------------------------------------------- RSM (Section 3.2)
+
+@dataclass(frozen=True)
+class RsmResult:
+    """Outcome of the sequential response-surface calibration."""
+
+    optimum: Fit                        #: x1..x4 at the surface's minimum
+    r2: tuple[float, ...]               #: R^2 of the surface of each iteration
+    boxes: tuple[tuple[tuple[float, float], ...], ...]  #: design region per iteration
+    surface_value: float                #: the surface's value at the optimum
+    evaluations: int                    #: model runs of the designs
+
+
+def ccd_points(k: int = 4) -> FloatArray:
+    """Face-centred central composite design in coded units [-1, 1]^k."""
+    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=k)))
+    axial = np.vstack([np.eye(k), -np.eye(k)])
+    return np.vstack([corners, axial, np.zeros((1, k))])
+
+
+def quadratic_terms(z: FloatArray) -> FloatArray:
+    """Regressors of Eq 34: 1, x_i, x_i^2, x_i x_j (i < j)."""
+    k = z.shape[1]
+    cols = [np.ones(z.shape[0])] + [z[:, i] for i in range(k)] + [z[:, i] ** 2 for i in
+                                                                  range(k)]
+    cols += [z[:, i] * z[:, j] for i in range(k) for j in range(i + 1, k)]
+    return np.column_stack(cols)
+
+
+def objective_at(normals_at: dict[float, list[Normal]], fitter: Fitter,
+                 x: Sequence[float]) -> float:
+    """Weighted Eq 36 at x1..x4 (the model run by superposition)."""
+    h = float(x[3])
+    if h not in normals_at:
+        normals_at[h] = fitter.normals(h, {})
+    theta = np.asarray(x[:3], dtype=float)
+    return sum(n.value(theta) for n in normals_at[h])
+
+
+def rsm_calibrate(responses: Sequence[Responses], iterations: int = 20,
+                  shrink: float = 0.5) -> RsmResult:
+    """Sequential RSM over Eq 35 (see module notes)."""
+    fitter = Fitter(responses, ())
+    box = [list(b) for b in EQ35_BOUNDS]
+    cache: dict[float, list[Normal]] = {}
+    r2s, boxes = [], []
+    evaluations = 0
+    x_best = None
+    surf_val = math.nan
+    for _ in range(iterations):
+        lo, hi = np.array([b[0] for b in box]), np.array([b[1] for b in box])
+        centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        z = ccd_points()
+        xs = centre + z * half
+        ys = np.array([objective_at(cache, fitter, x) for x in xs])
+        evaluations += len(xs)
+        # fit the log of the objective: positive, and closer to quadratic far from
+        # the minimum; R^2 is reported on the objective itself
+        terms = quadratic_terms(z)
+        beta, *_ = np.linalg.lstsq(terms, ys, rcond=None)
+        pred = terms @ beta
+        r2s.append(float(1.0 - np.sum((ys - pred) ** 2) / np.sum((ys - ys.mean()) ** 2)))
+        boxes.append(tuple((float(a), float(b)) for a, b in zip(lo, hi)))
+
+        def surface(zz: FloatArray) -> float:
+            return float((quadratic_terms(zz[None, :]) @ beta)[0])
+
+        starts = [np.zeros(4), z[int(np.argmin(ys))]]
+        best = min((optimize.minimize(surface, s0, method='L-BFGS-B',
+                                      bounds=[(-1.0, 1.0)] * 4) for s0 in starts),
+                   key=lambda r: r.fun)
+        x_new = centre + best.x * half
+        surf_val = float(best.fun)
+        moved = np.inf if x_best is None else float(np.max(np.abs(x_new - x_best) / (
+            np.array([b[1] - b[0] for b in EQ35_BOUNDS]))))
+        x_best = x_new
+        if moved < 2e-4 and np.max(np.abs(best.x)) <= 0.99:
+            break
+        # the surface's minimum on the edge of the region: move the region along
+        # (ridge following); inside: shrink around it
+        on_edge = np.max(np.abs(best.x)) > 0.99
+        for factor in ((1.0, shrink) if on_edge else (shrink,)):
+            new_box = []
+            for i in range(4):
+                a, b = EQ35_BOUNDS[i]
+                hw = half[i] * factor
+                c = float(np.clip(x_new[i], a + hw, b - hw))
+                new_box.append([c - hw, c + hw])
+            if not np.allclose(new_box, box, rtol=0.0, atol=1e-9 * 1000.0):
+                break
+        box = new_box
+    boundary = dict(zip(BOUNDARY_KEYS, map(float, x_best)))
+    value = objective_at(cache, fitter, x_best)
+    per = tuple(n.value(np.asarray(x_best[:3])) for n in cache[float(x_best[3])])
+    return RsmResult(Fit(boundary, {}, value, per), tuple(r2s), tuple(boxes), surf_val,
+                     evaluations)
+
+
+def simulated_objective(machine: MachineModel, result: Fit, obs: Observations, *,
+                        dx_m: float = 0.005, dt_s: float = 30.0) -> float:
+    """Weighted Eq 36 of a fit on one data set, by a real simulation of the model."""
+    m = dataclasses.replace(result.machine(machine), ambient_c=obs.initial_c, initial_c=None)
+    sensors = {k: v[0] for k, v in obs.sensors.items()}
+    targets = obs.targets_m[0] if obs.targets_m else np.zeros(1)
+    if any(t.shape != targets.shape or np.any(t != targets) for t in obs.targets_m):
+        raise CalibrationError(f'{obs.name}: sweeps with different targets are not supported '
+                               'by the simulation check')
+    readings, dev = simulate_effects(m, obs.trajectory, sensors, obs.sweep_t_s, targets,
+                                     dx_m=dx_m, dt_s=dt_s)
+    chans = obs.channels
+    total = 0.0
+    for ch in chans:
+        if ch == 'deviation':
+            err = dev.ravel() - obs.values(ch)
+        else:
+            err = readings[ch] - obs.sensors[ch][1]
+        total += float(np.mean(err ** 2)) / obs.sigma[ch] ** 2
+    return total / len(chans)

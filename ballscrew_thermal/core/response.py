@@ -1,0 +1,425 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Measured channels and unit responses of the model by superposition.
+
+For a fixed forced convection coefficient ``h`` (x4) the model of Eqs 18-32
+is linear in the temperature rise: the rise is the sum of the responses to
+each heat source (x1..x3, Eq 29), to an ambient offset and to any extra heat
+(effects). :class:`Responses` computes the per-step forcing of
+:class:`~ballscrew_thermal.core.solver.ScrewModel` once per data set (heat
+does not depend on ``h``; the conductance is affine in ``h``, which is
+checked), then marches many right-hand sides at once with the same theta
+step as the solver (one tridiagonal solve with several columns per step), and
+evaluates the measured channels as linear functionals: bearing and nut
+sensors at their sample times (the nut where it is at each sample) and the
+deviation at the sweep targets (growth at the nut mid-length). Responses at
+other ``h`` are cubic Lagrange interpolants between marches on a 5 W/(m^2 K)
+grid over Eq 35's range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+import numpy.typing as npt
+from scipy.linalg import lapack
+
+from ballscrew_thermal.core.duty import overlap_m, Trajectory
+from ballscrew_thermal.core.effects import Activity, front_end_cells, hat_basis
+from ballscrew_thermal.core.errors import CalibrationError
+from ballscrew_thermal.core.growth import deviation_positions_m
+from ballscrew_thermal.core.params import MachineModel
+from ballscrew_thermal.core.solver import ScrewModel, SENSORS
+
+FloatArray = npt.NDArray[np.float64]
+
+#: x1..x4 names of the boundary (paper Table 3).
+BOUNDARY_KEYS = ('q_front_w_per_m2', 'q_rear_w_per_m2', 'q_nut_w_per_m2',
+                 'h_forced_w_per_m2_k')
+#: Bounds of x1..x4 (paper Eq 35).
+EQ35_BOUNDS = ((1500.0, 2500.0), (1000.0, 1800.0), (400.0, 1000.0), (50.0, 100.0))
+H_NODES = np.arange(50.0, 100.0 + 1e-9, 5.0)
+CHANNELS = ('front_bearing', 'rear_bearing', 'nut', 'deviation')
+#: Typical noise of the contract's sensors, used where the data do not tell.
+DEFAULT_SIGMA = {'temperature': 0.042, 'deviation': 0.5}
+
+
+@dataclass(frozen=True)
+class Observations:
+    """One data set on the model's clock (0 at the first sample)."""
+
+    name: str
+    t0_epoch_s: float
+    trajectory: Trajectory
+    initial_c: float                       #: cold machine and ambient at the start
+    t_end_s: float
+    sensors: Mapping[str, tuple[FloatArray, FloatArray]]  #: (t, degC) per model sensor
+    sweep_t_s: FloatArray                  #: time of each sweep
+    targets_m: tuple[FloatArray, ...]      #: targets of each sweep
+    deviation_um: tuple[FloatArray, ...]   #: deviation of each sweep
+    sigma: Mapping[str, float] = field(default_factory=dict)  #: noise per channel
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """Measured channels the model predicts."""
+        out = tuple(c for c in SENSORS if c in self.sensors)
+        return out + (('deviation',) if self.sweep_t_s.size else ())
+
+    def values(self, channel: str) -> FloatArray:
+        """Measured values of a channel (sensors relative to ``initial_c``)."""
+        if channel == 'deviation':
+            return np.concatenate(self.deviation_um) if self.deviation_um else np.empty(0)
+        return self.sensors[channel][1] - self.initial_c
+
+    def times(self, channel: str) -> FloatArray:
+        """Sample times of a channel [s]."""
+        if channel == 'deviation':
+            return np.concatenate([np.full(x.size, t) for t, x in
+                                   zip(self.sweep_t_s, self.targets_m)])
+        return self.sensors[channel][0]
+
+
+def observations_from_dataset(dataset: object, machine: MachineModel,
+                              deviation_sigma_um: float | None = None) -> Observations:
+    """
+    Put a loaded data set (``io.dataset.Dataset``) on the model's clock.
+
+    The initial temperature is the mean of the ambient sensors over the first
+    5 minutes (else of the model sensors over the first minute, else the
+    machine's ``ambient_c``). Temperature noise is estimated from second
+    differences of the bearing sensors; the deviation noise is
+    ``deviation_sigma_um`` (default 0.5 um, the contract's interferometer).
+    """
+    ds = dataset
+    temps = ds.temperatures
+    starts = [float(ds.joint_stamp_s[0])] + [float(s.stamp_s[0]) for s in temps.values()
+                                             if s.stamp_s.size]
+    t0 = min(starts)
+    derived = getattr(ds, 'velocity_derived', None)
+    vel = ds.velocity_m_per_s.copy()
+    if derived is not None:
+        vel[np.asarray(derived, dtype=bool)] = np.nan
+    traj = trajectory_from_joint(ds.joint_stamp_s - t0, ds.position_m, vel)
+    sensors = {k: (temps[k].stamp_s - t0, temps[k].temperature_c)
+               for k in SENSORS if k in temps and temps[k].stamp_s.size}
+    amb = [temps[k] for k in temps if k.startswith('ambient')]
+    early = [s.temperature_c[s.stamp_s - t0 < 300.0] for s in amb]
+    early = [e for e in early if e.size]
+    if not early:
+        early = [v[t < 60.0] for t, v in sensors.values() if np.any(t < 60.0)]
+    initial = float(np.mean(np.concatenate(early))) if early else machine.ambient_c
+    sweeps = list(ds.sweeps)
+    t_end = max([float(ds.joint_stamp_s[-1] - t0)] + [float(t[-1]) for t, _ in
+                                                      sensors.values()]
+                + [s.stamp_s - t0 for s in sweeps])
+    noise = [_noise(v) for k, (_, v) in sensors.items() if k != 'nut' and v.size > 10]
+    sigma_t = float(np.median(noise)) if noise else DEFAULT_SIGMA['temperature']
+    sigma_t = max(sigma_t, 0.005)
+    sig = {k: sigma_t for k in sensors}
+    sig['deviation'] = deviation_sigma_um or DEFAULT_SIGMA['deviation']
+    return Observations(
+        name=str(getattr(ds, 'path', 'dataset')), t0_epoch_s=t0, trajectory=traj,
+        initial_c=initial, t_end_s=t_end, sensors=sensors,
+        sweep_t_s=np.array([s.stamp_s - t0 for s in sweeps]),
+        targets_m=tuple(s.target_m for s in sweeps),
+        deviation_um=tuple(s.deviation_um for s in sweeps), sigma=sig)
+
+
+def trajectory_from_joint(t_s: FloatArray, x_m: FloatArray, v_m_per_s: FloatArray
+                          ) -> Trajectory:
+    """
+    Piecewise linear motion through joint samples, with the reversals restored.
+
+    Between two samples whose measured velocities have opposite signs the nut
+    turned: the turning point is put where the two constant-speed lines
+    meet, so the strokes keep their speed (heat and convection follow the
+    speed, Eqs 1-17) instead of being cut short by the chord.
+    """
+    t, x, v = (np.asarray(a, dtype=float) for a in (t_s, x_m, v_m_per_s))
+    ok = np.isfinite(t) & np.isfinite(x)
+    t, x, v = t[ok], x[ok], v[ok]
+    order = np.argsort(t, kind='stable')
+    t, x, v = t[order], x[order], v[order]
+    v0, v1 = v[:-1], v[1:]
+    turn = np.isfinite(v0) & np.isfinite(v1) & (v0 * v1 < 0.0)
+    idx = np.flatnonzero(turn)
+    if idx.size:
+        a0, a1 = v0[idx], v1[idx]
+        xr = (t[idx + 1] - t[idx] + x[idx] / a0 - x[idx + 1] / a1) / (1.0 / a0 - 1.0 / a1)
+        tr = t[idx] + (xr - x[idx]) / a0
+        inside = (tr > t[idx]) & (tr < t[idx + 1])
+        t = np.concatenate((t, tr[inside]))
+        x = np.concatenate((x, xr[inside]))
+    return Trajectory.from_samples(t, x)
+
+
+def _noise(values: FloatArray) -> float:
+    """Noise of a slowly varying series from its second differences (robust)."""
+    d2 = values[2:] - 2.0 * values[1:-1] + values[:-2]
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0)) or float(
+        np.std(d2) / math.sqrt(6.0))
+
+
+class Responses:
+    """
+    Unit responses of the model on one data set (see module notes).
+
+    Parameters
+    ----------
+    machine
+        The machine; its boundary and effects are ignored (they are what is
+        fitted).
+    obs
+        The data set on the model clock.
+    dx_m, dt_s, theta
+        Model grid, largest step and implicitness, as in ``ScrewModel``.
+
+    """
+
+    def __init__(self, machine: MachineModel, obs: Observations, *, dx_m: float = 0.005,
+                 dt_s: float = 30.0, theta: float = 0.5) -> None:
+        if machine.installation.method != 'fixed_supported':
+            raise CalibrationError('installation.method: calibration by superposition needs '
+                                   "'fixed_supported' (free growth is linear in T)")
+        self.machine = dataclass_replace(machine, ambient_c=obs.initial_c, initial_c=None,
+                                         effects={})
+        self.obs = obs
+        self.theta = theta
+        steps = max(1, int(math.ceil(obs.t_end_s / dt_s - 1e-9)))
+        self.edges = obs.t_end_s * np.arange(steps + 1) / steps
+        units = []
+        for k, h in zip(range(3), (EQ35_BOUNDS[3][0], EQ35_BOUNDS[3][1], 75.0)):
+            q = [0.0, 0.0, 0.0]
+            q[k] = 1.0
+            units.append(ScrewModel(self.machine.with_boundary(
+                **dict(zip(BOUNDARY_KEYS, q + [h]))), dx_m=dx_m, dt_s=dt_s, theta=theta))
+        mdl = units[0]
+        self.model = mdl
+        n = mdl.s_m.size
+        self.heat = np.empty((3, steps, n))
+        cond = np.empty((3, steps, n))
+        moving = np.empty(steps)
+        speeds = np.abs(obs.trajectory.interval_speeds_m_per_s()) > 0.0
+        for s, (ta, tb) in enumerate(zip(self.edges[:-1], self.edges[1:])):
+            for k, u in enumerate(units):
+                f = u.forcing(obs.trajectory, float(ta), float(tb), 0.0)
+                self.heat[k, s] = f.heat_w
+                cond[k, s] = f.conductance_w_per_k
+            pcs = obs.trajectory.pieces(float(ta), float(tb))
+            moving[s] = float(pcs.duration_s @ speeds[pcs.interval + 1]) / (tb - ta)
+        self.moving = moving
+        lo, hi = EQ35_BOUNDS[3]
+        self.cond0 = cond[0]
+        self.dcond = (cond[1] - cond[0]) / (hi - lo)
+        check = self.cond0 + (75.0 - lo) * self.dcond
+        if not np.allclose(check, cond[2], rtol=1e-9, atol=1e-12):
+            raise CalibrationError('the convection of this trajectory is not affine in x4 '
+                                   'over Eq 35 (free convection takes over at low speed)')
+        self.h_lo = lo
+        self._functionals()
+        self._cache: dict[tuple[object, float], FloatArray] = {}
+
+    # ------------------------------------------------------------ functionals
+    def _functionals(self) -> None:
+        mdl, obs, m = self.model, self.obs, self.machine
+        a, b = mdl.faces_m[:-1], mdl.faces_m[1:]
+        self.weights: dict[str, FloatArray] = {}
+        lf, lr = m.front_bearing.width_m, m.rear_bearing.width_m
+        for name, u, length in (('front_bearing', 0.0, lf),
+                                ('rear_bearing', m.screw.length_m - lr, lr)):
+            w = overlap_m(u, length, a, b)
+            self.weights[name] = w / w.sum()
+        self.slices: dict[str, slice] = {}
+        start = 0
+        for ch in obs.channels:
+            size = obs.times(ch).size
+            self.slices[ch] = slice(start, start + size)
+            start += size
+        self.n_rows = start
+        if 'nut' in obs.sensors:
+            t = obs.sensors['nut'][0]
+            u = m.screw.travel_start_m + obs.trajectory.position_m(t)
+            width = int(math.ceil(m.nut.length_m / mdl.dx_m)) + 2
+            first = np.clip(np.floor(u / mdl.dx_m).astype(int) - 1, 0, a.size - width)
+            self.nut_cells = first[:, None] + np.arange(width)[None, :]
+            w = overlap_m(u, m.nut.length_m, a[self.nut_cells], b[self.nut_cells])
+            self.nut_w = w / w.sum(axis=1, keepdims=True)
+        dev_t = obs.times('deviation') if 'deviation' in obs.channels else np.empty(0)
+        if dev_t.size:
+            x = np.concatenate(obs.targets_m)
+            pos = deviation_positions_m(m, x)
+            alpha = m.material.expansion_per_k
+            self.dev_g = 1e6 * alpha * (np.clip(pos[:, None], a, b) - a)  # (rows, cells)
+            self.dev_x = x
+
+    def _time_weights(self, t: FloatArray) -> tuple[npt.NDArray[np.int_], FloatArray]:
+        e = self.edges
+        i = np.clip(np.searchsorted(e, t) - 1, 0, e.size - 2)
+        return i, np.clip((t - e[i]) / (e[i + 1] - e[i]), 0.0, 1.0)
+
+    def rows_from_field(self, fld: FloatArray) -> FloatArray:
+        """Channel rows (rows, K) from a field history (edges, cells, K)."""
+        out = np.zeros((self.n_rows, fld.shape[2]))
+        obs = self.obs
+        for ch in obs.channels:
+            t = obs.times(ch)
+            i, w = self._time_weights(t)
+            w = w[:, None]
+            if ch in self.weights:
+                series = np.einsum('n,enk->ek', self.weights[ch], fld)
+                out[self.slices[ch]] = (1.0 - w) * series[i] + w * series[i + 1]
+            elif ch == 'nut':
+                g0 = fld[i[:, None], self.nut_cells]
+                g1 = fld[i[:, None] + 1, self.nut_cells]
+                val = (1.0 - w[:, :, None]) * g0 + w[:, :, None] * g1
+                out[self.slices[ch]] = np.einsum('rc,rck->rk', self.nut_w, val)
+            else:
+                f0 = np.einsum('rn,rnk->rk', self.dev_g, fld[i])
+                f1 = np.einsum('rn,rnk->rk', self.dev_g, fld[i + 1])
+                out[self.slices[ch]] = (1.0 - w) * f0 + w * f1
+        return out
+
+    # ------------------------------------------------------------ marching
+    def conductance(self, h: float) -> FloatArray:
+        """Convective conductance per step and cell at forced coefficient h [W/K]."""
+        return np.maximum(self.cond0 + (h - self.h_lo) * self.dcond, 0.0)
+
+    def march(self, h: float, heat: Callable[[int], FloatArray],
+              ambient: FloatArray | None = None,
+              scale: Callable[[int, FloatArray], FloatArray] | None = None) -> FloatArray:
+        """
+        Rise of the field for several right-hand sides, (edges, cells, K).
+
+        ``heat(step) -> (cells, K)`` is the heat of each column; ``ambient``
+        (steps, K) its ambient offset. ``scale(step, rise) -> (cells, K)``, if
+        given, replaces ``heat`` for nonlinear heat (friction feedback).
+        """
+        mdl, th = self.model, self.theta
+        cond = self.conductance(h)
+        g = mdl.conductance_w_per_k
+        k0 = heat(0) if scale is None else scale(0, None)
+        ncol = k0.shape[1]
+        n = mdl.s_m.size
+        t = np.zeros((n, ncol))
+        out = np.empty((self.edges.size, n, ncol))
+        out[0] = t
+        for s in range(self.edges.size - 1):
+            dt = self.edges[s + 1] - self.edges[s]
+            cdt = mdl.capacity_j_per_k / dt
+            kd = mdl._laplace_diag + cond[s]
+            q = heat(s) if scale is None else scale(s, t)
+            rhs = cdt * t + q
+            if ambient is not None:
+                rhs = rhs + cond[s][:, None] * ambient[s][None, :]
+            if th < 1.0:
+                kt = kd[:, None] * t
+                kt[1:] -= g * t[:-1]
+                kt[:-1] -= g * t[1:]
+                rhs -= (1.0 - th) * kt
+            _, _, t, info = lapack.dptsv(cdt + th * kd, np.full(n - 1, -th * g), rhs)
+            if info != 0:  # pragma: no cover - SPD by construction
+                raise CalibrationError(f'tridiagonal solve failed (info {info})')
+            out[s + 1] = t
+        return out
+
+    # ------------------------------------------------------------ components
+    def _at_node(self, key: object, h: float, build: Callable[[float], FloatArray]
+                 ) -> FloatArray:
+        hit = self._cache.get((key, h))
+        if hit is None:
+            hit = build(h)
+            self._cache[(key, h)] = hit
+        return hit
+
+    def component(self, key: object, h: float) -> FloatArray:
+        """Rows (rows, K) of a named linear component at h (interpolated)."""
+        return self.interpolated(key, h, self._builder(key))
+
+    def interpolated(self, key: object, h: float, build: Callable[[float], FloatArray]
+                     ) -> FloatArray:
+        """Cubic Lagrange interpolation in h of cached node responses ``build(h)``."""
+        nodes = H_NODES
+        j = int(np.clip(np.searchsorted(nodes, h) - 2, 0, nodes.size - 4))
+        hs = nodes[j:j + 4]
+        if np.any(np.isclose(hs, h, rtol=0.0, atol=1e-9)):
+            return self._at_node(key, float(hs[np.argmin(np.abs(hs - h))]), build)
+        lag = [np.prod([(h - hs[m]) / (hs[i] - hs[m]) for m in range(4) if m != i])
+               for i in range(4)]
+        return sum(c * self._at_node(key, float(x), build) for c, x in zip(lag, hs))
+
+    def _builder(self, key: object) -> Callable[[float], FloatArray]:
+        kind = key[0] if isinstance(key, tuple) else key
+        if kind == 'sources':
+            return lambda h: self.rows_from_field(self.march(
+                h, lambda s: self.heat[:, s].T))
+        if kind == 'ramp':
+            mid = 0.5 * (self.edges[:-1] + self.edges[1:]) / 3600.0
+            n = self.model.s_m.size
+            return lambda h: self.rows_from_field(self.march(
+                h, lambda s: np.zeros((n, 1)), ambient=mid[:, None]))
+        if kind == 'motor':
+            act = Activity(self.obs.trajectory, key[1])
+            means = act.mean(self.edges[:-1], self.edges[1:])
+            w = front_end_cells(self.model.faces_m)[:, None]
+            return lambda h: self.rows_from_field(self.march(h, lambda s: w * means[s]))
+        if kind == 'basis':
+            basis = hat_basis(self.model.faces_m, np.asarray(key[1])).T  # (cells, K)
+            return lambda h: self.rows_from_field(self.march(
+                h, lambda s: basis * self.moving[s]))
+        raise CalibrationError(f'unknown response component {key!r}')
+
+    def ramp_offset(self) -> FloatArray:
+        """Ambient offset of the unit ramp at the sensor rows [degC per degC/h]."""
+        out = np.zeros(self.n_rows)
+        for ch in self.obs.channels:
+            if ch != 'deviation':
+                out[self.slices[ch]] = self.obs.times(ch) / 3600.0
+        return out
+
+    def friction_rows(self, h: float, q: Sequence[float], coeff: float,
+                      extra: Callable[[int], FloatArray] | None = None) -> FloatArray:
+        """Rows of the three sources with friction feedback (exact, at h), (rows, 3)."""
+        mdl = self.model
+        m = self.machine
+        a, b = mdl.faces_m[:-1], mdl.faces_m[1:]
+        wf, wr = self.weights['front_bearing'], self.weights['rear_bearing']
+        sc = m.screw
+        travel = overlap_m(sc.travel_start_m, sc.travel_m + m.nut.length_m, a, b) > 0.0
+        qv = np.asarray(q, dtype=float)
+        extra_heat = extra
+
+        def scale(s: int, rise: FloatArray | None) -> FloatArray:
+            base = self.heat[:, s].T * qv[None, :]
+            if rise is None:
+                return base
+            total = rise.sum(axis=1)
+            r = (wf @ total, wr @ total, float(np.max(total[travel])))
+            f = np.maximum(0.0, 1.0 - coeff * np.array(r))
+            cols = base * f[None, :]
+            if extra_heat is not None:
+                cols = cols + extra_heat(s) / 3.0
+            return cols
+
+        return self.rows_from_field(self.march(h, lambda s: None, scale=scale))
+
+
+def dataclass_replace(obj: object, **changes: object) -> object:
+    """``dataclasses.replace`` (kept here so the effects mapping may be emptied)."""
+    import dataclasses
+    return dataclasses.replace(obj, **changes)

@@ -33,6 +33,7 @@ import sys
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState, Temperature
@@ -48,6 +49,11 @@ INPUT_DEPTH = 1000
 DIAGNOSTICS_PERIOD_S = 1.0
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
+
+#: No QoS-event handlers on the outputs: each one costs CPU on every executor
+#: wake-up (100 per second with JointState at 100 Hz). The inputs keep theirs,
+#: so an incompatible publisher is still reported.
+QUIET_PUB = PublisherEventCallbacks(use_default_callbacks=False)
 
 
 class ThermalModel(Node):
@@ -69,10 +75,11 @@ class ThermalModel(Node):
         for topic, typename in messages.output_topics(p, predicted_sensors()).items():
             qos = LATCHED if topic == p.topic('cell_positions') else 10
             self._pubs[topic] = self.create_publisher(
-                messages.rclpy_type(typename), topic, qos)
+                messages.rclpy_type(typename), topic, qos, event_callbacks=QUIET_PUB)
         self._offset_topic = p.topic('offset')
         self._diagnostics = self.create_publisher(
-            messages.rclpy_type(messages.DIAGNOSTIC_ARRAY), '/diagnostics', 10)
+            messages.rclpy_type(messages.DIAGNOSTIC_ARRAY), '/diagnostics', 10,
+            event_callbacks=QUIET_PUB)
         self.create_subscription(JointState, p.joint_topic, self._on_joint_state,
                                  INPUT_DEPTH, raw=True)
         for sensor in p.sensors:
@@ -115,7 +122,8 @@ class ThermalModel(Node):
         if outputs is None:
             return
         for topic, msg in messages.output_messages(self.kit, self.params, outputs):
-            self._pubs[topic].publish(msg)
+            if topic != self._offset_topic or not self.params.offset_on_joint_state:
+                self._pubs[topic].publish(msg)
 
     def publish_diagnostics(self) -> None:
         """Publish the per-input health and model state."""

@@ -1,0 +1,212 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Tests of the twin logic without ROS: bad input, clock jumps, checkpoints, outputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ballscrew_thermal.core.duty import Trajectory
+from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.params import load_conditions, load_machine
+from ballscrew_thermal.core.solver import simulate
+from ballscrew_thermal.io.bag import jazzy_typestore
+from ballscrew_thermal.nodes import messages
+from ballscrew_thermal.nodes.twin import JOINT_INPUT, STALE, Twin, TwinParams, WARN
+
+T0 = 1.7e9
+KIT = messages.rosbags_kit(jazzy_typestore())
+TS = jazzy_typestore()
+
+
+def joint_cdr(t_s: float, x_m: float, name: str = 'x') -> bytes:
+    msg = messages.joint_state(KIT, t_s, name, x_m, 0.0)
+    return bytes(TS.serialize_cdr(msg, messages.JOINT_STATE))
+
+
+def temp_cdr(t_s: float, frame: str, value: float) -> bytes:
+    return bytes(TS.serialize_cdr(messages.temperature(KIT, t_s, frame, value),
+                                  messages.TEMPERATURE))
+
+
+def make_twin(tmp_path=None, **changes) -> tuple[Twin, list[tuple[str, str]]]:
+    logs: list[tuple[str, str]] = []
+    params = TwinParams(**{'log_period_s': 0.0, **changes})
+    path = None if tmp_path is None else tmp_path / 'ckpt.npz'
+    twin = Twin(params, log=lambda level, text: logs.append((level, text)),
+                checkpoint_path=path)
+    return twin, logs
+
+
+def feed(twin: Twin, trajectory: Trajectory, t0: float, t1: float, rate_hz: float = 10.0):
+    for t in np.arange(t0, t1, 1.0 / rate_hz):
+        assert twin.on_joint_sample(float(t), float(trajectory.position_m(t)), float(t))
+        if int(round(t * rate_hz)) % int(rate_hz) == 0:
+            twin.update()
+    twin.update()
+
+
+def test_joint_state_bad_inputs_are_rejected_and_counted():
+    twin, logs = make_twin()
+    assert twin.on_joint_state_cdr(joint_cdr(T0, 0.1), T0).accepted
+    cases = [
+        (joint_cdr(T0 + 0.1, 0.1, name='y'), 'no_joint'),
+        (joint_cdr(T0 + 0.2, float('nan')), 'non_finite'),
+        (joint_cdr(T0 + 0.3, float('inf')), 'non_finite'),
+        (joint_cdr(T0 + 0.4, 0.9), 'outside_travel'),
+        (joint_cdr(T0 + 0.5, -0.1), 'outside_travel'),
+        (joint_cdr(T0, 0.1), 'duplicate_stamp'),
+        (joint_cdr(T0 - 0.5, 0.1), 'stamp_backwards'),
+        (b'\x00\x01\x00\x00\x01', 'undecodable'),
+    ]
+    for data, reason in cases:
+        verdict = twin.on_joint_state_cdr(data, T0)
+        assert verdict == (False, reason)
+    health = twin.inputs[JOINT_INPUT]
+    assert health.accepted == 1 and health.rejected_total == len(cases)
+    assert health.rejected['outside_travel'] == 2
+    assert sum('rejected' in text for _, text in logs) == len(cases)
+    status = twin.diagnostics(T0 + 0.1)[0]
+    assert status.level == WARN and 'rejected' in status.message
+    assert ('rejected_no_joint', '1') in status.values
+
+
+def test_temperature_bad_inputs_are_rejected_and_counted():
+    twin, _ = make_twin()
+    assert twin.on_temperature_cdr('nut', temp_cdr(T0, 'nut', 25.0), T0).accepted
+    cases = [
+        (temp_cdr(T0 + 1, 'bogus', 25.0), 'unknown_frame_id'),
+        (temp_cdr(T0 + 2, 'nut', float('nan')), 'non_finite'),
+        (temp_cdr(T0 + 3, 'nut', float('-inf')), 'non_finite'),
+        (temp_cdr(T0 + 4, 'nut', -60.0), 'out_of_range'),
+        (temp_cdr(T0 + 5, 'nut', 250.0), 'out_of_range'),
+        (temp_cdr(T0 - 0.5, 'nut', 25.0), 'stamp_backwards'),
+    ]
+    for data, reason in cases:
+        assert twin.on_temperature_cdr('nut', data, T0) == (False, reason)
+    assert twin.inputs['nut'].rejected_total == len(cases)
+    assert twin.inputs['nut'].last_value == 25.0
+
+
+def test_log_lines_are_rate_limited():
+    clock = [0.0]
+    logs = []
+    twin = Twin(TwinParams(log_period_s=5.0), log=lambda lv, text: logs.append(text),
+                monotonic=lambda: clock[0])
+    for k in range(100):
+        twin.on_temperature('nut', 'nut', T0 + k, float('nan'), T0 + k)
+    assert len(logs) == 1
+    clock[0] = 6.0
+    twin.on_temperature('nut', 'nut', T0 + 200, float('nan'), T0 + 200)
+    assert len(logs) == 2 and '99 more' in logs[1]
+    assert twin.inputs['nut'].rejected['non_finite'] == 101
+
+
+def test_ambient_sensors_set_the_boundary():
+    twin, _ = make_twin()
+    assert twin.ambient_c() == twin.machine.ambient_c
+    twin.on_temperature('ambient_1', 'ambient_1', T0, 22.0, T0)
+    twin.on_temperature('ambient_2', 'ambient_2', T0, 24.0, T0)
+    assert twin.ambient_c() == pytest.approx(23.0)
+
+
+def test_stale_inputs_are_reported():
+    twin, logs = make_twin()
+    statuses = {s.name.split('input ')[-1]: s for s in twin.diagnostics(T0)}
+    assert statuses[JOINT_INPUT].level == STALE
+    twin.on_joint_sample(T0, 0.1, T0)
+    assert twin.diagnostics(T0 + 0.5)[0].level == 0
+    assert twin.diagnostics(T0 + 3.0)[0].level == STALE
+    assert any('stale' in text for _, text in logs)
+
+
+def test_matches_simulate_and_bursts_are_buffered():
+    machine = load_machine()
+    cond = load_conditions()['2']
+    traj = Trajectory.from_condition(cond, start_s=T0)
+    twin, _ = make_twin()
+    # one burst of 600 s of samples, then 10 Hz with updates every second
+    for t in np.arange(T0, T0 + 600.0, 0.1):
+        twin.on_joint_sample(float(t), float(traj.position_m(t)), T0)
+    feed(twin, traj, T0 + 600.0, T0 + 1200.0)
+    ref = simulate(machine, traj.shifted(-T0), [0.0, twin.model.time_s - T0])
+    assert np.max(np.abs(twin.model.temperature_c - ref.temperature_c[-1])) < 0.05
+    out = twin.outputs()
+    assert out.offset_m == pytest.approx(float(ref.deviation_um([out.x_m])[-1, 0]) * 1e-6,
+                                         abs=0.1e-6)
+    offset, slope, ref_x = out.compensation
+    assert ref_x == 0.0 and offset > 0.0 and slope > 0.0
+    assert set(out.predicted_c) == {'front_bearing', 'rear_bearing', 'nut'}
+
+
+def test_gap_rests_the_nut_and_jumps_reset():
+    twin, logs = make_twin()
+    twin.on_joint_sample(T0, 0.2, T0)
+    twin.on_joint_sample(T0 + 0.1, 0.21, T0)
+    assert twin.on_joint_sample(T0 + 60.0, 0.5, T0).accepted
+    assert twin.inputs[JOINT_INPUT].rejected['gap'] == 1
+    assert twin.model.time_s == T0 + 60.0
+    warm = twin.model.temperature_c.max()
+    assert twin.on_joint_sample(T0 + 10.0, 0.5, T0).accepted  # 50 s back: clock jump
+    assert twin.resets == 1 and twin.model.time_s == T0 + 10.0
+    assert twin.model.temperature_c.max() <= warm
+    assert any('clock jump back' in text and 'initial state' in text for _, text in logs)
+    assert twin.on_joint_sample(T0 + 1e7, 0.5, T0).accepted  # far ahead: clock jump
+    assert twin.resets == 2
+
+
+def test_restart_with_checkpoint_is_within_0p1_k(tmp_path):
+    cond = load_conditions()['2']
+    traj = Trajectory.from_condition(cond, start_s=T0)
+    whole, _ = make_twin()
+    first, _ = make_twin(tmp_path)
+    feed(whole, traj, T0, T0 + 1900.0, rate_hz=5.0)
+    feed(first, traj, T0, T0 + 1800.0, rate_hz=5.0)
+    assert first.save() is not None
+    # the node is down for 3 s, then restarts and reads the checkpoint
+    second, logs = make_twin(tmp_path)
+    cold, _ = make_twin(tmp_path, restore_checkpoint=False)
+    assert second.saved is not None and cold.saved is None
+    for twin in (second, cold):
+        feed(twin, traj, T0 + 1803.0, T0 + 1900.0, rate_hz=5.0)
+    assert second.restored == 1
+    assert any('from the checkpoint' in text for _, text in logs)
+    assert np.max(np.abs(second.model.temperature_c - whole.model.temperature_c)) <= 0.1
+    assert np.max(np.abs(cold.model.temperature_c - whole.model.temperature_c)) > 1.0
+
+
+def test_stale_or_foreign_checkpoint_is_not_restored(tmp_path):
+    first, _ = make_twin(tmp_path)
+    first.on_joint_sample(T0, 0.2, T0)
+    first.save()
+    late, logs = make_twin(tmp_path)
+    late.on_joint_sample(T0 + 7200.0, 0.2, T0)
+    assert late.restored == 0 and 'initial state' in late.state_origin
+    other, logs = make_twin(tmp_path, dx_m=0.002)
+    assert other.saved is None
+    assert any('another machine' in text for _, text in logs)
+    (tmp_path / 'ckpt.npz').write_bytes(b'garbage')
+    broken, logs = make_twin(tmp_path)
+    assert broken.saved is None and any('not a thermal_model checkpoint' in t for _, t in logs)
+
+
+def test_bad_parameters_name_the_key():
+    with pytest.raises(ParameterError, match='solver'):
+        TwinParams(solver='magic')
+    with pytest.raises(ParameterError, match='ambient_sensors'):
+        TwinParams(sensors=('nut',))
+    with pytest.raises(ParameterError, match='dx_m'):
+        TwinParams.from_values({'dx_m': -1.0}, 'f.yaml: ')

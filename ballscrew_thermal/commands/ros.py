@@ -218,8 +218,11 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     sim_clock = args.time_scale != 1.0
     subscribers = 2 if args.record else 1
     specs = [
+        # staleness is judged on the node clock (simulated): 1 s / 5 s of wall time
         ('thermal_model', [default_config('thermal_model.yaml'), *args.params],
-         {'use_sim_time': str(sim_clock).lower()}),
+         {'use_sim_time': str(sim_clock).lower(),
+          'joint_stale_s': repr(max(1.0, float(args.time_scale))),
+          'temperature_stale_s': repr(max(5.0, 5.0 * args.time_scale))}),
         ('duty_cycle_sim', [default_config('duty_cycle_sim.yaml'), *args.params],
          {'condition': f"'{args.condition}'", 'time_scale': repr(float(args.time_scale)),
           'publish_clock': str(sim_clock).lower(),

@@ -100,8 +100,13 @@ class ThermalModel(Node):
             + (' (found, restored if it fits the first stamp)' if self.twin.saved else ''))
 
     def _log(self, level: str, text: str) -> None:
-        logger = self.get_logger()
-        {'info': logger.info, 'warn': logger.warning, 'error': logger.error}[level](text)
+        logger = self.get_logger()  # rclpy wants one severity per call site
+        if level == 'info':
+            logger.info(text)
+        elif level == 'warn':
+            logger.warning(text)
+        else:
+            logger.error(text)
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -1,0 +1,236 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+ROS tests: the nodes in-process, the recorder killed with SIGKILL, bringup, replay.
+
+Each test run has its own ROS_DOMAIN_ID (conftest.py). The bringup test runs
+condition 2 for real at the default time scale (about 95 s).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState, Temperature
+from std_msgs.msg import Float64, Float64MultiArray
+
+from ballscrew_thermal.cli import main as cli_main
+from ballscrew_thermal.commands.ros import child_env
+from ballscrew_thermal.core.duty import Trajectory
+from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.params import load_conditions, load_machine
+from ballscrew_thermal.core.solver import simulate
+from ballscrew_thermal.io.bag import BagReader, read_bag
+from ballscrew_thermal.io.dataset import write_dataset
+from ballscrew_thermal.nodes.thermal_model import ThermalModel
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+def spin(executor, seconds, until=None):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.02)
+        if until is not None and until():
+            return True
+    return False
+
+
+def test_thermal_model_node_in_process(ros, tmp_path):
+    node = ThermalModel(parameter_overrides=[
+        Parameter('checkpoint_file', value=str(tmp_path / 'c.npz')),
+        Parameter('publish_rate_hz', value=20.0)])
+    src = rclpy.create_node('source')
+    got: dict[str, list] = {'offset': [], 'profile': [], 'cells': []}
+    src.create_subscription(Float64, '/axis/thermal/offset',
+                            lambda m: got['offset'].append(m.data), 100)
+    src.create_subscription(Float64MultiArray, '/axis/thermal/temperature_profile',
+                            lambda m: got['profile'].append(m), 10)
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    src.create_subscription(Float64MultiArray, '/axis/thermal/cell_positions',
+                            lambda m: got['cells'].append(m), QoSProfile(
+                                depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    joint = src.create_publisher(JointState, '/axis/joint_states', 100)
+    temp = src.create_publisher(Temperature, '/axis/temperature/nut', 10)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    executor.add_node(src)
+    assert spin(executor, 10.0, lambda: joint.get_subscription_count() > 0)
+    t0 = 1.7e9
+    for k in range(50):
+        msg = JointState(name=['x'], position=[0.3 + 0.001 * k])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(t0) + k // 10, (k % 10) * 10**8
+        joint.publish(msg)
+    bad = JointState(name=['y'], position=[0.3])
+    joint.publish(bad)
+    hot = Temperature(temperature=float('nan'))
+    hot.header.frame_id = 'nut'
+    temp.publish(hot)
+    assert spin(executor, 10.0, lambda: len(got['offset']) >= 50 and got['profile'])
+    assert got['cells'] and got['cells'][0].layout.dim[0].label == 's_m'
+    profile = got['profile'][-1]
+    assert profile.layout.dim[0].label == 'cell' and profile.layout.dim[0].size == 1800
+    spin(executor, 0.3)
+    assert node.twin.inputs['joint_states'].rejected == {'no_joint': 1}
+    assert node.twin.inputs['nut'].rejected == {'non_finite': 1}
+    node.close()
+    assert (tmp_path / 'c.npz').is_file()
+    executor.shutdown()
+    node.destroy_node()
+    src.destroy_node()
+
+
+def test_bad_parameter_is_a_clear_error(ros):
+    with pytest.raises(ParameterError, match='dx_m'):
+        ThermalModel(parameter_overrides=[Parameter('dx_m', value=5.0)])
+    with pytest.raises(ParameterError, match='solver'):
+        ThermalModel(parameter_overrides=[Parameter('solver', value='magic')])
+
+
+def test_node_process_exits_1_on_bad_params(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    theta: 0.1\n')
+    proc = subprocess.run(
+        [sys.executable, '-m', 'ballscrew_thermal.nodes.thermal_model', '--ros-args',
+         '--params-file', str(bad)], env=child_env(), capture_output=True, text=True,
+        timeout=60)
+    assert proc.returncode == 1
+    assert 'ERROR' in proc.stderr and 'theta' in proc.stderr
+    assert 'Traceback' not in proc.stderr
+
+
+def test_recorder_survives_sigkill(ros, tmp_path):
+    bag = tmp_path / 'bag'
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'ballscrew_thermal.cli', 'record', '-o', str(bag),
+         '/axis/joint_states'], env=child_env(), stdout=subprocess.PIPE, text=True)
+    src = rclpy.create_node('kill_source')
+    pub = src.create_publisher(JointState, '/axis/joint_states', 100)
+    executor = SingleThreadedExecutor()
+    executor.add_node(src)
+    try:
+        assert spin(executor, 20.0, lambda: pub.get_subscription_count() > 0)
+        spin(executor, 0.5)
+        sent = []
+        end = time.monotonic() + 3.0
+        k = 0
+        while time.monotonic() < end:
+            msg = JointState(name=['x'], position=[k * 1e-4], velocity=[0.0], effort=[0.0])
+            msg.header.stamp.sec = k
+            pub.publish(msg)
+            sent.append((time.monotonic(), k))
+            k += 1
+            spin(executor, 0.01)
+        kill_time = time.monotonic()
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        src.destroy_node()
+        if proc.poll() is None:
+            proc.kill()
+    assert cli_main(['recover', str(bag)]) == 0
+    stamps = {m.data.header.stamp.sec for m in read_bag(bag)}
+    older = [k for t, k in sent if t < kill_time - 1.0]
+    assert older and set(older) <= stamps
+
+
+def test_bringup_condition_2_matches_simulate(tmp_path, capfd):
+    bag = tmp_path / 'run'
+    env = child_env()
+    env['ROS_HOME'] = str(tmp_path / 'home')
+    proc = subprocess.run(
+        [sys.executable, '-m', 'ballscrew_thermal.cli', 'bringup', '--condition', '2',
+         '--record', str(bag)], env=env, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert '[thermal_model]' in proc.stdout and '[duty_cycle_sim]' in proc.stdout
+    topics = BagReader(bag).topics
+    for name in ('temperature_profile', 'growth_profile', 'offset', 'linear_compensation',
+                 'predicted/nut'):
+        assert f'/axis/thermal/{name}' in topics
+    joints = [m.data for m in read_bag(bag, topics=['/axis/joint_states'])]
+    offsets = [m.data.data for m in read_bag(bag, topics=['/axis/thermal/offset'])]
+    assert len(joints) > 10000 and offsets
+    start = joints[0].header.stamp.sec + joints[0].header.stamp.nanosec * 1e-9
+    end = joints[-1].header.stamp.sec + joints[-1].header.stamp.nanosec * 1e-9
+    cond = load_conditions()['2']
+    assert end - start == pytest.approx(cond.duration_s, abs=1.0)
+    machine = cond.apply(load_machine())
+    traj = Trajectory.from_condition(cond)
+    ref = simulate(machine, traj, np.arange(0.0, cond.duration_s + 1e-9, 60.0))
+    expected_m = ref.deviation_um([joints[-1].position[0]])[-1, 0] * 1e-6
+    assert abs(offsets[-1] - expected_m) < 1e-6
+    assert (tmp_path / 'home' / 'ballscrew_thermal' / 'thermal_model.checkpoint.npz').is_file()
+
+
+def test_bringup_fails_when_a_node_fails(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    dx_m: 7.0\n')
+    proc = subprocess.run(
+        [sys.executable, '-m', 'ballscrew_thermal.cli', 'bringup', '--params', str(bad)],
+        env=child_env(), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    assert 'dx_m' in proc.stdout and 'failed' in proc.stderr
+
+
+def test_replay_writes_all_outputs(tmp_path, capsys):
+    cond = load_conditions()['2']
+    t0 = 1.7e9
+    traj = Trajectory.from_condition(cond, start_s=t0)
+    t = t0 + np.arange(0.0, 600.0, 0.2)
+    tt = t0 + np.arange(0.0, 600.0, 1.0)
+    temps = {s: (tt, 20.0 + 0.001 * (tt - t0)) for s in ('nut', 'ambient_1', 'unknown_x')}
+    write_dataset(tmp_path / 'ds', joint_stamp_s=t, position_m=traj.position_m(t),
+                  temperatures=temps, sweeps=([t0 + 600.0] * 2, [0.0, 0.8], [1.0, 2.0]))
+    out = tmp_path / 'out'
+    assert cli_main(['replay', str(tmp_path / 'ds'), '--out', str(out), '--params',
+                     str(ROOT / 'config' / 'thermal_model.yaml')]) == 0
+    from rosbags.rosbag2 import Reader
+    with Reader(out) as reader:
+        topics = {c.topic for c in reader.connections}
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    for name in ('temperature_profile', 'growth_profile', 'cell_positions', 'offset',
+                 'linear_compensation', 'predicted/front_bearing', 'predicted/rear_bearing',
+                 'predicted/nut'):
+        assert counts[f'/axis/thermal/{name}'] > 0
+    assert {'/axis/joint_states', '/axis/temperature/nut', '/diagnostics'} <= topics
+    assert cli_main(['replay', str(tmp_path / 'ds'), '--out', str(out)]) == 1
+    assert 'exists already' in capsys.readouterr().err
+
+
+def test_corrupt_bag_is_a_clear_error(tmp_path, capsys):
+    (tmp_path / 'b').mkdir()
+    (tmp_path / 'b' / 'metadata.yaml').write_text(':: not yaml [')
+    assert cli_main(['play', str(tmp_path / 'b')]) == 1
+    assert 'metadata.yaml' in capsys.readouterr().err
+
+
+del os

@@ -37,6 +37,7 @@ from ballscrew_thermal.core.errors import ThermalModelError
 #: Modules that register subcommands, in the order they appear in ``--help``.
 COMMAND_MODULES = (
     'ballscrew_thermal.commands.sim',
+    'ballscrew_thermal.commands.loop',
     'ballscrew_thermal.commands.ros',
 )
 

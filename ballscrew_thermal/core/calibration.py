@@ -505,8 +505,6 @@ def rsm_calibrate(responses: Sequence[Responses], iterations: int = 20,
         xs = centre + z * half
         ys = np.array([objective_at(cache, fitter, x) for x in xs])
         evaluations += len(xs)
-        # fit the log of the objective: positive, and closer to quadratic far from
-        # the minimum; R^2 is reported on the objective itself
         terms = quadratic_terms(z)
         beta, *_ = np.linalg.lstsq(terms, ys, rcond=None)
         pred = terms @ beta

@@ -1,0 +1,311 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Subcommands of the closed loop (issue 4).
+
+``plant`` writes a synthetic data set, ``calibrate`` runs the RSM of Section
+3.2 and the direct fit, ``close-loop`` calibrates, traces the residual to an
+effect and reports before and after, ``close-loop-bench`` runs the loop over
+plant data sets with each effect injected and prints the target table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+import tempfile
+import time
+from typing import Any, Sequence
+
+import numpy as np
+import yaml
+
+from ballscrew_thermal.core import calibration as cal
+from ballscrew_thermal.core import diagnosis, plant
+from ballscrew_thermal.core.errors import CalibrationError
+from ballscrew_thermal.core.params import load_conditions, load_machine, machine_to_mapping
+from ballscrew_thermal.core.response import observations_from_dataset, Responses
+
+LOG = logging.getLogger(__name__)
+MODEL_DX_M = 0.005
+MODEL_DT_S = 30.0
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f'{text} is not a positive number')
+    return value
+
+
+def register(subparsers: Any) -> None:
+    """Add plant, calibrate, close-loop and close-loop-bench."""
+    p = subparsers.add_parser('plant', help='write a synthetic data set (plant simulator)')
+    p.add_argument('--condition', required=True, help="working condition ('1'..'5')")
+    p.add_argument('--effects', default='', help='NAME[:k=v...],... injected effects')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--out', required=True, type=Path, help='data-set directory')
+    p.add_argument('--machine', type=Path, default=None, help='machine file (truth)')
+    p.add_argument('--dx-m', type=_positive, default=0.001, help='plant cell size [m]')
+    p.add_argument('--dt-s', type=_positive, default=10.0, help='plant step [s]')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.set_defaults(func=run_plant)
+
+    c = subparsers.add_parser('calibrate', help='RSM calibration of x1..x4 (Section 3.2)')
+    c.add_argument('datasets', nargs='+', type=Path)
+    c.add_argument('--out', required=True, type=Path)
+    c.add_argument('--machine', type=Path, default=None)
+    c.set_defaults(func=run_calibrate)
+
+    loop = subparsers.add_parser('close-loop', help='calibrate, trace the residual, refit')
+    loop.add_argument('--train', nargs='+', required=True, type=Path)
+    loop.add_argument('--test', nargs='+', required=True, type=Path)
+    loop.add_argument('--out', required=True, type=Path)
+    loop.add_argument('--machine', type=Path, default=None)
+    loop.add_argument('--max-effects', type=int, default=2)
+    loop.set_defaults(func=run_close_loop)
+
+    b = subparsers.add_parser('close-loop-bench', help='the loop over plant data sets')
+    b.add_argument('--cases', default='none,ambient_drift,sensor_lag,motor_heat,'
+                   'friction_temperature,structure_growth,sensor_lag+structure_growth,hot_spot',
+                   help='comma-separated cases; effects of a case joined by +')
+    b.add_argument('--seed', type=int, default=1)
+    b.add_argument('--in-memory', action='store_true',
+                   help='skip writing and reading the bags (loop only)')
+    b.set_defaults(func=run_bench)
+
+
+# ----------------------------------------------------------------- helpers
+
+def _responses(paths: Sequence[Path], machine: Any) -> list[Responses]:
+    from ballscrew_thermal.io.dataset import load_dataset
+    out = []
+    for path in paths:
+        obs = observations_from_dataset(load_dataset(path), machine)
+        out.append(Responses(machine, obs, dx_m=MODEL_DX_M, dt_s=MODEL_DT_S))
+    return out
+
+
+def run_plant(args: argparse.Namespace) -> int:
+    """Write one plant data set."""
+    from ballscrew_thermal.io.dataset import write_dataset
+    machine = load_machine(args.machine)
+    conditions = load_conditions()
+    if args.condition not in conditions:
+        raise CalibrationError(f'--condition: {args.condition!r} is not one of '
+                               f'{", ".join(conditions)}')
+    data = plant.run_plant(machine, conditions[args.condition], plant.parse_effects(
+        args.effects), seed=args.seed, settings=plant.PlantSettings(dx_m=args.dx_m,
+                                                                    dt_s=args.dt_s))
+    write_dataset(args.out, storage=args.storage, **data)
+    print(f'wrote {args.out}')
+    return 0
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    """RSM and direct calibration; writes calibration.json and calibrated.yaml."""
+    machine = load_machine(args.machine)
+    resp = _responses(args.datasets, machine)
+    t0 = time.perf_counter()
+    rsm = cal.rsm_calibrate(resp)
+    direct = cal.fit(resp)
+    checked = {name: [cal.simulated_objective(machine, f, r.obs, dx_m=MODEL_DX_M,
+                                              dt_s=MODEL_DT_S) for r in resp]
+               for name, f in (('rsm', rsm.optimum), ('direct', direct))}
+    best = rsm.optimum if sum(checked['rsm']) <= sum(checked['direct']) else direct
+    out = {
+        'datasets': [str(p) for p in args.datasets],
+        'rsm': {'params': dict(rsm.optimum.boundary), 'r2': list(rsm.r2),
+                'regions': [list(map(list, b)) for b in rsm.boxes],
+                'surface_at_optimum': rsm.surface_value,
+                'objective_superposition': rsm.optimum.objective,
+                'objective_simulated': checked['rsm'], 'model_runs': rsm.evaluations},
+        'direct': {'params': dict(direct.boundary), 'objective': direct.objective,
+                   'objective_simulated': checked['direct']},
+        'difference_percent': {k: 100.0 * (rsm.optimum.boundary[k] / direct.boundary[k] - 1.0)
+                               for k in direct.boundary},
+        'table3_after': {'q_front_w_per_m2': 1788.6, 'q_rear_w_per_m2': 1027.3,
+                         'q_nut_w_per_m2': 605.7, 'h_forced_w_per_m2_k': 67.2},
+        'seconds': time.perf_counter() - t0,
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / 'calibration.json').write_text(json.dumps(out, indent=2), encoding='utf8')
+    _write_model(args.out / 'calibrated.yaml', best.machine(machine))
+    print(json.dumps({'rsm': out['rsm']['params'], 'direct': out['direct']['params']},
+                     indent=1))
+    return 0
+
+
+def _write_model(path: Path, machine: Any) -> None:
+    with path.open('w', encoding='utf8') as stream:
+        stream.write('# machine model written by ballscrew-thermal (effects included)\n')
+        yaml.safe_dump(machine_to_mapping(machine), stream, sort_keys=False)
+
+
+def run_close_loop(args: argparse.Namespace) -> int:
+    """The loop of issue 4 item 5; writes report.json, report.md, model.yaml."""
+    machine = load_machine(args.machine)
+    train = _responses(args.train, machine)
+    test = _responses(args.test, machine)
+    report, base, final = diagnosis.close_loop(train, test, args.max_effects)
+    report['train'] = [str(p) for p in args.train]
+    report['test'] = [str(p) for p in args.test]
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / 'report.json').write_text(json.dumps(report, indent=2), encoding='utf8')
+    _write_model(args.out / 'model.yaml', final.machine(machine))
+    write_report_md(args.out, report, train + test, base, final)
+    print(f"verdict: {report['verdict']}; effects: "
+          f"{', '.join(e['name'] for e in report['effects']) or 'none'}")
+    return 0
+
+
+def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses],
+                    base: cal.Fit, final: cal.Fit) -> None:
+    """Report with plots: residual over time and along the axis, measured vs model."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    chans = ('front_bearing', 'rear_bearing', 'nut', 'deviation')
+    fig, axes = plt.subplots(len(chans), 2, figsize=(12, 10), sharex=True)
+    for r in resp:
+        y = cal._target(r)  # noqa: SLF001
+        for col, f in enumerate((base, final)):
+            rows = cal.predict_rows(r, f)
+            for k, ch in enumerate(chans):
+                if ch in r.slices:
+                    sl = r.slices[ch]
+                    axes[k, col].plot(r.obs.times(ch) / 3600.0, rows[sl] - y[sl], '.',
+                                      ms=1, label=Path(r.obs.name).name)
+    for k, ch in enumerate(chans):
+        axes[k, 0].set_ylabel(f'{ch} residual [{"um" if ch == "deviation" else "degC"}]')
+    axes[0, 0].set_title('before (paper model)')
+    axes[0, 1].set_title('after (effects added)')
+    axes[-1, 0].set_xlabel('time [h]')
+    axes[-1, 1].set_xlabel('time [h]')
+    axes[0, 1].legend(fontsize=6, markerscale=6)
+    fig.tight_layout()
+    fig.savefig(out / 'residual_time.png', dpi=80)
+    plt.close(fig)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
+    for r in resp:
+        if 'deviation' not in r.slices:
+            continue
+        y = cal._target(r)  # noqa: SLF001
+        sl = r.slices['deviation']
+        last = r.obs.times('deviation') == r.obs.sweep_t_s[int(np.argmax(
+            [np.max(np.abs(d)) for d in r.obs.deviation_um]))]
+        for col, f in enumerate((base, final)):
+            res = (cal.predict_rows(r, f)[sl] - y[sl])[last]
+            axes[col].plot(r.dev_x[last], res, 'o-', label=Path(r.obs.name).name)
+    axes[0].set_title('deviation residual along the axis, largest sweep (before)')
+    axes[1].set_title('after')
+    for a in axes:
+        a.set_xlabel('axis x [m]')
+    axes[0].set_ylabel('model - measured [um]')
+    axes[1].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(out / 'residual_axis.png', dpi=80)
+    plt.close(fig)
+    fig, axes = plt.subplots(len(chans), 1, figsize=(10, 10), sharex=True)
+    for r in resp[-2:]:
+        y = cal._target(r)  # noqa: SLF001
+        rows = cal.predict_rows(r, final)
+        for k, ch in enumerate(chans):
+            if ch in r.slices:
+                sl = r.slices[ch]
+                t = r.obs.times(ch) / 3600.0
+                axes[k].plot(t, y[sl], '.', ms=1, color='0.6')
+                axes[k].plot(t, rows[sl], '-', lw=1, label=Path(r.obs.name).name)
+                axes[k].set_ylabel(f'{ch} rise')
+    axes[0].set_title('measured (grey) vs model after (lines), last data sets')
+    axes[-1].set_xlabel('time [h]')
+    fig.tight_layout()
+    fig.savefig(out / 'measured_vs_model.png', dpi=80)
+    plt.close(fig)
+    lines = ['# Closed-loop report', '', f"Verdict: **{report['verdict']}**", '']
+    for e in report['effects']:
+        loc = f", location {e['location_m']} m" if 'location_m' in e else ''
+        lines.append(f"- {e['name']}: {e['params']}{loc}; {e['evidence']}")
+    lines += ['', '| channel (test sets) | before | after |', '|---|---|---|']
+    for key, val in report['baseline']['rmse'].items():
+        lines.append(f"| RMSE {key} | {val:.3f} | {report['after']['rmse'][key]:.3f} |")
+    lines.append(f"| peak deviation error um | {report['baseline']['peak_deviation_error_um']}"
+                 f" | {report['after']['peak_deviation_error_um']} |")
+    lines += ['', '![residual over time](residual_time.png)', '',
+              '![residual along the axis](residual_axis.png)', '',
+              '![measured vs model](measured_vs_model.png)', '']
+    (out / 'report.md').write_text('\n'.join(lines), encoding='utf8')
+
+
+# ----------------------------------------------------------------- bench
+
+def bench_case(machine: Any, effects: dict[str, dict[str, float]], seed: int,
+               in_memory: bool) -> tuple[dict[str, Any], float]:
+    """Plant data sets of conditions 1-5, loop trained on 1, 2, 4 and tested on 3, 5."""
+    from ballscrew_thermal.io.dataset import load_dataset, write_dataset
+    conditions = load_conditions()
+    datas = {n: plant.run_plant(machine, conditions[n], effects, seed=seed + i)
+             for i, n in enumerate(('1', '2', '4', '3', '5'))}
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = {}
+        if not in_memory:
+            for n, d in datas.items():
+                paths[n] = write_dataset(Path(tmp) / f'cond{n}', **d)
+        t0 = time.perf_counter()
+        resp = {}
+        for n, d in datas.items():
+            ds = plant.as_dataset(d, f'cond{n}') if in_memory else load_dataset(paths[n])
+            resp[n] = Responses(machine, observations_from_dataset(ds, machine),
+                                dx_m=MODEL_DX_M, dt_s=MODEL_DT_S)
+        report, _, _ = diagnosis.close_loop([resp['1'], resp['2'], resp['4']],
+                                            [resp['3'], resp['5']])
+        return report, time.perf_counter() - t0
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    """Print the target table of issue 4."""
+    machine = load_machine()
+    header = ('| injected | found | verdict | dev RMSE um before/after | sensor RMSE degC '
+              'before/after (worst) | peak dev err um | loop s | ok |')
+    print(header)
+    print('|' + '---|' * 8)
+    failures = 0
+    for case in filter(None, args.cases.split(',')):
+        names = [] if case == 'none' else case.split('+')
+        effects = plant.parse_effects(','.join(names))
+        report, seconds = bench_case(machine, effects, args.seed, args.in_memory)
+        found = [e['name'] for e in report['effects']]
+        b, a = report['baseline']['rmse'], report['after']['rmse']
+        worst_b = max(v for k, v in b.items() if k.endswith('_C'))
+        worst_a = max(v for k, v in a.items() if k.endswith('_C'))
+        if case == 'none':
+            right = report['verdict'] == 'none'
+        elif names == ['hot_spot']:
+            loc = report['effects'][-1].get('location_m', [np.nan, np.nan]) if found else [
+                np.nan, np.nan]
+            s = effects['hot_spot']['s_m']
+            right = 'unexplained_source' in found and loc[0] - 0.1 <= s <= loc[1] + 0.1
+            found = [f'{f} {loc}' if f == 'unexplained_source' else f for f in found]
+        else:
+            right = sorted(found) == sorted(names)
+        ok = right and a['deviation_um'] <= 1.0 and worst_a <= 0.1 and seconds <= 60.0
+        failures += not ok
+        print(f"| {case} | {', '.join(map(str, found)) or '-'} | {report['verdict']} | "
+              f"{b['deviation_um']:.2f} / {a['deviation_um']:.2f} | {worst_b:.3f} / "
+              f"{worst_a:.3f} | {report['after']['peak_deviation_error_um']:.2f} | "
+              f"{seconds:.1f} | {'yes' if ok else 'NO'} |", flush=True)
+    return 0 if failures == 0 else 1

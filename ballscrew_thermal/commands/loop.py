@@ -157,7 +157,7 @@ def _write_model(path: Path, machine: Any) -> None:
 
 
 def run_close_loop(args: argparse.Namespace) -> int:
-    """The loop of issue 4 item 5; writes report.json, report.md, model.yaml."""
+    """Run the loop of issue 4 item 5; write report.json, report.md, model.yaml."""
     machine = load_machine(args.machine)
     train = _responses(args.train, machine)
     test = _responses(args.test, machine)

@@ -84,3 +84,30 @@ def test_simulate_every_paper_condition(tmp_path, name):
     assert temps.min() >= 20.0 - 1e-9  # nothing cools below ambient
     assert np.all(np.diff(np.array(summary['deviation_um'])[-1]) > -1e-9)  # grows outwards
     assert (out / 'temperature_deviation.png').exists() and (out / 'sensors.png').exists()
+
+
+def test_simulate_runs_a_model_with_effects_as_it_is(tmp_path):
+    """A model.yaml with effects (as close-loop writes it) changes what simulate reports."""
+    import yaml
+    from ballscrew_thermal.core.params import default_config
+    data = yaml.safe_load(default_config('dk1200_x_axis.yaml').read_text())
+    data['effects'] = {'structure_growth': {'coeff_um_per_m': 10.0, 'tau_s': 600.0},
+                       'sensor_lag': {'tau_s': 300.0, 'gain': 0.5}}
+    model = tmp_path / 'model.yaml'
+    model.write_text(yaml.safe_dump(data))
+    runs = {}
+    for name, extra in (('plain', []), ('effects', ['--config', str(model)])):
+        out = tmp_path / name
+        assert main(['simulate', '--condition', '2', '--dx', '0.004', '--no-plots',
+                     '--out', str(out), *extra]) == 0
+        runs[name] = json.loads((out / 'summary.json').read_text())
+    plain, eff = runs['plain'], runs['effects']
+    # structure growth: + 10 um/m * x once the activity (tau 600 s) has settled after 3 h
+    added = np.array(eff['deviation_um'][-1]) - np.array(plain['deviation_um'][-1])
+    assert added == pytest.approx(10.0 * np.array(plain['targets_m']), abs=0.01)
+    # the screw itself is the same; the housing sensor sees half the shaft's rise
+    assert eff['E_um'] == plain['E_um']
+    rise_plain = plain['sensors']['front_bearing'][-1] - 20.0
+    rise_eff = eff['sensors']['front_bearing'][-1] - 20.0
+    assert rise_eff == pytest.approx(0.5 * rise_plain, rel=0.01)
+    assert eff['effects']['structure_growth']['coeff_um_per_m'] == 10.0

@@ -23,11 +23,12 @@ display and importing the package stays cheap.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
-from ballscrew_thermal.core.solver import SimulationResult
+if TYPE_CHECKING:
+    from ballscrew_thermal.commands.sim import ConditionRun
 
 
 def pyplot() -> Any:
@@ -38,17 +39,18 @@ def pyplot() -> Any:
     return plt
 
 
-def plot_simulation(res: SimulationResult, pick: np.ndarray, targets_m: np.ndarray,
-                    out: Path, title: str = '') -> list[str]:
+def plot_simulation(run: ConditionRun, targets_m: np.ndarray, out: Path,
+                    title: str = '') -> list[str]:
     """Write temperature / deviation (Fig. 10-11 style) and sensor plots; return names."""
     plt = pyplot()
+    res, pick = run.result, run.pick
     m = res.machine
     fig, (ax_t, ax_d) = plt.subplots(1, 2, figsize=(12, 4.6), constrained_layout=True)
     colours = plt.cm.viridis(np.linspace(0.1, 0.9, len(pick)))
     for i, c in zip(pick, colours):
         label = f'{res.t_s[i] / 3600:g} h'
         ax_t.plot(1e3 * res.s_m, res.temperature_c[i], color=c, label=label)
-        ax_d.plot(1e3 * targets_m, res.deviation_um(targets_m)[i], 'o-', color=c, ms=3,
+        ax_d.plot(1e3 * targets_m, run.deviation_um[i], 'o-', color=c, ms=3,
                   label=label)
     start, ln = m.screw.travel_start_m, m.nut.length_m
     ax_t.axvspan(1e3 * start, 1e3 * (start + m.screw.travel_m + ln), color='0.92', zorder=0,
@@ -65,10 +67,10 @@ def plot_simulation(res: SimulationResult, pick: np.ndarray, targets_m: np.ndarr
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
-    for name, series in res.sensors_c.items():
+    for name, series in run.sensors_c.items():
         ax.plot(res.t_s / 3600.0, series, label=name.replace('_', ' '))
     ax.set(xlabel='time [h]', ylabel='model temperature [degC]',
-           title='Model temperature at the sensors (shaft under bearing / nut)')
+           title='Model sensor readings (shaft under bearing / nut, effects applied)')
     ax.grid(alpha=0.3)
     ax.legend()
     fig.savefig(out / 'sensors.png', dpi=110)

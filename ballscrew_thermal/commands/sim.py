@@ -32,6 +32,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ballscrew_thermal.core import effects
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import (
@@ -129,25 +130,40 @@ def resolve_condition(args: argparse.Namespace) -> tuple[MachineModel, Condition
     return cond.apply(machine), cond
 
 
+@dataclasses.dataclass(frozen=True)
+class ConditionRun:
+    """A simulated condition: the field, and the outputs with the machine's effects."""
+
+    result: SimulationResult        #: temperature and screw growth on the 60 s grid
+    pick: np.ndarray                #: indices of the output times in ``result.t_s``
+    sensors_c: dict[str, np.ndarray]  #: sensor readings (``sensor_lag`` applied)
+    deviation_um: np.ndarray        #: (times, DEVIATION_TARGETS_M) incl. ``structure_growth``
+
+
 def run_condition(machine: MachineModel, cond: Condition, out_times: list[float], *,
                   solver: str = 'implicit', dx_m: float = DEFAULT_DX_M,
-                  dt_s: float | None = None, progress: bool = False
-                  ) -> tuple[SimulationResult, np.ndarray]:
-    """Simulate a condition on a 60 s time grid that contains the output times."""
+                  dt_s: float | None = None, progress: bool = False) -> ConditionRun:
+    """Simulate a condition, effects included, on a 60 s grid holding the output times."""
     grid = np.arange(0.0, cond.duration_s + 1e-9, TIME_SERIES_STEP_S)
     times = np.unique(np.concatenate((grid[1:], out_times, [cond.duration_s])))
     times = times[(times > 0.0) & (times <= cond.duration_s + 1e-9)]
-    res = simulate(machine, Trajectory.from_condition(cond), times, solver=solver, dx_m=dx_m,
-                   dt_s=dt_s, progress=progress)
-    pick = np.searchsorted(times, out_times)
-    return res, pick
+    traj = Trajectory.from_condition(cond)
+    model = ScrewModel(machine, solver=solver, dx_m=dx_m, dt_s=dt_s)
+    kw = effects.model_kwargs(machine, traj, model.faces_m)
+    ambient = kw.pop('ambient')
+    if kw:
+        model = ScrewModel(machine, solver=solver, dx_m=dx_m, dt_s=dt_s, **kw)
+    res = simulate(machine, traj, times, model=model, ambient=ambient, progress=progress)
+    sensors, dev = effects.apply_outputs(
+        machine, traj, {k: (res.t_s, v) for k, v in res.sensors_c.items()}, res.t_s,
+        DEVIATION_TARGETS_M, res.deviation_um(DEVIATION_TARGETS_M))
+    return ConditionRun(res, np.searchsorted(times, out_times), sensors, dev)
 
 
-def summary_dict(res: SimulationResult, pick: np.ndarray, cond: Condition,
-                 args: argparse.Namespace) -> dict[str, Any]:
+def summary_dict(run: ConditionRun, cond: Condition, args: argparse.Namespace
+                 ) -> dict[str, Any]:
     """Build the ``summary.json`` content (keys documented in the README)."""
-    growth = res.growth_m
-    dev = res.deviation_um(DEVIATION_TARGETS_M)
+    res, pick = run.result, run.pick
     return {
         'condition': cond.name,
         'description': cond.description,
@@ -155,13 +171,14 @@ def summary_dict(res: SimulationResult, pick: np.ndarray, cond: Condition,
         'dx_m': float(res.s_m[1] - res.s_m[0]),
         'dt_s': args.dt,
         'boundary': dict(res.machine.boundary.__dict__),
+        'effects': {k: dict(v) for k, v in res.machine.effects.items()},
         's_m': res.s_m.round(6).tolist(),
         't_s': res.t_s[pick].tolist(),
         'T_C': res.temperature_c[pick].round(5).tolist(),
-        'E_um': (1e6 * growth[pick]).round(4).tolist(),
-        'sensors': {k: v[pick].round(5).tolist() for k, v in res.sensors_c.items()},
+        'E_um': (1e6 * res.growth_m[pick]).round(4).tolist(),
+        'sensors': {k: v[pick].round(5).tolist() for k, v in run.sensors_c.items()},
         'targets_m': DEVIATION_TARGETS_M.tolist(),
-        'deviation_um': dev[pick].round(4).tolist(),
+        'deviation_um': run.deviation_um[pick].round(4).tolist(),
         'nut_x_m': res.nut_x_m[pick].round(6).tolist(),
         'energy_j': {k: round(v, 3) for k, v in res.energy.items()},
     }
@@ -179,17 +196,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise ParameterError(f'--times: condition {cond.name} lasts only '
                                  f'{cond.duration_s:g} s')
     t0 = time.perf_counter()
-    res, pick = run_condition(machine, cond, out_times, solver=args.solver, dx_m=args.dx,
-                              dt_s=args.dt, progress=args.progress)
+    run = run_condition(machine, cond, out_times, solver=args.solver, dx_m=args.dx,
+                        dt_s=args.dt, progress=args.progress)
+    res = run.result
     elapsed = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)
-    summary = summary_dict(res, pick, cond, args)
+    summary = summary_dict(run, cond, args)
     summary['elapsed_s'] = round(elapsed, 4)
     (args.out / 'summary.json').write_text(json.dumps(summary, indent=1))
     written = ['summary.json']
     if not args.no_plots:
         from ballscrew_thermal.commands.plots import plot_simulation
-        written += plot_simulation(res, pick, DEVIATION_TARGETS_M, args.out,
+        written += plot_simulation(run, DEVIATION_TARGETS_M, args.out,
                                    title=f'Condition {cond.name}: {cond.description}')
     last = summary['deviation_um'][-1]
     band = _moving_range_mask(res.machine, cond, res.s_m)

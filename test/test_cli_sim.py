@@ -111,3 +111,15 @@ def test_simulate_runs_a_model_with_effects_as_it_is(tmp_path):
     rise_eff = eff['sensors']['front_bearing'][-1] - 20.0
     assert rise_eff == pytest.approx(0.5 * rise_plain, rel=0.01)
     assert eff['effects']['structure_growth']['coeff_um_per_m'] == 10.0
+
+
+def test_simulate_stops_at_the_last_output_time(tmp_path, capsys):
+    out = tmp_path / 'early'
+    assert main(['simulate', '--condition', '1', '--times', '0,600', '--dx', '0.002',
+                 '--no-plots', '--out', str(out)]) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['t_s'] == [0.0, 600.0]
+    assert max(summary['T_C'][0]) == 20.0 and summary['deviation_um'][0][-1] == 0.0
+    printed = capsys.readouterr().out
+    peak = max(summary['T_C'][1])
+    assert f'at 600 s: peak {peak:.2f} degC' in printed

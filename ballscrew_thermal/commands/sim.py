@@ -78,7 +78,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='output times [s], comma separated (default: every 1800 s and the end)')
     p.add_argument('--out', required=True, type=Path, help='output directory')
     p.add_argument('--no-plots', action='store_true', help='write summary.json only')
-    p.add_argument('--progress', action='store_true', help='show a progress bar')
+    p.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
+                   help='progress bar (default: when stderr is a terminal)')
     p.set_defaults(func=cmd_simulate)
 
     b = sub.add_parser('bench', help='speed and accuracy of the solvers, side by side',
@@ -142,11 +143,12 @@ class ConditionRun:
 
 def run_condition(machine: MachineModel, cond: Condition, out_times: list[float], *,
                   solver: str = 'implicit', dx_m: float = DEFAULT_DX_M,
-                  dt_s: float | None = None, progress: bool = False) -> ConditionRun:
+                  dt_s: float | None = None, progress: bool | None = False) -> ConditionRun:
     """Simulate a condition, effects included, on a 60 s grid holding the output times."""
-    grid = np.arange(0.0, cond.duration_s + 1e-9, TIME_SERIES_STEP_S)
-    times = np.unique(np.concatenate((grid[1:], out_times, [cond.duration_s])))
-    times = times[(times > 0.0) & (times <= cond.duration_s + 1e-9)]
+    end = max(out_times)
+    grid = np.arange(0.0, end + 1e-9, TIME_SERIES_STEP_S)
+    times = np.unique(np.concatenate((grid[1:], out_times)))
+    times = times[times >= 0.0]
     traj = Trajectory.from_condition(cond)
     model = ScrewModel(machine, solver=solver, dx_m=dx_m, dt_s=dt_s)
     kw = effects.model_kwargs(machine, traj, model.faces_m)

@@ -507,13 +507,15 @@ class SimulationResult:
 def simulate(machine: MachineModel, trajectory: Trajectory, times_s: Iterable[float], *,
              solver: str = 'implicit', dx_m: float = DEFAULT_DX_M, dt_s: float | None = None,
              theta: float = DEFAULT_THETA, ambient: Ambient | None = None,
-             progress: bool = False, model: ScrewModel | None = None) -> SimulationResult:
+             progress: bool | None = False, model: ScrewModel | None = None
+             ) -> SimulationResult:
     """
     Run the model along a trajectory and keep the state at the output times.
 
     ``times_s`` are absolute times on the trajectory's clock, increasing, not
     before the model's start (time 0, or ``model.time_s`` when a prepared
-    model is passed).
+    model is passed). ``progress``: True shows a progress bar, None shows one
+    when stderr is a terminal.
     """
     mdl = model if model is not None else ScrewModel(
         machine, solver=solver, dx_m=dx_m, dt_s=dt_s, theta=theta)
@@ -544,8 +546,9 @@ def simulate(machine: MachineModel, trajectory: Trajectory, times_s: Iterable[fl
                 'stored_j': stored})
 
 
-def _progress(total: int, enabled: bool, desc: str):  # noqa: ANN202 - tqdm or None
-    if not enabled:
+def _progress(total: int, enabled: bool | None, desc: str):  # noqa: ANN202 - tqdm or None
+    if enabled is False:
         return None
     from tqdm import tqdm
-    return tqdm(total=total, desc=desc, unit='output', leave=False)
+    return tqdm(total=total, desc=desc, unit='output', leave=False,
+                disable=None if enabled is None else False)

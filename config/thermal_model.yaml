@@ -31,3 +31,5 @@
     restore_checkpoint: true
     reference_position_m: 0.0       # reference x of linear_compensation
     log_period_s: 5.0               # at most one log line per input and reason this often
+    max_offset_m: 0.0003            # published offset magnitude is clamped to this (m)
+    max_offset_rate_m_per_s: 0.00005  # and its change per stamp second (slew limit, m/s)

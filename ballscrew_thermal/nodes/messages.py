@@ -176,14 +176,20 @@ def output_topics(params: TwinParams, sensors: Iterable[str]) -> dict[str, str]:
 
 def output_messages(kit: MessageKit, params: TwinParams,
                     outputs: Outputs) -> list[tuple[str, Any]]:
-    """Build the periodic output messages of one model state, as (topic, message)."""
+    """
+    Build the periodic output messages of one model state, as (topic, message).
+
+    An offset or compensation the guard withheld (None) gets no message.
+    """
     out = [
         (params.topic('temperature_profile'), float_array(kit, outputs.temperature_c, 'cell')),
         (params.topic('growth_profile'), float_array(kit, outputs.growth_m, 'cell')),
-        (params.topic('offset'), float64(kit, outputs.offset_m)),
-        (params.topic('linear_compensation'),
-         float_array(kit, outputs.compensation, ','.join(COMPENSATION_LABELS))),
     ]
+    if outputs.offset_m is not None:
+        out.append((params.topic('offset'), float64(kit, outputs.offset_m)))
+    if outputs.compensation is not None:
+        out.append((params.topic('linear_compensation'),
+                    float_array(kit, outputs.compensation, ','.join(COMPENSATION_LABELS))))
     for sensor, value in outputs.predicted_c.items():
         out.append((params.topic(f'predicted/{sensor}'),
                     temperature(kit, outputs.stamp_s, sensor, value)))

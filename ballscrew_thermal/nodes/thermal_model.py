@@ -42,7 +42,7 @@ from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.ros_params import declare_params
 from ballscrew_thermal.nodes.runtime import run_node
 from ballscrew_thermal.nodes.twin import (
-    default_checkpoint_path, predicted_sensors, Twin, TwinParams)
+    default_checkpoint_path, JOINT_INPUT, predicted_sensors, Twin, TwinParams)
 
 #: Queue depth of the inputs: a burst of this many messages is not dropped.
 INPUT_DEPTH = 1000
@@ -69,7 +69,8 @@ class ThermalModel(Node):
         self.params = declare_params(self, TwinParams)
         p = self.params
         path = p.checkpoint_file or default_checkpoint_path(self.get_name())
-        self.twin = Twin(p, log=self._log, checkpoint_path=path)
+        self.twin = Twin(p, log=self._log, checkpoint_path=path,
+                         source=f'node {self.get_fully_qualified_name()} parameters: ')
         self.kit = messages.rclpy_kit()
         self._pubs: dict[str, Any] = {}
         for topic, typename in messages.output_topics(p, predicted_sensors()).items():
@@ -111,24 +112,26 @@ class ThermalModel(Node):
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _on_joint_state(self, data: bytes) -> None:
+    def _on_joint_state(self, data: bytes, info: dict[str, Any]) -> None:
+        self.twin.note_sequence(JOINT_INPUT, info.get('publication_sequence_number'))
         verdict = self.twin.on_joint_state_cdr(data, self._now_s())
         if verdict.accepted and self.params.offset_on_joint_state:
-            self._pubs[self._offset_topic].publish(
-                messages.float64(self.kit, self.twin.offset_m()))
+            value = self.twin.safe_offset()
+            if value is not None:  # withheld: no offset rather than a wrong one
+                self._pubs[self._offset_topic].publish(messages.float64(self.kit, value))
 
-    def _on_temperature(self, sensor: str, data: bytes) -> None:
+    def _on_temperature(self, sensor: str, data: bytes, info: dict[str, Any]) -> None:
+        self.twin.note_sequence(sensor, info.get('publication_sequence_number'))
         self.twin.on_temperature_cdr(sensor, data, self._now_s())
 
     def publish_outputs(self) -> None:
         """Advance the model through the buffered samples and publish the outputs."""
         self.twin.update()
-        outputs = self.twin.outputs()
+        outputs = self.twin.outputs(guard_offset=not self.params.offset_on_joint_state)
         if outputs is None:
             return
         for topic, msg in messages.output_messages(self.kit, self.params, outputs):
-            if topic != self._offset_topic or not self.params.offset_on_joint_state:
-                self._pubs[topic].publish(msg)
+            self._pubs[topic].publish(msg)
 
     def publish_diagnostics(self) -> None:
         """Publish the per-input health and model state."""
@@ -141,8 +144,7 @@ class ThermalModel(Node):
         try:
             ckpt = self.twin.save()
         except OSError as err:
-            self.get_logger().error(f'cannot write checkpoint {self.twin.checkpoint_path}: '
-                                    f'{err}')
+            self.get_logger().error(f'{self.twin.checkpoint_error or err}; the model runs on')
             return
         if ckpt is not None:
             self.get_logger().debug(f'checkpoint of stamp {ckpt.time_s:.3f} s written')

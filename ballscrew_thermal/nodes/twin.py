@@ -62,6 +62,7 @@ import numpy as np
 
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
 from ballscrew_thermal.core.params import (
     _opt, _q, from_mapping, load_machine, machine_to_mapping, MachineModel)
 from ballscrew_thermal.core.solver import ScrewModel, SENSORS, SOLVERS
@@ -83,6 +84,9 @@ JOINT_INPUT = 'joint_states'
 COMPENSATION_POINTS = 81
 #: Pending axis samples after which the model is advanced without waiting.
 MAX_PENDING = 10000
+#: Outputs a controller applies: bounded by the guard, withheld when the model is bad.
+OUTPUT_GUARDED = ('offset', 'linear_compensation')
+_GUARD_RANK = {'ok': 0, 'warn': 1, 'error': 2}
 
 Log = Callable[[str, str], None]
 
@@ -139,6 +143,12 @@ class TwinParams:
     log_period_s: float = _q('s', 0.0, 3600.0,
                              'at most one log line per input and reason this often',
                              default=5.0)
+    max_offset_m: float = _q('m', 1e-6, 0.01,
+                             'largest offset magnitude published (larger: clamped)',
+                             default=300e-6)
+    max_offset_rate_m_per_s: float = _q(
+        'm/s', 1e-9, 0.01, 'largest change of the published offset per stamp second '
+        '(slew limit; includes the change from axis motion)', default=50e-6)
 
     def __post_init__(self) -> None:
         """Check the non-numeric fields."""
@@ -192,6 +202,9 @@ class InputHealth:
     stale: bool | None = None
     went_stale: bool = False
     reported_rejected: int = 0
+    lost: int = 0                   #: messages missed (gaps in the publisher's sequence)
+    reported_lost: int = 0
+    last_sequence: int | None = None
 
     @property
     def rejected_total(self) -> int:
@@ -208,16 +221,30 @@ class DiagStatus(NamedTuple):
     values: tuple[tuple[str, str], ...]
 
 
+@dataclass
+class OutputHealth:
+    """What the guard did to one controller-facing output (offset or compensation)."""
+
+    name: str
+    published: int = 0
+    limited: int = 0                #: clamped or slew-limited
+    withheld: int = 0
+    last_level: str = 'ok'          #: of the latest verdict: 'ok', 'warn' or 'error'
+    last_reason: str = ''           #: of the latest warn/error verdict
+    worst_since_report: str = 'ok'
+    last_value_m: float = math.nan
+
+
 @dataclass(frozen=True)
 class Outputs:
-    """What the model says at its current time."""
+    """What the model says at its current time (None: withheld by the guard)."""
 
     stamp_s: float                  #: model time [s]
     x_m: float                      #: axis position the offset is for [m]
     temperature_c: FloatArray       #: per cell [degC]
     growth_m: FloatArray            #: per cell centre [m]
-    offset_m: float                 #: positioning offset at x_m [m]
-    compensation: FloatArray        #: offset at reference [m], slope [m/m], reference x [m]
+    offset_m: float | None          #: positioning offset at x_m [m]
+    compensation: FloatArray | None  #: offset at reference [m], slope [m/m], reference x [m]
     predicted_c: Mapping[str, float]  #: model temperature of each modelled sensor [degC]
 
 
@@ -304,17 +331,24 @@ class Twin:
         Where checkpoints are read and written (None: never).
     monotonic
         Clock of the log rate limiter [s].
+    source
+        Where the parameters came from (``'<file>: '``), prefixed to a
+        :class:`ParameterError` of the model configuration (an unstable
+        explicit step).
 
     """
 
     def __init__(self, params: TwinParams, machine: MachineModel | None = None, *,
                  log: Log | None = None, checkpoint_path: str | os.PathLike[str] | None = None,
-                 monotonic: Callable[[], float] = time.monotonic) -> None:
+                 monotonic: Callable[[], float] = time.monotonic, source: str = '') -> None:
         self.params = params
         self.machine = machine if machine is not None else load_machine(
             params.machine_file or None)
-        self.model = ScrewModel(self.machine, solver=params.solver, dx_m=params.dx_m,
-                                dt_s=params.dt_s, theta=params.theta)
+        try:
+            self.model = ScrewModel(self.machine, solver=params.solver, dx_m=params.dx_m,
+                                    dt_s=params.dt_s, theta=params.theta)
+        except ParameterError as err:
+            raise type(err)(f'{source}{err}') from None
         self.fingerprint = model_fingerprint(self.model)
         self._log_fn = log
         self._monotonic = monotonic
@@ -324,6 +358,7 @@ class Twin:
             self.inputs[sensor] = InputHealth(sensor)
         self.checkpoint_path = None if checkpoint_path is None else Path(checkpoint_path)
         self.saved: Checkpoint | None = None
+        self.checkpoint_error = ''      #: why the last checkpoint was not written ('' = ok)
         if self.checkpoint_path is not None and params.restore_checkpoint:
             self.saved = self._read_checkpoint()
         self.started = False
@@ -337,6 +372,11 @@ class Twin:
         self.state_origin = 'not started'
         travel = self.machine.screw.travel_m
         self._x_lo, self._x_hi = -params.travel_margin_m, travel + params.travel_margin_m
+        limits = GuardLimits(params.max_offset_m, params.max_offset_rate_m_per_s,
+                             params.min_temperature_c, params.max_temperature_c)
+        #: one guard per controller-facing stream: the offset, the line's offset at ref
+        self.guards = {name: OffsetGuard(limits) for name in OUTPUT_GUARDED}
+        self.output_health = {name: OutputHealth(name) for name in OUTPUT_GUARDED}
         self._targets_m = np.linspace(0.0, travel, COMPENSATION_POINTS)
 
     # -- logging --------------------------------------------------------------------
@@ -453,6 +493,25 @@ class Twin:
         health.last_value = value_c
         return Verdict(True)
 
+    def note_sequence(self, name: str, sequence: int | None) -> None:
+        """
+        Count messages missed on input ``name`` from the publisher's sequence number.
+
+        DDS drops the oldest message when a subscriber's queue is full and
+        says nothing; the publication sequence number (rmw message info) shows
+        the gap. A number not after the previous one (a second publisher, a
+        restarted one) restarts the count rather than guessing.
+        """
+        if sequence is None or sequence <= 0:
+            return
+        health = self.inputs[name]
+        last = health.last_sequence
+        if last is not None and sequence > last + 1:
+            health.lost += sequence - last - 1
+            self._log('warn', f'{name}/lost', f'{name}: {sequence - last - 1} messages lost '
+                      f'(sequence {last} -> {sequence}); {health.lost} in all')
+        health.last_sequence = sequence
+
     # -- model ----------------------------------------------------------------------
 
     def ambient_c(self) -> float:
@@ -488,6 +547,8 @@ class Twin:
             self.state_origin = f'initial state ({self.machine.initial_temperature_c:g} degC)'
         if self.started:
             self.resets += 1
+        for guard in self.guards.values():
+            guard.reset()
         self.started = True
         self._anchor_t, self._anchor_x = stamp_s, x_m
         if self._log_fn is not None:
@@ -520,14 +581,75 @@ class Twin:
         slope, offset = np.polyfit(self._targets_m - ref, dev, 1)
         return np.array([offset, slope, ref])
 
-    def outputs(self) -> Outputs | None:
-        """Return the outputs at the model time (None before the first axis sample)."""
+    def outputs(self, *, guard_offset: bool = True) -> Outputs | None:
+        """
+        Return the outputs at the model time (None before the first axis sample).
+
+        The offset (when ``guard_offset``; else it is None) and the linear
+        compensation are what the guard lets through: bounded, or None when
+        the model state is not finite or implausible.
+        """
         if not self.started:
             return None
         x = self._anchor_x
         return Outputs(self.model.time_s, x, self.model.temperature_c.copy(),
-                       self.model.growth_m(), self.offset_m(x), self.compensation(),
+                       self.model.growth_m(),
+                       self.safe_offset(self.offset_m(x)) if guard_offset else None,
+                       self.safe_compensation(self.compensation()),
                        self.model.sensors_c(x))
+
+    def _guard_time_s(self) -> float:
+        last = self.inputs[JOINT_INPUT].last_stamp_s
+        return self.model.time_s if last is None else last
+
+    def _guarded(self, name: str, value_m: float, limited: str = '') -> float | None:
+        verdict: GuardVerdict = self.guards[name].check(
+            self._guard_time_s(), value_m, self.model.temperature_c)
+        if limited and verdict.value_m is not None:
+            reason = limited if verdict.level == 'ok' else f'{verdict.reason}; {limited}'
+            verdict = GuardVerdict(verdict.value_m, 'warn', reason)
+        health = self.output_health[name]
+        health.last_level = verdict.level
+        if _GUARD_RANK[verdict.level] > _GUARD_RANK[health.worst_since_report]:
+            health.worst_since_report = verdict.level
+        if verdict.value_m is None:
+            health.withheld += 1
+            health.last_reason = verdict.reason
+            self._log('error', f'{name}/withheld', f'{name} withheld: {verdict.reason}')
+            return None
+        if verdict.level == 'warn':
+            health.limited += 1
+            health.last_reason = verdict.reason
+            self._log('warn', f'{name}/limited', f'{name} limited: {verdict.reason}')
+        health.published += 1
+        health.last_value_m = verdict.value_m
+        return verdict.value_m
+
+    def safe_offset(self, offset_m: float | None = None) -> float | None:
+        """Offset to publish (default: at the latest position), or None: publish none."""
+        return self._guarded('offset', self.offset_m() if offset_m is None else offset_m)
+
+    def safe_compensation(self, line: FloatArray) -> FloatArray | None:
+        """
+        Bound the straight-line compensation ``[offset_at_ref, slope, ref]``.
+
+        The line is scaled down so that it stays within ``max_offset_m`` over
+        the travel, and its offset at the reference is slew-limited like the
+        offset; None when the model state is bad.
+        """
+        offset, slope, ref = (float(v) for v in line)
+        ends = [abs(offset + slope * (x - ref)) for x in (0.0, self.machine.screw.travel_m)]
+        largest = max(ends)
+        if math.isfinite(largest) and largest > self.params.max_offset_m:
+            scale = self.params.max_offset_m / largest
+            offset, slope = offset * scale, slope * scale
+        else:
+            scale = 1.0
+        value = self._guarded(
+            'linear_compensation', offset if math.isfinite(largest) else math.nan,
+            f'line scaled by {scale:.3g} to stay within {self.params.max_offset_m * 1e6:g} um '
+            'over the travel' if scale < 1.0 else '')
+        return None if value is None else np.array([value, slope, ref])
 
     # -- health ---------------------------------------------------------------------
 
@@ -538,6 +660,8 @@ class Twin:
             limit = (self.params.joint_stale_s if health.name == JOINT_INPUT
                      else self.params.temperature_stale_s)
             age = None if health.last_receive_s is None else now_s - health.last_receive_s
+            if age is not None and age < 0.0:  # the node clock jumped back (bag loop)
+                health.last_receive_s, age = now_s, 0.0
             stale = age is None or age > limit
             if stale and health.stale is False:
                 health.went_stale = True
@@ -548,23 +672,31 @@ class Twin:
             health.stale = stale
             new_rejects = health.rejected_total - health.reported_rejected
             health.reported_rejected = health.rejected_total
+            new_lost = health.lost - health.reported_lost
+            health.reported_lost = health.lost
             if stale:
                 level = STALE
                 message = 'no message yet' if age is None else f'stale: last {age:.1f} s ago'
             elif new_rejects:
                 level, message = WARN, f'{new_rejects} rejected, last: {health.last_reason}'
+            elif new_lost:
+                level, message = WARN, f'{new_lost} messages lost (sequence gaps)'
             else:
                 level, message = OK, 'ok'
             values = [('accepted', str(health.accepted)),
+                      ('lost', str(health.lost)),
                       ('rejected', str(health.rejected_total)),
                       *((f'rejected_{k}', str(v)) for k, v in sorted(health.rejected.items())),
                       ('last_value', f'{health.last_value:.6g}'),
                       ('age_s', 'never' if age is None else f'{age:.3f}')]
             out.append(DiagStatus(level, f'{prefix}: input {health.name}', message,
                                   tuple(values)))
+        out.extend(self._output_statuses(now_s, prefix))
         model = self.model
         level = OK if self.started else STALE
         message = 'running' if self.started else 'waiting for the first axis sample'
+        if self.checkpoint_error:
+            level, message = max(level, WARN), f'{message}; {self.checkpoint_error}'
         out.append(DiagStatus(level, f'{prefix}: model', message, (
             ('model_time_s', f'{model.time_s:.3f}'),
             ('state_origin', self.state_origin),
@@ -574,7 +706,36 @@ class Twin:
             ('offset_m', f'{self.offset_m():.9f}' if self.started else 'nan'),
             ('ambient_c', f'{self.ambient_c():.3f}'),
             ('solver', model.solver), ('cells', str(model.s_m.size)),
-            ('cell_size_m', f'{model.dx_m:.9g}'))))
+            ('cell_size_m', f'{model.dx_m:.9g}'),
+            ('checkpoint', self.checkpoint_error or 'ok'))))
+        return out
+
+    def _output_statuses(self, now_s: float, prefix: str) -> list[DiagStatus]:
+        """One status per guarded output: ERROR withheld, WARN limited, STALE held."""
+        joint = self.inputs[JOINT_INPUT]
+        out = []
+        for health in self.output_health.values():
+            worst, health.worst_since_report = health.worst_since_report, 'ok'
+            if health.last_level == 'error' or worst == 'error':
+                level, message = ERROR, f'withheld: {health.last_reason}'
+            elif worst == 'warn':
+                level, message = WARN, f'limited: {health.last_reason}'
+            elif not health.published:
+                level, message = STALE, 'nothing published yet'
+            elif health.name == 'offset' and joint.stale:
+                age = now_s - (joint.last_receive_s or now_s)
+                level = STALE
+                message = (f'held at {health.last_value_m * 1e6:.3f} um: no JointState for '
+                           f'{age:.1f} s')
+            else:
+                level, message = OK, 'ok'
+            out.append(DiagStatus(level, f'{prefix}: output {health.name}', message, (
+                ('published', str(health.published)),
+                ('limited', str(health.limited)),
+                ('withheld', str(health.withheld)),
+                ('last_published_m', f'{health.last_value_m:.9f}'),
+                ('max_offset_m', f'{self.params.max_offset_m:.9g}'),
+                ('max_offset_rate_m_per_s', f'{self.params.max_offset_rate_m_per_s:.9g}'))))
         return out
 
     # -- checkpoints ----------------------------------------------------------------
@@ -592,7 +753,12 @@ class Twin:
         ckpt = self.checkpoint()
         if ckpt is None or self.checkpoint_path is None:
             return None
-        save_checkpoint(self.checkpoint_path, ckpt)
+        try:
+            save_checkpoint(self.checkpoint_path, ckpt)
+        except OSError as err:
+            self.checkpoint_error = f'cannot write checkpoint {self.checkpoint_path}: {err}'
+            raise
+        self.checkpoint_error = ''
         self.saved = ckpt
         return ckpt
 

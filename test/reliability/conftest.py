@@ -1,0 +1,33 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Reliability tests: the node tests' isolated ROS graph (domain, localhost, log dir)."""
+
+from __future__ import annotations
+
+import pytest
+
+from ballscrew_thermal.nodes.faults import isolate_ros_graph
+
+isolate_ros_graph()
+
+
+@pytest.fixture
+def ros_context():
+    """Initialise rclpy for one test."""
+    import rclpy
+
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()

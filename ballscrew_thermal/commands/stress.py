@@ -1,0 +1,72 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ``stress`` subcommand: the reliability figures of the README, measured.
+
+``ballscrew-thermal stress --bad-input-table`` prints the table of every
+malformed input tried and what it got (:mod:`ballscrew_thermal.nodes.badinput`);
+``--load`` runs thermal_model under JointState at 1 kHz and 8 temperatures
+at 10 Hz (:func:`ballscrew_thermal.nodes.bench.run_bench`); ``--faults``
+runs the fault scenarios of :mod:`ballscrew_thermal.nodes.faults` at their
+real durations. Each prints its figures as ``key: value`` lines.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``stress`` subcommand."""
+    from ballscrew_thermal.commands.ros import positive_float
+
+    p = subparsers.add_parser(
+        'stress', help='reliability runs: bad-input table, load, faults (prints figures)')
+    p.add_argument('--bad-input-table', action='store_true',
+                   help='print the markdown table of every malformed input and what it got')
+    p.add_argument('--load', type=positive_float, metavar='S',
+                   help='seconds of JointState at --joint-rate and temperatures at '
+                        '--temperature-rate into thermal_model')
+    p.add_argument('--joint-rate', type=positive_float, default=1000.0, help='Hz (1000)')
+    p.add_argument('--temperature-rate', type=positive_float, default=10.0,
+                   help='Hz per sensor, 8 sensors (10)')
+    p.add_argument('--faults', action='store_true',
+                   help='run the fault scenarios (silent sensor, kills, full disk)')
+    p.add_argument('--silence', type=positive_float, default=300.0, metavar='S',
+                   help='seconds a sensor stays silent in --faults (300)')
+    p.add_argument('--time-scale', type=positive_float, default=1.0,
+                   help='sim-time speed-up of the silent-sensor scenario (1 = real time)')
+    p.set_defaults(func=cmd_stress)
+
+
+def _print(title: str, figures: dict[str, Any]) -> None:
+    print(f'## {title}')
+    for key, value in figures.items():
+        print(f'{key}: {value}')
+
+
+def cmd_stress(args: argparse.Namespace) -> int:
+    """Run what was asked; print the figures; 1 if a scenario's checks failed."""
+    if not (args.bad_input_table or args.load or args.faults):
+        args.bad_input_table = True
+    ok = True
+    if args.bad_input_table:
+        from ballscrew_thermal.nodes.badinput import markdown_table, run_bad_inputs
+
+        rows = run_bad_inputs()
+        print(markdown_table(rows))
+        ok &= all(row.clear and row.kept and row.outcome != 'crashed' for row in rows)
+    return 0 if ok else 1

@@ -155,7 +155,10 @@ class TwinParams:
         if self.solver not in SOLVERS:
             raise ParameterError(f"solver: '{self.solver}' is not one of {', '.join(SOLVERS)}")
         for name in ('sensors', 'ambient_sensors'):
-            value = tuple(getattr(self, name))
+            value = getattr(self, name)
+            if not isinstance(value, (list, tuple)):
+                raise ParameterError(f'{name}: expected a list of sensor names, got {value!r}')
+            value = tuple(value)
             bad = [s for s in value if not s or not isinstance(s, str) or '/' in s]
             if bad:
                 raise ParameterError(f'{name}: {bad[0]!r} is not a sensor name')

@@ -298,7 +298,10 @@ def cmd_record(args: argparse.Namespace) -> int:
     from ballscrew_thermal.nodes.recorder import Recorder
 
     writer = BagWriter(args.output, storage=args.storage, split_s=args.split)
-    writer.start()
+    try:
+        writer.start()
+    except OSError as err:  # a read-only or full file system, no permission
+        raise BagError(f'cannot create bag {args.output}: {err}') from None
     rclpy.init()
     node = None
     counts: dict[str, int] = {}

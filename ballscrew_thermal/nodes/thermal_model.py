@@ -143,8 +143,7 @@ class ThermalModel(Node):
         """Write the checkpoint; a failure is logged, never fatal."""
         try:
             ckpt = self.twin.save()
-        except OSError as err:
-            self.get_logger().error(f'{self.twin.checkpoint_error or err}; the model runs on')
+        except OSError:  # logged (rate-limited) and shown in /diagnostics by the twin
             return
         if ckpt is not None:
             self.get_logger().debug(f'checkpoint of stamp {ckpt.time_s:.3f} s written')
@@ -152,7 +151,7 @@ class ThermalModel(Node):
     def close(self) -> None:
         """Save the final checkpoint (called before destroy_node)."""
         self.save_checkpoint()
-        if self.twin.started:
+        if self.twin.started and not self.twin.checkpoint_error:
             self.get_logger().info(f'checkpoint written to {self.twin.checkpoint_path}')
 
 

@@ -541,10 +541,18 @@ class Twin:
             assert saved is not None
             self.model.reset(saved.temperature_c, time_s=saved.time_s)
             self._anchor_x = saved.x_m
-            self._advance_resting(stamp_s)
+            downtime = stamp_s - saved.time_s
+            if downtime <= self.params.max_gap_s:  # as any short gap: straight on to x
+                self.model.advance(Trajectory(np.array([saved.time_s, stamp_s]),
+                                              np.array([saved.x_m, x_m])),
+                                   stamp_s, self.ambient_c())
+                since = 'nut moved straight on since'
+            else:
+                self._advance_resting(stamp_s)
+                since = 'nut resting since'
             self.restored += 1
             self.state_origin = (f'checkpoint of stamp {saved.time_s:.3f} s '
-                                 f'({stamp_s - saved.time_s:.1f} s before, nut resting since)')
+                                 f'({downtime:.1f} s before, {since})')
         else:
             self.model.reset(time_s=stamp_s)
             self.state_origin = f'initial state ({self.machine.initial_temperature_c:g} degC)'
@@ -760,6 +768,7 @@ class Twin:
             save_checkpoint(self.checkpoint_path, ckpt)
         except OSError as err:
             self.checkpoint_error = f'cannot write checkpoint {self.checkpoint_path}: {err}'
+            self._log('error', 'checkpoint/write', f'{self.checkpoint_error}; the model runs on')
             raise
         self.checkpoint_error = ''
         self.saved = ckpt

@@ -1,0 +1,81 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Faults of the live nodes (issue 5's "Faults" list), thermal_model in its own process.
+
+The fast tier shortens what the issue gives in real time: the 5-min silent
+sensor runs on sim time at 60x (``/clock`` from the test, 300 sim seconds in
+5 wall seconds). Kills are real SIGKILLs. The full disk is a 1 MB tmpfs
+(needs root; skipped otherwise), the read-only case a read-only remount of
+it (or a mode-0555 directory when not root). The ``slow`` tests run the
+silent sensor in real time (5 min) and sqlite3 recording; the
+``ballscrew-thermal stress --faults`` command prints the same figures.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from ballscrew_thermal.nodes import faults
+
+
+def check(figures):
+    print(json.dumps(figures, indent=1, default=str))
+    assert figures['failed'] == []
+
+
+def test_inputs_fail_and_return_on_sim_time(tmp_path):
+    figures = faults.run_input_faults(tmp_path, silence_s=300.0, time_scale=60.0,
+                                      phase_wall_s=3.0)
+    check(figures)
+    assert figures['largest_profile_step_at_return_k'] <= 0.1
+    assert figures['resets_after_clock_jumps'] == '2'
+    assert figures['node_alive'] and figures['exit_code'] == 0
+
+
+def test_node_sigkilled_and_restarted_from_its_checkpoint(tmp_path):
+    figures = faults.run_node_kill(tmp_path)
+    check(figures)
+    assert figures['restored'] and figures['profile_difference_vs_uninterrupted_k'] <= 0.1
+
+
+def test_recorder_sigkilled_loses_at_most_the_last_second(tmp_path):
+    figures = faults.run_recorder_kill(tmp_path, storage='mcap')
+    check(figures)
+    assert figures['lost_older_than_1s'] == 0 and figures['readable_after_recover'] > 0
+
+
+@pytest.mark.parametrize('read_only', [False, True], ids=['full', 'read_only'])
+def test_full_or_read_only_disk(tmp_path, read_only):
+    try:
+        figures = faults.run_full_disk(tmp_path, read_only=read_only)
+    except PermissionError as err:
+        pytest.skip(str(err))
+    check(figures)
+    assert figures['recorder_exit_code'] == 1
+    assert figures['offsets_after_checkpoint_failed'] >= 100
+
+
+@pytest.mark.slow
+def test_sensor_silent_for_5_min_in_real_time(tmp_path):
+    check(faults.run_input_faults(tmp_path, silence_s=300.0, time_scale=1.0,
+                                  clock_jumps=False))
+
+
+@pytest.mark.slow
+def test_recorder_sigkilled_sqlite3(tmp_path):
+    check(faults.run_recorder_kill(tmp_path, storage='sqlite3'))

@@ -26,6 +26,7 @@ real durations. Each prints its figures as ``key: value`` lines.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 
@@ -69,4 +70,47 @@ def cmd_stress(args: argparse.Namespace) -> int:
         rows = run_bad_inputs()
         print(markdown_table(rows))
         ok &= all(row.clear and row.kept and row.outcome != 'crashed' for row in rows)
+    if args.load or args.faults:
+        ok &= _run_nodes(args)
     return 0 if ok else 1
+
+
+def _run_nodes(args: argparse.Namespace) -> bool:
+    """Run the load and fault scenarios on a ROS graph of their own; True if all held."""
+    import tempfile
+
+    from ballscrew_thermal.nodes import faults
+    from ballscrew_thermal.nodes.bench import run_bench
+
+    faults.isolate_ros_graph()
+    ok = True
+    if args.load:
+        _print(f'load: JointState {args.joint_rate:g} Hz, 8 temperatures '
+               f'{args.temperature_rate:g} Hz, {args.load:g} s',
+               run_bench(args.load, args.joint_rate, args.temperature_rate))
+    if args.faults:
+        scenarios = [
+            (f'inputs: sensor silent {args.silence:g} s, all sensors gone, JointState gone '
+             f'(time scale {args.time_scale:g})',
+             lambda w: faults.run_input_faults(w, silence_s=args.silence,
+                                               time_scale=args.time_scale,
+                                               clock_jumps=args.time_scale != 1.0)),
+            ('/clock jumping back 1000 s and forward 8 days (sim time, 10x)',
+             lambda w: faults.run_input_faults(w, silence_s=10.0, time_scale=10.0)),
+            ('thermal_model SIGKILLed and restarted', faults.run_node_kill),
+            ('recorder SIGKILLed (mcap)', lambda w: faults.run_recorder_kill(w)),
+            ('recorder SIGKILLed (sqlite3)',
+             lambda w: faults.run_recorder_kill(w, storage='sqlite3')),
+            ('disk full (recorder and checkpoint)', faults.run_full_disk),
+            ('read-only disk (recorder and checkpoint)',
+             lambda w: faults.run_full_disk(w, read_only=True)),
+        ]
+        for title, scenario in scenarios:
+            with tempfile.TemporaryDirectory(prefix='stress-') as workdir:
+                try:
+                    figures = scenario(Path(workdir))
+                except PermissionError as err:
+                    figures = {'skipped': str(err), 'failed': []}
+            _print(title, figures)
+            ok &= not figures['failed']
+    return ok

@@ -13,13 +13,16 @@
 # limitations under the License.
 
 """
-Benchmark of the ``thermal_model`` node: CPU share and offset latency.
+Benchmark of the ``thermal_model`` node: load held, CPU share, latency, memory.
 
 :func:`run_bench` starts ``thermal_model`` in its own process (default
 parameters, checkpoints into a temporary directory), publishes JointState
 at ``joint_rate_hz`` and 8 temperatures at ``temperature_rate_hz`` from this
-process, and measures over ``duration_s``: the node's CPU time (utime +
-stime of ``/proc/<pid>/stat``) per wall second, and the latency from
+process (a :class:`~ballscrew_thermal.nodes.faults.Feeder`), and measures
+over ``duration_s``: the messages sent and those the node accepted and lost
+(its ``/diagnostics`` counters, losses from the publisher's sequence
+numbers), the node's CPU time (utime + stime of ``/proc/<pid>/stat``) per
+wall second, its resident memory once a second, and the latency from
 publishing each JointState to receiving the offset the node publishes for
 it (both clocks are this process's, so no clock offset enters).
 """
@@ -27,15 +30,11 @@ it (both clocks are this process's, so no clock offset enters).
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import tempfile
 import time
 from typing import Any
 
 import numpy as np
-
-from ballscrew_thermal.io.dataset import KNOWN_SENSORS
 
 WARMUP_S = 3.0
 
@@ -46,94 +45,128 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def _counters(feeder: Any) -> dict[str, int]:
+    """Return the accepted, lost and rejected messages the node reports, by kind."""
+    out = {'joint_accepted': 0, 'joint_lost': 0, 'temperature_accepted': 0,
+           'temperature_lost': 0, 'rejected': 0}
+    for name, (_, _, values) in feeder.statuses.items():
+        if ': input ' not in name:
+            continue
+        kind = 'joint' if name.endswith('joint_states') else 'temperature'
+        out[f'{kind}_accepted'] += int(values.get('accepted', 0))
+        out[f'{kind}_lost'] += int(values.get('lost', 0))
+        out['rejected'] += int(values.get('rejected', 0))
+    return out
+
+
+def _fresh_counters(feeder: Any, timeout_s: float = 5.0) -> dict[str, int]:
+    """Counters from a /diagnostics that arrived after this call."""
+    feeder.statuses.clear()
+    feeder.spin(timeout_s, lambda: any(': input joint_states' in n for n in feeder.statuses)
+                and sum(': input ' in n for n in feeder.statuses) >= 9)
+    return _counters(feeder)
+
+
 def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
               temperature_rate_hz: float = 1.0) -> dict[str, Any]:
-    """Run the benchmark; return the figures (CPU %, latency percentiles in ms)."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from sensor_msgs.msg import JointState, Temperature
-    from std_msgs.msg import Float64
-
-    from ballscrew_thermal.commands.ros import child_env
+    """Run the benchmark; return the figures (counts, CPU %, latency in ms, memory in MB)."""
+    from ballscrew_thermal.nodes.faults import (
+        Feeder, rss_mb, stop, T0, thermal_model_process)
 
     tmp = tempfile.mkdtemp(prefix='node-bench-')
-    proc = subprocess.Popen(
-        [sys.executable, '-m', 'ballscrew_thermal.nodes.thermal_model', '--ros-args',
-         '-p', f'checkpoint_file:={tmp}/bench.npz'],
-        env=child_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    rclpy.init()
-    node = rclpy.create_node('node_bench')
-    sent: list[float] = []
-    received: list[float] = []
-    joint_pub = node.create_publisher(JointState, '/axis/joint_states', 1000)
-    temp_pubs = {s: node.create_publisher(Temperature, f'/axis/temperature/{s}', 10)
-                 for s in KNOWN_SENSORS}
-    node.create_subscription(Float64, '/axis/thermal/offset',
-                             lambda _msg: received.append(time.perf_counter()), 1000)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    msg = JointState(name=['x'], position=[0.0], velocity=[0.09])
-    temp = Temperature(temperature=20.5, variance=0.0)
-    state = {'k': 0}
-
-    def joint_tick() -> None:
-        k = state['k']
-        state['k'] = k + 1
-        msg.header.stamp = node.get_clock().now().to_msg()
-        msg.position[0] = 0.4 + 0.3 * np.sin(k / joint_rate_hz * 0.3)
-        sent.append(time.perf_counter())
-        joint_pub.publish(msg)
-
-    def temperature_tick() -> None:
-        temp.header.stamp = node.get_clock().now().to_msg()
-        for sensor, pub in temp_pubs.items():
-            temp.header.frame_id = sensor
-            pub.publish(temp)
-
+    proc = thermal_model_process({'checkpoint_file': f'{tmp}/bench.npz'},
+                                 os.path.join(tmp, 'thermal_model.log'))
+    feeder = Feeder('node_bench')
     try:
-        deadline = time.monotonic() + 30.0
-        while joint_pub.get_subscription_count() < 1 or node.count_publishers(
-                '/axis/thermal/offset') < 1:
-            executor.spin_once(timeout_sec=0.1)
-            if time.monotonic() > deadline or proc.poll() is not None:
-                raise RuntimeError('thermal_model did not come up')
-        joint_timer = node.create_timer(1.0 / joint_rate_hz, joint_tick)
-        node.create_timer(1.0 / temperature_rate_hz, temperature_tick)
-        _spin_for(executor, WARMUP_S)
-        joint_timer.cancel()
-        _spin_for(executor, 0.5)  # let the offsets in flight arrive
-        n0 = len(sent)
-        offset = len(received) - n0  # offsets of JointStates sent before the node listened
-        joint_timer.reset()
+        if not feeder.wait_for_node(proc):
+            raise RuntimeError('thermal_model did not come up')
+        stamp0 = T0 + 1.0
+        _feed(feeder, WARMUP_S, joint_rate_hz, temperature_rate_hz, stamp0)
+        feeder.spin(0.5)  # let the offsets in flight arrive
+        before = _fresh_counters(feeder)
+        n0, r0 = len(feeder.sent_joint), len(feeder.offsets)
+        temps0 = len(feeder.sent_temps)
+        rss = [rss_mb(proc.pid)]
         cpu0, wall0 = _cpu_s(proc.pid), time.monotonic()
-        _spin_for(executor, duration_s)
+        start = stamp0 + WARMUP_S + 1.0
+        _feed(feeder, duration_s, joint_rate_hz, temperature_rate_hz, start,
+              every_second=lambda: rss.append(rss_mb(proc.pid)))
+        feeder.joint(start + duration_s + 1.0, 0.4)  # a loss at the very end shows as a gap
         cpu1, wall1 = _cpu_s(proc.pid), time.monotonic()
-        n1 = len(sent)
-        _spin_for(executor, 0.5)
+        rss.append(rss_mb(proc.pid))
+        feeder.spin(1.0)
+        after = _fresh_counters(feeder)
+        n1, r1 = len(feeder.sent_joint), len(feeder.offsets)
+        sent_temps = len(feeder.sent_temps) - temps0
     finally:
-        node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
-        proc.send_signal(2)
-        try:
-            proc.wait(10.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-    count = min(n1 - n0, len(received) - n0 - offset)
-    arrived = np.array(received[n0 + offset:n0 + offset + count])
-    latency_ms = 1e3 * (arrived - np.array(sent[n0:n0 + count]))
-    return {
+        feeder.close()
+        stop(proc)
+    sent, received = n1 - n0, r1 - r0
+    figures: dict[str, Any] = {
         'duration_s': round(wall1 - wall0, 2),
-        'joint_states_sent': n1 - n0,
-        'offsets_received': count,
+        'joint_states_sent': sent,
+        'joint_rate_achieved_hz': round(sent / (wall1 - wall0), 1),
+        'joint_states_accepted_by_node': after['joint_accepted'] - before['joint_accepted'],
+        'joint_states_lost': after['joint_lost'] - before['joint_lost'],
+        'temperatures_sent': sent_temps,
+        'temperatures_accepted_by_node': (after['temperature_accepted']
+                                          - before['temperature_accepted']),
+        'temperatures_lost': after['temperature_lost'] - before['temperature_lost'],
+        'offsets_received': received,
         'cpu_percent_of_one_core': round(100.0 * (cpu1 - cpu0) / (wall1 - wall0), 2),
-        'latency_ms_median': round(float(np.median(latency_ms)), 3),
-        'latency_ms_p99': round(float(np.percentile(latency_ms, 99)), 3),
-        'latency_ms_max': round(float(latency_ms.max()), 3),
+        'rss_mb_start': round(rss[0], 1),
+        'rss_mb_end': round(rss[-1], 1),
+        'rss_mb_max': round(max(rss), 1),
+        'rss_mb_per_minute': round(60.0 * float(np.polyfit(np.arange(len(rss)), rss, 1)[0]), 3),
+        'machine_load_average_1min': round(os.getloadavg()[0], 2),  # others share the cores
     }
+    figures['offsets_lost_on_the_way'] = _sequence_gaps(feeder.offset_sequence[r0:r1])
+    if figures['joint_states_lost'] == 0:
+        # The node publishes its q-th offset for the q-th JointState it accepted (none are
+        # withheld here); the offsets' publication sequence numbers give q even when some
+        # offsets were lost between the node and here.
+        index = np.array(feeder.offset_sequence[r0:r1]) - before['joint_accepted'] - 1
+        keep = (index >= 0) & (index < sent)
+        arrived = np.array([w for w, _ in feeder.offsets[r0:r1]])[keep]
+        sent_at = np.array([w for w, _, _ in feeder.sent_joint[n0:n1]])[index[keep]]
+        latency_ms = 1e3 * (arrived - sent_at)
+        figures.update({
+            'latency_samples': int(keep.sum()),
+            'latency_ms_median': round(float(np.median(latency_ms)), 3),
+            'latency_ms_p99': round(float(np.percentile(latency_ms, 99)), 3),
+            'latency_ms_max': round(float(latency_ms.max()), 3)})
+    else:
+        figures['latency_ms_median'] = 'not matched (JointStates were lost)'
+    return figures
 
 
-def _spin_for(executor: Any, seconds: float) -> None:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.01)
+def _sequence_gaps(sequence: list[int]) -> int:
+    """Messages missing from a run of publication sequence numbers."""
+    seq = np.array(sequence)
+    steps = np.diff(seq)
+    return int(np.sum(steps[steps > 1] - 1)) if seq.size > 1 else 0
+
+
+def _feed(feeder: Any, seconds: float, joint_rate_hz: float, temperature_rate_hz: float,
+          stamp0: float, every_second: Any = None) -> None:
+    """Publish at the given rates for ``seconds``, on a schedule (no drift), spinning between."""
+    wall0 = time.perf_counter()
+    k = j = 0
+    next_second = 1.0
+    while True:
+        elapsed = time.perf_counter() - wall0
+        if elapsed >= seconds:
+            return
+        while k / joint_rate_hz <= elapsed:
+            t = k / joint_rate_hz
+            feeder.joint(stamp0 + t, 0.4 + 0.3 * np.sin(0.3 * t), 0.09 * np.cos(0.3 * t))
+            k += 1
+        while j / temperature_rate_hz <= elapsed:
+            feeder.temperatures(stamp0 + j / temperature_rate_hz,
+                                dict.fromkeys(feeder.sensors, 20.5))
+            j += 1
+        if every_second is not None and elapsed >= next_second:
+            every_second()
+            next_second += 1.0
+        feeder.executor.spin_once(timeout_sec=max(0.0, min(
+            (k / joint_rate_hz) - (time.perf_counter() - wall0), 0.001)))

@@ -134,6 +134,7 @@ class Feeder:
         self.sent_joint: list[tuple[float, float, float]] = []   # (wall, stamp, x)
         self.sent_temps: list[tuple[float, str, float]] = []     # (stamp, sensor, degC)
         self.offsets: list[tuple[float, float]] = []             # (wall, m)
+        self.offset_sequence: list[int] = []                     # the node's numbering
         self.profiles: list[tuple[float, np.ndarray]] = []       # (wall, degC per cell)
         self.statuses: dict[str, tuple[int, str, dict[str, str]]] = {}
         self.history: list[tuple[float, str, int, str]] = []     # (wall, name, level, msg)
@@ -147,8 +148,9 @@ class Feeder:
         self._joint_msg = self.kit.new(messages.JOINT_STATE, name=['x'], position=[0.0],
                                        velocity=[0.0])
 
-    def _on_offset(self, msg: Any) -> None:
+    def _on_offset(self, msg: Any, info: dict[str, Any]) -> None:
         self.offsets.append((time.perf_counter(), msg.data))
+        self.offset_sequence.append(info.get('publication_sequence_number') or 0)
 
     def _on_profile(self, msg: Any) -> None:
         self.profiles.append((time.perf_counter(), np.array(msg.data)))

@@ -29,6 +29,7 @@
     checkpoint_period_s: 60.0       # wall clock; 0 = only on shutdown
     checkpoint_max_age_s: 3600.0    # in stamp time; older checkpoints are not restored
     restore_checkpoint: true
+    restart_bridge_s: 30.0          # downtime up to this: nut moved straight on; longer: rested
     reference_position_m: 0.0       # reference x of linear_compensation
     log_period_s: 5.0               # at most one log line per input and reason this often
     max_offset_m: 0.0003            # published offset magnitude is clamped to this (m)

@@ -96,7 +96,7 @@ def _run_nodes(args: argparse.Namespace) -> bool:
                                                time_scale=args.time_scale,
                                                clock_jumps=args.time_scale != 1.0)),
             ('/clock jumping back 1000 s and forward 8 days (sim time, 10x)',
-             lambda w: faults.run_input_faults(w, silence_s=10.0, time_scale=10.0)),
+             lambda w: faults.run_input_faults(w, silence_s=100.0, time_scale=10.0)),
             ('thermal_model SIGKILLed and restarted', faults.run_node_kill),
             ('recorder SIGKILLed (mcap)', lambda w: faults.run_recorder_kill(w)),
             ('recorder SIGKILLed (sqlite3)',

@@ -137,6 +137,10 @@ class TwinParams:
         's', 0.0, 3.2e7, 'a checkpoint older than this (in stamp time) is not restored',
         default=3600.0)
     restore_checkpoint: bool = _opt('restore the checkpoint on start when it fits', True)
+    restart_bridge_s: float = _q(
+        's', 0.0, 3600.0, 'a restart at most this long after the checkpoint takes the nut '
+        'straight on to its new position (longer: the nut rests over the downtime)',
+        default=30.0)
     reference_position_m: float = _q(
         'm', -20.0, 20.0, 'axis position x of the reference of the linear compensation',
         default=0.0)
@@ -542,7 +546,7 @@ class Twin:
             self.model.reset(saved.temperature_c, time_s=saved.time_s)
             self._anchor_x = saved.x_m
             downtime = stamp_s - saved.time_s
-            if downtime <= self.params.max_gap_s:  # as any short gap: straight on to x
+            if downtime <= self.params.restart_bridge_s:  # a quick restart: straight on
                 self.model.advance(Trajectory(np.array([saved.time_s, stamp_s]),
                                               np.array([saved.x_m, x_m])),
                                    stamp_s, self.ambient_c())

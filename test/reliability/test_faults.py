@@ -79,3 +79,18 @@ def test_sensor_silent_for_5_min_in_real_time(tmp_path):
 @pytest.mark.slow
 def test_recorder_sigkilled_sqlite3(tmp_path):
     check(faults.run_recorder_kill(tmp_path, storage='sqlite3'))
+
+
+@pytest.mark.parametrize(('downtime_s', 'how'), [(8.0, 'moved straight on'),
+                                                 (60.0, 'resting')])
+def test_restart_bridges_a_short_downtime_and_rests_over_a_long_one(tmp_path, downtime_s,
+                                                                    how):
+    from ballscrew_thermal.nodes.twin import Twin, TwinParams
+
+    first = Twin(TwinParams(), checkpoint_path=tmp_path / 'c.npz')
+    for k in range(100):
+        first.on_joint_sample(faults.T0 + 0.1 * k, 0.01 * k, 0.0)
+    first.save()
+    second = Twin(TwinParams(), checkpoint_path=tmp_path / 'c.npz')
+    second.on_joint_sample(faults.T0 + 9.9 + downtime_s, 0.5, 0.0)
+    assert second.restored == 1 and how in second.state_origin

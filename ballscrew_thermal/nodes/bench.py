@@ -67,6 +67,18 @@ def _fresh_counters(feeder: Any, timeout_s: float = 5.0) -> dict[str, int]:
     return _counters(feeder)
 
 
+def _settled_counters(feeder: Any, timeout_s: float = 20.0) -> dict[str, int]:
+    """Counters once two reports in a row agree (a node behind works off its queue first)."""
+    end = time.monotonic() + timeout_s
+    last = _fresh_counters(feeder)
+    while time.monotonic() < end:
+        now = _fresh_counters(feeder)
+        if now == last:
+            break
+        last = now
+    return last
+
+
 def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
               temperature_rate_hz: float = 1.0) -> dict[str, Any]:
     """Run the benchmark; return the figures (counts, CPU %, latency in ms, memory in MB)."""
@@ -83,7 +95,7 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
         stamp0 = T0 + 1.0
         _feed(feeder, WARMUP_S, joint_rate_hz, temperature_rate_hz, stamp0)
         feeder.spin(0.5)  # let the offsets in flight arrive
-        before = _fresh_counters(feeder)
+        before = _settled_counters(feeder)
         n0, r0 = len(feeder.sent_joint), len(feeder.offsets)
         temps0 = len(feeder.sent_temps)
         rss = [rss_mb(proc.pid)]
@@ -95,7 +107,7 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
         cpu1, wall1 = _cpu_s(proc.pid), time.monotonic()
         rss.append(rss_mb(proc.pid))
         feeder.spin(1.0)
-        after = _fresh_counters(feeder)
+        after = _settled_counters(feeder)
         n1, r1 = len(feeder.sent_joint), len(feeder.offsets)
         sent_temps = len(feeder.sent_temps) - temps0
     finally:

@@ -77,6 +77,8 @@ def register(subparsers: Any) -> None:
     loop.add_argument('--out', required=True, type=Path)
     loop.add_argument('--machine', type=Path, default=None)
     loop.add_argument('--max-effects', type=int, default=2)
+    loop.add_argument('--workers', type=int, default=None,
+                      help='processes for the candidate fits (default: 2 if a core is idle)')
     loop.set_defaults(func=run_close_loop)
 
     b = subparsers.add_parser('close-loop-bench', help='the loop over plant data sets')
@@ -86,6 +88,8 @@ def register(subparsers: Any) -> None:
     b.add_argument('--seed', type=int, default=1)
     b.add_argument('--in-memory', action='store_true',
                    help='skip writing and reading the bags (loop only)')
+    b.add_argument('--workers', type=int, default=None,
+                   help='processes for the candidate fits (default: 2 if a core is idle)')
     b.set_defaults(func=run_bench)
 
 
@@ -161,7 +165,7 @@ def run_close_loop(args: argparse.Namespace) -> int:
     machine = load_machine(args.machine)
     train = _responses(args.train, machine)
     test = _responses(args.test, machine)
-    report, base, final = diagnosis.close_loop(train, test, args.max_effects)
+    report, base, final = diagnosis.close_loop(train, test, args.max_effects, args.workers)
     report['train'] = [str(p) for p in args.train]
     report['test'] = [str(p) for p in args.test]
     args.out.mkdir(parents=True, exist_ok=True)
@@ -182,12 +186,12 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
     chans = ('front_bearing', 'rear_bearing', 'nut', 'deviation')
     fig, axes = plt.subplots(len(chans), 2, figsize=(12, 10), sharex=True)
     for r in resp:
-        y = cal._target(r)  # noqa: SLF001
+        y = r.full.values
         for col, f in enumerate((base, final)):
             rows = cal.predict_rows(r, f)
             for k, ch in enumerate(chans):
-                if ch in r.slices:
-                    sl = r.slices[ch]
+                if ch in r.full.slices:
+                    sl = r.full.slices[ch]
                     axes[k, col].plot(r.obs.times(ch) / 3600.0, rows[sl] - y[sl], '.',
                                       ms=1, label=Path(r.obs.name).name)
     for k, ch in enumerate(chans):
@@ -202,15 +206,15 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
     plt.close(fig)
     fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
     for r in resp:
-        if 'deviation' not in r.slices:
+        if 'deviation' not in r.full.slices:
             continue
-        y = cal._target(r)  # noqa: SLF001
-        sl = r.slices['deviation']
+        y = r.full.values
+        sl = r.full.slices['deviation']
         last = r.obs.times('deviation') == r.obs.sweep_t_s[int(np.argmax(
             [np.max(np.abs(d)) for d in r.obs.deviation_um]))]
         for col, f in enumerate((base, final)):
             res = (cal.predict_rows(r, f)[sl] - y[sl])[last]
-            axes[col].plot(r.dev_x[last], res, 'o-', label=Path(r.obs.name).name)
+            axes[col].plot(r.full.dev_x[last], res, 'o-', label=Path(r.obs.name).name)
     axes[0].set_title('deviation residual along the axis, largest sweep (before)')
     axes[1].set_title('after')
     for a in axes:
@@ -222,11 +226,11 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
     plt.close(fig)
     fig, axes = plt.subplots(len(chans), 1, figsize=(10, 10), sharex=True)
     for r in resp[-2:]:
-        y = cal._target(r)  # noqa: SLF001
+        y = r.full.values
         rows = cal.predict_rows(r, final)
         for k, ch in enumerate(chans):
-            if ch in r.slices:
-                sl = r.slices[ch]
+            if ch in r.full.slices:
+                sl = r.full.slices[ch]
                 t = r.obs.times(ch) / 3600.0
                 axes[k].plot(t, y[sl], '.', ms=1, color='0.6')
                 axes[k].plot(t, rows[sl], '-', lw=1, label=Path(r.obs.name).name)
@@ -254,7 +258,7 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
 # ----------------------------------------------------------------- bench
 
 def bench_case(machine: Any, effects: dict[str, dict[str, float]], seed: int,
-               in_memory: bool) -> tuple[dict[str, Any], float]:
+               in_memory: bool, workers: int | None = None) -> tuple[dict[str, Any], float]:
     """Plant data sets of conditions 1-5, loop trained on 1, 2, 4 and tested on 3, 5."""
     from ballscrew_thermal.io.dataset import load_dataset, write_dataset
     conditions = load_conditions()
@@ -272,7 +276,7 @@ def bench_case(machine: Any, effects: dict[str, dict[str, float]], seed: int,
             resp[n] = Responses(machine, observations_from_dataset(ds, machine),
                                 dx_m=MODEL_DX_M, dt_s=MODEL_DT_S)
         report, _, _ = diagnosis.close_loop([resp['1'], resp['2'], resp['4']],
-                                            [resp['3'], resp['5']])
+                                            [resp['3'], resp['5']], workers=workers)
         return report, time.perf_counter() - t0
 
 
@@ -287,7 +291,7 @@ def run_bench(args: argparse.Namespace) -> int:
     for case in filter(None, args.cases.split(',')):
         names = [] if case == 'none' else case.split('+')
         effects = plant.parse_effects(','.join(names))
-        report, seconds = bench_case(machine, effects, args.seed, args.in_memory)
+        report, seconds = bench_case(machine, effects, args.seed, args.in_memory, args.workers)
         found = [e['name'] for e in report['effects']]
         b, a = report['baseline']['rmse'], report['after']['rmse']
         worst_b = max(v for k, v in b.items() if k.endswith('_C'))

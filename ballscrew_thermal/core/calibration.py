@@ -29,11 +29,14 @@ with unit weights and one sample per channel and moment it is Eq 36.
 * :func:`fit`: direct least squares of the same four parameters plus any
   effects: x1..x3 and the linear effect amplitudes by bounded linear least
   squares (the model is linear in them, :mod:`~ballscrew_thermal.core.response`),
-  x4 and the nonlinear effect parameters by Powell's method around it.
+  x4 and the nonlinear effect parameters by Powell's method around it;
+  :meth:`Fitter.cross_validate` refits all of them with one data set held
+  out.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass, field
 import itertools
@@ -49,7 +52,7 @@ from ballscrew_thermal.core.effects import (
 from ballscrew_thermal.core.errors import CalibrationError
 from ballscrew_thermal.core.params import MachineModel
 from ballscrew_thermal.core.response import (
-    BOUNDARY_KEYS, EQ35_BOUNDS, Observations, Responses)
+    BOUNDARY_KEYS, EQ35_BOUNDS, Observations, Responses, RowSet)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -88,22 +91,23 @@ class Fit:
 
 # ----------------------------------------------------------------- design matrices
 
-def _weights(resp: Responses) -> FloatArray:
-    """Row weights: each channel's mean squared error over its noise variance."""
-    w = np.empty(resp.n_rows)
+def _weights(resp: Responses, which: str = 'fit') -> tuple[FloatArray, float]:
+    """
+    Row weights and constant term of the objective (each channel's MSE / variance).
+
+    A binned row weighs as many samples as it holds; the constant is the
+    samples' scatter about their rows (:meth:`RowSet.binned`).
+    """
+    rs = resp.rowset(which)
+    w = np.empty(rs.n_rows)
     chans = resp.obs.channels
+    const = 0.0
     for ch in chans:
-        sl = resp.slices[ch]
-        n = sl.stop - sl.start
-        w[sl] = 1.0 / (resp.obs.sigma[ch] * math.sqrt(max(n, 1) * len(chans)))
-    return w
-
-
-def _target(resp: Responses) -> FloatArray:
-    out = np.empty(resp.n_rows)
-    for ch in resp.obs.channels:
-        out[resp.slices[ch]] = resp.obs.values(ch)
-    return out
+        sl = rs.slices[ch]
+        n = max(rs.samples[ch], 1)
+        w[sl] = np.sqrt(rs.weight[sl]) / (resp.obs.sigma[ch] * math.sqrt(n * len(chans)))
+        const += rs.scatter[ch] / (resp.obs.sigma[ch] ** 2 * n * len(chans))
+    return w, const
 
 
 def _knots(machine: MachineModel) -> tuple[float, ...]:
@@ -111,58 +115,50 @@ def _knots(machine: MachineModel) -> tuple[float, ...]:
     return tuple(np.round(np.linspace(0.0, machine.screw.length_m, n + 1), 6))
 
 
-def _snap_tau(tau: float) -> float:
-    """Motor time constants on a 5 % grid, so their marches can be cached."""
-    step = math.log(1.05)
-    return float(math.exp(round(math.log(tau) / step) * step))
-
-
 class Design:
     """Columns of the linear part for one data set, at given nonlinear parameters."""
 
-    def __init__(self, resp: Responses, effects: Sequence[str]) -> None:
+    def __init__(self, resp: Responses, effects: Sequence[str], which: str = 'fit') -> None:
         self.resp = resp
         self.effects = tuple(effects)
-        self.w = _weights(resp)
-        self.y = _target(resp)
+        self.which = which
+        self.rows = resp.rowset(which)
+        self.w, self.const = _weights(resp, which)
+        self.y = self.rows.values
         self.fric_hist: FloatArray | None = None
 
     def columns(self, h: float, nl: Mapping[str, Mapping[str, float]]) -> FloatArray:
         """Design (rows, K) at forced convection h and nonlinear parameters nl."""
-        r = self.resp
-        cols = [r.component('sources', h)]
-        offsets = [np.zeros((r.n_rows, 3))]
+        r, rs, which = self.resp, self.rows, self.which
+        cols = [r.component('sources', h, which)]
+        offsets = [np.zeros((rs.n_rows, 3))]
         if 'friction_temperature' in self.effects and self.fric_hist is not None:
             coeff = nl['friction_temperature']['coeff_per_k']
             cols[0] = cols[0] - coeff * self._fric(h)
         if 'ambient_drift' in self.effects:
-            cols.append(r.component('ramp', h))
-            offsets.append(r.ramp_offset()[:, None])
+            cols.append(r.component('ramp', h, which))
+            offsets.append(r.ramp_offset(which)[:, None])
         if 'motor_heat' in self.effects:
-            cols.append(r.component(('motor', _snap_tau(nl['motor_heat']['tau_s'])), h))
-            offsets.append(np.zeros((r.n_rows, 1)))
+            cols.append(r.motor(h, nl['motor_heat']['tau_s'], which))
+            offsets.append(np.zeros((rs.n_rows, 1)))
         if 'structure_growth' in self.effects:
-            col = np.zeros((r.n_rows, 1))
-            if 'deviation' in r.slices:
+            col = np.zeros((rs.n_rows, 1))
+            if 'deviation' in rs.slices:
                 act = Activity(r.obs.trajectory, nl['structure_growth']['tau_s'])
-                t = r.obs.times('deviation')
-                col[r.slices['deviation'], 0] = act.value(t) * r.dev_x
+                col[rs.slices['deviation'], 0] = act.value(rs.times('deviation')) * rs.dev_x
             cols.append(col)
-            offsets.append(np.zeros((r.n_rows, 1)))
+            offsets.append(np.zeros((rs.n_rows, 1)))
         if 'unexplained_source' in self.effects:
-            b = r.component(('basis', _knots(r.machine)), h)
+            b = r.component(('basis', _knots(r.machine)), h, which)
             cols.append(b)
             offsets.append(np.zeros(b.shape))
         a = np.hstack(cols)
         if 'sensor_lag' in self.effects:
             p = nl['sensor_lag']
             off = np.hstack(offsets)
-            for ch in r.obs.channels:
-                if ch == 'deviation':
-                    continue
-                sl = r.slices[ch]
-                a[sl] = off[sl] + p['gain'] * lowpass(r.obs.times(ch), a[sl] - off[sl],
-                                                      p['tau_s'])
+            for ch, sl in rs.slices.items():
+                if ch != 'deviation':
+                    a[sl] = _lagged(rs, sl, a[sl], off[sl], p['tau_s'], p['gain'])
         return a
 
     def _fric(self, h: float) -> FloatArray:
@@ -170,9 +166,37 @@ class Design:
         r, hist = self.resp, self.fric_hist
 
         def build(hh: float) -> FloatArray:
-            return r.rows_from_field(r.march(hh, lambda s: r.heat[:, s].T * hist[s][None, :]))
+            return r.rows_from_field(r.march(hh, lambda s: r.heat[:, s].T * hist[s][None, :]),
+                                     self.which)
 
-        return r.interpolated(('fric', id(hist)), h, build)
+        return r.interpolated(('fric', id(hist), self.which), h, build)
+
+
+def _lagged(rs: RowSet, sl: slice, a: FloatArray, off: FloatArray, tau_s: float,
+            gain: float) -> FloatArray:
+    """
+    Rows of a housing sensor (``sensor_lag``) from the shaft's rows of one channel.
+
+    Value rows: ``off + gain * lowpass(a - off)`` from a cold start (rise 0
+    at t = 0), held between samples (one per second) or linear between the
+    bin means of a binned set. Slope rows: the lag's slope ``(u - y) / tau``
+    at the bin's mean time.
+    """
+    slope_of = rs.slope_of[sl]
+    val = slope_of < 0
+    t = rs.times_s[sl][val]
+    u = a[val] - off[val]
+    hold = 'zero' if rs.agg is None else 'linear'
+    y = lowpass(np.concatenate(([0.0], t)), np.vstack((np.zeros((1,) + u.shape[1:]), u)),
+                tau_s, hold)[1:]
+    out = np.empty_like(a)
+    out[val] = off[val] + gain * y
+    if not np.all(val):
+        pos = np.full(slope_of.size, -1)
+        pos[val] = np.arange(int(val.sum()))
+        k = pos[slope_of[~val] - sl.start]
+        out[~val] = off[~val] + gain * (u[k] - y[k]) / tau_s
+    return out
 
 
 def _linear_bounds(effects: Sequence[str], n_basis: int) -> tuple[FloatArray, FloatArray]:
@@ -203,7 +227,7 @@ class Normal:
         """Build the normal equations of a design matrix."""
         wa = a * design.w[:, None]
         wy = design.y * design.w
-        return cls(wa.T @ wa, wa.T @ wy, float(wy @ wy))
+        return cls(wa.T @ wa, wa.T @ wy, float(wy @ wy) + design.const)
 
     def value(self, theta: FloatArray) -> float:
         """Weighted sum of squares at theta."""
@@ -280,9 +304,10 @@ def _defaults(effects: Sequence[str]) -> dict[str, dict[str, float]]:
 class Fitter:
     """Fits x1..x4 and a set of effects to several data sets (see module notes)."""
 
-    def __init__(self, responses: Sequence[Responses], effects: Sequence[str] = ()) -> None:
+    def __init__(self, responses: Sequence[Responses], effects: Sequence[str] = (),
+                 which: str = 'fit') -> None:
         self.effects = tuple(effects)
-        self.designs = [Design(r, self.effects) for r in responses]
+        self.designs = [Design(r, self.effects, which) for r in responses]
         self.n_basis = len(_knots(responses[0].machine)) if 'unexplained_source' in effects \
             else 0
 
@@ -313,22 +338,32 @@ class Fitter:
             hist = _friction_scale_history(r, fit.boundary['h_forced_w_per_m2_k'], q, coeff)
             d.fric_hist = hist
 
-    def run(self, start: Fit | None = None, maxfev: int = 120) -> Fit:
-        """Fit; ``start`` gives x4 and effect values to start from."""
+    def run(self, start: Fit | None = None, maxfev: int = 120, rounds: int = 2,
+            scan: bool = True) -> Fit:
+        """
+        Fit; ``start`` gives x4 and effect values to start from.
+
+        With ``friction_temperature`` the feedback is linearised about the
+        lubricant rise of the previous round (the first from ``start``);
+        ``rounds=0`` keeps the designs' current rise (a cross-validation
+        fold of a fit that made it).
+        """
         nl0 = _defaults(self.effects)
         h0 = 67.0 if start is None else start.boundary['h_forced_w_per_m2_k']
         if start is not None:
             for k, v in start.effects.items():
                 if k in nl0:
                     nl0[k].update({p: v[p] for p in nl0[k] if p in v})
-        rounds = 3 if 'friction_temperature' in self.effects else 1
+        fric = 'friction_temperature' in self.effects
+        if fric and start is not None and 'friction_temperature' in start.effects:
+            rounds = min(rounds, 1)  # start made its rise: one round re-linearises about it
         fit = start
-        for _ in range(rounds):
-            if 'friction_temperature' in self.effects:
-                base = fit or self._bare(h0)
-                self._friction_history(base)
+        for i in range(max(rounds, 1) if fric else 1):
+            if fric and rounds > 0:
+                self._friction_history(fit or self._bare(h0))
             vec0, bounds = _pack(self.effects, h0, nl0)
-            vec0 = self._scan(vec0, bounds)
+            if scan and i == 0:
+                vec0 = self._scan(vec0, bounds)
             res = optimize.minimize(self.cost, vec0, method='Powell', bounds=bounds,
                                     options={'maxfev': maxfev, 'xtol': 1e-3, 'ftol': 1e-6})
             fit = self.result(res.x)
@@ -367,8 +402,6 @@ class Fitter:
             if name in self.effects:
                 effects.setdefault(name, {})[LINEAR[name]] = float(theta[i])
                 i += 1
-        if 'motor_heat' in effects:
-            effects['motor_heat']['tau_s'] = _snap_tau(effects['motor_heat']['tau_s'])
         if 'unexplained_source' in self.effects:
             knots = np.array(_knots(self.designs[0].resp.machine))
             effects['unexplained_source'] = source_params(knots, theta[i:])
@@ -376,16 +409,28 @@ class Fitter:
         return Fit(boundary, {k: effects[k] for k in self.effects if k in effects},
                    float(sum(per)), per)
 
-    def cross_validate(self, fit: Fit) -> FloatArray:
-        """Held-out objective of each data set, linear parameters refitted on the others."""
-        h = fit.boundary['h_forced_w_per_m2_k']
-        nl = {k: dict(v) for k, v in fit.effects.items() if k in NONLINEAR}
-        normals = self.normals(h, nl)
+    def subset(self, keep: Sequence[int]) -> Fitter:
+        """Return the same fitter on some of its data sets (designs and caches shared)."""
+        out = copy.copy(self)
+        out.designs = [self.designs[i] for i in keep]
+        return out
+
+    def cross_validate(self, fit: Fit, maxfev: int = 60) -> FloatArray:
+        """
+        Held-out objective of each data set, every parameter refitted on the others.
+
+        Each fold starts from ``fit`` (x1..x4, the effects' amplitudes and
+        nonlinear parameters all refitted); the friction feedback keeps the
+        lubricant rise of ``fit``.
+        """
         out = []
-        for k in range(len(normals)):
-            others = [i for i in range(len(normals)) if i != k]
-            theta = self.linear(normals, others)
-            out.append(normals[k].value(theta))
+        for k in range(len(self.designs)):
+            others = [i for i in range(len(self.designs)) if i != k]
+            fold = self.subset(others).run(fit, maxfev=maxfev, rounds=0, scan=False)
+            held = self.subset([k])
+            h = fold.boundary['h_forced_w_per_m2_k']
+            nl = {e: dict(v) for e, v in fold.effects.items() if e in NONLINEAR}
+            out.append(held.normals(h, nl)[0].value(_theta(fold)))
         return np.array(out)
 
 
@@ -421,14 +466,19 @@ def fit(responses: Sequence[Responses], effects: Sequence[str] = (),
     return Fitter(responses, effects).run(start)
 
 
-def predict_rows(resp: Responses, result: Fit) -> FloatArray:
-    """Model rows (sensor rise and deviation) of a fit on one data set."""
-    fitter = Fitter([resp], tuple(result.effects))
+def predict_rows(resp: Responses, result: Fit, which: str = 'full') -> FloatArray:
+    """Model rows (sensor rise and deviation) of a fit on one data set, every sample."""
+    fitter = Fitter([resp], tuple(result.effects), which)
     d = fitter.designs[0]
     if 'friction_temperature' in result.effects:
         fitter._friction_history(result)  # noqa: SLF001
     h = result.boundary['h_forced_w_per_m2_k']
     nl = {k: dict(v) for k, v in result.effects.items() if k in NONLINEAR}
+    return d.columns(h, nl) @ _theta(result)
+
+
+def _theta(result: Fit) -> FloatArray:
+    """Linear parameters of a fit in design order (x1..x3, amplitudes, source)."""
     theta = [result.boundary[k] for k in BOUNDARY_KEYS[:3]]
     for name in ('ambient_drift', 'motor_heat', 'structure_growth'):
         if name in result.effects:
@@ -436,15 +486,15 @@ def predict_rows(resp: Responses, result: Fit) -> FloatArray:
     if 'unexplained_source' in result.effects:
         p = result.effects['unexplained_source']
         theta += [p[k] for k in sorted(p) if k.startswith('q_')]
-    return d.columns(h, nl) @ np.array(theta)
+    return np.array(theta)
 
 
 def rmse(resp: Responses, rows: FloatArray) -> dict[str, float]:
     """RMSE of model rows against the measurements, per channel (um or degC)."""
-    y = _target(resp)
+    y = resp.full.values
     out = {}
     for ch in resp.obs.channels:
-        sl = resp.slices[ch]
+        sl = resp.full.slices[ch]
         out[ch] = float(np.sqrt(np.mean((rows[sl] - y[sl]) ** 2)))
     return out
 

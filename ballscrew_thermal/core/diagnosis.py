@@ -17,18 +17,24 @@ The closed loop: calibrate, find the residual, trace it to an effect, refit.
 
 1. Baseline: x1..x4 of the paper model fitted on the train sets (Eq 36).
 2. Evidence of a model: leave-one-data-set-out cross-validation of the
-   objective (linear parameters refitted on the other sets), times
-   ``1 + PENALTY * extra parameters``.
+   objective (every parameter, x1..x4 and the effects', refitted on the
+   other sets), times ``1 + PENALTY * extra parameters``.
 3. Greedy: each named effect is fitted with x1..x4; the best is kept if it
    lowers the evidence by more than ``MIN_GAIN``; stop when the model is
    within noise (objective per data set below ``NOISE_CHI2``; 1 is the noise
    floor). If the named effects leave it above noise, ``unexplained_source``
-   is tried and its location reported.
+   is tried and its location reported. Last, an effect of a model of two or
+   more is dropped if the model without it is within ``MIN_GAIN`` of it.
+
+The candidates of a step are independent fits: they run in ``workers``
+forked processes.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
+import os
 from typing import Any, Sequence
 
 import numpy as np
@@ -65,6 +71,42 @@ def evaluate(train: Sequence[Responses], effects: Sequence[str],
     return Candidate(tuple(effects), result, cv, cv * (1.0 + PENALTY * (result.n_params - 4)))
 
 
+_SHARED: dict[str, Sequence[Responses]] = {}  # train sets of the forked workers
+
+
+def _job(job: tuple[tuple[str, ...], cal.Fit | None]) -> Candidate:
+    return evaluate(_SHARED['train'], *job)
+
+
+def default_workers() -> int:
+    """
+    Two worker processes where a second core is idle, else one.
+
+    On a shared machine a second worker only competes for the busy core
+    (measured: no gain at a load of 2.5 on 2 cores).
+    """
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    idle = cores - os.getloadavg()[0]
+    return 2 if cores >= 2 and idle >= 1.5 else 1
+
+
+def evaluate_all(train: Sequence[Responses],
+                 jobs: Sequence[tuple[tuple[str, ...], cal.Fit | None]],
+                 workers: int = 1) -> list[Candidate]:
+    """Evaluate candidates, in forked worker processes when ``workers`` > 1."""
+    if workers <= 1 or len(jobs) < 2 or 'fork' not in multiprocessing.get_all_start_methods():
+        return [evaluate(train, *job) for job in jobs]
+    _SHARED['train'] = train
+    try:
+        with multiprocessing.get_context('fork').Pool(min(workers, len(jobs))) as pool:
+            return pool.map(_job, jobs, chunksize=1)
+    finally:
+        _SHARED.clear()
+
+
 def source_location(params: dict[str, float]) -> list[float]:
     """Screw interval [s0, s1] where the estimated source is above half its peak."""
     knots, q = source_knots(params)
@@ -82,22 +124,29 @@ def source_location(params: dict[str, float]) -> list[float]:
 
 
 def trace(train: Sequence[Responses], max_effects: int = 2,
-          log: list[str] | None = None) -> tuple[Candidate, Candidate, list[dict[str, Any]]]:
+          log: list[str] | None = None, workers: int | None = None
+          ) -> tuple[Candidate, Candidate, list[dict[str, Any]]]:
     """Baseline and chosen model with the evidence of every candidate tried."""
     log = [] if log is None else log
+    workers = default_workers() if workers is None else workers
     base = evaluate(train, (), None)
     log.append(f'baseline: cv {base.cv:.3g}, train {base.fit.objective / len(train):.3g}')
     current = base
     tried: list[dict[str, Any]] = []
+
+    def record(cands: Sequence[Candidate]) -> None:
+        for c in cands:
+            tried.append({'effects': list(c.effects), 'cv': c.cv, 'score': c.score})
+            log.append(f'{"+".join(c.effects) or "none"}: cv {c.cv:.3g}, score {c.score:.3g}')
+
     for _ in range(max_effects):
         if current.fit.objective / len(train) < NOISE_CHI2:
             log.append('within noise: stop')
             break
         rest = [e for e in NAMED if e not in current.effects]
-        cands = [evaluate(train, current.effects + (e,), current.fit) for e in rest]
-        for c in cands:
-            tried.append({'effects': list(c.effects), 'cv': c.cv, 'score': c.score})
-            log.append(f'{"+".join(c.effects)}: cv {c.cv:.3g}, score {c.score:.3g}')
+        cands = evaluate_all(train, [(current.effects + (e,), current.fit) for e in rest],
+                             workers)
+        record(cands)
         best = min(cands, key=lambda c: c.score)
         if best.score < current.score * (1.0 - MIN_GAIN):
             current = best
@@ -105,10 +154,18 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
             break
     if current.fit.objective / len(train) >= NOISE_CHI2:
         cand = evaluate(train, current.effects + ('unexplained_source',), current.fit)
-        tried.append({'effects': list(cand.effects), 'cv': cand.cv, 'score': cand.score})
-        log.append(f'{"+".join(cand.effects)}: cv {cand.cv:.3g}')
+        record([cand])
         if cand.score < current.score * (1.0 - MIN_GAIN):
             current = cand
+    if len(current.effects) > 1:
+        jobs = [(tuple(e for e in current.effects if e != drop), current.fit)
+                for drop in current.effects]
+        cands = evaluate_all(train, jobs, workers)
+        record(cands)
+        lighter = min(cands, key=lambda c: c.score)
+        if lighter.score <= current.score * (1.0 + MIN_GAIN):
+            log.append(f'dropped {set(current.effects) - set(lighter.effects)}: no gain')
+            current = lighter
     return base, current, tried
 
 
@@ -122,9 +179,9 @@ def test_metrics(test: Sequence[Responses], result: cal.Fit) -> dict[str, Any]:
     peak = 0.0
     for r in test:
         rows = cal.predict_rows(r, result)
-        y = cal._target(r)  # noqa: SLF001 - same module family
+        y = r.full.values
         for ch in r.obs.channels:
-            err = rows[r.slices[ch]] - y[r.slices[ch]]
+            err = rows[r.full.slices[ch]] - y[r.full.slices[ch]]
             sq.setdefault(ch, []).extend((err ** 2).tolist())
             if ch == 'deviation':
                 peak = max(peak, float(np.max(np.abs(err))))
@@ -133,10 +190,11 @@ def test_metrics(test: Sequence[Responses], result: cal.Fit) -> dict[str, Any]:
 
 
 def close_loop(train: Sequence[Responses], test: Sequence[Responses],
-               max_effects: int = 2) -> tuple[dict[str, Any], cal.Fit, cal.Fit]:
+               max_effects: int = 2, workers: int | None = None
+               ) -> tuple[dict[str, Any], cal.Fit, cal.Fit]:
     """Run the loop; returns the report (issue 4 schema), baseline and final fits."""
     log: list[str] = []
-    base, final, tried = trace(train, max_effects, log)
+    base, final, tried = trace(train, max_effects, log, workers)
     effects = []
     for name in final.effects:
         entry: dict[str, Any] = {

@@ -141,15 +141,11 @@ class Activity:
             on[self.t_k.size - t.size:self.t_k.size - 1] = moving
         self.on_k = on
         dur = np.diff(self.t_k)
-        a = np.zeros(self.t_k.size)
-        decay = np.exp(-dur / self.tau_s)
-        integral = np.zeros(self.t_k.size)
-        for k in range(dur.size):
-            a[k + 1] = on[k] + (a[k] - on[k]) * decay[k]
-            integral[k + 1] = integral[k] + on[k] * dur[k] + (a[k] - on[k]) * self.tau_s * (
-                1.0 - decay[k])
+        # a[k + 1] = on[k] + (a[k] - on[k]) exp(-dur[k] / tau): a lag of on held back
+        a = lowpass(self.t_k, np.concatenate(([0.0], on[:-1])), self.tau_s)
+        step = on[:-1] * dur - (a[:-1] - on[:-1]) * self.tau_s * np.expm1(-dur / self.tau_s)
         self.a_k = a
-        self.int_k = integral
+        self.int_k = np.concatenate(([0.0], np.cumsum(step)))
 
     def _locate(self, t_s: npt.ArrayLike) -> tuple[FloatArray, npt.NDArray[np.int_]]:
         t = np.asarray(t_s, dtype=float)
@@ -177,29 +173,40 @@ class Activity:
                         self.value(ta))
 
 
-def lowpass(t_s: FloatArray, u: FloatArray, tau_s: float) -> FloatArray:
+def lowpass(t_s: FloatArray, u: FloatArray, tau_s: float, hold: str = 'zero'
+            ) -> FloatArray:
     """
     First-order lag ``tau dy/dt = u - y`` of samples (``y = u[0]`` at the start).
 
-    Exact for ``u`` held constant from each sample back to the previous one;
-    vectorised over trailing axes of ``u`` and evaluated in blocks so that
-    the exponentials neither overflow nor underflow.
+    Exact for ``u`` held constant from each sample back to the previous one
+    (``hold='zero'``) or linear between samples (``hold='linear'``, for
+    coarse samples of a smooth input); vectorised over trailing axes of ``u``
+    and evaluated in blocks so that the exponentials neither overflow nor
+    underflow.
     """
     t = np.asarray(t_s, dtype=float)
     u = np.asarray(u, dtype=float)
     if t.size == 0:
         return u.copy()
     y = np.empty_like(u)
-    rate = np.concatenate(([0.0], np.diff(t))) / tau_s
-    cum = np.cumsum(rate)
+    # a step longer than 40 tau forgets the past to 4e-18: clipped, so blocks stay long
+    rate = np.minimum(np.concatenate(([0.0], np.diff(t))) / tau_s, 40.0)
     shape = (-1,) + (1,) * (u.ndim - 1)
+    keep = -np.expm1(-rate).reshape(shape)      # 1 - e_i
+    if hold == 'linear':
+        # y_i = e_i y_(i-1) + u_i - e_i u_(i-1) - (u_i - u_(i-1)) (1 - e_i) / r_i
+        frac = np.where(rate > 1e-12, keep.ravel() / np.maximum(rate, 1e-300), 1.0)
+        before = np.concatenate((u[:1], u[:-1]))
+        drive = u - (1.0 - keep) * before - (u - before) * frac.reshape(shape)
+    else:
+        drive = keep * u
+    cum = np.cumsum(rate)
     start, prev = 0, u[0]
     while start < t.size:
         base = cum[start] - rate[start]
-        stop = max(int(np.searchsorted(cum, base + 300.0, side='right')), start + 1)
+        stop = max(int(np.searchsorted(cum, base + 600.0, side='right')), start + 1)
         c = (cum[start:stop] - base).reshape(shape)
-        gain = -np.expm1(-rate[start:stop]).reshape(shape) * np.exp(c)
-        y[start:stop] = np.exp(-c) * (prev + np.cumsum(gain * u[start:stop], axis=0))
+        y[start:stop] = np.exp(-c) * (prev + np.cumsum(np.exp(c) * drive[start:stop], axis=0))
         prev = y[stop - 1]
         start = stop
     return y

@@ -25,19 +25,26 @@ checked), then marches many right-hand sides at once with the same theta
 step as the solver (one tridiagonal solve with several columns per step), and
 evaluates the measured channels as linear functionals: bearing and nut
 sensors at their sample times (the nut where it is at each sample) and the
-deviation at the sweep targets (growth at the nut mid-length). Responses at
-other ``h`` are cubic Lagrange interpolants between marches on a 5 W/(m^2 K)
-grid over Eq 35's range.
+deviation at the sweep targets (growth at the nut mid-length), one sparse
+matrix over the field history (:class:`RowSet`). Responses at other ``h``
+are cubic Lagrange interpolants between marches on a 5 W/(m^2 K) grid over
+Eq 35's range; the ``motor_heat`` response likewise in log tau.
+
+Fits use a compressed row set (:meth:`RowSet.binned`: two rows per model step
+for each bearing sensor, exact; every 5th nut sample); reports use every
+sample.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import functools
 import math
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Mapping
 
 import numpy as np
 import numpy.typing as npt
+from scipy import sparse
 from scipy.linalg import lapack
 
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
@@ -55,6 +62,10 @@ BOUNDARY_KEYS = ('q_front_w_per_m2', 'q_rear_w_per_m2', 'q_nut_w_per_m2',
 #: Bounds of x1..x4 (paper Eq 35).
 EQ35_BOUNDS = ((1500.0, 2500.0), (1000.0, 1800.0), (400.0, 1000.0), (50.0, 100.0))
 H_NODES = np.arange(50.0, 100.0 + 1e-9, 5.0)
+#: Nut samples per fitted nut row (:meth:`RowSet.binned`).
+NUT_STRIDE = 5
+#: Motor warm-up time constants of the ``motor_heat`` responses [s] (log grid, ratio 1.25).
+TAU_NODES = np.exp(np.arange(math.log(36.0), math.log(50000.0), math.log(1.25)))
 CHANNELS = ('front_bearing', 'rear_bearing', 'nut', 'deviation')
 #: Typical noise of the contract's sensors, used where the data do not tell.
 DEFAULT_SIGMA = {'temperature': 0.042, 'deviation': 0.5}
@@ -176,6 +187,110 @@ def _noise(values: FloatArray) -> float:
         np.std(d2) / math.sqrt(6.0))
 
 
+@dataclass(frozen=True)
+class RowSet:
+    """
+    Measured rows of one data set and the model's rows as linear functionals.
+
+    ``functional @ field`` gives the model's rows from a field history
+    (edges x cells, flattened): bearing sensors are the mean over the bearing
+    width, the nut sensor the mean under the nut where it is at each sample,
+    the deviation the growth from ``s = 0`` to the nut mid-length (Eqs
+    31-32), all linear in time between model steps. A row is a value row or,
+    in a binned set, the slope row of a bin (``slope_of`` >= 0: index of the
+    bin's value row).
+    """
+
+    functional: sparse.csr_matrix          #: (rows, edges * cells)
+    slices: Mapping[str, slice]            #: rows of each channel
+    times_s: FloatArray                    #: time of each row [s]
+    values: FloatArray                     #: measured value (sensors relative to initial_c)
+    weight: FloatArray                     #: squared weight of each row (samples behind it)
+    samples: Mapping[str, int]             #: samples of each channel
+    scatter: Mapping[str, float]           #: squares of the samples not in the rows
+    dev_x: FloatArray                      #: target of each deviation row [m]
+    slope_of: npt.NDArray[np.int_]         #: value row of a slope row, else -1
+    agg: sparse.csr_matrix | None = None   #: rows of the full set behind each row
+
+    @property
+    def n_rows(self) -> int:
+        """Count the rows."""
+        return int(self.times_s.size)
+
+    def times(self, channel: str) -> FloatArray:
+        """Time of each row of a channel [s]."""
+        return self.times_s[self.slices[channel]]
+
+    def aggregate(self, full: FloatArray) -> FloatArray:
+        """Rows of this set from per-sample values of the full set."""
+        return full if self.agg is None else np.asarray(self.agg @ full)
+
+    def binned(self, edges: FloatArray) -> RowSet:
+        """
+        Compress the bearing samples of each model step into a value and a slope row.
+
+        The model's bearing rows are linear in time over a step, so the
+        samples' sum of squares splits exactly into the bin mean (weight: the
+        samples), the regression slope (weight: sum of squared time offsets)
+        and a constant (``scatter``); a fit then costs two rows per step
+        instead of thirty. The nut sensor reads where the nut is, so its
+        rows vary within a step: every ``NUT_STRIDE``-th sample is kept, weighted
+        by the stride (an unbiased estimate of its sum of squares; the
+        strokes of conditions 1-5 take 4-18 s, so the kept samples still
+        cover the travel). The deviation keeps its rows.
+        """
+        parts: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+        slices, scatter, slope_of, stride = {}, {}, [], {}
+        offset = 0
+        for ch, sl in self.slices.items():
+            t, y = self.times_s[sl], self.values[sl]
+            idx = np.arange(sl.start, sl.stop)
+            if ch in ('deviation', 'nut'):
+                keep = np.arange(0, t.size, NUT_STRIDE if ch == 'nut' else 1)
+                parts.append((idx[keep], np.arange(keep.size) + offset, np.ones(keep.size)))
+                slope_of.append(np.full(keep.size, -1))
+                scatter[ch] = 0.0
+                slices[ch] = slice(offset, offset + keep.size)
+                stride[ch] = t.size / max(keep.size, 1)
+                offset += keep.size
+                continue
+            key = np.clip(np.searchsorted(edges, t, side='right') - 1, 0, edges.size - 2)
+            _, inv, count = np.unique(key, return_inverse=True, return_counts=True)
+            nb = count.size
+            tm = np.bincount(inv, t) / count
+            dt = t - tm[inv]
+            stt = np.bincount(inv, dt * dt, nb)
+            ym = np.bincount(inv, y) / count
+            dy = y - ym[inv]
+            sty = np.bincount(inv, dt * dy, nb)
+            syy = np.bincount(inv, dy * dy, nb)
+            has = stt > 1e-9
+            rank = np.cumsum(has) - 1
+            n_slope = int(has.sum())
+            parts.append((idx, offset + inv, 1.0 / count[inv]))
+            ok = has[inv]
+            parts.append((idx[ok], offset + nb + rank[inv[ok]], dt[ok] / stt[inv[ok]]))
+            slope_of.append(np.concatenate((np.full(nb, -1), offset + np.flatnonzero(has))))
+            scatter[ch] = float(np.sum(syy) - np.sum(sty[has] ** 2 / stt[has]))
+            slices[ch] = slice(offset, offset + nb + n_slope)
+            offset += nb + n_slope
+        cols = np.concatenate([p[0] for p in parts])
+        rows = np.concatenate([p[1] for p in parts])
+        agg = sparse.csr_matrix((np.concatenate([p[2] for p in parts]), (rows, cols)),
+                                shape=(offset, self.n_rows))
+        slope = np.concatenate(slope_of)
+        times = agg @ self.times_s
+        # weight of a row: 1 / sum of its squared coefficients (samples of a mean,
+        # sum of squared time offsets of a slope)
+        weight = 1.0 / np.asarray(agg.multiply(agg).sum(axis=1)).ravel()
+        for ch, factor in stride.items():
+            weight[slices[ch]] *= factor
+        is_slope = slope >= 0
+        times[is_slope] = times[slope[is_slope]]
+        return RowSet(agg @ self.functional, slices, times, agg @ self.values, weight,
+                      dict(self.samples), scatter, self.dev_x, slope, agg)
+
+
 class Responses:
     """
     Unit responses of the model on one data set (see module notes).
@@ -245,55 +360,63 @@ class Responses:
                                 ('rear_bearing', m.screw.length_m - lr, lr)):
             w = overlap_m(u, length, a, b)
             self.weights[name] = w / w.sum()
-        self.slices: dict[str, slice] = {}
+        n = a.size
+        rows, cols, vals = [], [], []
+        slices: dict[str, slice] = {}
         start = 0
         for ch in obs.channels:
-            size = obs.times(ch).size
-            self.slices[ch] = slice(start, start + size)
-            start += size
-        self.n_rows = start
-        if 'nut' in obs.sensors:
-            t = obs.sensors['nut'][0]
-            u = m.screw.travel_start_m + obs.trajectory.position_m(t)
-            width = int(math.ceil(m.nut.length_m / mdl.dx_m)) + 2
-            first = np.clip(np.floor(u / mdl.dx_m).astype(int) - 1, 0, a.size - width)
-            self.nut_cells = first[:, None] + np.arange(width)[None, :]
-            w = overlap_m(u, m.nut.length_m, a[self.nut_cells], b[self.nut_cells])
-            self.nut_w = w / w.sum(axis=1, keepdims=True)
-        dev_t = obs.times('deviation') if 'deviation' in obs.channels else np.empty(0)
-        if dev_t.size:
-            x = np.concatenate(obs.targets_m)
-            pos = deviation_positions_m(m, x)
-            alpha = m.material.expansion_per_k
-            self.dev_g = 1e6 * alpha * (np.clip(pos[:, None], a, b) - a)  # (rows, cells)
-            self.dev_x = x
+            t = obs.times(ch)
+            i, w = self._time_weights(t)
+            if ch in self.weights:
+                nz = np.flatnonzero(self.weights[ch])
+                cells = np.broadcast_to(nz, (t.size, nz.size))
+                cw = np.broadcast_to(self.weights[ch][nz], cells.shape)
+            elif ch == 'nut':
+                u = m.screw.travel_start_m + obs.trajectory.position_m(t)
+                width = int(math.ceil(m.nut.length_m / mdl.dx_m)) + 2
+                first = np.clip(np.floor(u / mdl.dx_m).astype(int) - 1, 0, n - width)
+                cells = first[:, None] + np.arange(width)[None, :]
+                cw = overlap_m(u, m.nut.length_m, a[cells], b[cells])
+                cw = cw / cw.sum(axis=1, keepdims=True)
+            else:
+                pos = deviation_positions_m(m, np.concatenate(obs.targets_m))
+                cw = 1e6 * m.material.expansion_per_k * (np.clip(pos[:, None], a, b) - a)
+                cells = np.broadcast_to(np.arange(n), cw.shape)
+            r = np.broadcast_to((start + np.arange(t.size))[:, None], cells.shape)
+            for step, f in ((i, 1.0 - w), (i + 1, w)):
+                rows.append(r.ravel())
+                cols.append((step[:, None] * n + cells).ravel())
+                vals.append((f[:, None] * cw).ravel())
+            slices[ch] = slice(start, start + t.size)
+            start += t.size
+        shape = (start, self.edges.size * n)
+        if rows:
+            full = sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
+                                                             np.concatenate(cols))), shape)
+            full.eliminate_zeros()
+        else:
+            full = sparse.csr_matrix(shape)
+        times = np.concatenate([obs.times(ch) for ch in obs.channels]) if start else np.empty(0)
+        values = np.concatenate([obs.values(ch) for ch in obs.channels]) if start else \
+            np.empty(0)
+        dev_x = np.concatenate(obs.targets_m) if obs.targets_m else np.empty(0)
+        self.full = RowSet(full, slices, times, values, np.ones(start),
+                           {ch: sl.stop - sl.start for ch, sl in slices.items()},
+                           dict.fromkeys(slices, 0.0), dev_x, np.full(start, -1))
+        self.fit = self.full.binned(self.edges)
 
     def _time_weights(self, t: FloatArray) -> tuple[npt.NDArray[np.int_], FloatArray]:
         e = self.edges
         i = np.clip(np.searchsorted(e, t) - 1, 0, e.size - 2)
         return i, np.clip((t - e[i]) / (e[i + 1] - e[i]), 0.0, 1.0)
 
-    def rows_from_field(self, fld: FloatArray) -> FloatArray:
+    def rowset(self, which: str) -> RowSet:
+        """Rows of one resolution: ``'fit'`` (binned) or ``'full'`` (every sample)."""
+        return self.fit if which == 'fit' else self.full
+
+    def rows_from_field(self, fld: FloatArray, which: str = 'full') -> FloatArray:
         """Channel rows (rows, K) from a field history (edges, cells, K)."""
-        out = np.zeros((self.n_rows, fld.shape[2]))
-        obs = self.obs
-        for ch in obs.channels:
-            t = obs.times(ch)
-            i, w = self._time_weights(t)
-            w = w[:, None]
-            if ch in self.weights:
-                series = np.einsum('n,enk->ek', self.weights[ch], fld)
-                out[self.slices[ch]] = (1.0 - w) * series[i] + w * series[i + 1]
-            elif ch == 'nut':
-                g0 = fld[i[:, None], self.nut_cells]
-                g1 = fld[i[:, None] + 1, self.nut_cells]
-                val = (1.0 - w[:, :, None]) * g0 + w[:, :, None] * g1
-                out[self.slices[ch]] = np.einsum('rc,rck->rk', self.nut_w, val)
-            else:
-                f0 = np.einsum('rn,rnk->rk', self.dev_g, fld[i])
-                f1 = np.einsum('rn,rnk->rk', self.dev_g, fld[i + 1])
-                out[self.slices[ch]] = (1.0 - w) * f0 + w * f1
-        return out
+        return np.asarray(self.rowset(which).functional @ fld.reshape(-1, fld.shape[2]))
 
     # ------------------------------------------------------------ marching
     def conductance(self, h: float) -> FloatArray:
@@ -347,76 +470,71 @@ class Responses:
             self._cache[(key, h)] = hit
         return hit
 
-    def component(self, key: object, h: float) -> FloatArray:
+    def component(self, key: object, h: float, which: str = 'fit') -> FloatArray:
         """Rows (rows, K) of a named linear component at h (interpolated)."""
-        return self.interpolated(key, h, self._builder(key))
+        return self.interpolated((key, which), h,
+                                 lambda hh: self.rows_from_field(self._builder(key)(hh), which))
 
-    def interpolated(self, key: object, h: float, build: Callable[[float], FloatArray]
-                     ) -> FloatArray:
-        """Cubic Lagrange interpolation in h of cached node responses ``build(h)``."""
-        nodes = H_NODES
-        j = int(np.clip(np.searchsorted(nodes, h) - 2, 0, nodes.size - 4))
-        hs = nodes[j:j + 4]
-        if np.any(np.isclose(hs, h, rtol=0.0, atol=1e-9)):
-            return self._at_node(key, float(hs[np.argmin(np.abs(hs - h))]), build)
-        lag = [np.prod([(h - hs[m]) / (hs[i] - hs[m]) for m in range(4) if m != i])
-               for i in range(4)]
-        return sum(c * self._at_node(key, float(x), build) for c, x in zip(lag, hs))
-
-    def _builder(self, key: object) -> Callable[[float], FloatArray]:
-        kind = key[0] if isinstance(key, tuple) else key
-        if kind == 'sources':
-            return lambda h: self.rows_from_field(self.march(
-                h, lambda s: self.heat[:, s].T))
-        if kind == 'ramp':
-            mid = 0.5 * (self.edges[:-1] + self.edges[1:]) / 3600.0
-            n = self.model.s_m.size
-            return lambda h: self.rows_from_field(self.march(
-                h, lambda s: np.zeros((n, 1)), ambient=mid[:, None]))
-        if kind == 'motor':
-            act = Activity(self.obs.trajectory, key[1])
-            means = act.mean(self.edges[:-1], self.edges[1:])
-            w = front_end_cells(self.model.faces_m)[:, None]
-            return lambda h: self.rows_from_field(self.march(h, lambda s: w * means[s]))
-        if kind == 'basis':
-            basis = hat_basis(self.model.faces_m, np.asarray(key[1])).T  # (cells, K)
-            return lambda h: self.rows_from_field(self.march(
-                h, lambda s: basis * self.moving[s]))
-        raise CalibrationError(f'unknown response component {key!r}')
-
-    def ramp_offset(self) -> FloatArray:
-        """Ambient offset of the unit ramp at the sensor rows [degC per degC/h]."""
-        out = np.zeros(self.n_rows)
-        for ch in self.obs.channels:
-            if ch != 'deviation':
-                out[self.slices[ch]] = self.obs.times(ch) / 3600.0
+    def interpolated(self, key: object, h: float, build: Callable[[float], FloatArray],
+                     pick: Callable[[FloatArray], FloatArray] | None = None) -> FloatArray:
+        """Cubic Lagrange interpolation in h of cached node responses ``pick(build(h))``."""
+        j, lag = lagrange(H_NODES, h)
+        out = 0.0
+        for i in range(lag.size):
+            node = self._at_node(key, float(H_NODES[j + i]), build)
+            out = out + lag[i] * (node if pick is None else pick(node))
         return out
 
-    def friction_rows(self, h: float, q: Sequence[float], coeff: float,
-                      extra: Callable[[int], FloatArray] | None = None) -> FloatArray:
-        """Rows of the three sources with friction feedback (exact, at h), (rows, 3)."""
-        mdl = self.model
-        m = self.machine
-        a, b = mdl.faces_m[:-1], mdl.faces_m[1:]
-        wf, wr = self.weights['front_bearing'], self.weights['rear_bearing']
-        sc = m.screw
-        travel = overlap_m(sc.travel_start_m, sc.travel_m + m.nut.length_m, a, b) > 0.0
-        qv = np.asarray(q, dtype=float)
-        extra_heat = extra
+    def motor(self, h: float, tau_s: float, which: str = 'fit') -> FloatArray:
+        """Rows (rows, 1) of 1 W into the front end with warm-up ``tau_s`` (``motor_heat``)."""
+        j, lag = lagrange(np.log(TAU_NODES), math.log(tau_s))
+        return self.interpolated(('motor', which), h,
+                                 lambda hh: self.rows_from_field(self._builder('motor')(hh),
+                                                                 which),
+                                 lambda node: node[:, j:j + lag.size] @ lag[:, None])
 
-        def scale(s: int, rise: FloatArray | None) -> FloatArray:
-            base = self.heat[:, s].T * qv[None, :]
-            if rise is None:
-                return base
-            total = rise.sum(axis=1)
-            r = (wf @ total, wr @ total, float(np.max(total[travel])))
-            f = np.maximum(0.0, 1.0 - coeff * np.array(r))
-            cols = base * f[None, :]
-            if extra_heat is not None:
-                cols = cols + extra_heat(s) / 3.0
-            return cols
+    def _builder(self, key: object) -> Callable[[float], FloatArray]:
+        """Field history (edges, cells, K) of a named component at h."""
+        kind = key[0] if isinstance(key, tuple) else key
+        n = self.model.s_m.size
+        if kind == 'sources':
+            return lambda h: self.march(h, lambda s: self.heat[:, s].T)
+        if kind == 'ramp':
+            mid = 0.5 * (self.edges[:-1] + self.edges[1:]) / 3600.0
+            return lambda h: self.march(h, lambda s: np.zeros((n, 1)), ambient=mid[:, None])
+        if kind == 'motor':
+            return lambda h: self.march(h, lambda s: self._motor_heat[s])
+        if kind == 'basis':
+            basis = hat_basis(self.model.faces_m, np.asarray(key[1])).T  # (cells, K)
+            return lambda h: self.march(h, lambda s: basis * self.moving[s])
+        raise CalibrationError(f'unknown response component {key!r}')
 
-        return self.rows_from_field(self.march(h, lambda s: None, scale=scale))
+    @functools.cached_property
+    def _motor_heat(self) -> FloatArray:
+        """Heat of 1 W into the front end per step and TAU_NODES warm-up, (steps, cells, K)."""
+        means = np.array([Activity(self.obs.trajectory, tau).mean(
+            self.edges[:-1], self.edges[1:]) for tau in TAU_NODES]).T  # (steps, K)
+        return front_end_cells(self.model.faces_m)[None, :, None] * means[:, None, :]
+
+    def ramp_offset(self, which: str = 'fit') -> FloatArray:
+        """Ambient offset of the unit ramp at the sensor rows [degC per degC/h]."""
+        full = self.full
+        out = np.zeros(full.n_rows)
+        for ch, sl in full.slices.items():
+            if ch != 'deviation':
+                out[sl] = full.times_s[sl] / 3600.0
+        return self.rowset(which).aggregate(out)
+
+
+def lagrange(nodes: FloatArray, x: float) -> tuple[int, FloatArray]:
+    """First node and weights of cubic Lagrange interpolation at x (one weight on a node)."""
+    j = int(np.clip(np.searchsorted(nodes, x) - 2, 0, nodes.size - 4))
+    xs = nodes[j:j + 4]
+    hit = np.flatnonzero(np.isclose(xs, x, rtol=0.0, atol=1e-9))
+    if hit.size:
+        return j + int(hit[0]), np.ones(1)
+    return j, np.array([np.prod([(x - xs[m]) / (xs[i] - xs[m]) for m in range(4) if m != i])
+                        for i in range(4)])
 
 
 def dataclass_replace(obj: object, **changes: object) -> object:

@@ -33,7 +33,7 @@ def clean(make_responses):  # noqa: ANN001, ANN201
 
 def test_superposition_matches_the_solver(machine, clean):  # noqa: ANN001
     r = clean[0]
-    rows = r.component('sources', 67.2) @ np.array(TABLE3[:3])
+    rows = r.component('sources', 67.2, 'full') @ np.array(TABLE3[:3])
     m = machine.with_boundary(**dict(zip(BOUNDARY_KEYS, TABLE3)))
     import dataclasses
     m = dataclasses.replace(m, ambient_c=r.obs.initial_c)
@@ -43,8 +43,8 @@ def test_superposition_matches_the_solver(machine, clean):  # noqa: ANN001
     for ch in ('front_bearing', 'nut'):
         ref = read[ch] - r.obs.initial_c
         # 67.2 lies between the interpolation nodes of x4
-        assert np.max(np.abs(rows[r.slices[ch]] - ref)) < 2e-3
-    assert np.max(np.abs(rows[r.slices['deviation']] - dev.ravel())) < 0.02
+        assert np.max(np.abs(rows[r.full.slices[ch]] - ref)) < 2e-3
+    assert np.max(np.abs(rows[r.full.slices['deviation']] - dev.ravel())) < 0.02
 
 
 def test_rsm_recovers_table3(clean):  # noqa: ANN001
@@ -60,8 +60,6 @@ def test_rsm_recovers_table3(clean):  # noqa: ANN001
     assert sim == pytest.approx(res.optimum.per_dataset[0], rel=0.05)
 
 
-@pytest.mark.xfail(strict=True, reason='known limitation: the sequential RSM sticks at the '
-                   'x4 = 100 edge of Eq 35 for this truth; the direct fit recovers it')
 def test_rsm_moves_with_the_truth(machine, make_responses):  # noqa: ANN001
     """A plant with other boundary values is not answered with Table 3."""
     import dataclasses

@@ -270,7 +270,7 @@ def play(feeder: Feeder, phases: list[Phase], *, time_scale: float = 1.0,
         offset_s += phase.jump_s
         wall0 = time.perf_counter()
         sim0 = sim
-        next_joint = next_temp = sim0
+        next_joint = next_temp = sim0 + 1e-3  # no near-duplicate stamps at the boundary
         while sim < sim0 + phase.duration_s:
             sim = sim0 + (time.perf_counter() - wall0) * time_scale
             stamp = sim + offset_s

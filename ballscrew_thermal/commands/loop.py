@@ -77,6 +77,8 @@ def register(subparsers: Any) -> None:
     loop.add_argument('--out', required=True, type=Path)
     loop.add_argument('--machine', type=Path, default=None)
     loop.add_argument('--max-effects', type=int, default=2)
+    loop.add_argument('--deviation-sigma-um', type=_positive, default=None,
+                      help='uncertainty of the deviation readings [um] (default 0.5)')
     loop.add_argument('--workers', type=int, default=None,
                       help='processes for the candidate fits (default: 2 if a core is idle)')
     loop.set_defaults(func=run_close_loop)
@@ -95,11 +97,12 @@ def register(subparsers: Any) -> None:
 
 # ----------------------------------------------------------------- helpers
 
-def _responses(paths: Sequence[Path], machine: Any) -> list[Responses]:
+def _responses(paths: Sequence[Path], machine: Any, deviation_sigma_um: float | None = None
+               ) -> list[Responses]:
     from ballscrew_thermal.io.dataset import load_dataset
     out = []
     for path in paths:
-        obs = observations_from_dataset(load_dataset(path), machine)
+        obs = observations_from_dataset(load_dataset(path), machine, deviation_sigma_um)
         out.append(Responses(machine, obs, dx_m=MODEL_DX_M, dt_s=MODEL_DT_S))
     return out
 
@@ -163,8 +166,8 @@ def _write_model(path: Path, machine: Any) -> None:
 def run_close_loop(args: argparse.Namespace) -> int:
     """Run the loop of issue 4 item 5; write report.json, report.md, model.yaml."""
     machine = load_machine(args.machine)
-    train = _responses(args.train, machine)
-    test = _responses(args.test, machine)
+    train = _responses(args.train, machine, args.deviation_sigma_um)
+    test = _responses(args.test, machine, args.deviation_sigma_um)
     report, base, final = diagnosis.close_loop(train, test, args.max_effects, args.workers)
     report['train'] = [str(p) for p in args.train]
     report['test'] = [str(p) for p in args.test]
@@ -183,8 +186,10 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    chans = ('front_bearing', 'rear_bearing', 'nut', 'deviation')
-    fig, axes = plt.subplots(len(chans), 2, figsize=(12, 10), sharex=True)
+    chans = [c for c in ('front_bearing', 'rear_bearing', 'nut', 'deviation')
+             if any(c in r.full.slices for r in resp)]
+    fig, axes = plt.subplots(len(chans), 2, figsize=(12, 2.5 * len(chans) + 1), sharex=True,
+                             squeeze=False)
     for r in resp:
         y = r.full.values
         for col, f in enumerate((base, final)):
@@ -196,7 +201,7 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
                                       ms=1, label=Path(r.obs.name).name)
     for k, ch in enumerate(chans):
         axes[k, 0].set_ylabel(f'{ch} residual [{"um" if ch == "deviation" else "degC"}]')
-    axes[0, 0].set_title('before (paper model)')
+    axes[0, 0].set_title('before (paper model, calibrated)')
     axes[0, 1].set_title('after (effects added)')
     axes[-1, 0].set_xlabel('time [h]')
     axes[-1, 1].set_xlabel('time [h]')
@@ -224,7 +229,9 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
     fig.tight_layout()
     fig.savefig(out / 'residual_axis.png', dpi=80)
     plt.close(fig)
-    fig, axes = plt.subplots(len(chans), 1, figsize=(10, 10), sharex=True)
+    fig, axes = plt.subplots(len(chans), 1, figsize=(10, 2.5 * len(chans) + 1), sharex=True,
+                             squeeze=False)
+    axes = axes[:, 0]
     for r in resp[-2:]:
         y = r.full.values
         rows = cal.predict_rows(r, final)
@@ -240,15 +247,21 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
     fig.tight_layout()
     fig.savefig(out / 'measured_vs_model.png', dpi=80)
     plt.close(fig)
-    lines = ['# Closed-loop report', '', f"Verdict: **{report['verdict']}**", '']
+    within = 'within' if report['after_within_noise'] else 'NOT within'
+    lines = ['# Closed-loop report', '', f"Verdict: **{report['verdict']}**; the final model "
+             f'is {within} the noise on the train sets', '']
     for e in report['effects']:
         loc = f", location {e['location_m']} m" if 'location_m' in e else ''
         lines.append(f"- {e['name']}: {e['params']}{loc}; {e['evidence']}")
-    lines += ['', '| channel (test sets) | before | after |', '|---|---|---|']
+    conf = report['configured']
+    lines += ['', '| channel (test sets) | machine file as it is | before (calibrated) | after |',
+              '|---|---|---|---|']
     for key, val in report['baseline']['rmse'].items():
-        lines.append(f"| RMSE {key} | {val:.3f} | {report['after']['rmse'][key]:.3f} |")
-    lines.append(f"| peak deviation error um | {report['baseline']['peak_deviation_error_um']}"
-                 f" | {report['after']['peak_deviation_error_um']} |")
+        lines.append(f"| RMSE {key} | {conf['rmse'][key]:.3f} | {val:.3f} | "
+                     f"{report['after']['rmse'][key]:.3f} |")
+    lines.append(f"| peak deviation error um | {conf['peak_deviation_error_um']} | "
+                 f"{report['baseline']['peak_deviation_error_um']} | "
+                 f"{report['after']['peak_deviation_error_um']} |")
     lines += ['', '![residual over time](residual_time.png)', '',
               '![residual along the axis](residual_axis.png)', '',
               '![measured vs model](measured_vs_model.png)', '']

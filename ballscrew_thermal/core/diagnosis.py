@@ -41,7 +41,7 @@ import numpy as np
 
 from ballscrew_thermal.core import calibration as cal
 from ballscrew_thermal.core.effects import source_knots
-from ballscrew_thermal.core.response import Responses
+from ballscrew_thermal.core.response import BOUNDARY_KEYS, Responses
 
 NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',
          'structure_growth')
@@ -211,12 +211,16 @@ def close_loop(train: Sequence[Responses], test: Sequence[Responses],
     else:
         verdict = 'explained'
     within = base.fit.objective / len(train) < NOISE_CHI2
+    b = train[0].machine.boundary
+    configured = cal.Fit({k: float(getattr(b, k)) for k in BOUNDARY_KEYS})
     report = {
+        'configured': {'params': dict(configured.boundary), **test_metrics(test, configured)},
         'baseline': {'params': dict(base.fit.boundary), **test_metrics(test, base.fit)},
         'effects': effects,
         'after': {'params': dict(final.fit.boundary), **test_metrics(test, final.fit)},
         'verdict': verdict,
         'baseline_within_noise': bool(within),
+        'after_within_noise': bool(final.fit.objective / len(train) < NOISE_CHI2),
         'train': [r.obs.name for r in train], 'test': [r.obs.name for r in test],
         'candidates': tried, 'log': log,
     }

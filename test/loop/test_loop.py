@@ -12,7 +12,15 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The closed loop names the injected effect (plant finer than the model)."""
+"""
+The closed loop names the injected effect (plant finer than the model).
+
+The data sets are the shortened ones of ``conftest`` (1.5 h of each
+condition, 0.5 h rest, plant at 2 mm / 15 s): long enough for every effect's
+time constant at the plant defaults (sensor lag 900 s, motor warm-up 1800 s,
+structure growth 3600 s, about 1.5 time constants), so each effect still
+leaves its signature; the bench (``close-loop-bench``) runs the full length.
+"""
 
 from __future__ import annotations
 
@@ -21,7 +29,7 @@ import pytest
 
 from ballscrew_thermal.core import diagnosis
 from ballscrew_thermal.core import plant
-from ballscrew_thermal.core.effects import lowpass
+from ballscrew_thermal.core.effects import lowpass, REGISTRY
 
 
 def test_lowpass_is_the_exact_recursion():
@@ -36,26 +44,72 @@ def test_lowpass_is_the_exact_recursion():
     assert np.max(np.abs(lowpass(t, u, 20.0) - ref)) < 1e-12
 
 
+def test_lowpass_linear_hold_on_coarse_samples():
+    """Linear hold on 30-s samples matches the lag of a 0.05-s sampled input."""
+    fine = np.arange(0.0, 6000.0, 0.05)
+    coarse = np.arange(0.0, 6000.0, 30.0)
+    ref = np.interp(coarse, fine, lowpass(fine, np.sin(fine / 300.0), 60.0))
+    lin = lowpass(coarse, np.sin(coarse / 300.0), 60.0, 'linear')
+    held = lowpass(coarse, np.sin(coarse / 300.0), 60.0)
+    assert np.max(np.abs(lin - ref)) < 2e-3
+    # the zero hold is 15 s early on the same samples: 30 times worse
+    assert np.max(np.abs(held - ref)) > 0.04
+
+
 def _run(make_responses, effects, seed):  # noqa: ANN001, ANN202
     resp = make_responses(effects, ('1', '2', '4', '3'), seed=seed)
-    return diagnosis.close_loop(resp[:3], resp[3:])[0]
+    return diagnosis.close_loop(resp[:3], resp[3:], workers=1)[0]
+
+
+def _sensor_after(report):  # noqa: ANN001, ANN202
+    return max(v for k, v in report['after']['rmse'].items() if k.endswith('_C'))
 
 
 def test_clean_data_verdict_none(make_responses):  # noqa: ANN001
     report = _run(make_responses, {}, 3)
     assert report['verdict'] == 'none' and report['effects'] == []
+    assert report['baseline_within_noise']
+    got = [report['after']['params'][k] for k in sorted(report['after']['params'])]
+    # h, q_front, q_nut, q_rear of Table 3 (sorted keys)
+    assert np.allclose(got, [67.2, 1788.6, 605.7, 1027.3], rtol=0.02), got
 
 
-@pytest.mark.parametrize('name', ['sensor_lag', 'structure_growth'])
+#: Injected parameters per effect (plant defaults) and the relative tolerance of
+#: their recovery on the short data sets.
+TOLERANCE = {'ambient_drift': 0.05, 'sensor_lag': 0.05, 'motor_heat': 0.15,
+             'friction_temperature': 0.15, 'structure_growth': 0.1}
+
+
+@pytest.mark.parametrize('name', sorted(TOLERANCE))
 def test_named_effect_is_identified(make_responses, name):  # noqa: ANN001
     report = _run(make_responses, plant.parse_effects(name), 5)
     assert [e['name'] for e in report['effects']] == [name]
+    assert report['verdict'] == 'explained'
+    spec = REGISTRY[name]
+    got = report['effects'][0]['params']
+    for key, truth in zip(spec.params, spec.default):
+        assert got[key] == pytest.approx(truth, rel=TOLERANCE[name]), (key, got)
     assert report['after']['rmse']['deviation_um'] < 1.0
-    assert max(v for k, v in report['after']['rmse'].items() if k.endswith('_C')) < 0.1
+    assert _sensor_after(report) < 0.1
+    # the baseline misses it: after beats before on the held-out set
+    before = report['baseline']['rmse']
+    worst_before = max(before['deviation_um'] / 0.5,
+                       max(v for k, v in before.items() if k.endswith('_C')) / 0.04)
+    assert worst_before > 1.3
+
+
+def test_two_effects_are_both_found(make_responses):  # noqa: ANN001
+    report = _run(make_responses, plant.parse_effects('sensor_lag,structure_growth'), 9)
+    assert sorted(e['name'] for e in report['effects']) == ['sensor_lag', 'structure_growth']
+    lag = next(e for e in report['effects'] if e['name'] == 'sensor_lag')['params']
+    assert lag['tau_s'] == pytest.approx(900.0, rel=0.05)
+    assert report['after']['rmse']['deviation_um'] < 1.0
+    assert _sensor_after(report) < 0.1
 
 
 def test_hot_spot_is_located(make_responses):  # noqa: ANN001
     report = _run(make_responses, plant.parse_effects('hot_spot:s_m=1.0:power_w=6'), 7)
     assert report['verdict'] == 'unexplained'
+    assert [e['name'] for e in report['effects']] == ['unexplained_source']
     loc = report['effects'][-1]['location_m']
     assert loc[0] - 0.1 <= 1.0 <= loc[1] + 0.1, loc

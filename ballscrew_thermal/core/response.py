@@ -114,7 +114,8 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     The initial temperature is the mean of the ambient sensors over the first
     5 minutes (else of the model sensors over the first minute, else the
     machine's ``ambient_c``). Temperature noise is estimated from second
-    differences of the bearing sensors; the deviation noise is
+    differences of the bearing sensors (without them: the declared
+    variance of the sensors, else 0.042 degC); the deviation noise is
     ``deviation_sigma_um`` (default 0.5 um, the contract's interferometer).
     """
     ds = dataset
@@ -140,6 +141,9 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
                                                       sensors.values()]
                 + [s.stamp_s - t0 for s in sweeps])
     noise = [_noise(v) for k, (_, v) in sensors.items() if k != 'nut' and v.size > 10]
+    if not noise:  # no bearing series to estimate it from: the declared variance
+        noise = [math.sqrt(float(np.median(temps[k].variance_c2))) for k in sensors
+                 if np.median(temps[k].variance_c2) > 0.0]
     sigma_t = float(np.median(noise)) if noise else DEFAULT_SIGMA['temperature']
     sigma_t = max(sigma_t, 0.005)
     sig = {k: sigma_t for k in sensors}

@@ -16,9 +16,12 @@
 Write the paper's measured figures (Li et al., Sections 4.2 and 5) as data sets.
 
 The paper gives no time series, only these figures (PAPER below); the
-shapes in time and the values between them are assumptions (ASSUMED), said
+shapes in time and the values between them are assumptions (the constants after
+PAPER), said
 again in each ``dataset.yaml``. Run from the package root:
-``PYTHONPATH=. python config/paper_measured/reconstruct.py``.
+``PYTHONPATH=. python test/loop/data/paper_measured/reconstruct.py``. (Kept
+under test/loop/data, not config/: setup.py installs ``config/*`` as files and
+refuses a directory there.)
 """
 
 from __future__ import annotations

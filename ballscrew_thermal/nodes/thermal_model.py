@@ -22,6 +22,13 @@ on the message stamps, and publishes the outputs listed in
 the offset on every JointState, and ``/diagnostics`` once a second. The
 state is checkpointed every ``checkpoint_period_s`` and on shutdown.
 
+What a controller applies (the offset, the linear compensation) is bounded
+by :class:`~ballscrew_thermal.core.guard.OffsetGuard` (``max_offset_m``,
+``max_offset_rate_m_per_s``) and not published at all while the model state
+is not finite or implausible; ``/diagnostics`` says why (status
+``<node>: output offset``). Messages lost on the way in are counted from
+the publishers' sequence numbers (``lost`` in each input's status).
+
 Run: ``thermal_model --ros-args --params-file config/thermal_model.yaml``
 (or ``ros2 run ballscrew_thermal thermal_model ...`` on a ROS install).
 """

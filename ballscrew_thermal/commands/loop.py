@@ -239,10 +239,17 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
             if ch in r.full.slices:
                 sl = r.full.slices[ch]
                 t = r.obs.times(ch) / 3600.0
-                axes[k].plot(t, y[sl], '.', ms=1, color='0.6')
-                axes[k].plot(t, rows[sl], '-', lw=1, label=Path(r.obs.name).name)
-                axes[k].set_ylabel(f'{ch} rise')
+                pick = np.ones(t.size, dtype=bool)
+                label = f'{ch} rise'
+                if ch == 'deviation':  # one curve: the farthest target of each sweep
+                    far = float(np.max(r.full.dev_x))
+                    pick = np.isclose(r.full.dev_x, far)
+                    label = f'deviation at x = {far:g} m [um]'
+                axes[k].plot(t[pick], y[sl][pick], '.', ms=3, color='0.6')
+                axes[k].plot(t[pick], rows[sl][pick], '-', lw=1, label=Path(r.obs.name).name)
+                axes[k].set_ylabel(label)
     axes[0].set_title('measured (grey) vs model after (lines), last data sets')
+    axes[0].legend(fontsize=6)
     axes[-1].set_xlabel('time [h]')
     fig.tight_layout()
     fig.savefig(out / 'measured_vs_model.png', dpi=80)

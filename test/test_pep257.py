@@ -25,5 +25,5 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.pep257
 def test_pep257():
     main = pytest.importorskip('ament_pep257.main').main
-    rc = main(argv=[str(ROOT / 'ballscrew_thermal'), str(ROOT / 'test')])
+    rc = main(argv=[str(ROOT / 'ballscrew_thermal'), str(ROOT / 'test'), str(ROOT / 'config')])
     assert rc == 0, 'Found code style errors / warnings'

@@ -12,20 +12,20 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The paper's measured figures as a data set (test/loop/data) and what Table 3 misses."""
+"""The paper's measured figures as a data set (config/paper_measured) and what Table 3 misses."""
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ballscrew_thermal.core import calibration as cal
+from ballscrew_thermal.core.params import default_config
 from ballscrew_thermal.core.response import BOUNDARY_KEYS, observations_from_dataset, Responses
 from ballscrew_thermal.io.dataset import load_dataset
 
-ROOT = Path(__file__).resolve().parent / 'data' / 'paper_measured'
+ROOT = default_config('paper_measured')
 TABLE3 = cal.Fit(dict(zip(BOUNDARY_KEYS, (1788.6, 1027.3, 605.7, 67.2))))
 
 

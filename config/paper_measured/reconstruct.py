@@ -19,9 +19,7 @@ The paper gives no time series, only these figures (PAPER below); the
 shapes in time and the values between them are assumptions (the constants after
 PAPER), said
 again in each ``dataset.yaml``. Run from the package root:
-``PYTHONPATH=. python test/loop/data/paper_measured/reconstruct.py``. (Kept
-under test/loop/data, not config/: setup.py installs ``config/*`` as files and
-refuses a directory there.)
+``PYTHONPATH=. python config/paper_measured/reconstruct.py``.
 """
 
 from __future__ import annotations

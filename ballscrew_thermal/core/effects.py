@@ -63,7 +63,7 @@ from ballscrew_thermal.core.duty import overlap_m, Trajectory
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.params import MachineModel
-from ballscrew_thermal.core.solver import ScrewModel, sensor_temperatures, SENSORS
+from ballscrew_thermal.core.solver import Ambient, ScrewModel, sensor_temperatures, SENSORS
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -124,17 +124,24 @@ class Activity:
 
     ``tau da/dt = on(t) - a``, ``on = 1`` where the trajectory moves, ``a(0) =
     0``; exact for the piecewise constant ``on`` of a piecewise linear
-    trajectory. Used by ``motor_heat`` and ``structure_growth``.
+    trajectory. Used by ``motor_heat`` and ``structure_growth``. With
+    ``a0_at_start`` given, ``a`` starts from that value at the trajectory's
+    first knot instead (one update of a live model, :class:`LiveEffects`).
     """
 
-    def __init__(self, trajectory: Trajectory, tau_s: float) -> None:
+    def __init__(self, trajectory: Trajectory, tau_s: float,
+                 a0_at_start: float | None = None) -> None:
         if not tau_s > 0.0:
             raise ParameterError(f'tau_s: {tau_s} must be positive')
         self.tau_s = float(tau_s)
         t = trajectory.t_s
         x = trajectory.x_m
         # knots with 0 prepended so that a(0) = 0 is defined before the motion
-        self.t_k = np.concatenate(([min(0.0, t[0])], t)) if t[0] > 0.0 else t.copy()
+        if a0_at_start is None and t[0] > 0.0:
+            self.t_k = np.concatenate(([0.0], t))
+        else:
+            self.t_k = t.copy()
+        a0 = 0.0 if a0_at_start is None else float(a0_at_start)
         on = np.zeros(self.t_k.size)  # input on each interval starting at a knot
         if t.size > 1:
             moving = (np.abs(np.diff(x)) > 0.0).astype(float)
@@ -142,7 +149,7 @@ class Activity:
         self.on_k = on
         dur = np.diff(self.t_k)
         # a[k + 1] = on[k] + (a[k] - on[k]) exp(-dur[k] / tau): a lag of on held back
-        a = lowpass(self.t_k, np.concatenate(([0.0], on[:-1])), self.tau_s)
+        a = lowpass(self.t_k, np.concatenate(([a0], on[:-1])), self.tau_s)
         step = on[:-1] * dur - (a[:-1] - on[:-1]) * self.tau_s * np.expm1(-dur / self.tau_s)
         self.a_k = a
         self.int_k = np.concatenate(([0.0], np.cumsum(step)))
@@ -267,36 +274,98 @@ def friction_factors(machine: MachineModel, faces_m: FloatArray, coeff_per_k: fl
 
 # ----------------------------------------------------------------- model assembly
 
+class LiveEffects:
+    """
+    The machine's effects on a model advanced update by update (the node).
+
+    Each update brings the trajectory since the last one; the warm-up
+    activities of ``motor_heat`` and ``structure_growth`` and the lagged
+    sensor readings of ``sensor_lag`` are carried from one update to the next
+    with the exact first-order steps of :class:`Activity` and :func:`lowpass`.
+    Build the :class:`ScrewModel` with :attr:`model_kwargs` and call
+    :meth:`advance` instead of ``model.advance``. The batch form
+    (:func:`model_kwargs`) is this with one update over the whole trajectory.
+    """
+
+    def __init__(self, machine: MachineModel, faces_m: FloatArray) -> None:
+        eff = machine.effects
+        check_effects(eff)
+        self.machine = machine
+        #: activity a of each warming part at the end of the last update
+        self.activity = {name: 0.0 for name in ('motor_heat', 'structure_growth')
+                         if name in eff}
+        self._act: dict[str, Activity] = {}
+        self._lag: dict[str, tuple[float, float]] = {}  # sensor -> (t_s, lagged rise)
+        heat_terms: list[Callable[[float, float], FloatArray]] = []
+        if 'motor_heat' in eff:
+            w = front_end_cells(faces_m) * eff['motor_heat']['power_w']
+            heat_terms.append(lambda ta, tb: w * float(self._act['motor_heat'].mean(ta, tb)))
+        if 'unexplained_source' in eff:
+            knots, q = source_knots(eff['unexplained_source'])
+            profile = q @ hat_basis(faces_m, knots)
+            heat_terms.append(lambda ta, tb: profile * float(self._act['motion'].mean(ta, tb)))
+        #: keywords of the :class:`ScrewModel` that carries these effects
+        self.model_kwargs: dict[str, object] = {}
+        if heat_terms:
+            self.model_kwargs['extra_heat_fn'] = lambda ta, tb: sum(f(ta, tb)
+                                                                    for f in heat_terms)
+        if 'friction_temperature' in eff:
+            self.model_kwargs['heat_scale'] = friction_factors(
+                machine, faces_m, eff['friction_temperature']['coeff_per_k'])
+
+    def bind(self, trajectory: Trajectory, *, from_rest: bool = False) -> None:
+        """Make ``trajectory`` the motion of the next advance (``from_rest``: a(0) = 0)."""
+        eff = self.machine.effects
+        for name, a0 in self.activity.items():
+            self._act[name] = Activity(trajectory, eff[name]['tau_s'],
+                                       None if from_rest else a0)
+        if 'unexplained_source' in eff:
+            self._act['motion'] = Activity(trajectory, 1e-6, None if from_rest else 0.0)
+
+    def advance(self, model: ScrewModel, trajectory: Trajectory, t_end_s: float,
+                ambient: Ambient | None = None) -> None:
+        """Advance ``model`` along ``trajectory`` to ``t_end_s`` and carry the states."""
+        self.bind(trajectory)
+        model.advance(trajectory, t_end_s, ambient)
+        for name in self.activity:
+            self.activity[name] = float(self._act[name].value(t_end_s))
+
+    def sensor_c(self, name: str, t_s: float, shaft_c: float, ambient_c: float) -> float:
+        """Return what a housing sensor reads: the shaft's rise lagged by ``sensor_lag``."""
+        p = self.machine.effects.get('sensor_lag')
+        if p is None:
+            return shaft_c
+        rise = shaft_c - ambient_c
+        last = self._lag.get(name)
+        if last is None or t_s <= last[0]:
+            lagged = rise if last is None else last[1]
+        else:
+            lagged = float(lowpass(np.array([last[0], t_s]), np.array([last[1], rise]),
+                                   p['tau_s'])[-1])
+        self._lag[name] = (t_s, lagged)
+        return ambient_c + p['gain'] * lagged
+
+    def deviation_extra_m(self, x_m: npt.ArrayLike) -> FloatArray:
+        """Deviation the structure adds at axis positions x, at the model's time [m]."""
+        x = np.asarray(x_m, dtype=float)
+        p = self.machine.effects.get('structure_growth')
+        if p is None:
+            return np.zeros_like(x)
+        return 1e-6 * p['coeff_um_per_m'] * self.activity['structure_growth'] * x
+
+
 def model_kwargs(machine: MachineModel, trajectory: Trajectory, faces_m: FloatArray
                  ) -> dict[str, object]:
     """
     :class:`ScrewModel` keywords and the ``ambient`` of the machine's effects.
 
     Returns a mapping with ``extra_heat_fn``, ``heat_scale`` and ``ambient``
-    (only the keys the effects need); output effects are applied by
-    :func:`apply_outputs`.
+    (only the keys the effects need) for a run over the whole trajectory from
+    rest; output effects are applied by :func:`apply_outputs`.
     """
-    eff = machine.effects
-    check_effects(eff)
-    out: dict[str, object] = {}
-    heat_terms: list[Callable[[float, float], FloatArray]] = []
-    if 'motor_heat' in eff:
-        p = eff['motor_heat']
-        act = Activity(trajectory, p['tau_s'])
-        w = front_end_cells(faces_m) * p['power_w']
-        heat_terms.append(lambda ta, tb: w * float(act.mean(ta, tb)))
-    if 'unexplained_source' in eff:
-        knots, q = source_knots(eff['unexplained_source'])
-        profile = q @ hat_basis(faces_m, knots)
-        motion = Activity(trajectory, 1e-6)
-        heat_terms.append(lambda ta, tb: profile * float(motion.mean(ta, tb)))
-    if heat_terms:
-        out['extra_heat_fn'] = lambda ta, tb: sum(f(ta, tb) for f in heat_terms)
-    if 'friction_temperature' in eff:
-        out['heat_scale'] = friction_factors(machine, faces_m,
-                                             eff['friction_temperature']['coeff_per_k'])
-    out['ambient'] = ambient_fn(machine)
-    return out
+    live = LiveEffects(machine, faces_m)
+    live.bind(trajectory, from_rest=True)
+    return {**live.model_kwargs, 'ambient': ambient_fn(machine)}
 
 
 def ambient_fn(machine: MachineModel) -> Callable[[float, float], float] | float:

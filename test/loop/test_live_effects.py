@@ -1,0 +1,79 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""The live (update by update) form of the effects agrees with the batch form."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ballscrew_thermal.core import effects
+from ballscrew_thermal.core.duty import Trajectory
+from ballscrew_thermal.core.params import load_conditions, load_machine
+from ballscrew_thermal.core.solver import ScrewModel
+
+EFFECTS = {'motor_heat': {'power_w': 4.0, 'tau_s': 900.0},
+           'structure_growth': {'coeff_um_per_m': 15.0, 'tau_s': 1200.0},
+           'sensor_lag': {'tau_s': 600.0, 'gain': 0.7},
+           'friction_temperature': {'coeff_per_k': 0.03},
+           'unexplained_source': {'start_m': 0.9, 'step_m': 0.1, 'q_00': 0.0, 'q_01': 2.0,
+                                  'q_02': 0.0}}
+
+
+def _slice(traj: Trajectory, ta: float, tb: float) -> Trajectory:
+    """Cut the motion over [ta, tb] as the node sees it: its samples since the last update."""
+    inner = (traj.t_s > ta) & (traj.t_s < tb)
+    t = np.concatenate(([ta], traj.t_s[inner], [tb]))
+    return Trajectory(t, traj.position_m(t))
+
+
+def test_live_updates_reproduce_the_batch_run():
+    machine = dataclasses.replace(load_machine(), effects=EFFECTS)
+    cond = load_conditions()['5']
+    traj = Trajectory.from_condition(cond)
+    end = 2400.0  # across the change from the first to the second segment
+    faces = ScrewModel(machine, dx_m=0.004).faces_m
+    kw = effects.model_kwargs(machine, traj, faces)
+    ambient = kw.pop('ambient')
+    batch = ScrewModel(machine, dx_m=0.004, dt_s=60.0, **kw)
+    live = effects.LiveEffects(machine, faces)
+    model = ScrewModel(machine, dx_m=0.004, dt_s=60.0, **live.model_kwargs)
+    edges = np.arange(0.0, end + 1e-9, 7.3)  # updates that do not align with the steps
+    readings_live = []
+    for ta, tb in zip(edges[:-1], edges[1:]):
+        # the same step edges for both: the batch model is advanced update by update too
+        batch.advance(traj, tb, ambient)
+        live.advance(model, _slice(traj, ta, tb), tb, ambient)
+        shaft = model.sensors_c(float(traj.position_m(tb)))['front_bearing']
+        readings_live.append(live.sensor_c('front_bearing', tb, shaft, 20.0))
+    # the same to rounding (the activity restarts each update from its carried value)
+    assert np.abs(model.temperature_c - batch.temperature_c).max() < 1e-6
+    assert model.temperature_c.max() > 25.0  # the effects did heat the screw
+    # structure growth: the carried activity is the batch activity at the end
+    act = effects.Activity(traj, 1200.0).value(edges[-1])
+    assert live.activity['structure_growth'] == pytest.approx(float(act), rel=1e-9)
+    assert live.deviation_extra_m([0.8])[0] == pytest.approx(15e-6 * 0.8 * float(act))
+    # sensor lag: the same first-order lag of the same readings
+    shaft_series = np.array(readings_live)  # lagged, compare with the batch lowpass
+    raw = []
+    check = ScrewModel(machine, dx_m=0.004, dt_s=60.0, **kw)
+    for tb in edges[1:]:
+        check.advance(traj, tb, ambient)
+        raw.append(check.sensors_c(float(traj.position_m(tb)))['front_bearing'])
+    batch_lag = 20.0 + 0.7 * effects.lowpass(edges[1:], np.array(raw) - 20.0, 600.0)
+    assert np.abs(shaft_series - batch_lag).max() < 1e-9

@@ -288,18 +288,27 @@ class ScrewModel:
         return lo, hi, swept_overlap_m(u0, u1, ln, self.faces_m[lo:hi],
                                        self.faces_m[lo + 1:hi + 1])
 
-    def _full_piece_overlap(self, x0: float, x1: float) -> tuple[int, int, FloatArray]:
-        """Mean overlap of a whole trajectory interval, cached (strokes repeat)."""
-        key = (x0, x1)
-        hit = self._overlap_cache.get(key)
-        if hit is None:
-            start = self.machine.screw.travel_start_m
-            lo, hi, mo = self._mean_overlap(np.array([start + x0]), np.array([start + x1]))
-            hit = (lo, hi, mo[0])
-            if len(self._overlap_cache) > 512:
-                self._overlap_cache.clear()
-            self._overlap_cache[key] = hit
-        return hit
+    def _cache_full_pieces(self, keys: Iterable[tuple[float, float]]) -> None:
+        """
+        Cache the mean overlaps of whole trajectory intervals ``(x0, x1)``.
+
+        A triangle wave repeats two strokes, so most intervals are hits; the
+        misses (every interval of a live update: measured positions never
+        repeat) are computed together in one call, each keeping its own cells.
+        """
+        missing = [key for key in dict.fromkeys(keys) if key not in self._overlap_cache]
+        if not missing:
+            return
+        if len(self._overlap_cache) + len(missing) > 512:
+            self._overlap_cache.clear()
+        start, ln = self.machine.screw.travel_start_m, self.machine.nut.length_m
+        u0 = start + np.array([key[0] for key in missing])
+        u1 = start + np.array([key[1] for key in missing])
+        lo_all, _, mo_all = self._mean_overlap(u0, u1)
+        for j, key in enumerate(missing):
+            lo = max(0, int(math.floor(min(u0[j], u1[j]) / self.dx_m)) - 1)
+            hi = min(self.s_m.size, int(math.ceil((max(u0[j], u1[j]) + ln) / self.dx_m)) + 1)
+            self._overlap_cache[key] = (lo, hi, mo_all[j, lo - lo_all:hi - lo_all].copy())
 
     def forcing(self, trajectory: Trajectory, ta_s: float, tb_s: float,
                 ambient: Ambient) -> StepForcing:
@@ -329,8 +338,9 @@ class ScrewModel:
                 acc = groups.setdefault((pcs.x0_m[j], pcs.x1_m[j]), [0.0, 0.0])
                 acc[0] += w_heat[j]
                 acc[1] += w_conv[j]
-            for (x0, x1), (wh, wc) in groups.items():
-                lo, hi, mo = self._full_piece_overlap(x0, x1)
+            self._cache_full_pieces(groups)
+            for key, (wh, wc) in groups.items():
+                lo, hi, mo = self._overlap_cache[key]
                 heat_w[lo:hi] += wh * mo
                 cond[lo:hi] -= wc * mo
         part = np.flatnonzero(~pcs.full)

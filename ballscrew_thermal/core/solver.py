@@ -296,11 +296,13 @@ class ScrewModel:
         misses (every interval of a live update: measured positions never
         repeat) are computed together in one call, each keeping its own cells.
         """
-        missing = [key for key in dict.fromkeys(keys) if key not in self._overlap_cache]
+        wanted = list(dict.fromkeys(keys))
+        missing = [key for key in wanted if key not in self._overlap_cache]
         if not missing:
             return
         if len(self._overlap_cache) + len(missing) > 512:
-            self._overlap_cache.clear()
+            self._overlap_cache.clear()  # bounded memory; the step's own keys are all redone
+            missing = wanted
         start, ln = self.machine.screw.travel_start_m, self.machine.nut.length_m
         u0 = start + np.array([key[0] for key in missing])
         u1 = start + np.array([key[1] for key in missing])

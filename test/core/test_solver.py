@@ -219,3 +219,18 @@ def test_fixed_fixed_model_deviation_is_smaller():
     free = _run(M, '2', [10800.0], dx_m=0.002).deviation_um([0.8])[0, 0]
     held = _run(ff, '2', [10800.0], dx_m=0.002).deviation_um([0.8])[0, 0]
     assert 0.0 < held < free - 10.0
+
+
+def test_stroke_cache_overflow_keeps_every_key_of_the_step():
+    """A full cache is cleared without losing the intervals of the step being computed."""
+    x = np.concatenate(([0.1, 0.2, 0.1, 0.2], np.linspace(0.25, 0.7, 40)))
+    traj = Trajectory(np.arange(x.size, dtype=float), x)
+    full = ScrewModel(M, dx_m=0.002)
+    full._cache_full_pieces([(0.1, 0.2)])  # a stroke seen before ...
+    for i in range(510):  # ... in a cache about to overflow
+        full._overlap_cache[(-1.0, float(i))] = (0, 1, np.zeros(1))
+    got = full.forcing(traj, 0.0, float(x.size - 1), 20.0)
+    want = ScrewModel(M, dx_m=0.002).forcing(traj, 0.0, float(x.size - 1), 20.0)
+    assert np.array_equal(got.heat_w, want.heat_w)
+    assert np.array_equal(got.conductance_w_per_k, want.conductance_w_per_k)
+    assert len(full._overlap_cache) < 60

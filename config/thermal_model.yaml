@@ -34,3 +34,4 @@
     log_period_s: 5.0               # at most one log line per input and reason this often
     max_offset_m: 0.0003            # published offset magnitude is clamped to this (m)
     max_offset_rate_m_per_s: 0.00005  # and its change per stamp second (slew limit, m/s)
+    lean_spin: true                 # false: rclpy's SingleThreadedExecutor (more CPU)

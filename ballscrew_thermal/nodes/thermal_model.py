@@ -75,6 +75,8 @@ class ThermalModel(Node):
         super().__init__(node_name, **kwargs)
         self.params = declare_params(self, TwinParams)
         p = self.params
+        #: ``main()`` spins the node with :func:`~ballscrew_thermal.nodes.runtime.spin_lean`
+        self.LEAN_SPIN = p.lean_spin
         path = p.checkpoint_file or default_checkpoint_path(self.get_name())
         self.twin = Twin(p, log=self._log, checkpoint_path=path,
                          source=f'node {self.get_fully_qualified_name()} parameters: ')

@@ -62,6 +62,7 @@ import numpy as np
 
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
 from ballscrew_thermal.core.params import (
     _opt, _q, from_mapping, load_machine, machine_to_mapping, MachineModel)
@@ -153,6 +154,8 @@ class TwinParams:
     max_offset_rate_m_per_s: float = _q(
         'm/s', 1e-9, 0.01, 'largest change of the published offset per stamp second '
         '(slew limit; includes the change from axis motion)', default=50e-6)
+    lean_spin: bool = _opt("spin with the package's lean loop (one wait set, about half "
+                           "the CPU of rclpy's executor); false: SingleThreadedExecutor", True)
 
     def __post_init__(self) -> None:
         """Check the non-numeric fields."""
@@ -385,6 +388,8 @@ class Twin:
         self.guards = {name: OffsetGuard(limits) for name in OUTPUT_GUARDED}
         self.output_health = {name: OutputHealth(name) for name in OUTPUT_GUARDED}
         self._targets_m = np.linspace(0.0, travel, COMPENSATION_POINTS)
+        self._faces_of: FloatArray | None = None
+        self._faces_m: FloatArray | None = None
 
     # -- logging --------------------------------------------------------------------
 
@@ -585,9 +590,18 @@ class Twin:
 
     # -- outputs --------------------------------------------------------------------
 
+    def _growth_faces_m(self) -> FloatArray:
+        """Growth at the cell faces of the current state, computed once per state."""
+        temperature = self.model.temperature_c  # the model replaces it on every change
+        if self._faces_of is not temperature or self._faces_m is None:
+            self._faces_m = self.model.growth_faces_m()
+            self._faces_of = temperature
+        return self._faces_m
+
     def offset_m(self, x_m: float | None = None) -> float:
         """Positioning offset at axis position x (default: the latest) [m]."""
-        return float(self.model.deviation_m([self.x_m if x_m is None else x_m])[0])
+        s_m = deviation_positions_m(self.machine, self.x_m if x_m is None else x_m)
+        return float(np.interp(s_m, self.model.faces_m, self._growth_faces_m()))
 
     def compensation(self) -> FloatArray:
         """Straight-line fit of the deviation over the travel: offset at ref, slope, ref."""

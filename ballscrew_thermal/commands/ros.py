@@ -110,6 +110,9 @@ def register(subparsers: Any) -> None:
                               help='CPU share and latency of thermal_model (prints figures)')
     p.add_argument('--duration', type=positive_float, default=30.0, help='seconds measured')
     p.add_argument('--joint-rate', type=positive_float, default=100.0, help='JointState Hz')
+    p.add_argument('--executor', choices=('lean', 'stock', 'both'), default='lean',
+                   help="the node's lean spin loop, rclpy's SingleThreadedExecutor, or both "
+                   'one after the other')
     p.add_argument('--temperature-rate', type=positive_float, default=1.0,
                    help='Hz per temperature sensor (8 sensors)')
     p.set_defaults(func=cmd_node_bench)
@@ -458,7 +461,10 @@ def cmd_node_bench(args: argparse.Namespace) -> int:
     """Measure thermal_model's CPU share and JointState -> offset latency; print them."""
     from ballscrew_thermal.nodes.bench import run_bench
 
-    figures = run_bench(args.duration, args.joint_rate, args.temperature_rate)
-    for key, value in figures.items():
-        print(f'{key}: {value}')
+    variants = {'lean': ['lean'], 'stock': ['stock'], 'both': ['lean', 'stock']}[args.executor]
+    for variant in variants:
+        figures = run_bench(args.duration, args.joint_rate, args.temperature_rate,
+                            {'lean_spin': variant == 'lean'})
+        for key, value in figures.items():
+            print(f'{variant} {key}: {value}' if len(variants) > 1 else f'{key}: {value}')
     return 0

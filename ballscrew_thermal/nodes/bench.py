@@ -80,13 +80,14 @@ def _settled_counters(feeder: Any, timeout_s: float = 20.0) -> dict[str, int]:
 
 
 def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
-              temperature_rate_hz: float = 1.0) -> dict[str, Any]:
+              temperature_rate_hz: float = 1.0,
+              node_params: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run the benchmark; return the figures (counts, CPU %, latency in ms, memory in MB)."""
     from ballscrew_thermal.nodes.faults import (
         Feeder, rss_mb, stop, T0, thermal_model_process)
 
     tmp = tempfile.mkdtemp(prefix='node-bench-')
-    proc = thermal_model_process({'checkpoint_file': f'{tmp}/bench.npz'},
+    proc = thermal_model_process({'checkpoint_file': f'{tmp}/bench.npz', **(node_params or {})},
                                  os.path.join(tmp, 'thermal_model.log'))
     feeder = Feeder('node_bench')
     try:

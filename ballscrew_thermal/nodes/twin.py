@@ -61,12 +61,13 @@ from typing import Any, Callable, NamedTuple, TYPE_CHECKING
 import numpy as np
 
 from ballscrew_thermal.core.duty import Trajectory
+from ballscrew_thermal.core.effects import LiveEffects
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
 from ballscrew_thermal.core.params import (
     _opt, _q, from_mapping, load_machine, machine_to_mapping, MachineModel)
-from ballscrew_thermal.core.solver import ScrewModel, SENSORS, SOLVERS
+from ballscrew_thermal.core.solver import Grid, ScrewModel, SENSORS, SOLVERS
 from ballscrew_thermal.io.dataset import (
     decode_joint_state, decode_temperature, KNOWN_SENSORS)
 
@@ -355,8 +356,12 @@ class Twin:
         self.machine = machine if machine is not None else load_machine(
             params.machine_file or None)
         try:
+            faces = Grid.from_dx(self.machine.screw.length_m, params.dx_m).faces_m
+            #: the machine file's effects, carried from update to update
+            self.effects = LiveEffects(self.machine, faces)
             self.model = ScrewModel(self.machine, solver=params.solver, dx_m=params.dx_m,
-                                    dt_s=params.dt_s, theta=params.theta)
+                                    dt_s=params.dt_s, theta=params.theta,
+                                    **self.effects.model_kwargs)  # type: ignore[arg-type]
         except ParameterError as err:
             raise type(err)(f'{source}{err}') from None
         self.fingerprint = model_fingerprint(self.model)
@@ -532,9 +537,13 @@ class Twin:
                   if self.inputs[s].accepted]
         return float(np.mean(values)) if values else self.machine.ambient_c
 
+    def _advance(self, trajectory: Trajectory, t_end_s: float) -> None:
+        """Advance the model and its effects along ``trajectory`` to ``t_end_s``."""
+        self.effects.advance(self.model, trajectory, t_end_s, self.ambient_c())
+
     def _advance_resting(self, t_end_s: float) -> None:
-        rest = Trajectory(np.array([self.model.time_s]), np.array([self._anchor_x]))
-        self.model.advance(rest, t_end_s, self.ambient_c())
+        t0 = self.model.time_s
+        self._advance(Trajectory(np.array([t0]), np.array([self._anchor_x])), t_end_s)
 
     def _checkpoint_fits(self, stamp_s: float) -> bool:
         saved = self.saved
@@ -552,9 +561,8 @@ class Twin:
             self._anchor_x = saved.x_m
             downtime = stamp_s - saved.time_s
             if downtime <= self.params.restart_bridge_s:  # a quick restart: straight on
-                self.model.advance(Trajectory(np.array([saved.time_s, stamp_s]),
-                                              np.array([saved.x_m, x_m])),
-                                   stamp_s, self.ambient_c())
+                self._advance(Trajectory(np.array([saved.time_s, stamp_s]),
+                                         np.array([saved.x_m, x_m])), stamp_s)
                 since = 'nut moved straight on since'
             else:
                 self._advance_resting(stamp_s)
@@ -584,7 +592,7 @@ class Twin:
         x = np.array([self._anchor_x, *self._pending_x])
         self._pending_t.clear()
         self._pending_x.clear()
-        self.model.advance(Trajectory(t, x), float(t[-1]), self.ambient_c())
+        self._advance(Trajectory(t, x), float(t[-1]))
         self._anchor_t, self._anchor_x = float(t[-1]), float(x[-1])
         return True
 
@@ -600,13 +608,16 @@ class Twin:
 
     def offset_m(self, x_m: float | None = None) -> float:
         """Positioning offset at axis position x (default: the latest) [m]."""
-        s_m = deviation_positions_m(self.machine, self.x_m if x_m is None else x_m)
-        return float(np.interp(s_m, self.model.faces_m, self._growth_faces_m()))
+        x = self.x_m if x_m is None else x_m
+        s_m = deviation_positions_m(self.machine, x)
+        return float(np.interp(s_m, self.model.faces_m, self._growth_faces_m())
+                     + self.effects.deviation_extra_m(x))
 
     def compensation(self) -> FloatArray:
         """Straight-line fit of the deviation over the travel: offset at ref, slope, ref."""
         ref = self.params.reference_position_m
-        dev = self.model.deviation_m(self._targets_m)
+        dev = self.model.deviation_m(self._targets_m) + self.effects.deviation_extra_m(
+            self._targets_m)
         slope, offset = np.polyfit(self._targets_m - ref, dev, 1)
         return np.array([offset, slope, ref])
 
@@ -625,7 +636,13 @@ class Twin:
                        self.model.growth_m(),
                        self.safe_offset(self.offset_m(x)) if guard_offset else None,
                        self.safe_compensation(self.compensation()),
-                       self.model.sensors_c(x))
+                       self.predicted_sensors_c(x))
+
+    def predicted_sensors_c(self, x_m: float) -> dict[str, float]:
+        """Return what the sensors should read now (``sensor_lag`` applied) [degC]."""
+        amb = self.ambient_c()
+        return {name: self.effects.sensor_c(name, self.model.time_s, shaft, amb)
+                for name, shaft in self.model.sensors_c(x_m).items()}
 
     def _guard_time_s(self) -> float:
         last = self.inputs[JOINT_INPUT].last_stamp_s

@@ -22,7 +22,7 @@ import pytest
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import load_conditions, load_machine
-from ballscrew_thermal.core.solver import simulate
+from ballscrew_thermal.core.solver import ScrewModel, simulate
 from ballscrew_thermal.io.bag import jazzy_typestore
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.twin import JOINT_INPUT, STALE, Twin, TwinParams, WARN
@@ -210,3 +210,43 @@ def test_bad_parameters_name_the_key():
         TwinParams(sensors=('nut',))
     with pytest.raises(ParameterError, match='dx_m'):
         TwinParams.from_values({'dx_m': -1.0}, 'f.yaml: ')
+
+
+def test_the_twin_runs_a_model_file_with_effects(tmp_path):
+    """A model.yaml from close-loop (effects included) runs in the node as it is."""
+    import dataclasses
+
+    import yaml
+
+    from ballscrew_thermal.core import effects
+    from ballscrew_thermal.core.params import default_config, machine_to_mapping
+    machine = dataclasses.replace(load_machine(), effects={
+        'structure_growth': {'coeff_um_per_m': 20.0, 'tau_s': 600.0},
+        'sensor_lag': {'tau_s': 300.0, 'gain': 0.5},
+        'motor_heat': {'power_w': 5.0, 'tau_s': 600.0}})
+    model_file = tmp_path / 'model.yaml'
+    model_file.write_text(yaml.safe_dump(machine_to_mapping(machine)))
+    assert default_config('dk1200_x_axis.yaml').exists()
+    cond = load_conditions()['2']
+    traj = Trajectory.from_condition(cond).shifted(T0)
+    plain, _ = make_twin(dx_m=0.004)
+    with_effects, _ = make_twin(dx_m=0.004, machine_file=str(model_file))
+    for twin in (plain, with_effects):
+        feed(twin, traj, T0, T0 + 1800.0)
+    x = with_effects.x_m
+    # the same model run in one go by the batch form of the effects
+    kw = effects.model_kwargs(machine, traj, with_effects.model.faces_m)
+    ambient = kw.pop('ambient')
+    batch = ScrewModel(machine, dx_m=0.004, **kw)
+    batch.reset(time_s=T0)
+    batch.advance(traj, with_effects.model.time_s, ambient)
+    act = float(effects.Activity(traj, 600.0).value(with_effects.model.time_s))
+    expected = float(batch.deviation_m([x])[0]) + 20e-6 * x * act
+    assert with_effects.offset_m(x) == pytest.approx(expected, abs=0.3e-6)
+    assert with_effects.offset_m(x) > plain.offset_m(x) + 5e-6
+    assert with_effects.model.temperature_c[0] > plain.model.temperature_c[0] + 0.5
+    # the housing sensor reads a lagged half of the shaft's rise
+    shaft = with_effects.model.sensors_c(x)['front_bearing']
+    read = with_effects.predicted_sensors_c(x)['front_bearing']
+    assert 20.0 < read < 20.0 + 0.5 * (shaft - 20.0) + 1e-9
+    assert with_effects.outputs().predicted_c['front_bearing'] == pytest.approx(read)

@@ -491,7 +491,7 @@ class _Loader:
             k = int(np.argmax(same))
             first, second = sorted((int(linenos[k]), int(linenos[k + 1])))
             msg = (f'{path}: duplicated sweep rows: lines {first} and {second} both give '
-                   f'stamp_s {values[k, 0]!r}, target_m {values[k, 1]!r}.')
+                   f'stamp_s {float(values[k, 0])!r}, target_m {float(values[k, 1])!r}.')
             raise DatasetError(msg)
         starts = np.flatnonzero(np.r_[True, np.diff(values[:, 0]) != 0.0])
         ends = np.r_[starts[1:], values.shape[0]]

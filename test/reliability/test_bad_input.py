@@ -85,3 +85,13 @@ def test_the_readme_table_is_printed_from_the_same_rows(rows, capsys):
     out = capsys.readouterr().out
     assert out.strip() == markdown_table(run_bad_inputs()).strip()
     assert out.count('\n| ') == len(rows)  # one line per row after the header
+
+
+def test_the_readme_table_is_what_the_code_gives(rows):
+    """README's bad-input table is the output of ``stress --bad-input-table``, not a copy."""
+    from pathlib import Path
+    readme = (Path(__file__).resolve().parents[2] / 'README.md').read_text(encoding='utf-8')
+    generated = [line for line in markdown_table(rows).splitlines() if line.startswith('|')]
+    assert generated[0] in readme
+    start = readme.splitlines().index(generated[0])
+    assert readme.splitlines()[start:start + len(generated)] == generated

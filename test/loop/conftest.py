@@ -43,6 +43,12 @@ def short(condition, seconds: float = 5400.0):  # noqa: ANN001, ANN201
 
 
 @pytest.fixture(scope='session')
+def plant_tools():  # noqa: ANN201
+    """Give the tier's plant settings and condition shortener (no import of conftest)."""
+    return SETTINGS, short
+
+
+@pytest.fixture(scope='session')
 def machine():  # noqa: ANN201
     """Load the DK-1200 X axis with Table 3 values (the plant truth)."""
     return load_machine()

@@ -60,19 +60,19 @@ def test_rsm_recovers_table3(clean):  # noqa: ANN001
     assert sim == pytest.approx(res.optimum.per_dataset[0], rel=0.05)
 
 
-def test_rsm_moves_with_the_truth(machine, make_responses):  # noqa: ANN001
+def test_rsm_moves_with_the_truth(machine, make_responses, plant_tools):  # noqa: ANN001
     """A plant with other boundary values is not answered with Table 3."""
     import dataclasses
     from ballscrew_thermal.core import plant
     from ballscrew_thermal.core.params import load_conditions
     from ballscrew_thermal.core.response import observations_from_dataset, Responses
-    from conftest import SETTINGS, short
+    settings, short = plant_tools
     truth = machine.with_boundary(q_front_w_per_m2=2200.0, q_rear_w_per_m2=1300.0,
                                   q_nut_w_per_m2=800.0, h_forced_w_per_m2_k=85.0)
     conds = load_conditions()
     resp = []
     for i, n in enumerate(('1', '2', '4')):
-        data = plant.run_plant(truth, short(conds[n]), {}, seed=20 + i, settings=SETTINGS)
+        data = plant.run_plant(truth, short(conds[n]), {}, seed=20 + i, settings=settings)
         resp.append(Responses(machine, observations_from_dataset(plant.as_dataset(data),
                                                                  machine)))
     got = [cal.rsm_calibrate(resp).optimum.boundary[k] for k in BOUNDARY_KEYS]

@@ -88,7 +88,7 @@ def test_the_readme_table_is_printed_from_the_same_rows(rows, capsys):
 
 
 def test_the_readme_table_is_what_the_code_gives(rows):
-    """README's bad-input table is the output of ``stress --bad-input-table``, not a copy."""
+    """Check the README table is the output of ``stress --bad-input-table``, not a copy."""
     from pathlib import Path
     readme = (Path(__file__).resolve().parents[2] / 'README.md').read_text(encoding='utf-8')
     generated = [line for line in markdown_table(rows).splitlines() if line.startswith('|')]

@@ -34,6 +34,7 @@ from typing import Any, Sequence
 import numpy as np
 import yaml
 
+from ballscrew_thermal.commands.argtypes import positive_float
 from ballscrew_thermal.core import calibration as cal
 from ballscrew_thermal.core import diagnosis, plant
 from ballscrew_thermal.core.errors import CalibrationError
@@ -45,13 +46,6 @@ MODEL_DX_M = 0.005
 MODEL_DT_S = 30.0
 
 
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0.0:
-        raise argparse.ArgumentTypeError(f'{text} is not a positive number')
-    return value
-
-
 def register(subparsers: Any) -> None:
     """Add plant, calibrate, close-loop and close-loop-bench."""
     p = subparsers.add_parser('plant', help='write a synthetic data set (plant simulator)')
@@ -60,8 +54,8 @@ def register(subparsers: Any) -> None:
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--out', required=True, type=Path, help='data-set directory')
     p.add_argument('--machine', type=Path, default=None, help='machine file (truth)')
-    p.add_argument('--dx-m', type=_positive, default=0.001, help='plant cell size [m]')
-    p.add_argument('--dt-s', type=_positive, default=10.0, help='plant step [s]')
+    p.add_argument('--dx-m', type=positive_float, default=0.001, help='plant cell size [m]')
+    p.add_argument('--dt-s', type=positive_float, default=10.0, help='plant step [s]')
     p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     p.set_defaults(func=run_plant)
 
@@ -77,7 +71,7 @@ def register(subparsers: Any) -> None:
     loop.add_argument('--out', required=True, type=Path)
     loop.add_argument('--machine', type=Path, default=None)
     loop.add_argument('--max-effects', type=int, default=2)
-    loop.add_argument('--deviation-sigma-um', type=_positive, default=None,
+    loop.add_argument('--deviation-sigma-um', type=positive_float, default=None,
                       help='uncertainty of the deviation readings [um] (default 0.5)')
     loop.add_argument('--workers', type=int, default=None,
                       help='processes for the candidate fits (default: 2 if a core is idle)')

@@ -37,6 +37,7 @@ from typing import Any, Sequence
 
 import yaml
 
+from ballscrew_thermal.commands.argtypes import positive_float
 from ballscrew_thermal.core.errors import BagError, ParameterError
 from ballscrew_thermal.core.params import default_config, load_machine
 
@@ -46,17 +47,6 @@ NODE_MODULES = {
     'duty_cycle_sim': 'ballscrew_thermal.nodes.duty_cycle_sim',
 }
 STOP_TIMEOUT_S = 10.0
-
-
-def positive_float(text: str) -> float:
-    """Argparse type: a number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not value > 0.0:
-        raise argparse.ArgumentTypeError(f'{text!r} is not positive')
-    return value
 
 
 def register(subparsers: Any) -> None:

@@ -32,6 +32,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ballscrew_thermal.commands.argtypes import positive_float, time_list
 from ballscrew_thermal.core import effects
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
@@ -42,29 +43,6 @@ from ballscrew_thermal.core.solver import (
 
 DEVIATION_TARGETS_M = np.round(np.arange(0.0, 0.8001, 0.05), 3)
 TIME_SERIES_STEP_S = 60.0
-
-
-def positive_float(text: str) -> float:
-    """Argparse type: a positive finite number."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not (value > 0.0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f'{text!r} must be positive')
-    return value
-
-
-def time_list(text: str) -> list[float]:
-    """Argparse type: comma separated output times in seconds."""
-    try:
-        values = [float(v) for v in text.split(',') if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f'{text!r}: expected comma separated seconds, e.g. 1800,3600') from None
-    if not values or any(v < 0.0 or not math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f'{text!r}: times must be >= 0 s')
-    return sorted(values)
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -530,16 +530,24 @@ class BagWriter:
         except WriterError as err:
             msg = f'Cannot write bag split {tmpdir}: {err}'
             raise BagError(msg) from None
-        src = tmpdir / info.name
-        if self.fsync:
-            _file_fsync(src)
-        os.replace(src, self.path / info.name)
-        shutil.rmtree(tmpdir)
+        self._install(tmpdir, info.name)
         self._files.append(info)
         self._index += 1
+        self._write_index(topics)
+        self._compact(topics)
+
+    def _install(self, tmpdir: Path, name: str) -> None:
+        """Move a complete storage file from its writing directory into the bag."""
+        src = tmpdir / name
+        if self.fsync:
+            _file_fsync(src)
+        os.replace(src, self.path / name)
+        shutil.rmtree(tmpdir)
+
+    def _write_index(self, topics: dict[str, _TopicMeta]) -> None:
+        """Rewrite metadata.yaml for the files now in the bag (atomically)."""
         metadata = _metadata_dict(self.storage, self._files, topics.values())
         _write_metadata(self.path, metadata, fsync=self.fsync)
-        self._compact(topics)
 
     def _compact(self, topics: dict[str, _TopicMeta]) -> None:
         """Merge the trailing run of files of one level once it is merge_every long."""
@@ -580,15 +588,10 @@ class BagWriter:
         except (WriterError, ReaderError) as err:
             msg = f'Cannot merge files of {self.path} into {stem}: {err}'
             raise BagError(msg) from None
-        src = tmpdir / merged.name
-        if self.fsync:
-            _file_fsync(src)
-        os.replace(src, self.path / merged.name)
-        shutil.rmtree(tmpdir)
+        self._install(tmpdir, merged.name)
         start = self._files.index(parts[0])
         self._files[start:start + len(parts)] = [merged]
-        metadata = _metadata_dict(self.storage, self._files, topics.values())
-        _write_metadata(self.path, metadata, fsync=self.fsync)
+        self._write_index(topics)
         for info in parts:  # every message of these is in the merged file now
             (self.path / info.name).unlink()
 

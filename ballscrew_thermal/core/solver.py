@@ -117,10 +117,6 @@ class EnergyAccount:
     heat_in_j: float = 0.0
     convected_j: float = 0.0
 
-    def residual(self, stored_j: float) -> float:
-        """Relative imbalance ``(in - convected - stored) / in``."""
-        return (self.heat_in_j - self.convected_j - stored_j) / max(self.heat_in_j, 1e-300)
-
 
 @dataclass(frozen=True)
 class StepForcing:
@@ -147,20 +143,18 @@ class ScrewModel:
     theta
         Implicitness of the implicit solver (0.5 Crank-Nicolson, 1 backward
         Euler).
-    extra_heat_w
-        Optional heat per cell [W] added every step (effects).
     heat_scale
         Optional ``f(temperature_c) -> (front, rear, nut)`` multipliers of the
         three heat sources, evaluated at the start of each step (effects).
     extra_heat_fn
         Optional ``f(ta_s, tb_s) -> heat per cell [W]``, the mean over the
-        step, added to ``extra_heat_w`` (time-dependent effects).
+        step (effects).
 
     """
 
     def __init__(self, machine: MachineModel, *, solver: str = 'implicit',
                  dx_m: float = DEFAULT_DX_M, dt_s: float | None = None,
-                 theta: float = DEFAULT_THETA, extra_heat_w: FloatArray | None = None,
+                 theta: float = DEFAULT_THETA,
                  heat_scale: Callable[[FloatArray], tuple[float, float, float]] | None = None,
                  extra_heat_fn: Callable[[float, float], FloatArray] | None = None
                  ) -> None:
@@ -194,10 +188,6 @@ class ScrewModel:
         self.free_frac = np.clip(1.0 - self.front_frac - self.rear_frac, 0.0, 1.0)
         self.rpm_ref = heat.screw_speed_rpm(machine.boundary.reference_feed_m_per_min,
                                             sc.lead_m)
-        self.extra_heat_w = (np.zeros(n) if extra_heat_w is None
-                             else np.asarray(extra_heat_w, dtype=float))
-        if self.extra_heat_w.shape != (n,):
-            raise ParameterError(f'extra_heat_w: expected {n} values, one per cell')
         self.heat_scale = heat_scale
         self.extra_heat_fn = extra_heat_fn
         self.temperature_c = np.full(n, machine.initial_temperature_c)
@@ -326,7 +316,6 @@ class ScrewModel:
         h_mean = float(w @ h)
         heat_w = pdx * (float(w @ f_front) * scale[0] * bc.q_front_w_per_m2 * self.front_frac
                         + float(w @ f_rear) * scale[1] * bc.q_rear_w_per_m2 * self.rear_frac)
-        heat_w += self.extra_heat_w
         if self.extra_heat_fn is not None:
             heat_w += self.extra_heat_fn(ta_s, tb_s)
         cond = pdx * h_mean * self.free_frac
@@ -435,7 +424,6 @@ class ScrewModel:
                 i0, i1 = max(lo[j], 0), min(hi[j], n)
                 lat[i0:i1] = 0.0
                 q[i0:i1] += f_nut[j] * scale[2] * bc.q_nut_w_per_m2
-                q += self.extra_heat_w / (self.perimeter_m * self.dx_m)
                 if self.extra_heat_fn is not None:
                     q += self.extra_heat_fn(times[j], times[j] + dt) / (
                         self.perimeter_m * self.dx_m)

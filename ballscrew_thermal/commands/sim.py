@@ -39,7 +39,7 @@ from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import (
     check_condition, Condition, load_conditions, load_machine, MachineModel)
 from ballscrew_thermal.core.solver import (
-    DEFAULT_DT_S, DEFAULT_DX_M, ScrewModel, simulate, SimulationResult)
+    DEFAULT_DT_S, DEFAULT_DX_M, Grid, ScrewModel, simulate, SimulationResult)
 
 DEVIATION_TARGETS_M = np.round(np.arange(0.0, 0.8001, 0.05), 3)
 TIME_SERIES_STEP_S = 60.0
@@ -128,11 +128,9 @@ def run_condition(machine: MachineModel, cond: Condition, out_times: list[float]
     times = np.unique(np.concatenate((grid[1:], out_times)))
     times = times[times >= 0.0]
     traj = Trajectory.from_condition(cond)
-    model = ScrewModel(machine, solver=solver, dx_m=dx_m, dt_s=dt_s)
-    kw = effects.model_kwargs(machine, traj, model.faces_m)
+    kw = effects.model_kwargs(machine, traj, Grid.from_dx(machine.screw.length_m, dx_m).faces_m)
     ambient = kw.pop('ambient')
-    if kw:
-        model = ScrewModel(machine, solver=solver, dx_m=dx_m, dt_s=dt_s, **kw)
+    model = ScrewModel(machine, solver=solver, dx_m=dx_m, dt_s=dt_s, **kw)
     res = simulate(machine, traj, times, model=model, ambient=ambient, progress=progress)
     sensors, dev = effects.apply_outputs(
         machine, traj, {k: (res.t_s, v) for k, v in res.sensors_c.items()}, res.t_s,

@@ -63,7 +63,8 @@ from ballscrew_thermal.core.duty import overlap_m, Trajectory
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.params import MachineModel
-from ballscrew_thermal.core.solver import Ambient, ScrewModel, sensor_temperatures, SENSORS
+from ballscrew_thermal.core.solver import (
+    Ambient, Grid, ScrewModel, sensor_temperatures, SENSORS)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -426,10 +427,11 @@ def simulate_effects(machine: MachineModel, trajectory: Trajectory,
     plant's undeclared effects). Returns (sensor readings [degC], deviation
     (sweeps, targets) [um]).
     """
-    kw = dict(model_kwargs(machine, trajectory, ScrewModel(machine, dx_m=dx_m).faces_m))
+    faces = Grid.from_dx(machine.screw.length_m, dx_m).faces_m
+    kw = dict(model_kwargs(machine, trajectory, faces))
     ambient = kw.pop('ambient')
     if extra is not None:
-        more = extra(ScrewModel(machine, dx_m=dx_m).faces_m)
+        more = extra(faces)
         known = kw.get('extra_heat_fn')
         kw['extra_heat_fn'] = more if known is None else (
             lambda ta, tb: known(ta, tb) + more(ta, tb))  # type: ignore

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
+from ballscrew_thermal.commands.sim import DEVIATION_TARGETS_M, moving_range_mask
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.params import Condition, load_conditions, load_machine, MachineModel
 from ballscrew_thermal.core.solver import simulate
@@ -47,11 +48,8 @@ SEARCH_DX_M = 0.002
 def _run(machine: MachineModel, cond: Condition, dx_m: float = 0.001) -> dict[str, float]:
     traj = Trajectory.from_condition(cond)
     res = simulate(machine, traj, [cond.duration_s], dx_m=dx_m)
-    start, ln = machine.screw.travel_start_m, machine.nut.length_m
-    lo = min(s.p1_m for s in cond.segments)
-    hi = max(s.p2_m for s in cond.segments)
-    band = (res.s_m >= start + lo) & (res.s_m <= start + hi + ln)
-    dev = res.deviation_um(np.linspace(0.0, 0.8, 17))[-1]
+    band = moving_range_mask(machine, cond, res.s_m)
+    dev = res.deviation_um(DEVIATION_TARGETS_M)[-1]
     return {'peak_c': float(res.temperature_c[-1].max()),
             'peak_moving_c': float(res.temperature_c[-1][band].max()),
             'max_deviation_um': float(np.abs(dev).max()),

@@ -188,7 +188,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         written += plot_simulation(run, DEVIATION_TARGETS_M, args.out,
                                    title=f'Condition {cond.name}: {cond.description}')
     last = summary['deviation_um'][-1]
-    band = _moving_range_mask(res.machine, cond, res.s_m)
+    band = moving_range_mask(res.machine, cond, res.s_m)
     print(f'condition {cond.name}: {len(out_times)} outputs in {elapsed:.3f} s '
           f'({args.solver}); at {out_times[-1]:g} s: peak {res.temperature_c[-1].max():.2f} '
           f'degC, peak in moving range {res.temperature_c[-1][band].max():.2f} degC, '
@@ -197,7 +197,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _moving_range_mask(machine: MachineModel, cond: Condition, s_m: np.ndarray) -> np.ndarray:
+def moving_range_mask(machine: MachineModel, cond: Condition, s_m: np.ndarray) -> np.ndarray:
     """Cells swept by the nut in any segment of the condition."""
     start, ln = machine.screw.travel_start_m, machine.nut.length_m
     lo = min(seg.p1_m for seg in cond.segments)

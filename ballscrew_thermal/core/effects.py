@@ -382,8 +382,7 @@ def ambient_at(machine: MachineModel, t_s: npt.ArrayLike) -> FloatArray:
     """Ambient temperature at times t [degC]."""
     t = np.asarray(t_s, dtype=float)
     fn = ambient_fn(machine)
-    return np.full(t.shape, fn) if not callable(fn) else machine.ambient_c + (
-        machine.effects['ambient_drift']['rate_c_per_h'] / 3600.0) * t
+    return fn(t, t) if callable(fn) else np.full(t.shape, fn)
 
 
 def apply_outputs(machine: MachineModel, trajectory: Trajectory,

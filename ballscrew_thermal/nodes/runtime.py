@@ -18,18 +18,21 @@ How every node of the package runs: the Jazzy ``main()`` pattern, once.
 :func:`spin_lean` is a lighter spin loop for a node with a fixed set of
 entities (``thermal_model``): rclpy's ``SingleThreadedExecutor`` rebuilds its
 wait set in Python and wraps every callback in a ``Task`` on each wake-up,
-which at 100 wake-ups per second costs ~4 % of a core of this machine before
-the node does anything; this loop keeps one wait set, drains every ready
-subscription, and calls the callbacks directly (about a third of that).
+and waits on every entity of the node each time; at 100 wake-ups per second
+that costs several per cent of a core of this machine before the node does
+anything. This loop waits only on what needs an answer at once and polls
+the rest (see :func:`spin_lean`).
 """
 
 from __future__ import annotations
 
 import inspect
 import sys
-from typing import Any, Callable, Sequence
+import time
+from typing import Any, Callable, Collection, NamedTuple, Sequence
 
 import rclpy
+from rclpy.clock import ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerGuardCondition
@@ -37,6 +40,9 @@ from rclpy.subscription import Subscription
 from rclpy.waitable import NumberOfEntities
 
 from ballscrew_thermal.core.errors import ThermalModelError
+
+#: What spin_lean polls (see there) is served at most this often [ns].
+COLD_PERIOD_NS = 100_000_000
 
 
 def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
@@ -48,7 +54,8 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
     ``destroy_node``, also after SIGINT or SIGTERM). A bad parameter
     (:class:`ThermalModelError`) prints ``ERROR: ...`` and returns 1. A node
     without ``done`` whose class sets ``LEAN_SPIN = True`` is spun by
-    :func:`spin_lean` instead of ``SingleThreadedExecutor.spin``.
+    :func:`spin_lean` (with the node's ``URGENT_TOPICS``, if it has them)
+    instead of ``SingleThreadedExecutor.spin``.
     """
     try:
         rclpy.init(args=list(args) if args is not None else None)
@@ -63,7 +70,7 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
         executor.add_node(node)
         done = getattr(node, 'done', None)
         if done is None and getattr(node, 'LEAN_SPIN', False):
-            spin_lean(node)
+            spin_lean(node, getattr(node, 'URGENT_TOPICS', None))
         elif done is None:
             executor.spin()
         else:
@@ -96,23 +103,29 @@ def _run(result: Any) -> None:
         raise RuntimeError('spin_lean cannot run a callback that awaits')
 
 
-def spin_lean(node: Any) -> None:
+def spin_lean(node: Any, urgent_topics: Collection[str] | None = None) -> None:
     """
-    Spin one node until its context shuts down, with one wait set.
+    Spin one node until its context shuts down, waiting on as little as possible.
 
-    Handles the node's subscriptions (every ready one is drained: all its
-    queued messages per wake-up), timers, services and waitables (the QoS
-    event handlers); the entity set is re-read when the node's counts change.
-    Callbacks run in this thread, one at a time (callback groups are moot).
-    Not supported: clients, guard conditions, coroutine callbacks that await.
-    Raises ``ExternalShutdownException`` when the context is shut down
-    (SIGTERM), ``KeyboardInterrupt`` on SIGINT, like ``executor.spin()``.
+    Each entity in a wait set costs on every wait (rmw attaches and detaches
+    it), and at 100 wake-ups per second that is most of a small node's CPU.
+    So only the subscriptions of ``urgent_topics`` (default: all) and the
+    SIGINT guard are waited on; timers on the steady clock set the wait's
+    timeout instead of joining the wait set (other timers join it); the
+    other subscriptions, the services (parameter requests) and the
+    waitables (QoS events) are polled at most every ``COLD_PERIOD_NS``.
+    Every ready subscription is drained (all its queued messages). The
+    entity set is re-read when the node's counts change. Callbacks run in
+    this thread, one at a time (callback groups are moot). Not supported:
+    clients, guard conditions, coroutine callbacks that await. Raises
+    ``ExternalShutdownException`` when the context is shut down (SIGTERM),
+    ``KeyboardInterrupt`` on SIGINT, like ``executor.spin()``.
     """
     context = node.context
     sigint = SignalHandlerGuardCondition(context)
     try:
         while context.ok():
-            _spin_entities(node, context, sigint)
+            _spin_entities(node, context, sigint, urgent_topics)
     finally:
         sigint.destroy()
     raise ExternalShutdownException()
@@ -124,67 +137,112 @@ def _counts(node: Any) -> tuple[int, ...]:
         node.guards))
 
 
-def _spin_entities(node: Any, context: Any, sigint: Any) -> None:
-    counts = _counts(node)
-    if counts[4] or counts[5]:
-        raise RuntimeError('spin_lean does not handle clients or guard conditions')
-    subs = [(s.handle, s.handle.pointer, s.msg_type, s.raw,
-             s._callback_type is Subscription.CallbackType.MessageOnly, s.callback)
-            for s in node.subscriptions]
-    timers = [(t.handle, t.handle.pointer, t.callback) for t in node.timers]
-    services = [(v.handle, v.handle.pointer, v) for v in node.services]
-    waitables = list(node.waitables)
-    n = NumberOfEntities(len(subs), 1, len(timers), 0, len(services))
-    for waitable in waitables:
-        n += waitable.get_num_entities()
-    handles = [h for h, *_ in subs + timers + services] + [sigint.handle, context.handle]
-    for handle in handles:
-        handle.__enter__()
-    for waitable in waitables:
-        waitable.__enter__()
-    try:
-        wait_set = _rclpy.WaitSet(n.num_subscriptions, n.num_guard_conditions,
-                                  n.num_timers, n.num_clients, n.num_services,
-                                  n.num_events, context.handle)
-        while context.ok():
-            wait_set.clear_entities()
-            for handle, *_ in subs:
-                wait_set.add_subscription(handle)
-            for handle, *_ in timers:
-                wait_set.add_timer(handle)
-            for handle, *_ in services:
-                wait_set.add_service(handle)
-            wait_set.add_guard_condition(sigint.handle)
-            for waitable in waitables:
-                waitable.add_to_wait_set(wait_set)
-            wait_set.wait(-1)
-            if not context.ok():
-                return
+class _Entities(NamedTuple):
+    """The rcl handles of one wait set's entities, with what their dispatch needs."""
+
+    subs: list[tuple[Any, Any, Any, bool, bool, Callable[..., Any]]]
+    timers: list[tuple[Any, Any, Callable[[], Any]]]
+    services: list[tuple[Any, Any, Any]]
+    waitables: list[Any]
+
+    def wait_set(self, context: Any, guards: int = 0) -> Any:
+        n = NumberOfEntities(len(self.subs), guards, len(self.timers), 0, len(self.services))
+        for waitable in self.waitables:
+            n += waitable.get_num_entities()
+        return _rclpy.WaitSet(n.num_subscriptions, n.num_guard_conditions, n.num_timers,
+                              n.num_clients, n.num_services, n.num_events, context.handle)
+
+    def add_to(self, wait_set: Any) -> None:
+        wait_set.clear_entities()
+        for handle, *_ in self.subs:
+            wait_set.add_subscription(handle)
+        for handle, *_ in self.timers:
+            wait_set.add_timer(handle)
+        for handle, *_ in self.services:
+            wait_set.add_service(handle)
+        for waitable in self.waitables:
+            waitable.add_to_wait_set(wait_set)
+
+    def dispatch(self, wait_set: Any) -> None:
+        """Run the callbacks of what is ready in ``wait_set``."""
+        if self.timers:
             ready = wait_set.get_ready_entities('timer')
-            for handle, pointer, callback in timers:
-                if pointer in ready and handle.is_timer_ready():
-                    handle.call_timer()
-                    _run(callback())
+            _fire([t for t in self.timers if t[1] in ready])
+        if self.subs:
             ready = wait_set.get_ready_entities('subscription')
-            for handle, pointer, msg_type, raw, message_only, callback in subs:
+            for handle, pointer, msg_type, raw, message_only, callback in self.subs:
                 if pointer in ready:
                     while (taken := handle.take_message(msg_type, raw)) is not None:
                         _run(callback(taken[0]) if message_only else callback(*taken))
+        if self.services:
             ready = wait_set.get_ready_entities('service')
-            for handle, pointer, srv in services:
+            for handle, pointer, srv in self.services:
                 if pointer in ready:
                     request, header = handle.service_take_request(srv.srv_type.Request)
                     if header is not None:
                         srv.send_response(srv.callback(request, srv.srv_type.Response()),
                                           header)
-            for waitable in waitables:
-                if waitable.is_ready(wait_set):
-                    data = waitable.take_data()
-                    _run(waitable.execute(data))
-            if _counts(node) != counts:
+        for waitable in self.waitables:
+            if waitable.is_ready(wait_set):
+                _run(waitable.execute(waitable.take_data()))
+
+
+def _fire(timers: list[tuple[Any, Any, Callable[[], Any]]]) -> None:
+    for handle, _, callback in timers:
+        if handle.is_timer_ready():
+            handle.call_timer()
+            _run(callback())
+
+
+def _spin_entities(node: Any, context: Any, sigint: Any,
+                   urgent_topics: Collection[str] | None) -> None:
+    """Spin until the node's entity counts change (then the caller starts over)."""
+    counts = _counts(node)
+    if counts[4] or counts[5]:
+        raise RuntimeError('spin_lean does not handle clients or guard conditions')
+    hot, cold = _Entities([], [], [], []), _Entities([], [], [], list(node.waitables))
+    for sub in node.subscriptions:
+        urgent = urgent_topics is None or sub.topic_name in urgent_topics
+        (hot if urgent else cold).subs.append((
+            sub.handle, sub.handle.pointer, sub.msg_type, sub.raw,
+            sub._callback_type is Subscription.CallbackType.MessageOnly, sub.callback))
+    steady = []
+    for timer in node.timers:
+        entry = (timer.handle, timer.handle.pointer, timer.callback)
+        (steady if timer.clock.clock_type == ClockType.STEADY_TIME else hot.timers).append(entry)
+    cold.services.extend((v.handle, v.handle.pointer, v) for v in node.services)
+    handles = [e[0] for e in hot.subs + cold.subs + hot.timers + steady + cold.services]
+    handles += [sigint.handle, context.handle]
+    for handle in handles:
+        handle.__enter__()
+    for waitable in cold.waitables:
+        waitable.__enter__()
+    try:
+        hot_set, cold_set = hot.wait_set(context, guards=1), cold.wait_set(context)
+        next_cold = 0
+        while context.ok():
+            hot.add_to(hot_set)
+            hot_set.add_guard_condition(sigint.handle)
+            timeout = next_cold - time.monotonic_ns()
+            for handle, *_ in steady:
+                due = handle.time_until_next_call()
+                if due is not None and due < timeout:
+                    timeout = due
+            hot_set.wait(max(timeout, 0))
+            if not context.ok():
                 return
+            hot.dispatch(hot_set)
+            _fire(steady)
+            now = time.monotonic_ns()
+            if now >= next_cold:
+                next_cold = now + COLD_PERIOD_NS
+                cold.add_to(cold_set)
+                cold_set.wait(0)
+                cold.dispatch(cold_set)
+                if _counts(node) != counts:
+                    return
     finally:
-        for waitable in waitables:
+        for waitable in cold.waitables:
             waitable.__exit__(None, None, None)
         for handle in reversed(handles):
             handle.__exit__(None, None, None)

@@ -1,0 +1,111 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+spin_lean in-process: what it waits on, what it polls, and that it stops.
+
+The lean node runs in its own rclpy context on a thread; the test talks to
+it from a second context, as another process would.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.parameter_client import AsyncParameterClient
+from std_msgs.msg import Float64
+
+from ballscrew_thermal.nodes.runtime import COLD_PERIOD_NS, spin_lean
+
+
+def test_spin_lean_serves_urgent_polled_timers_and_parameters():
+    lean_ctx, peer_ctx = rclpy.Context(), rclpy.Context()
+    rclpy.init(context=lean_ctx)
+    rclpy.init(context=peer_ctx)
+    lean = rclpy.create_node('lean', context=lean_ctx)
+    peer = rclpy.create_node('peer', context=peer_ctx)
+    lean.declare_parameter('gain', 2.5)
+    echo = lean.create_publisher(Float64, '/lean/echo', 100)
+    slow_got: list[float] = []
+    lean.create_subscription(Float64, '/lean/urgent', echo.publish, 100)
+    lean.create_subscription(Float64, '/lean/slow', lambda m: slow_got.append(m.data), 100)
+    ticks = {'steady': 0, 'ros': 0}
+
+    def tick(kind: str):
+        ticks[kind] += 1
+
+    lean.create_timer(0.02, lambda: tick('steady'), clock=Clock(clock_type=ClockType.STEADY_TIME))
+    lean.create_timer(0.05, lambda: tick('ros'))  # ROS clock: in the wait set
+    outcome: list[BaseException] = []
+
+    def run():
+        try:
+            spin_lean(lean, urgent_topics=['/lean/urgent'])
+        except BaseException as err:  # the thread's end is part of the test
+            outcome.append(err)
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    try:
+        executor = SingleThreadedExecutor(context=peer_ctx)
+        executor.add_node(peer)
+        urgent = peer.create_publisher(Float64, '/lean/urgent', 100)
+        slow = peer.create_publisher(Float64, '/lean/slow', 100)
+        latency: list[float] = []
+        sent: dict[float, float] = {}
+        peer.create_subscription(
+            Float64, '/lean/echo', lambda m: latency.append(time.monotonic() - sent[m.data]), 100)
+
+        def spin_until(cond, seconds=10.0):
+            end = time.monotonic() + seconds
+            while time.monotonic() < end and not cond():
+                executor.spin_once(timeout_sec=0.01)
+            return cond()
+
+        assert spin_until(lambda: urgent.get_subscription_count() and echo.get_subscription_count()
+                          and slow.get_subscription_count())
+        start = dict(ticks)
+        t_start = time.monotonic()
+        for k in range(20):
+            sent[float(k)] = time.monotonic()
+            urgent.publish(Float64(data=float(k)))
+            slow.publish(Float64(data=float(k)))
+            spin_until(lambda: len(latency) > k, 2.0)
+        assert len(latency) == 20
+        # waited on, not polled: answered far sooner than a poll period
+        assert sorted(latency)[10] < 0.2 * COLD_PERIOD_NS * 1e-9
+        assert spin_until(lambda: len(slow_got) == 20, 2.0)  # polled: all there
+        client = AsyncParameterClient(peer, 'lean')
+        assert client.wait_for_services(5.0)
+        future = client.get_parameters(['gain'])
+        assert spin_until(future.done, 5.0)
+        assert future.result().values[0].double_value == 2.5
+        spin_until(lambda: False, 0.5)
+        elapsed = time.monotonic() - t_start
+        steady = ticks['steady'] - start['steady']
+        ros = ticks['ros'] - start['ros']
+        assert 0.5 * elapsed / 0.02 <= steady <= elapsed / 0.02 + 2
+        assert 0.5 * elapsed / 0.05 <= ros <= elapsed / 0.05 + 2
+    finally:
+        lean_ctx.shutdown()
+        thread.join(10.0)
+        peer.destroy_node()
+        rclpy.try_shutdown(context=peer_ctx)
+    assert not thread.is_alive()
+    assert len(outcome) == 1 and isinstance(outcome[0], ExternalShutdownException)
+    lean.destroy_node()

@@ -1,7 +1,9 @@
 # Parameters of the thermal_model node (ROS 2 params file format).
-# Units are in the names (SI; temperatures in degC). Every parameter is
-# read-only: restart the node to change one. `ros2 param describe` (or the
-# node's parameter descriptors) gives the unit and the allowed range.
+# Units are in the names (SI; temperatures in degC). `ros2 param describe` (or
+# the node's parameter descriptors) gives the unit, the allowed range and
+# whether it is read-only. Those marked [dynamic] can be set while the node
+# runs (`ros2 param set`, any parameter client), checked as at start; the
+# others fix the model or the topics: restart the node to change one.
 /**:
   ros__parameters:
     machine_file: ''                # '' = the package's config/dk1200_x_axis.yaml
@@ -15,23 +17,24 @@
     joint_topic: /axis/joint_states
     temperature_prefix: /axis/temperature/
     output_prefix: /axis/thermal/
-    publish_rate_hz: 10.0           # profiles, compensation, predicted sensors (wall clock)
+    publish_rate_hz: 10.0           # [dynamic] profiles, compensation, predicted sensors (wall clock)
+    min_step_s: 1.0                 # [dynamic] stamp time between model steps (the offset follows every position)
     offset_on_joint_state: true     # offset also on every JointState
-    min_temperature_c: -50.0        # plausible sensor range; outside: rejected
-    max_temperature_c: 200.0
-    travel_margin_m: 0.005          # positions further outside the travel: rejected
-    joint_stale_s: 1.0              # node clock; /diagnostics says STALE after this
-    temperature_stale_s: 5.0
-    max_gap_s: 5.0                  # longer gaps between axis samples: the nut rests
-    max_backward_jump_s: 1.0        # a stamp further back resets the model
-    max_forward_jump_s: 604800.0    # a stamp further ahead resets the model
+    min_temperature_c: -50.0        # [dynamic] plausible sensor range; outside: rejected
+    max_temperature_c: 200.0        # [dynamic]
+    travel_margin_m: 0.005          # [dynamic] positions further outside the travel: rejected
+    joint_stale_s: 1.0              # [dynamic] node clock; /diagnostics says STALE after this
+    temperature_stale_s: 5.0        # [dynamic]
+    max_gap_s: 5.0                  # [dynamic] longer gaps between axis samples: the nut rests
+    max_backward_jump_s: 1.0        # [dynamic] a stamp further back resets the model
+    max_forward_jump_s: 604800.0    # [dynamic] a stamp further ahead resets the model
     checkpoint_file: ''             # '' = $ROS_HOME/ballscrew_thermal/<node>.checkpoint.npz
     checkpoint_period_s: 60.0       # wall clock; 0 = only on shutdown
-    checkpoint_max_age_s: 3600.0    # in stamp time; older checkpoints are not restored
+    checkpoint_max_age_s: 3600.0    # [dynamic] in stamp time; older checkpoints are not restored
     restore_checkpoint: true
-    restart_bridge_s: 30.0          # downtime up to this: nut moved straight on; longer: rested
-    reference_position_m: 0.0       # reference x of linear_compensation
-    log_period_s: 5.0               # at most one log line per input and reason this often
-    max_offset_m: 0.0003            # published offset magnitude is clamped to this (m)
-    max_offset_rate_m_per_s: 0.00005  # and its change per stamp second (slew limit, m/s)
+    restart_bridge_s: 30.0          # [dynamic] downtime up to this: nut moved straight on; longer: rested
+    reference_position_m: 0.0       # [dynamic] reference x of linear_compensation
+    log_period_s: 5.0               # [dynamic] at most one log line per input and reason this often
+    max_offset_m: 0.0003            # [dynamic] published offset magnitude is clamped to this (m)
+    max_offset_rate_m_per_s: 0.00005  # [dynamic] and its change per stamp second (slew limit, m/s)
     lean_spin: true                 # false: rclpy's SingleThreadedExecutor (more CPU)

@@ -346,13 +346,16 @@ class LiveEffects:
         self._lag[name] = (t_s, lagged)
         return ambient_c + p['gain'] * lagged
 
-    def deviation_extra_m(self, x_m: npt.ArrayLike) -> FloatArray:
-        """Deviation the structure adds at axis positions x, at the model's time [m]."""
-        x = np.asarray(x_m, dtype=float)
+    def deviation_slope(self) -> float:
+        """Deviation the structure adds per metre of axis position x, now [m/m]."""
         p = self.machine.effects.get('structure_growth')
         if p is None:
-            return np.zeros_like(x)
-        return 1e-6 * p['coeff_um_per_m'] * self.activity['structure_growth'] * x
+            return 0.0
+        return 1e-6 * p['coeff_um_per_m'] * self.activity['structure_growth']
+
+    def deviation_extra_m(self, x_m: npt.ArrayLike) -> FloatArray:
+        """Deviation the structure adds at axis positions x, at the model's time [m]."""
+        return self.deviation_slope() * np.asarray(x_m, dtype=float)
 
 
 def model_kwargs(machine: MachineModel, trajectory: Trajectory, faces_m: FloatArray

@@ -76,19 +76,33 @@ class OffsetGuard:
         """Forget the last published value (after a model reset)."""
         self._last_value = self._last_t = None
 
-    def check(self, t_s: float, offset_m: float,
-              temperature_c: npt.ArrayLike | None = None) -> GuardVerdict:
-        """Return the value to publish at ``t_s`` for the model's ``offset_m``."""
+    def state_error(self, temperature_c: npt.ArrayLike) -> str:
+        """Return why a model state (screw temperatures [degC]) is unfit to publish; '' if fit."""
         lim = self.limits
-        if temperature_c is not None:
-            temp = np.asarray(temperature_c, dtype=float)
-            if not np.all(np.isfinite(temp)):
-                return GuardVerdict(None, 'error', 'model state is not finite: no offset')
-            lo, hi = float(temp.min()), float(temp.max())
-            if lo < lim.min_temperature_c or hi > lim.max_temperature_c:
-                return GuardVerdict(None, 'error', (
-                    f'model state implausible ({lo:.1f}..{hi:.1f} degC outside '
-                    f'{lim.min_temperature_c:g}..{lim.max_temperature_c:g}): no offset'))
+        temp = np.asarray(temperature_c, dtype=float)
+        if not np.all(np.isfinite(temp)):
+            return 'model state is not finite: no offset'
+        lo, hi = float(temp.min()), float(temp.max())
+        if lo < lim.min_temperature_c or hi > lim.max_temperature_c:
+            return (f'model state implausible ({lo:.1f}..{hi:.1f} degC outside '
+                    f'{lim.min_temperature_c:g}..{lim.max_temperature_c:g}): no offset')
+        return ''
+
+    def check(self, t_s: float, offset_m: float,
+              temperature_c: npt.ArrayLike | None = None, *,
+              state_error: str | None = None) -> GuardVerdict:
+        """
+        Return the value to publish at ``t_s`` for the model's ``offset_m``.
+
+        The model state is checked from ``temperature_c``, or given as its
+        :meth:`state_error` (a caller that publishes many offsets of one
+        state checks the state once).
+        """
+        lim = self.limits
+        if state_error is None and temperature_c is not None:
+            state_error = self.state_error(temperature_c)
+        if state_error:
+            return GuardVerdict(None, 'error', state_error)
         if not math.isfinite(offset_m):
             return GuardVerdict(None, 'error', 'offset is not finite: no offset')
         value, level, reasons = offset_m, 'ok', []

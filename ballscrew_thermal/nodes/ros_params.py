@@ -15,13 +15,16 @@
 """
 ROS parameters declared from a parameter dataclass, one per field.
 
-:func:`declare_params` declares a read-only parameter per field of a frozen
+:func:`declare_params` declares a parameter per field of a frozen
 dataclass (``core.params`` style: fields carry ``unit``, ``lo``, ``hi`` and
-``doc`` metadata), with a descriptor that states the unit and, for numbers,
-a ``FloatingPointRange``; it then builds the dataclass with
+``doc`` metadata), read-only but for the fields named ``dynamic``, with a
+descriptor that states the unit and, for numbers, a ``FloatingPointRange``;
+it then builds the dataclass with
 :func:`~ballscrew_thermal.core.params.from_mapping`, so every value is
 checked once, and a bad value raises
 :class:`~ballscrew_thermal.core.errors.ParameterError` naming the node and
+the parameter. :func:`updated_params` checks values set while the node runs
+the same way.
 the parameter.
 """
 
@@ -29,13 +32,14 @@ from __future__ import annotations
 
 import dataclasses
 import typing
-from typing import Any, TypeVar
+from typing import Any, Collection, Iterable, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import (
     InvalidParameterTypeException, InvalidParameterValueException,
     ParameterUninitializedException)
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import from_mapping
@@ -56,13 +60,14 @@ def _ros_type(hint: Any) -> int:
     return _TYPES[hint]
 
 
-def descriptor(fld: dataclasses.Field, hint: Any) -> ParameterDescriptor:
+def descriptor(fld: dataclasses.Field, hint: Any, read_only: bool = True
+               ) -> ParameterDescriptor:
     """Descriptor of the parameter of a dataclass field: unit, range, read-only."""
     meta = fld.metadata
     unit = meta.get('unit')
     text = meta.get('doc', fld.name) + (f' [{unit}]' if unit else '')
     desc = ParameterDescriptor(name=fld.name, type=_ros_type(hint), description=text,
-                               read_only=True)
+                               read_only=read_only)
     if hint is str:  # names like condition '2' may come typed as integers
         desc.type = ParameterType.PARAMETER_NOT_SET
         desc.dynamic_typing = True
@@ -77,9 +82,9 @@ def _ros_default(value: Any) -> Any:
     return list(value) if isinstance(value, tuple) else value
 
 
-def declare_params(node: Node, cls: type[T]) -> T:
+def declare_params(node: Node, cls: type[T], dynamic: Collection[str] = ()) -> T:
     """
-    Declare one read-only parameter per field of ``cls`` and build it.
+    Declare one parameter per field of ``cls`` and build it.
 
     Parameters
     ----------
@@ -87,6 +92,8 @@ def declare_params(node: Node, cls: type[T]) -> T:
         The node that owns the parameters.
     cls
         A frozen parameter dataclass whose fields all have defaults.
+    dynamic
+        Fields that may be set while the node runs; the others are read-only.
 
     Returns
     -------
@@ -106,15 +113,39 @@ def declare_params(node: Node, cls: type[T]) -> T:
     for fld in dataclasses.fields(cls):
         try:
             param = node.declare_parameter(fld.name, _ros_default(fld.default),
-                                           descriptor(fld, hints[fld.name]))
+                                           descriptor(fld, hints[fld.name],
+                                                      fld.name not in dynamic))
             value = param.value
         except (InvalidParameterTypeException, InvalidParameterValueException,
                 ParameterUninitializedException) as err:
             raise ParameterError(f'{where}{fld.name}: {err}') from None
-        if isinstance(value, (list, tuple)):
-            value = tuple(value)
-        elif hints[fld.name] is str and isinstance(value, (int, float)) \
-                and not isinstance(value, bool):
-            value = str(value)
-        values[fld.name] = value
+        values[fld.name] = _field_value(hints[fld.name], value)
     return from_mapping(cls, values, where)
+
+
+def _field_value(hint: Any, value: Any) -> Any:
+    """Return a ROS parameter value as its dataclass field takes it."""
+    if isinstance(value, (list, tuple)):
+        return tuple(value)
+    if hint is str and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return str(value)
+    return value
+
+
+def updated_params(current: T, changes: Iterable[Parameter], where: str) -> T:
+    """
+    Return ``current`` with the values of ``changes`` (set while the node runs), checked.
+
+    Raises
+    ------
+    ParameterError
+        A value is implausible or contradicts another field; the message
+        names ``where`` and the parameter.
+
+    """
+    hints = typing.get_type_hints(type(current))
+    values = {f.name: getattr(current, f.name) for f in dataclasses.fields(current)}
+    for param in changes:
+        if param.name in values:
+            values[param.name] = _field_value(hints[param.name], param.value)
+    return from_mapping(type(current), values, where)

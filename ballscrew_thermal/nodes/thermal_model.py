@@ -39,17 +39,20 @@ import functools
 import sys
 from typing import Any
 
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState, Temperature
 
+from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.nodes import messages
-from ballscrew_thermal.nodes.ros_params import declare_params
+from ballscrew_thermal.nodes.ros_params import declare_params, updated_params
 from ballscrew_thermal.nodes.runtime import run_node
 from ballscrew_thermal.nodes.twin import (
-    default_checkpoint_path, JOINT_INPUT, predicted_sensors, Twin, TwinParams)
+    default_checkpoint_path, DYNAMIC_PARAMS, JOINT_INPUT, predicted_sensors, Twin, TwinParams)
 
 #: Queue depth of the inputs: a burst of this many messages is not dropped.
 INPUT_DEPTH = 1000
@@ -73,34 +76,41 @@ class ThermalModel(Node):
 
     def __init__(self, node_name: str = 'thermal_model', **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self.params = declare_params(self, TwinParams)
+        self.params = declare_params(self, TwinParams, DYNAMIC_PARAMS)
         p = self.params
         #: ``main()`` spins the node with :func:`~ballscrew_thermal.nodes.runtime.spin_lean`
         self.LEAN_SPIN = p.lean_spin
         path = p.checkpoint_file or default_checkpoint_path(self.get_name())
-        self.twin = Twin(p, log=self._log, checkpoint_path=path,
-                         source=f'node {self.get_fully_qualified_name()} parameters: ')
+        self._where = f'node {self.get_fully_qualified_name()} parameters: '
+        self.twin = Twin(p, log=self._log, checkpoint_path=path, source=self._where)
         self.kit = messages.rclpy_kit()
         self._pubs: dict[str, Any] = {}
         for topic, typename in messages.output_topics(p, predicted_sensors()).items():
             qos = LATCHED if topic == p.topic('cell_positions') else 10
             self._pubs[topic] = self.create_publisher(
                 messages.rclpy_type(typename), topic, qos, event_callbacks=QUIET_PUB)
-        self._offset_topic = p.topic('offset')
+        self._offset_pub = self._pubs[p.topic('offset')]
+        self._offset_msg = messages.float64(self.kit, 0.0)  # refilled for every JointState
+        self._outputs: Any = None
+        self._output_msgs: list[tuple[Any, Any]] = []
         self._diagnostics = self.create_publisher(
             messages.rclpy_type(messages.DIAGNOSTIC_ARRAY), '/diagnostics', 10,
             event_callbacks=QUIET_PUB)
-        self.create_subscription(JointState, p.joint_topic, self._on_joint_state,
-                                 INPUT_DEPTH, raw=True)
+        joint = self.create_subscription(JointState, p.joint_topic, self._on_joint_state,
+                                         INPUT_DEPTH, raw=True)
+        #: the one input spin_lean waits on; the temperatures wait at most 0.1 s
+        self.URGENT_TOPICS = (joint.topic_name,)
         for sensor in p.sensors:
             self.create_subscription(
                 Temperature, p.temperature_prefix + sensor,
                 functools.partial(self._on_temperature, sensor), INPUT_DEPTH, raw=True)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0 / p.publish_rate_hz, self.publish_outputs, clock=steady)
+        self._publish_timer = self.create_timer(1.0 / p.publish_rate_hz, self.publish_outputs,
+                                                clock=steady)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self.publish_diagnostics, clock=steady)
         if p.checkpoint_period_s > 0.0:
             self.create_timer(p.checkpoint_period_s, self.save_checkpoint, clock=steady)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pubs[p.topic('cell_positions')].publish(
             messages.cell_positions(self.kit, self.twin.model.s_m))
         self.get_logger().info(
@@ -108,6 +118,22 @@ class ThermalModel(Node):
             f'solver {p.solver}; axis {p.joint_topic} joint {p.joint_name!r}; sensors '
             f'{", ".join(p.sensors)}; checkpoint {path}'
             + (' (found, restored if it fits the first stamp)' if self.twin.saved else ''))
+
+    def _on_set_parameters(self, changes: list[Parameter]) -> SetParametersResult:
+        """Take new values of the dynamic parameters, checked as at start; refuse others."""
+        try:
+            new = updated_params(self.params, changes, self._where)
+            self.twin.reconfigure(new)
+        except ParameterError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        if new.publish_rate_hz != self.params.publish_rate_hz:
+            self._publish_timer.timer_period_ns = int(round(1e9 / new.publish_rate_hz))
+        changed = [f'{c.name} = {c.value!r}' for c in changes
+                   if c.name in DYNAMIC_PARAMS and c.value != getattr(self.params, c.name)]
+        self.params = new
+        if changed:
+            self.get_logger().info(f'parameters changed: {", ".join(changed)}')
+        return SetParametersResult(successful=True)
 
     def _log(self, level: str, text: str) -> None:
         logger = self.get_logger()  # rclpy wants one severity per call site
@@ -127,20 +153,26 @@ class ThermalModel(Node):
         if verdict.accepted and self.params.offset_on_joint_state:
             value = self.twin.safe_offset()
             if value is not None:  # withheld: no offset rather than a wrong one
-                self._pubs[self._offset_topic].publish(messages.float64(self.kit, value))
+                self._offset_msg.data = value
+                self._offset_pub.publish(self._offset_msg)
 
     def _on_temperature(self, sensor: str, data: bytes, info: dict[str, Any]) -> None:
         self.twin.note_sequence(sensor, info.get('publication_sequence_number'))
         self.twin.on_temperature_cdr(sensor, data, self._now_s())
 
     def publish_outputs(self) -> None:
-        """Advance the model through the buffered samples and publish the outputs."""
-        self.twin.update()
+        """Advance the model (every ``min_step_s`` of stamps) and publish the outputs."""
+        self.twin.update(self.params.min_step_s)
         outputs = self.twin.outputs(guard_offset=not self.params.offset_on_joint_state)
         if outputs is None:
             return
-        for topic, msg in messages.output_messages(self.kit, self.params, outputs):
-            self._pubs[topic].publish(msg)
+        if outputs is not self._outputs:  # a new state: new messages, else the same again
+            self._outputs = outputs
+            self._output_msgs = [(self._pubs[topic], msg) for topic, msg in
+                                 messages.output_messages(self.kit, self.params, outputs)]
+        for pub, msg in self._output_msgs:
+            if pub.get_subscription_count():  # nobody listens: no copy into DDS
+                pub.publish(msg)
 
     def publish_diagnostics(self) -> None:
         """Publish the per-input health and model state."""

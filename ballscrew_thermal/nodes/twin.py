@@ -48,6 +48,7 @@ Times are seconds (float): message stamps for the model, the node's clock
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 import hashlib
 import math
@@ -86,6 +87,12 @@ JOINT_INPUT = 'joint_states'
 COMPENSATION_POINTS = 81
 #: Pending axis samples after which the model is advanced without waiting.
 MAX_PENDING = 10000
+#: Parameters that may change while the node runs (the others fix the model or topics).
+DYNAMIC_PARAMS = frozenset({
+    'publish_rate_hz', 'min_step_s', 'min_temperature_c', 'max_temperature_c',
+    'travel_margin_m', 'joint_stale_s', 'temperature_stale_s', 'max_gap_s',
+    'max_backward_jump_s', 'max_forward_jump_s', 'checkpoint_max_age_s', 'restart_bridge_s',
+    'reference_position_m', 'log_period_s', 'max_offset_m', 'max_offset_rate_m_per_s'})
 #: Outputs a controller applies: bounded by the guard, withheld when the model is bad.
 OUTPUT_GUARDED = ('offset', 'linear_compensation')
 _GUARD_RANK = {'ok': 0, 'warn': 1, 'error': 2}
@@ -113,6 +120,9 @@ class TwinParams:
     output_prefix: str = _opt('prefix of the output topics', '/axis/thermal/')
     publish_rate_hz: float = _q('Hz', 0.01, 1000.0, 'rate of the profile outputs',
                                 default=10.0)
+    min_step_s: float = _q(
+        's', 0.0, 3600.0, 'stamp time gathered before the model advances (publications in '
+        'between repeat the last state; the offset follows every position)', default=1.0)
     offset_on_joint_state: bool = _opt('publish the offset on every JointState', True)
     min_temperature_c: float = _q('degC', -273.15, 1000.0,
                                   'lowest plausible sensor temperature', default=-50.0)
@@ -259,6 +269,15 @@ class Outputs:
     predicted_c: Mapping[str, float]  #: model temperature of each modelled sensor [degC]
 
 
+class _StateView(NamedTuple):
+    """Per model state: what every offset of it needs."""
+
+    temperature_c: FloatArray       #: the state it belongs to (the model's own array)
+    growth_faces_m: FloatArray      #: growth at the cell faces [m]
+    state_error: str                #: why the state is unfit to publish ('' = fit)
+    deviation_slope: float          #: deviation the effects add per metre of x [m/m]
+
+
 @dataclass(frozen=True)
 class Checkpoint:
     """Thermal state saved to disk."""
@@ -385,16 +404,42 @@ class Twin:
         self.resets = 0
         self.restored = 0
         self.state_origin = 'not started'
-        travel = self.machine.screw.travel_m
-        self._x_lo, self._x_hi = -params.travel_margin_m, travel + params.travel_margin_m
-        limits = GuardLimits(params.max_offset_m, params.max_offset_rate_m_per_s,
-                             params.min_temperature_c, params.max_temperature_c)
         #: one guard per controller-facing stream: the offset, the line's offset at ref
-        self.guards = {name: OffsetGuard(limits) for name in OUTPUT_GUARDED}
+        self.guards = {name: OffsetGuard() for name in OUTPUT_GUARDED}
         self.output_health = {name: OutputHealth(name) for name in OUTPUT_GUARDED}
-        self._targets_m = np.linspace(0.0, travel, COMPENSATION_POINTS)
-        self._faces_of: FloatArray | None = None
-        self._faces_m: FloatArray | None = None
+        self._targets_m = np.linspace(0.0, self.machine.screw.travel_m, COMPENSATION_POINTS)
+        #: screw coordinate of the deviation at axis position 0 (it moves with x one to one)
+        self._s_at_x0 = float(deviation_positions_m(self.machine, 0.0))
+        self._apply_limits()
+
+    def _apply_limits(self) -> None:
+        """Set what follows from the parameters' limits (at start and on reconfigure)."""
+        p = self.params
+        travel = self.machine.screw.travel_m
+        self._x_lo, self._x_hi = -p.travel_margin_m, travel + p.travel_margin_m
+        limits = GuardLimits(p.max_offset_m, p.max_offset_rate_m_per_s,
+                             p.min_temperature_c, p.max_temperature_c)
+        for guard in self.guards.values():
+            guard.limits = limits
+        self._view: _StateView | None = None      # its state_error depends on the limits
+        self._outputs: tuple[tuple[Any, ...], Outputs] | None = None
+
+    def reconfigure(self, params: TwinParams) -> None:
+        """
+        Take new parameters while running; only the :data:`DYNAMIC_PARAMS` may differ.
+
+        Raises
+        ------
+        ParameterError
+            Another parameter differs (it fixes the model or the topics).
+
+        """
+        fixed = [f.name for f in dataclasses.fields(params) if f.name not in DYNAMIC_PARAMS
+                 and getattr(params, f.name) != getattr(self.params, f.name)]
+        if fixed:
+            raise ParameterError(f'{fixed[0]}: cannot change while running (restart the node)')
+        self.params = params
+        self._apply_limits()
 
     # -- logging --------------------------------------------------------------------
 
@@ -584,9 +629,15 @@ class Twin:
                          f'{why}: model starts at stamp {stamp_s:.3f} s from the '
                          f'{self.state_origin}')
 
-    def update(self) -> bool:
-        """Advance the model through the buffered axis samples; True if it moved on."""
-        if not self._pending_t:
+    def update(self, min_span_s: float = 0.0) -> bool:
+        """
+        Advance the model through the buffered axis samples; True if it moved on.
+
+        With ``min_span_s`` it waits (returns False) until the samples span at
+        least that much stamp time: the node steps every ``min_step_s``, since
+        the screw's thermal time constants are minutes.
+        """
+        if not self._pending_t or self._pending_t[-1] - self._anchor_t < min_span_s:
             return False
         t = np.array([self._anchor_t, *self._pending_t])
         x = np.array([self._anchor_x, *self._pending_x])
@@ -598,20 +649,22 @@ class Twin:
 
     # -- outputs --------------------------------------------------------------------
 
-    def _growth_faces_m(self) -> FloatArray:
-        """Growth at the cell faces of the current state, computed once per state."""
+    def state_view(self) -> _StateView:
+        """Return what the offsets of the current model state need (computed once per state)."""
         temperature = self.model.temperature_c  # the model replaces it on every change
-        if self._faces_of is not temperature or self._faces_m is None:
-            self._faces_m = self.model.growth_faces_m()
-            self._faces_of = temperature
-        return self._faces_m
+        view = self._view
+        if view is None or view.temperature_c is not temperature:
+            view = self._view = _StateView(
+                temperature, self.model.growth_faces_m(),
+                self.guards['offset'].state_error(temperature), self.effects.deviation_slope())
+        return view
 
     def offset_m(self, x_m: float | None = None) -> float:
         """Positioning offset at axis position x (default: the latest) [m]."""
         x = self.x_m if x_m is None else x_m
-        s_m = deviation_positions_m(self.machine, x)
-        return float(np.interp(s_m, self.model.faces_m, self._growth_faces_m())
-                     + self.effects.deviation_extra_m(x))
+        view = self.state_view()
+        return float(np.interp(self._s_at_x0 + x, self.model.faces_m, view.growth_faces_m)
+                     + view.deviation_slope * x)
 
     def compensation(self) -> FloatArray:
         """Straight-line fit of the deviation over the travel: offset at ref, slope, ref."""
@@ -627,16 +680,24 @@ class Twin:
 
         The offset (when ``guard_offset``; else it is None) and the linear
         compensation are what the guard lets through: bounded, or None when
-        the model state is not finite or implausible.
+        the model state is not finite or implausible. Until the model moves
+        on, every call returns the same object (the guard sees each state once).
         """
         if not self.started:
             return None
         x = self._anchor_x
-        return Outputs(self.model.time_s, x, self.model.temperature_c.copy(),
-                       self.model.growth_m(),
-                       self.safe_offset(self.offset_m(x)) if guard_offset else None,
-                       self.safe_compensation(self.compensation()),
-                       self.predicted_sensors_c(x))
+        key = (self.model.time_s, x, guard_offset)
+        cached = self._outputs
+        if (cached is not None and cached[0][0] is self.model.temperature_c
+                and cached[0][1:] == key):
+            return cached[1]
+        out = Outputs(self.model.time_s, x, self.model.temperature_c.copy(),
+                      self.model.growth_m(),
+                      self.safe_offset(self.offset_m(x)) if guard_offset else None,
+                      self.safe_compensation(self.compensation()),
+                      self.predicted_sensors_c(x))
+        self._outputs = ((self.model.temperature_c, *key), out)
+        return out
 
     def predicted_sensors_c(self, x_m: float) -> dict[str, float]:
         """Return what the sensors should read now (``sensor_lag`` applied) [degC]."""
@@ -650,7 +711,7 @@ class Twin:
 
     def _guarded(self, name: str, value_m: float, limited: str = '') -> float | None:
         verdict: GuardVerdict = self.guards[name].check(
-            self._guard_time_s(), value_m, self.model.temperature_c)
+            self._guard_time_s(), value_m, state_error=self.state_view().state_error)
         if limited and verdict.value_m is not None:
             reason = limited if verdict.level == 'ok' else f'{verdict.reason}; {limited}'
             verdict = GuardVerdict(verdict.value_m, 'warn', reason)

@@ -62,6 +62,17 @@ def test_a_diverged_model_publishes_nothing(temps, offset, why):
     assert guard.check(2.0, 5e-6, np.array([20.0]))[0] == pytest.approx(5e-6)
 
 
+def test_a_state_checked_once_gives_the_same_verdicts():
+    """``state_error`` (one check per model state) stands for the temperatures."""
+    guard = OffsetGuard()
+    for temps in (np.array([20.0, 21.0]), np.array([20.0, math.nan]), np.array([-60.0])):
+        error = guard.state_error(temps)
+        assert (error == '') == bool(np.isfinite(temps).all() and temps.min() >= -50.0)
+        a = OffsetGuard().check(1.0, 5e-6, temps)
+        b = OffsetGuard().check(1.0, 5e-6, state_error=error)
+        assert a == b
+
+
 def test_bad_limits_are_refused():
     with pytest.raises(ParameterError, match='max_rate_m_per_s'):
         GuardLimits(max_rate_m_per_s=0.0)

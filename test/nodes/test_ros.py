@@ -109,6 +109,30 @@ def test_thermal_model_node_in_process(ros, tmp_path):
     src.destroy_node()
 
 
+def test_dynamic_parameters_are_checked_and_taken_while_running(ros, tmp_path):
+    """``ros2 param set`` on a running node: limits and rates change, the model does not."""
+    node = ThermalModel(parameter_overrides=[
+        Parameter('checkpoint_file', value=str(tmp_path / 'c.npz'))])
+    try:
+        ok = node.set_parameters([Parameter('max_offset_m', value=20e-6),
+                                  Parameter('publish_rate_hz', value=4.0)])
+        assert all(r.successful for r in ok)
+        assert node.params.max_offset_m == 20e-6
+        assert node.twin.guards['offset'].limits.max_offset_m == 20e-6
+        assert node._publish_timer.timer_period_ns == 250_000_000
+        # checked like the params file: max below min is refused, with the key named
+        bad = node.set_parameters([Parameter('max_temperature_c', value=-60.0)])[0]
+        assert not bad.successful and 'min_temperature_c' in bad.reason
+        assert node.params.max_temperature_c == 200.0
+        # the model's own parameters are read-only
+        fixed = node.set_parameters([Parameter('dx_m', value=0.002)])[0]
+        assert not fixed.successful and node.twin.model.dx_m == 0.001
+        described = node.describe_parameters(['dx_m', 'max_offset_m'])
+        assert [d.read_only for d in described] == [True, False]
+    finally:
+        node.destroy_node()
+
+
 def test_bad_parameter_is_a_clear_error(ros):
     with pytest.raises(ParameterError, match='dx_m'):
         ThermalModel(parameter_overrides=[Parameter('dx_m', value=5.0)])

@@ -16,16 +16,19 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
-from ballscrew_thermal.core.params import load_conditions, load_machine
+from ballscrew_thermal.core.params import default_config, load_conditions, load_machine
 from ballscrew_thermal.core.solver import ScrewModel, simulate
 from ballscrew_thermal.io.bag import jazzy_typestore
 from ballscrew_thermal.nodes import messages
-from ballscrew_thermal.nodes.twin import JOINT_INPUT, STALE, Twin, TwinParams, WARN
+from ballscrew_thermal.nodes.twin import (
+    DYNAMIC_PARAMS, JOINT_INPUT, STALE, Twin, TwinParams, WARN)
 
 T0 = 1.7e9
 KIT = messages.rosbags_kit(jazzy_typestore())
@@ -150,6 +153,76 @@ def test_matches_simulate_and_bursts_are_buffered():
     offset, slope, ref_x = out.compensation
     assert ref_x == 0.0 and offset > 0.0 and slope > 0.0
     assert set(out.predicted_c) == {'front_bearing', 'rear_bearing', 'nut'}
+
+
+def test_stepping_every_second_is_as_good_as_every_sample():
+    """
+    The node advances the model every ``min_step_s`` (1 s), not every 0.1 s.
+
+    Against a twin stepped on every sample, the offset published in between
+    (from a state up to 1 s old, at the current position) is within 0.1 um,
+    and once both are at the same time their states agree within 0.01 K.
+    """
+    traj = Trajectory.from_condition(load_conditions()['2'], start_s=T0)
+    every, lazy = make_twin()[0], make_twin()[0]
+    worst, steps = 0.0, 0
+    for t in np.arange(T0, T0 + 300.0, 0.1):
+        x = float(traj.position_m(t))
+        every.on_joint_sample(float(t), x, T0)
+        lazy.on_joint_sample(float(t), x, T0)
+        every.update()
+        before = lazy.model.time_s
+        if lazy.update(min_span_s=1.0):
+            steps += 1
+            assert lazy.model.time_s - before >= 1.0
+        else:
+            assert lazy.model.time_s == before
+        worst = max(worst, abs(every.offset_m() - lazy.offset_m()))
+    assert 250 <= steps <= 300
+    assert 0.0 < worst < 0.1e-6
+    lazy.update()
+    assert lazy.model.time_s == every.model.time_s
+    assert np.max(np.abs(every.model.temperature_c - lazy.model.temperature_c)) < 0.01
+
+
+def test_outputs_are_one_object_per_state():
+    """Publications between model steps repeat the same outputs (built once)."""
+    traj = Trajectory.from_condition(load_conditions()['2'], start_s=T0)
+    twin, _ = make_twin()
+    feed(twin, traj, T0, T0 + 5.0)
+    out = twin.outputs()
+    assert twin.outputs() is out
+    twin.on_joint_sample(T0 + 5.5, 0.3, T0)
+    assert not twin.update(min_span_s=1.0) and twin.outputs() is out
+    assert twin.update(min_span_s=0.4)
+    new = twin.outputs()
+    assert new is not out and new.stamp_s == T0 + 5.5 and new.x_m == 0.3
+
+
+def test_reconfigure_takes_limits_and_refuses_the_model_parameters():
+    twin, _ = make_twin()
+    twin.on_joint_sample(T0, 0.3, T0)
+    assert not twin.on_joint_sample(T0 + 0.1, 0.806, T0).accepted  # 1 mm beyond the margin
+    twin.reconfigure(dataclasses.replace(twin.params, travel_margin_m=0.01,
+                                         max_offset_m=1e-6))
+    assert twin.on_joint_sample(T0 + 0.2, 0.806, T0).accepted
+    assert twin.guards['offset'].limits.max_offset_m == 1e-6
+    with pytest.raises(ParameterError, match='dx_m: cannot change while running'):
+        twin.reconfigure(dataclasses.replace(twin.params, dx_m=0.002))
+
+
+def test_config_marks_exactly_the_dynamic_parameters():
+    """config/thermal_model.yaml says which parameters are [dynamic]: the same as the code."""
+    marked = set()
+    keys = set()
+    for line in default_config('thermal_model.yaml').read_text().splitlines():
+        key = line.strip().split(':')[0]
+        if line.startswith('    ') and ':' in line:
+            keys.add(key)
+            if '[dynamic]' in line:
+                marked.add(key)
+    assert keys == {f.name for f in dataclasses.fields(TwinParams)}
+    assert marked == DYNAMIC_PARAMS
 
 
 def test_gap_rests_the_nut_and_jumps_reset():

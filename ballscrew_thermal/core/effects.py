@@ -54,7 +54,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Callable, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import numpy.typing as npt
@@ -313,6 +313,20 @@ class LiveEffects:
         if 'friction_temperature' in eff:
             self.model_kwargs['heat_scale'] = friction_factors(
                 machine, faces_m, eff['friction_temperature']['coeff_per_k'])
+
+    def state(self) -> dict[str, dict[str, Any]]:
+        """Return what is carried between updates: the activities and the lagged sensors."""
+        return {'activity': dict(self.activity),
+                'lag': {name: list(value) for name, value in self._lag.items()}}
+
+    def restore(self, state: Mapping[str, Mapping[str, Any]] | None = None) -> None:
+        """Set the carried state from :meth:`state` (None: the cold one, nothing warmed up)."""
+        self.activity = dict.fromkeys(self.activity, 0.0)
+        self._lag = {}
+        if state:
+            self.activity.update({k: float(v) for k, v in state.get('activity', {}).items()
+                                  if k in self.activity})
+            self._lag = {k: (float(t), float(v)) for k, (t, v) in state.get('lag', {}).items()}
 
     def bind(self, trajectory: Trajectory, *, from_rest: bool = False) -> None:
         """Make ``trajectory`` the motion of the next advance (``from_rest``: a(0) = 0)."""

@@ -51,6 +51,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 import hashlib
+import json
 import math
 import os
 from pathlib import Path
@@ -287,6 +288,8 @@ class Checkpoint:
     temperature_c: FloatArray       #: per cell [degC]
     fingerprint: str                #: configuration the state belongs to
     saved_wall_s: float             #: wall-clock time of saving [s]
+    #: state of the machine file's effects (``LiveEffects.state``; {} without effects)
+    effects: Mapping[str, Any] = field(default_factory=dict)
 
 
 def model_fingerprint(model: ScrewModel) -> str:
@@ -311,7 +314,8 @@ def save_checkpoint(path: str | os.PathLike[str], checkpoint: Checkpoint) -> Non
         with os.fdopen(fd, 'wb') as stream:
             np.savez(stream, time_s=checkpoint.time_s, x_m=checkpoint.x_m,
                      temperature_c=checkpoint.temperature_c,
-                     fingerprint=checkpoint.fingerprint, saved_wall_s=checkpoint.saved_wall_s)
+                     fingerprint=checkpoint.fingerprint, saved_wall_s=checkpoint.saved_wall_s,
+                     effects_json=json.dumps(checkpoint.effects))
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(tmp, target)
@@ -335,9 +339,10 @@ def load_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
     target = Path(path)
     try:
         with np.load(target, allow_pickle=False) as data:
+            effects = json.loads(str(data['effects_json'])) if 'effects_json' in data else {}
             return Checkpoint(float(data['time_s']), float(data['x_m']),
                               np.array(data['temperature_c'], dtype=float),
-                              str(data['fingerprint']), float(data['saved_wall_s']))
+                              str(data['fingerprint']), float(data['saved_wall_s']), effects)
     except FileNotFoundError:
         raise
     except Exception as err:  # numpy raises assorted errors on a bad file
@@ -603,6 +608,7 @@ class Twin:
         if self._checkpoint_fits(stamp_s):
             assert saved is not None
             self.model.reset(saved.temperature_c, time_s=saved.time_s)
+            self.effects.restore(saved.effects)
             self._anchor_x = saved.x_m
             downtime = stamp_s - saved.time_s
             if downtime <= self.params.restart_bridge_s:  # a quick restart: straight on
@@ -617,6 +623,7 @@ class Twin:
                                  f'({downtime:.1f} s before, {since})')
         else:
             self.model.reset(time_s=stamp_s)
+            self.effects.restore(None)
             self.state_origin = f'initial state ({self.machine.initial_temperature_c:g} degC)'
         if self.started:
             self.resets += 1
@@ -853,7 +860,8 @@ class Twin:
             return None
         self.update()
         return Checkpoint(self.model.time_s, self._anchor_x, self.model.temperature_c.copy(),
-                          self.fingerprint, time.time() if wall_s is None else wall_s)
+                          self.fingerprint, time.time() if wall_s is None else wall_s,
+                          self.effects.state())
 
     def save(self) -> Checkpoint | None:
         """Write the checkpoint file (if configured and started); return what was saved."""

@@ -323,3 +323,30 @@ def test_the_twin_runs_a_model_file_with_effects(tmp_path):
     read = with_effects.predicted_sensors_c(x)['front_bearing']
     assert 20.0 < read < 20.0 + 0.5 * (shaft - 20.0) + 1e-9
     assert with_effects.outputs().predicted_c['front_bearing'] == pytest.approx(read)
+
+
+def test_effect_states_are_checkpointed_and_reset_cold(tmp_path):
+    """Warm-up activities and lagged sensors survive a restart; a cold start clears them."""
+    import yaml
+
+    from ballscrew_thermal.core.params import machine_to_mapping
+    machine = dataclasses.replace(load_machine(), effects={
+        'structure_growth': {'coeff_um_per_m': 20.0, 'tau_s': 600.0},
+        'sensor_lag': {'tau_s': 300.0, 'gain': 0.5}})
+    model_file = tmp_path / 'model.yaml'
+    model_file.write_text(yaml.safe_dump(machine_to_mapping(machine)))
+    traj = Trajectory.from_condition(load_conditions()['2'], start_s=T0)
+    first, _ = make_twin(tmp_path, dx_m=0.004, machine_file=str(model_file))
+    feed(first, traj, T0, T0 + 600.0)
+    first.predicted_sensors_c(first.x_m)
+    saved = first.save()
+    assert saved.effects['activity']['structure_growth'] > 0.5  # 1 - exp(-1) of the motion
+    assert set(saved.effects['lag']) == {'front_bearing', 'rear_bearing', 'nut'}
+    second, _ = make_twin(tmp_path, dx_m=0.004, machine_file=str(model_file))
+    second.on_joint_sample(T0 + 600.5, float(traj.position_m(T0 + 600.5)), T0)
+    assert second.restored == 1
+    assert second.effects.activity == pytest.approx(first.effects.activity, abs=1e-3)
+    x = second.x_m
+    assert second.offset_m(x) == pytest.approx(first.offset_m(x), abs=0.05e-6)
+    second.on_joint_sample(T0, 0.3, T0)  # 600 s back: a clock jump, no checkpoint fits
+    assert second.resets == 1 and second.effects.activity == {'structure_growth': 0.0}

@@ -142,9 +142,12 @@ def test_limits_are_node_parameters_with_units(ros_context):
     try:
         for name, unit in (('max_offset_m', 'm'), ('max_offset_rate_m_per_s', 'm/s')):
             desc = node.describe_parameter(name)
-            assert desc.read_only and f'[{unit}]' in desc.description
+            assert not desc.read_only and f'[{unit}]' in desc.description  # dynamic
             assert desc.floating_point_range[0].from_value > 0.0
         assert node.params.max_offset_m == 300e-6
+        # outside the descriptor's range: refused by rclpy, the guard keeps its limit
+        assert not node.set_parameters([Parameter('max_offset_m', value=0.5)])[0].successful
+        assert node.twin.guards['offset'].limits.max_offset_m == 300e-6
     finally:
         node.destroy_node()
 

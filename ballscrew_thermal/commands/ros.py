@@ -83,6 +83,11 @@ def register(subparsers: Any) -> None:
     p.add_argument('--clock', action='store_true', help='publish /clock from the bag time')
     p.add_argument('--loop', action='store_true', help='play again and again')
     p.add_argument('--topics', nargs='+', help='only these topics')
+    p.add_argument('--discovery-wait', type=positive_float, default=0.5, metavar='S',
+                   help='seconds between creating the publishers and the first message, for '
+                   'subscribers to discover them (default 0.5)')
+    p.add_argument('--wait-for-subscribers', action='store_true',
+                   help='before that, wait until every topic played has a subscriber')
     p.set_defaults(func=cmd_play)
 
     p = subparsers.add_parser('replay', help='run the model over a data set into a new bag')
@@ -100,9 +105,11 @@ def register(subparsers: Any) -> None:
                               help='CPU share and latency of thermal_model (prints figures)')
     p.add_argument('--duration', type=positive_float, default=30.0, help='seconds measured')
     p.add_argument('--joint-rate', type=positive_float, default=100.0, help='JointState Hz')
-    p.add_argument('--executor', choices=('lean', 'stock', 'both'), default='lean',
-                   help="the node's lean spin loop, rclpy's SingleThreadedExecutor, or both "
-                   'one after the other')
+    p.add_argument('--executor', choices=('lean', 'stock', 'bare', 'both', 'all'),
+                   default='lean',
+                   help="the node's lean spin loop, rclpy's SingleThreadedExecutor, the bare "
+                   'floor (same inputs and loop, no model), both = lean + stock, all = '
+                   'bare + lean + stock, one after the other')
     p.add_argument('--temperature-rate', type=positive_float, default=1.0,
                    help='Hz per temperature sensor (8 sensors)')
     p.set_defaults(func=cmd_node_bench)
@@ -331,12 +338,12 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 
 def cmd_play(args: argparse.Namespace) -> int:
-    """Publish a bag's messages with their original timing, scaled by --rate."""
+    """Publish a bag's messages with their original timing and QoS, scaled by --rate."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException
 
-    from ballscrew_thermal.io.bag import BagReader
+    from ballscrew_thermal.io.bag import BagReader, playback_qos
     from ballscrew_thermal.nodes import messages
+    from ballscrew_thermal.nodes.recorder import rclpy_qos
 
     reader = BagReader(args.bag)
     topics = reader.topics if not args.topics else {
@@ -344,23 +351,53 @@ def cmd_play(args: argparse.Namespace) -> int:
     missing = sorted(set(args.topics or ()) - set(topics))
     if missing:
         raise BagError(f'{args.bag}: no topic {missing[0]} (topics: {", ".join(reader.topics)})')
+    offers = {t: playback_qos(t, reader.offered_qos(t)) for t in topics}
+    classes = {}
+    for topic, msgtype in topics.items():
+        try:
+            classes[topic] = messages.rclpy_type(msgtype)
+        except (ImportError, AttributeError, ValueError) as err:
+            raise BagError(f'{args.bag}: topic {topic}: message type {msgtype} is not '
+                           f'available to rclpy ({err})') from None
     rclpy.init()
+    context = rclpy.get_default_context()
     node = rclpy.create_node('player')
+    count = [0]  # messages published, counted as they go (a signal may end a pass)
     try:
-        pubs = {t: node.create_publisher(messages.rclpy_type(ty), t, 1000)
-                for t, ty in topics.items()}
+        pubs = {}
+        for topic, cls in classes.items():
+            try:
+                pubs[topic] = node.create_publisher(cls, topic, rclpy_qos(offers[topic]))
+            except Exception as err:  # rclpy raises assorted errors on a QoS it refuses
+                raise BagError(f'{Path(args.bag) / "metadata.yaml"}: topic {topic}: cannot '
+                               f'offer its recorded QoS: {err}') from None
         clock_pub = node.create_publisher(messages.rclpy_type(messages.CLOCK), '/clock', 10) \
             if args.clock else None
         kit = messages.rclpy_kit()
-        time.sleep(0.5)  # let subscribers discover the publishers
-        count = 0
-        while True:
-            count += _play_once(reader, topics, pubs, clock_pub, kit, args.rate)
-            if not args.loop:
+        # rclpy's SIGINT/SIGTERM handler shuts the context down: poll context.ok()
+        waited = [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]
+        if args.wait_for_subscribers and any(p.get_subscription_count() == 0 for p in waited):
+            print('waiting for a subscriber on ' + ', '.join(
+                p.topic_name for p in waited if p.get_subscription_count() == 0), flush=True)
+            while context.ok() and any(p.get_subscription_count() == 0 for p in waited):
+                time.sleep(0.01)
+        end = time.monotonic() + args.discovery_wait  # let subscribers discover the publishers
+        while context.ok() and time.monotonic() < end:
+            time.sleep(0.05)
+        while context.ok():
+            passed = _play_once(reader, topics, pubs, clock_pub, kit, args.rate, context.ok,
+                                count)
+            if not args.loop or not passed:  # an empty bag is not looped over
                 break
-        print(f'played {count} messages from {args.bag}')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        # DDS sends asynchronously: a writer destroyed right after its last message can
+        # lose it (waiting for the acknowledgements would take a heartbeat period, ~3 s)
+        end = time.monotonic() + 0.3
+        while context.ok() and time.monotonic() < end:
+            time.sleep(0.05)
+        print(f'played {count[0]} messages from {args.bag}'
+              + ('' if context.ok() else ' (stopped)'), flush=True)
+    except KeyboardInterrupt:
+        print(f'played {count[0]} messages from {args.bag} (stopped)', flush=True)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -368,25 +405,78 @@ def cmd_play(args: argparse.Namespace) -> int:
 
 
 def _play_once(reader: Any, topics: dict[str, str], pubs: dict[str, Any], clock_pub: Any,
-               kit: Any, rate: float) -> int:
+               kit: Any, rate: float, ok: Any = None, tally: list[int] | None = None) -> int:
+    """
+    Publish the bag once, paced by its receive stamps over ``rate``.
+
+    ``/clock`` (when ``clock_pub``) carries the bag time: the first and the
+    last message's stamp exactly and, in between, 100 times per wall second
+    the time interpolated between messages, never going back. Returns the
+    number of messages published (also added to ``tally[0]`` one by one);
+    returns early when ``ok()`` turns false.
+    """
     from ballscrew_thermal.nodes import messages
 
+    clock_period_s = 0.01  # wall seconds between /clock messages
+    poll_s = 0.05          # longest sleep between two checks of ok()
+    ok = ok if ok is not None else (lambda: True)
     start_wall = time.monotonic()
     first_ns = None
-    last_clock = -1.0
+    last_ns = None
+    clock = {'ns': -1, 'next': 0.0}  # last /clock published, wall time of the next one
     count = 0
+
+    def publish(pub: Any, data: Any) -> bool:
+        try:
+            pub.publish(data)
+        except Exception:  # publishing on a context that a signal shut down
+            if ok():
+                raise
+            return False
+        return True
+
+    def publish_clock(stamp_ns: int, now: float) -> bool:
+        clock['next'] = now + clock_period_s
+        if stamp_ns <= clock['ns']:
+            return True
+        clock['ns'] = stamp_ns
+        when = kit.new('builtin_interfaces/msg/Time', sec=stamp_ns // 10**9,
+                       nanosec=stamp_ns % 10**9)
+        return publish(clock_pub, kit.new(messages.CLOCK, clock=when))
+
+    def wait_until(wall: float, stamp_ns: int) -> bool:
+        while ok():
+            now = time.monotonic()
+            if clock_pub is not None and first_ns is not None and now >= clock['next']:
+                bag_ns = first_ns + int((now - start_wall) * rate * 1e9)
+                if not publish_clock(min(bag_ns, stamp_ns), now):
+                    return False
+            remaining = wall - now
+            if remaining <= 0.0:
+                return True
+            step = min(remaining, poll_s)
+            if clock_pub is not None:
+                step = min(step, max(clock['next'] - now, 0.001))
+            time.sleep(step)
+        return False
+
     for msg in reader.messages(topics, raw=True):
         if first_ns is None:
             first_ns = msg.stamp_ns
-        bag_s = (msg.stamp_ns - first_ns) * 1e-9
-        delay = start_wall + bag_s / rate - time.monotonic()
-        if delay > 0.0:
-            time.sleep(delay)
-        if clock_pub is not None and bag_s - last_clock >= 0.01 * rate:
-            clock_pub.publish(messages.clock(kit, msg.stamp_ns * 1e-9))
-            last_clock = bag_s
-        pubs[msg.topic].publish(bytes(msg.data))
+            start_wall = time.monotonic()
+        if not wait_until(start_wall + (msg.stamp_ns - first_ns) * 1e-9 / rate, msg.stamp_ns):
+            return count
+        if clock_pub is not None and (last_ns is None or time.monotonic() >= clock['next']):
+            if not publish_clock(msg.stamp_ns, time.monotonic()):
+                return count
+        if not publish(pubs[msg.topic], bytes(msg.data)):
+            return count
         count += 1
+        if tally is not None:
+            tally[0] += 1
+        last_ns = msg.stamp_ns
+    if clock_pub is not None and last_ns is not None:
+        publish_clock(last_ns, time.monotonic())
     return count
 
 
@@ -451,10 +541,11 @@ def cmd_node_bench(args: argparse.Namespace) -> int:
     """Measure thermal_model's CPU share and JointState -> offset latency; print them."""
     from ballscrew_thermal.nodes.bench import run_bench
 
-    variants = {'lean': ['lean'], 'stock': ['stock'], 'both': ['lean', 'stock']}[args.executor]
+    variants = {'both': ['lean', 'stock'], 'all': ['bare', 'lean', 'stock']}.get(
+        args.executor, [args.executor])
     for variant in variants:
         figures = run_bench(args.duration, args.joint_rate, args.temperature_rate,
-                            {'lean_spin': variant == 'lean'})
+                            {'lean_spin': variant == 'lean'}, bare=variant == 'bare')
         for key, value in figures.items():
             print(f'{variant} {key}: {value}' if len(variants) > 1 else f'{key}: {value}')
     return 0

@@ -80,7 +80,8 @@ import threading
 import time
 from typing import Any, NamedTuple, TYPE_CHECKING
 
-from rosbags.interfaces import Qos
+from rosbags.interfaces import (
+    Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 from rosbags.typesys import get_typestore, Stores
@@ -104,6 +105,13 @@ WRITING_DIR = '.writing'
 #: Directory inside a bag where recover_bag() moves what it cannot read.
 UNREADABLE_DIR = 'set_aside'
 _METADATA = 'metadata.yaml'
+#: Queue depth of the publishers of ``play`` (DDS discovery does not report
+#: history and depth, so a bag never holds them).
+PLAY_DEPTH = 1000
+#: The offer of ``play`` for a topic whose bag holds no usable QoS.
+DEFAULT_PLAY_QOS = Qos(QosHistory.KEEP_LAST, PLAY_DEPTH, QosReliability.RELIABLE,
+                       QosDurability.VOLATILE, QosTime(0, 0), QosTime(0, 0),
+                       QosLiveliness.SYSTEM_DEFAULT, QosTime(0, 0), False)
 
 _TYPESTORE: Typestore | None = None
 
@@ -321,6 +329,7 @@ class BagWriter:
         self.merge_every = int(merge_every)
         self.typestore = typestore if typestore is not None else jazzy_typestore()
         self._topics: dict[str, _TopicMeta] = {}
+        self._indexed: dict[str, _TopicMeta] = {}  # topics of the last metadata.yaml
         self._msgdefs: dict[str, str] = {}
         self._files: list[_FileInfo] = []
         self._index = 0
@@ -378,6 +387,8 @@ class BagWriter:
             self._pending = []
         if self.consolidate and len(self._files) > 1:
             self._consolidate()
+        elif self._indexed != self._topics:  # QoS offered after the last split
+            self._write_index(dict(self._topics))
         with contextlib.suppress(OSError):
             (self.path / WRITING_DIR).rmdir()
 
@@ -430,6 +441,28 @@ class BagWriter:
                 rihs01 = self.typestore.hash_rihs01(msgtype)
             self._msgdefs[topic] = msgdef
             self._topics[topic] = _TopicMeta(topic, msgtype, rihs01, tuple(offered_qos))
+
+    def set_offered_qos(self, topic: str, offered_qos: Sequence[Qos]) -> None:
+        """
+        Replace the QoS profiles recorded for a topic (publishers came or went).
+
+        The splits written from now on and every later metadata.yaml hold the
+        new list; files already closed keep the list they were written with.
+
+        Parameters
+        ----------
+        topic
+            A topic registered with :meth:`add_topic`.
+        offered_qos
+            QoS profiles of the publishers (rosbags ``Qos``).
+
+        """
+        with self._cond:
+            meta = self._topics.get(topic)
+            if meta is None:
+                msg = f'Topic {topic} was not added to bag {self.path}; call add_topic() first.'
+                raise BagError(msg)
+            self._topics[topic] = dataclasses.replace(meta, qos=tuple(offered_qos))
 
     def write(self, topic: str, stamp_ns: int, message: Any) -> None:
         """
@@ -548,6 +581,7 @@ class BagWriter:
         """Rewrite metadata.yaml for the files now in the bag (atomically)."""
         metadata = _metadata_dict(self.storage, self._files, topics.values())
         _write_metadata(self.path, metadata, fsync=self.fsync)
+        self._indexed = topics
 
     def _compact(self, topics: dict[str, _TopicMeta]) -> None:
         """Merge the trailing run of files of one level once it is merge_every long."""
@@ -745,6 +779,37 @@ class BagReader:
             with contextlib.suppress(Exception):
                 reader.close()
 
+    def offered_qos(self, topic: str) -> tuple[Qos, ...]:
+        """
+        Return the QoS profiles metadata.yaml records for a topic.
+
+        Parameters
+        ----------
+        topic
+            A topic of the bag.
+
+        Returns
+        -------
+        tuple of Qos
+            One profile per recorded publisher (rosbags ``Qos``); empty when
+            the bag records none.
+
+        Raises
+        ------
+        BagError
+            The topic is not in the bag, or its ``offered_qos_profiles`` is
+            malformed or holds an unknown policy; the message names the
+            metadata file and the topic.
+
+        """
+        where = f'{self.path / _METADATA}: topic {topic}'
+        for entry in self.metadata.get('topics_with_message_count') or []:
+            meta = entry.get('topic_metadata') or {}
+            if meta.get('name') == topic:
+                return parse_offered_qos(meta.get('offered_qos_profiles'), where)
+        msg = f'{self.path}: no topic {topic}.'
+        raise BagError(msg)
+
     def _deserialize(self, path: Path, topic: str, msgtype: str, data: Any) -> Any:
         try:
             return self.typestore.deserialize_cdr(data, msgtype)
@@ -754,6 +819,130 @@ class BagReader:
         except Exception as err:  # rosbags raises assorted errors on bad CDR
             msg = f'{path}: topic {topic}: cannot deserialise {msgtype}: {err}'
             raise BagError(msg) from None
+
+
+#: Durations that mean infinite: RMW_DURATION_INFINITE and the values of Foxy RMWs.
+_FOXY_INFINITE = ((9223372036, 854775807), (0x7FFFFFFF, 0xFFFFFFFF), (0x7FFFFFFF, 0x7FFFFFFF))
+_INFINITE_NS = 2**63 - 1
+
+
+def parse_offered_qos(value: Any, where: str) -> tuple[Qos, ...]:
+    """
+    Parse an ``offered_qos_profiles`` entry of metadata.yaml (rosbags' ``parse_qos``).
+
+    Takes what rosbag2 writes: a YAML list of profiles (version 9, Jazzy:
+    policies as strings such as ``transient_local``) or a YAML string holding
+    such a list (version 8 and older, policies as integers). A policy value
+    rosbags does not know becomes ``UNKNOWN`` (:func:`playback_qos` then
+    plays the default and says so).
+
+    Parameters
+    ----------
+    value
+        The entry as loaded from YAML (``None``, ``''``, a string or a list).
+    where
+        What the error messages name, e.g. ``'<bag>/metadata.yaml: topic /x'``.
+
+    Returns
+    -------
+    tuple of Qos
+        The profiles, in the order of the file.
+
+    Raises
+    ------
+    BagError
+        The entry is not valid YAML, not a list of profile mappings, or a
+        profile misses a key or has a malformed value.
+
+    """
+    if value is None or value == '':
+        return ()
+    if isinstance(value, str):
+        try:
+            value = yaml.safe_load(value)
+        except yaml.YAMLError as err:
+            msg = f'{where}: offered_qos_profiles is not valid YAML: {err}'
+            raise BagError(msg) from None
+    if not isinstance(value, list) or not all(isinstance(item, dict) for item in value):
+        msg = (f'{where}: offered_qos_profiles must be a list of QoS profile mappings, '
+               f'got {value!r}.')
+        raise BagError(msg)
+    try:
+        return tuple(parse_qos(value))
+    except (ReaderError, KeyError, TypeError, AttributeError, ValueError) as err:
+        msg = f'{where}: offered_qos_profiles is malformed ({type(err).__name__}: {err}).'
+        raise BagError(msg) from None
+
+
+def qos_time_ns(value: QosTime) -> int:
+    """
+    Return a QoS duration in nanoseconds, ``2**63 - 1`` meaning infinite.
+
+    Parameters
+    ----------
+    value
+        ``QosTime(sec, nsec)``; Foxy's "infinite" values count as infinite,
+        as rosbag2 reads them.
+
+    Returns
+    -------
+    int
+        Nanoseconds, at most ``2**63 - 1`` (``RMW_DURATION_INFINITE``).
+
+    """
+    if (value.sec, value.nsec) in _FOXY_INFINITE:
+        return _INFINITE_NS
+    return min(value.sec * 10**9 + value.nsec, _INFINITE_NS)
+
+
+def playback_qos(topic: str, profiles: Sequence[Qos], depth: int = PLAY_DEPTH) -> Qos:
+    """
+    Return the QoS ``play`` offers for a topic, from the profiles the bag recorded.
+
+    Follows rosbag2's rule: when every recorded publisher offered the same
+    reliability, durability, deadline, liveliness and lease duration, that
+    profile is offered again (so a ``transient_local`` topic stays latched);
+    with no profile, or mixed ones (logged as a warning), the default is
+    reliable, volatile. History and depth are never recorded by DDS
+    discovery: the offer is always ``keep_last`` ``depth``. A policy
+    recorded as ``unknown`` falls back to the default, with a warning.
+
+    Parameters
+    ----------
+    topic
+        The topic (for the warnings).
+    profiles
+        Its recorded profiles (:meth:`BagReader.offered_qos`).
+    depth
+        Queue depth of the publisher.
+
+    Returns
+    -------
+    Qos
+        The profile to offer (rosbags ``Qos``).
+
+    """
+    default = DEFAULT_PLAY_QOS._replace(depth=depth)
+    if not profiles:
+        return default
+
+    def key(q: Qos) -> tuple[Any, ...]:
+        return (q.reliability, q.durability, qos_time_ns(q.deadline), q.liveliness,
+                qos_time_ns(q.liveliness_lease_duration))
+
+    if any(key(q) != key(profiles[0]) for q in profiles[1:]):
+        logger.warning('not all recorded publishers of %s offered the same QoS; playing it '
+                       'reliable, volatile', topic)
+        return default
+    offer = profiles[0]._replace(history=QosHistory.KEEP_LAST, depth=depth)
+    for field, unknown in (('reliability', QosReliability.UNKNOWN),
+                           ('durability', QosDurability.UNKNOWN),
+                           ('liveliness', QosLiveliness.UNKNOWN)):
+        if getattr(offer, field) == unknown:
+            logger.warning('%s: recorded %s is unknown; playing it %s', topic, field,
+                           getattr(default, field).name.lower())
+            offer = offer._replace(**{field: getattr(default, field)})
+    return offer
 
 
 def read_bag(
@@ -1054,7 +1243,7 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
             continue
         files.append(info)
         for meta in metas:
-            topics.setdefault(meta.name, meta)
+            _add_topic_meta(topics, meta)
     files = _drop_superseded(bag, files, report)
 
     for storage_file, piece in candidates:
@@ -1070,7 +1259,7 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
             info, metas = _scan_complete(target, typestore)
             files.append(info)
             for meta in metas:
-                topics.setdefault(meta.name, meta)
+                _add_topic_meta(topics, meta)
         else:
             why += ', no message could be salvaged'
         if lost:
@@ -1101,6 +1290,17 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
                   f'{sum(f.message_count for f in files)} message(s)')
     _write_report(bag, report)
     return bag
+
+
+def _add_topic_meta(topics: dict[str, _TopicMeta], meta: _TopicMeta) -> None:
+    """Add a topic of one storage file; the QoS lists of all files are joined."""
+    known = topics.get(meta.name)
+    if known is None:
+        topics[meta.name] = meta
+        return
+    extra = tuple(q for q in meta.qos if q not in known.qos)
+    if extra:
+        topics[meta.name] = dataclasses.replace(known, qos=known.qos + extra)
 
 
 def _span(bag_name: str, stem: str) -> tuple[float, float] | None:

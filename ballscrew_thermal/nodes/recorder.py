@@ -16,10 +16,18 @@
 The recorder node: raw CDR of ROS topics into a crash-safe rosbag2.
 
 Subscribes with ``raw=True`` to the topics asked for (all topics when none
-are given) as soon as they appear in the graph, and writes the exact wire
-bytes with :class:`~ballscrew_thermal.io.bag.BagWriter` (splits of
-``split_s`` seconds, so a SIGKILL loses at most that much). The receive
+are given) as soon as they have a publisher in the graph, and writes the
+exact wire bytes with :class:`~ballscrew_thermal.io.bag.BagWriter` (splits
+of ``split_s`` seconds, so a SIGKILL loses at most that much). The receive
 time is the wall clock, as ``ros2 bag record`` does.
+
+QoS, as ``ros2 bag record`` on Jazzy: the subscription adapts to the
+publishers found (best effort if any of them is, ``transient_local`` if all
+of them are, so a latched message published before the recorder started is
+recorded), and each topic's ``offered_qos_profiles`` in metadata.yaml (and
+in the MCAP channels) lists the profiles of its publishers, so that
+``play`` can offer them again. Publishers that appear later add their
+profile; one whose QoS the subscription cannot match is logged.
 """
 
 from __future__ import annotations
@@ -29,11 +37,16 @@ import time
 from typing import Any, Iterable
 
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy, HistoryPolicy, LivelinessPolicy, qos_check_compatible, QoSCompatibility,
+    QoSProfile, ReliabilityPolicy)
+from rosbags.interfaces import (
+    Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
 
 from ballscrew_thermal.core.errors import BagError
-from ballscrew_thermal.io.bag import BagWriter
+from ballscrew_thermal.io.bag import BagWriter, qos_time_ns
 from ballscrew_thermal.nodes.messages import rclpy_type
 
 DEPTH = 1000
@@ -55,6 +68,74 @@ def subscription_qos(infos: Iterable[Any]) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
+def _qos_time(duration: Duration) -> QosTime:
+    sec, nsec = divmod(max(0, int(duration.nanoseconds)), 10**9)
+    return QosTime(sec, nsec)
+
+
+def rosbags_qos(profile: QoSProfile) -> Qos:
+    """
+    Convert an rclpy QoS profile to the rosbags ``Qos`` a bag records.
+
+    Parameters
+    ----------
+    profile
+        For instance ``TopicEndpointInfo.qos_profile`` of a publisher
+        (history ``unknown`` and depth 0: DDS discovery does not carry them).
+
+    Returns
+    -------
+    Qos
+        The same policies; infinite durations become ``RMW_DURATION_INFINITE``
+        (9223372036 s 854775807 ns), as Jazzy's rosbag2 writes them.
+
+    """
+    return Qos(QosHistory[profile.history.name], profile.depth,
+               QosReliability[profile.reliability.name], QosDurability[profile.durability.name],
+               _qos_time(profile.deadline), _qos_time(profile.lifespan),
+               QosLiveliness[profile.liveliness.name],
+               _qos_time(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
+def rclpy_qos(qos: Qos) -> QoSProfile:
+    """
+    Convert a rosbags ``Qos`` (e.g. from :func:`~ballscrew_thermal.io.bag.playback_qos`).
+
+    Parameters
+    ----------
+    qos
+        The profile; its history must be ``keep_last``/``keep_all``/
+        ``system_default``.
+
+    Returns
+    -------
+    QoSProfile
+        The rclpy profile.
+
+    Raises
+    ------
+    ValueError
+        A policy that rclpy does not know (``manual_by_node``, ``unknown``
+        history) or an out-of-range value.
+
+    """
+    try:
+        return QoSProfile(
+            history=HistoryPolicy[qos.history.name], depth=qos.depth,
+            reliability=ReliabilityPolicy[qos.reliability.name],
+            durability=DurabilityPolicy[qos.durability.name],
+            deadline=Duration(nanoseconds=qos_time_ns(qos.deadline)),
+            lifespan=Duration(nanoseconds=qos_time_ns(qos.lifespan)),
+            liveliness=LivelinessPolicy[qos.liveliness.name],
+            liveliness_lease_duration=Duration(
+                nanoseconds=qos_time_ns(qos.liveliness_lease_duration)),
+            avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
+    except KeyError as err:
+        msg = f'QoS policy {err.args[0].lower()} is not supported by rclpy'
+        raise ValueError(msg) from None
+
+
 class Recorder(Node):
     """Records topics raw into a :class:`BagWriter` that the caller opened."""
 
@@ -64,33 +145,73 @@ class Recorder(Node):
         self.writer = writer
         self.wanted = None if topics is None else set(topics)
         self.counts: dict[str, int] = {}
+        #: QoS profiles recorded per topic (rosbags Qos), as in metadata.yaml
+        self.offered: dict[str, list[Qos]] = {}
+        self._subscription_qos: dict[str, QoSProfile] = {}
+        self._publisher_gids: dict[str, set[bytes]] = {}
         self._refused: set[str] = set()
         self.create_timer(DISCOVERY_PERIOD_S, self.discover,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.discover()
 
     def discover(self) -> None:
-        """Subscribe to every wanted topic that has appeared."""
+        """Subscribe to every wanted topic that has a publisher; note new publishers' QoS."""
         for topic, types in self.get_topic_names_and_types():
-            if topic in self.counts or topic in self._refused:
+            if topic in self._refused:
+                continue
+            if topic in self.counts:
+                if self.count_publishers(topic) != len(self._publisher_gids[topic]):
+                    self._update_publishers(topic)
                 continue
             if self.wanted is None and topic in SKIPPED:
                 continue
             if self.wanted is not None and topic not in self.wanted:
                 continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:  # only subscribers so far: wait for a publisher and its QoS
+                continue
             msgtype = types[0]
+            offered = [rosbags_qos(i.qos_profile) for i in infos]
             try:
                 cls = rclpy_type(msgtype)
-                self.writer.add_topic(topic, msgtype)
+                self.writer.add_topic(topic, msgtype, offered_qos=offered)
             except (ImportError, AttributeError, ValueError, BagError) as err:
                 self._refused.add(topic)
                 self.get_logger().warning(f'not recording {topic} ({msgtype}): {err}')
                 continue
-            qos = subscription_qos(self.get_publishers_info_by_topic(topic))
+            qos = subscription_qos(infos)
             self.counts[topic] = 0
+            self.offered[topic] = offered
+            self._subscription_qos[topic] = qos
+            self._publisher_gids[topic] = {bytes(i.endpoint_gid) for i in infos}
             self.create_subscription(cls, topic, functools.partial(self._on_message, topic),
                                      qos, raw=True)
-            self.get_logger().info(f'recording {topic} ({msgtype})')
+            self.get_logger().info(
+                f'recording {topic} ({msgtype}, {qos.reliability.name.lower()}, '
+                f'{qos.durability.name.lower()})')
+
+    def _update_publishers(self, topic: str) -> None:
+        """Record the QoS of publishers that appeared after the subscription."""
+        infos = self.get_publishers_info_by_topic(topic)
+        current = {bytes(i.endpoint_gid): i for i in infos}
+        new = [info for gid, info in current.items() if gid not in self._publisher_gids[topic]]
+        self._publisher_gids[topic] = set(current)
+        added = False
+        subscribed = self._subscription_qos[topic]
+        for info in new:
+            compatible, reason = qos_check_compatible(info.qos_profile, subscribed)
+            if compatible == QoSCompatibility.ERROR:
+                self.get_logger().warning(
+                    f'a new publisher of {topic} ({info.node_namespace.rstrip("/")}/'
+                    f'{info.node_name}) offers a QoS the recording subscription cannot '
+                    f'match; its messages are not recorded: {reason}')
+                continue
+            qos = rosbags_qos(info.qos_profile)
+            if qos not in self.offered[topic]:
+                self.offered[topic].append(qos)
+                added = True
+        if added:
+            self.writer.set_offered_qos(topic, self.offered[topic])
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.writer.write(topic, time.time_ns(), data)

@@ -28,17 +28,32 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import pytest
+from rosbags.interfaces import (
+    Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
 from rosbags.rosbag2 import Reader
 import yaml
 
 from ballscrew_thermal.core.errors import BagError
 from ballscrew_thermal.io.bag import (
-    BagReader, BagWriter, jazzy_typestore, read_bag, recover_bag, STORAGE_SUFFIX)
+    BagReader, BagWriter, DEFAULT_PLAY_QOS, jazzy_typestore, parse_offered_qos, playback_qos,
+    read_bag, recover_bag, STORAGE_SUFFIX)
 
 TS = jazzy_typestore()
 TEMPERATURE = 'sensor_msgs/msg/Temperature'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 REPO = Path(__file__).resolve().parents[2]
+INFINITE = QosTime(9223372036, 854775807)
+#: A latched publisher as rclpy's graph reports it (DDS gives no history or depth).
+LATCHED = Qos(QosHistory.UNKNOWN, 0, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
+              INFINITE, QosTime(5, 0), QosLiveliness.AUTOMATIC, INFINITE, False)
+VOLATILE = LATCHED._replace(durability=QosDurability.VOLATILE, lifespan=INFINITE)
+#: LATCHED as Jazzy's rosbag2 writes it into metadata.yaml (version 9).
+LATCHED_YAML = {
+    'history': 'unknown', 'depth': 0, 'reliability': 'reliable',
+    'durability': 'transient_local', 'deadline': {'sec': 9223372036, 'nsec': 854775807},
+    'lifespan': {'sec': 5, 'nsec': 0}, 'liveliness': 'automatic',
+    'liveliness_lease_duration': {'sec': 9223372036, 'nsec': 854775807},
+    'avoid_ros_namespace_conventions': False}
 
 
 def temperature_msg(stamp_ns: int, value: float, frame_id: str = 'nut'):
@@ -341,3 +356,109 @@ def test_sigkill_loses_at_most_last_second(
                     assert ros_msg.header.stamp.sec > 0
                     decoded += 1
         assert decoded == len(got)
+
+
+def topic_metadata(bag: Path) -> dict[str, dict]:
+    """Return metadata.yaml's topic_metadata by topic name."""
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    return {t['topic_metadata']['name']: t['topic_metadata']
+            for t in info['topics_with_message_count']}
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_offered_qos_recorded_as_jazzy_does(tmp_path: Path, storage: str) -> None:
+    """Offered QoS goes to metadata.yaml as a v9 list and to the storage file as YAML text."""
+    bag = tmp_path / 'bag'
+    with BagWriter(bag, storage=storage) as writer:
+        writer.add_topic('/latched', TEMPERATURE, offered_qos=[LATCHED])
+        writer.add_topic('/plain', TEMPERATURE)
+        writer.write('/latched', 10**18, temperature_msg(10**18, 1.0))
+    meta = topic_metadata(bag)
+    assert meta['/latched']['offered_qos_profiles'] == [LATCHED_YAML]
+    assert meta['/plain']['offered_qos_profiles'] == []
+    reader = BagReader(bag)
+    assert reader.offered_qos('/latched') == (LATCHED,)
+    assert reader.offered_qos('/plain') == ()
+    with pytest.raises(BagError, match='no topic /nope'):
+        reader.offered_qos('/nope')
+    with Reader(bag) as rosbags_reader:  # what ros2 bag and rosbags read
+        conns = {c.topic: c for c in rosbags_reader.connections}
+        assert conns['/latched'].ext.offered_qos_profiles == [LATCHED]
+    (storage_file,) = bag.glob('*' + STORAGE_SUFFIX[storage])
+    if storage == 'mcap':
+        with storage_file.open('rb') as stream:
+            channels = make_reader(stream).get_summary().channels.values()
+        text = {c.topic: c.metadata['offered_qos_profiles'] for c in channels}['/latched']
+        assert isinstance(text, str) and yaml.safe_load(text) == [LATCHED_YAML]
+
+
+def test_offered_qos_updated_while_recording_and_kept_by_recover(tmp_path: Path) -> None:
+    """A publisher's QoS added after the last split reaches metadata.yaml; recover joins files."""
+    bag = tmp_path / 'bag'
+
+    def wait_for_splits(count: int) -> None:
+        end = time.monotonic() + 10.0
+        while len(list(bag.glob('*.mcap'))) < count and time.monotonic() < end:
+            time.sleep(0.01)
+
+    with BagWriter(bag, split_s=0.05, consolidate=False) as writer:
+        writer.add_topic('/t', TEMPERATURE, offered_qos=[LATCHED])
+        writer.write('/t', 10**18, temperature_msg(10**18, 1.0))
+        wait_for_splits(1)  # the first split is written with [LATCHED]
+        writer.set_offered_qos('/t', [LATCHED, VOLATILE])
+        writer.write('/t', 2 * 10**18, temperature_msg(2 * 10**18, 2.0))
+        wait_for_splits(2)
+        writer.set_offered_qos('/t', [LATCHED, VOLATILE, VOLATILE._replace(depth=7)])
+        with pytest.raises(BagError, match='call add_topic'):
+            writer.set_offered_qos('/u', [])
+    assert len(list(bag.glob('*.mcap'))) == 2
+    assert BagReader(bag).offered_qos('/t') == (LATCHED, VOLATILE, VOLATILE._replace(depth=7))
+    (bag / 'metadata.yaml').unlink()
+    recover_bag(bag)  # from the storage files: the union of what each split holds
+    assert BagReader(bag).offered_qos('/t') == (LATCHED, VOLATILE)
+    assert [m.data.temperature for m in read_bag(bag)] == [1.0, 2.0]
+
+
+def test_parse_offered_qos_versions_and_errors() -> None:
+    """Version 9 lists and version 8 strings parse; malformed QoS is named, not guessed."""
+    where = 'bag/metadata.yaml: topic /t'
+    assert parse_offered_qos([LATCHED_YAML], where) == (LATCHED,)
+    assert parse_offered_qos(yaml.safe_dump([LATCHED_YAML]), where) == (LATCHED,)
+    v8 = dict(LATCHED_YAML, history=3, reliability=1, durability=1, liveliness=1)
+    assert parse_offered_qos(yaml.safe_dump([v8]), where) == (LATCHED,)  # Humble, Iron
+    assert parse_offered_qos('', where) == () and parse_offered_qos(None, where) == ()
+    foxy = dict(LATCHED_YAML, deadline={'sec': 2147483647, 'nsec': 4294967295})
+    assert parse_offered_qos([foxy], where)[0].deadline == QosTime(2147483647, 4294967295)
+    # a policy value rosbags does not know is kept as UNKNOWN (play then says so)
+    odd = parse_offered_qos([dict(LATCHED_YAML, reliability='sometimes')], where)[0]
+    assert odd.reliability == QosReliability.UNKNOWN
+    assert odd.durability == QosDurability.TRANSIENT_LOCAL
+    bad = {
+        'missing': ({k: v for k, v in LATCHED_YAML.items() if k != 'deadline'}, 'deadline'),
+        'not a duration': (dict(LATCHED_YAML, lifespan=5), 'TypeError'),
+        'yaml': ('[{', 'topic /t: offered_qos_profiles is not valid YAML'),
+        'not a list': ({'history': 'keep_last'}, 'must be a list'),
+        'not mappings': ([LATCHED_YAML, 'reliable'], 'must be a list of QoS profile mappings'),
+    }
+    for case, (value, match) in bad.items():
+        with pytest.raises(BagError, match=match):
+            parse_offered_qos(value if case in ('yaml', 'not a list', 'not mappings')
+                              else [value], where)
+            pytest.fail(case)
+
+
+def test_playback_qos_follows_rosbag2(caplog: pytest.LogCaptureFixture) -> None:
+    """Same offers are re-offered keep_last 1000; none or mixed ones give reliable volatile."""
+    latched = playback_qos('/t', [LATCHED, LATCHED._replace(lifespan=INFINITE)])
+    assert latched == LATCHED._replace(history=QosHistory.KEEP_LAST, depth=1000)
+    assert playback_qos('/t', [VOLATILE], depth=5).depth == 5
+    assert playback_qos('/t', []) == DEFAULT_PLAY_QOS
+    assert DEFAULT_PLAY_QOS.reliability == QosReliability.RELIABLE
+    assert DEFAULT_PLAY_QOS.durability == QosDurability.VOLATILE
+    assert caplog.records == []
+    assert playback_qos('/mixed', [LATCHED, VOLATILE]) == DEFAULT_PLAY_QOS
+    assert 'not all recorded publishers of /mixed' in caplog.text
+    unknown = playback_qos('/u', [LATCHED._replace(reliability=QosReliability.UNKNOWN)])
+    assert unknown.reliability == QosReliability.RELIABLE
+    assert unknown.durability == QosDurability.TRANSIENT_LOCAL
+    assert '/u: recorded reliability is unknown; playing it reliable' in caplog.text

@@ -1,0 +1,406 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Tests of ``ballscrew-thermal play`` and of the QoS that ``record`` stores for it.
+
+``play`` runs as a subprocess (``python -m ballscrew_thermal.cli play``) on a
+small bag written with :class:`~ballscrew_thermal.io.bag.BagWriter`; a
+:class:`Listener` with an rclpy context of its own, spun in a thread,
+timestamps what arrives. Each test run has its own ROS_DOMAIN_ID
+(conftest.py). Tolerances are wide enough for a loaded 2-core machine and
+still tell the measured behaviour from the broken one (``--rate`` ignored,
+``/clock`` only at messages, a traceback on SIGINT, a volatile re-offer of a
+latched topic).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+import re
+import signal
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from rosbags.interfaces import (
+    Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
+import yaml
+
+from ballscrew_thermal.cli import main as cli_main
+from ballscrew_thermal.commands.ros import child_env
+from ballscrew_thermal.io.bag import BagReader, BagWriter, jazzy_typestore, read_bag
+
+TS = jazzy_typestore()
+FLOAT64 = 'std_msgs/msg/Float64'
+DATA = '/play/data'
+LATCHED = '/play/latched'
+T0_NS = 1_700_000_000 * 10**9
+INFINITE = QosTime(9223372036, 854775807)
+#: What the recorder stores for a latched rclpy publisher (DDS gives no history or depth).
+LATCHED_QOS = Qos(QosHistory.UNKNOWN, 0, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
+                  INFINITE, INFINITE, QosLiveliness.AUTOMATIC, INFINITE, False)
+LATCHED_VALUE = 42.0
+
+
+def float64(value: float) -> Any:
+    """Return a rosbags Float64."""
+    return TS.types[FLOAT64](data=value)
+
+
+def write_bag(path: Path, count: int, period_s: float, *, latched_qos: Any = None) -> list[int]:
+    """
+    Write ``count`` Float64 messages (data = 0, 1, ...) ``period_s`` apart on DATA.
+
+    With ``latched_qos`` (a list of rosbags Qos, possibly empty) the bag
+    starts with one LATCHED message offered with that QoS. Returns the stamps
+    of all messages [ns].
+    """
+    stamps = []
+    with BagWriter(path) as writer:
+        writer.add_topic(DATA, FLOAT64)
+        if latched_qos is not None:
+            writer.add_topic(LATCHED, FLOAT64, offered_qos=latched_qos)
+            writer.write(LATCHED, T0_NS, float64(LATCHED_VALUE))
+            stamps.append(T0_NS)
+        for k in range(count):
+            stamp = T0_NS + round(k * period_s * 1e9)
+            writer.write(DATA, stamp, float64(float(k)))
+            stamps.append(stamp)
+    return stamps
+
+
+class Listener:
+    """Subscriptions in a context of their own, spun in a thread, with arrival times."""
+
+    def __init__(self, name: str = 'play_listener') -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.lock = threading.RLock()  # callbacks run under it
+        self.got: dict[str, list[tuple[float, Any]]] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def subscribe(self, topic: str, cls: Any, qos: Any = 1000, key: str = '') -> None:
+        """Collect ``(monotonic arrival, message)`` of a topic under ``key`` (the topic)."""
+        key = key or topic
+        self.got.setdefault(key, [])
+
+        def callback(msg: Any) -> None:
+            with self.lock:
+                self.got[key].append((time.monotonic(), msg))
+
+        with self.lock:
+            self.node.create_subscription(cls, topic, callback, qos)
+
+    def received(self, key: str) -> list[tuple[float, Any]]:
+        """Return what arrived so far under ``key``."""
+        with self.lock:
+            return list(self.got[key])
+
+    def wait(self, until: Any, timeout_s: float) -> bool:
+        """Wait until ``until()`` holds; return whether it did."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if until():
+                return True
+            time.sleep(0.01)
+        return bool(until())
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            with self.lock:
+                self.executor.spin_once(timeout_sec=0.0)
+            time.sleep(0.001)
+
+    def close(self) -> None:
+        """Stop spinning and shut the context down."""
+        self._stop.set()
+        self._thread.join(5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def listener():
+    lis = Listener()
+    yield lis
+    lis.close()
+
+
+def start_play(bag: Path, *args: str) -> subprocess.Popen:
+    """
+    Start ``ballscrew-thermal play --wait-for-subscribers`` in a subprocess.
+
+    Discovery between two processes usually takes 0.1 s but now and then a
+    DDS announcement period (3 s): the subscribers of the test must exist
+    before, and play waits for them, so that no message is lost to it.
+    """
+    return subprocess.Popen(
+        [sys.executable, '-m', 'ballscrew_thermal.cli', 'play', str(bag),
+         '--wait-for-subscribers', '--discovery-wait', '0.3', *args],
+        env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish(proc: subprocess.Popen, timeout_s: float = 20.0) -> tuple[int, str, str]:
+    """Wait for play to end by itself; return exit code, stdout, stderr."""
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f'play did not end within {timeout_s} s: {out} {err}')
+    return proc.returncode, out, err
+
+
+def played(out: str) -> int:
+    """Return N of play's ``played N messages`` line."""
+    match = re.search(r'played (\d+) messages', out)
+    assert match, out
+    return int(match.group(1))
+
+
+def test_rate_scales_the_timing(tmp_path, listener):
+    """Messages 0.1 s apart in the bag arrive 0.05 s apart at --rate 2, 1.0 s in all."""
+    bag = tmp_path / 'bag'
+    write_bag(bag, 21, 0.1)
+    listener.subscribe(DATA, Float64)
+    code, out, err = finish(start_play(bag, '--rate', '2'))
+    assert code == 0, err
+    assert played(out) == 21
+    assert listener.wait(lambda: len(listener.received(DATA)) >= 21, 5.0)
+    got = listener.received(DATA)
+    assert [m.data for _, m in got] == [float(k) for k in range(21)]
+    arrivals = [t for t, _ in got]
+    gaps = [b - a for a, b in zip(arrivals, arrivals[1:])]
+    median_gap = statistics.median(gaps)
+    total = arrivals[-1] - arrivals[0]
+    print(f'median gap {median_gap * 1e3:.1f} ms (expected 50), total {total:.3f} s '
+          '(expected 1.000)')
+    assert median_gap == pytest.approx(0.05, rel=0.4)
+    assert total == pytest.approx(1.0, abs=0.25)
+
+
+def test_clock_carries_the_bag_time(tmp_path, listener):
+    """--clock: /clock rises from the first to the last stamp, between messages too."""
+    bag = tmp_path / 'bag'
+    stamps = write_bag(bag, 11, 0.1)
+    listener.subscribe('/clock', Clock, 100)
+    listener.subscribe(DATA, Float64)
+    code, out, err = finish(start_play(bag, '--clock'))
+    assert code == 0, err
+    assert listener.wait(lambda: len(listener.received(DATA)) >= 11, 5.0)
+    time.sleep(0.2)
+    clocks = [m.clock.sec * 10**9 + m.clock.nanosec for _, m in listener.received('/clock')]
+    print(f'{len(clocks)} /clock messages, first {(clocks[0] - stamps[0]) * 1e-6:+.3f} ms, '
+          f'last {(clocks[-1] - stamps[-1]) * 1e-6:+.3f} ms from the bag stamps')
+    assert all(b > a for a, b in zip(clocks, clocks[1:])), 'the clock went back or stood'
+    assert abs(clocks[0] - stamps[0]) <= 10**7
+    assert abs(clocks[-1] - stamps[-1]) <= 10**7
+    # 1 s of bag at 100 Hz: far more than the 11 message stamps, fewer than 2 per 10 ms
+    assert 40 <= len(clocks) <= 200
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_loop_plays_again_until_stopped(tmp_path, listener, sig):
+    """--loop replays the bag; a signal ends it cleanly (exit 0, count printed)."""
+    bag = tmp_path / 'bag'
+    write_bag(bag, 5, 0.1)  # 0.4 s of bag, 0.1 s per pass at --rate 4
+    listener.subscribe(DATA, Float64)
+    proc = start_play(bag, '--loop', '--rate', '4')
+    try:
+        assert listener.wait(lambda: len(listener.received(DATA)) >= 3 * 5, 15.0), \
+            'play --loop did not play the bag three times'
+    finally:
+        proc.send_signal(sig)
+    code, out, err = finish(proc, 10.0)
+    assert code == 0, err
+    assert 'Traceback' not in err
+    assert '(stopped)' in out
+    got = [m.data for _, m in listener.received(DATA)]
+    print(f'received {len(got)}, play reports {played(out)}')
+    assert len(got) >= 2 * 5
+    assert got[:15] == [0.0, 1.0, 2.0, 3.0, 4.0] * 3
+    assert played(out) >= len(got)  # the last ones may die with the publisher
+
+
+@pytest.mark.parametrize('recorded', [True, False], ids=['latched_qos', 'no_qos'])
+def test_latched_topic_reaches_a_late_subscriber(tmp_path, listener, recorded):
+    """A topic recorded transient_local is re-offered so: a late subscriber gets it."""
+    bag = tmp_path / 'bag'
+    write_bag(bag, 31, 0.1, latched_qos=[LATCHED_QOS] if recorded else [])
+    listener.subscribe(DATA, Float64)
+    listener.subscribe(LATCHED, Float64, key='early')  # volatile: matches either offer
+    proc = start_play(bag)
+    try:
+        # the latched message went out at the start: join 1 s of bag later
+        assert listener.wait(lambda: len(listener.received(DATA)) >= 10, 15.0)
+        listener.subscribe(LATCHED, Float64, QoSProfile(
+            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        listener.wait(lambda: listener.received(LATCHED), 1.5)
+        late = [m.data for _, m in listener.received(LATCHED)]
+    finally:
+        code, out, err = finish(proc)
+    assert code == 0, err
+    print(f'late transient_local subscriber got {late}')
+    assert [m.data for _, m in listener.received('early')] == [LATCHED_VALUE]
+    assert late == ([LATCHED_VALUE] if recorded else [])
+
+
+def test_record_stores_the_publishers_qos(tmp_path):
+    """
+    A latched message published before ``record`` started is recorded, with its QoS.
+
+    The QoS recorded is LATCHED_QOS, which the test above plays.
+    """
+    bag = tmp_path / 'rec'
+    src = Listener('play_source')  # the publishers, in a context of their own
+    try:
+        latched = src.node.create_publisher(
+            Float64, LATCHED, QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        data = src.node.create_publisher(Float64, DATA, 100)
+        latched.publish(Float64(data=LATCHED_VALUE))
+        rec = subprocess.Popen(
+            [sys.executable, '-m', 'ballscrew_thermal.cli', 'record', '-o', str(bag),
+             '--split', '0.5', LATCHED, DATA],
+            env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            assert src.wait(lambda: latched.get_subscription_count() > 0
+                            and data.get_subscription_count() > 0, 20.0)
+            time.sleep(0.2)
+            for k in range(15):
+                data.publish(Float64(data=float(k)))
+                time.sleep(0.02)
+            time.sleep(0.2)
+        finally:
+            rec.send_signal(signal.SIGINT)
+            out, _ = rec.communicate(timeout=20.0)
+        assert rec.returncode == 0, out
+    finally:
+        src.close()
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    topics = {t['topic_metadata']['name']: t for t in info['topics_with_message_count']}
+    assert topics[LATCHED]['message_count'] == 1
+    assert topics[DATA]['message_count'] == 15
+    (offered,) = topics[LATCHED]['topic_metadata']['offered_qos_profiles']
+    print(f'recorded QoS of {LATCHED}: {offered}')
+    assert offered == {
+        'history': 'unknown', 'depth': 0, 'reliability': 'reliable',
+        'durability': 'transient_local',
+        'deadline': {'sec': 9223372036, 'nsec': 854775807},
+        'lifespan': {'sec': 9223372036, 'nsec': 854775807},
+        'liveliness': 'automatic',
+        'liveliness_lease_duration': {'sec': 9223372036, 'nsec': 854775807},
+        'avoid_ros_namespace_conventions': False}
+    (offered_data,) = topics[DATA]['topic_metadata']['offered_qos_profiles']
+    assert offered_data['durability'] == 'volatile'
+    assert BagReader(bag).offered_qos(LATCHED) == (LATCHED_QOS,)
+    assert [m.data.data for m in read_bag(bag, topics=[LATCHED])] == [LATCHED_VALUE]
+    assert [m.data.data for m in read_bag(bag, topics=[DATA])] == [float(k) for k in range(15)]
+
+
+def test_unknown_qos_policy_is_played_with_the_default(tmp_path, capsys, caplog):
+    """A policy value nobody knows: the topic is played with the default, and it says so."""
+    bag = tmp_path / 'bag'
+    write_bag(bag, 3, 0.1, latched_qos=[LATCHED_QOS])
+    meta = bag / 'metadata.yaml'
+    meta.write_text(meta.read_text().replace('transient_local', 'sometimes'))
+    assert cli_main(['play', str(bag), '--topics', LATCHED, '--discovery-wait', '0.1']) == 0
+    assert 'played 1 messages' in capsys.readouterr().out
+    assert f'{LATCHED}: recorded durability is unknown; playing it volatile' in caplog.text
+
+
+@pytest.mark.parametrize('edit, expected', [
+    (('liveliness: automatic', 'liveliness: manual_by_node'),
+     ['cannot offer its recorded QoS', 'manual_by_node is not supported by rclpy']),
+    (('deadline:', 'dead_line:'), ['offered_qos_profiles is malformed', 'deadline']),
+], ids=['unsupported_policy', 'malformed'])
+def test_bad_qos_in_metadata_is_a_clear_error(tmp_path, capsys, edit, expected):
+    """An unsupported or malformed QoS in metadata.yaml names the file and the topic."""
+    bag = tmp_path / 'bag'
+    write_bag(bag, 3, 0.1, latched_qos=[LATCHED_QOS])
+    meta = bag / 'metadata.yaml'
+    text = meta.read_text()
+    assert edit[0] in text
+    meta.write_text(text.replace(edit[0], edit[1]))
+    assert cli_main(['play', str(bag), '--topics', LATCHED]) == 1
+    err = capsys.readouterr().err
+    print(err)
+    assert 'ERROR' in err and str(meta) in err and f'topic {LATCHED}' in err
+    assert all(part in err for part in expected)
+    assert 'Traceback' not in err
+
+
+def test_recorder_adds_the_qos_of_later_publishers(tmp_path, capfd):
+    """A publisher appearing later adds its profile; an incompatible one is reported."""
+    from rclpy.duration import Duration
+    from rclpy.qos import ReliabilityPolicy
+
+    from ballscrew_thermal.nodes.recorder import Recorder
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    writer = BagWriter(tmp_path / 'bag', split_s=0.2)
+    writer.start()
+    try:
+        src = rclpy.create_node('qos_source', context=context)
+        first = src.create_publisher(Float64, DATA, 10)
+        rec = Recorder(writer, [DATA], context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(src)
+        executor.add_node(rec)
+
+        def spin(until, timeout_s=10.0):
+            end = time.monotonic() + timeout_s
+            while time.monotonic() < end and not until():
+                executor.spin_once(timeout_sec=0.02)
+            return until()
+
+        assert spin(lambda: first.get_subscription_count() > 0)
+        second = src.create_publisher(Float64, DATA, QoSProfile(
+            depth=10, lifespan=Duration(seconds=5)))
+        third = src.create_publisher(Float64, DATA, QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        assert spin(lambda: second.get_subscription_count() > 0
+                    and len(rec._publisher_gids[DATA]) == 3)
+        for k, pub in enumerate((first, second, third)):
+            pub.publish(Float64(data=float(k)))
+        assert spin(lambda: rec.counts[DATA] >= 2)
+        spin(lambda: False, 0.3)
+        offered = list(rec.offered[DATA])
+        executor.shutdown()
+        rec.destroy_node()
+        src.destroy_node()
+    finally:
+        writer.close()
+        rclpy.try_shutdown(context=context)
+    err = capfd.readouterr().err
+    assert 'offers a QoS the recording subscription cannot match' in err
+    assert [q.lifespan for q in offered] == [INFINITE, QosTime(5, 0)]
+    assert BagReader(tmp_path / 'bag').offered_qos(DATA) == tuple(offered)
+    assert sorted(m.data.data for m in read_bag(tmp_path / 'bag')) == [0.0, 1.0]

@@ -25,11 +25,17 @@ numbers), the node's CPU time (utime + stime of ``/proc/<pid>/stat``) per
 wall second, its resident memory once a second, and the latency from
 publishing each JointState to receiving the offset the node publishes for
 it (both clocks are this process's, so no clock offset enters).
+
+The ``bare`` variant runs :func:`bare_main` instead of ``thermal_model``: the
+same subscriptions and the same spin loop, but each JointState gets a
+constant offset and nothing else is done. Measured beside the node, it
+says how much of the node's CPU is the rclpy/DDS floor of this design.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 import time
 from typing import Any
@@ -79,16 +85,55 @@ def _settled_counters(feeder: Any, timeout_s: float = 20.0) -> dict[str, int]:
     return last
 
 
+def bare_main(args: list[str] | None = None) -> int:
+    """Run the floor node: thermal_model's inputs and spin loop, a constant offset, no model."""
+    import rclpy.node
+    from sensor_msgs.msg import JointState, Temperature
+    from std_msgs.msg import Float64
+
+    from ballscrew_thermal.io.dataset import KNOWN_SENSORS
+    from ballscrew_thermal.nodes.runtime import run_node
+    from ballscrew_thermal.nodes.thermal_model import INPUT_DEPTH
+
+    class Bare(rclpy.node.Node):
+        LEAN_SPIN = True
+
+        def __init__(self) -> None:
+            super().__init__('thermal_model')
+            offset = self.create_publisher(Float64, '/axis/thermal/offset', 10)
+            msg = Float64(data=0.0)
+            joint = self.create_subscription(JointState, '/axis/joint_states',
+                                             lambda data: offset.publish(msg), INPUT_DEPTH,
+                                             raw=True)
+            for sensor in KNOWN_SENSORS:
+                self.create_subscription(Temperature, f'/axis/temperature/{sensor}',
+                                         lambda data: None, INPUT_DEPTH, raw=True)
+            self.URGENT_TOPICS = (joint.topic_name,)
+
+    return run_node(Bare, sys.argv if args is None else args)
+
+
 def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
               temperature_rate_hz: float = 1.0,
-              node_params: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Run the benchmark; return the figures (counts, CPU %, latency in ms, memory in MB)."""
+              node_params: dict[str, Any] | None = None, *, bare: bool = False
+              ) -> dict[str, Any]:
+    """
+    Run the benchmark; return the figures (counts, CPU %, latency in ms, memory in MB).
+
+    ``bare``: measure :func:`bare_main` instead of ``thermal_model`` (it
+    publishes no ``/diagnostics``: its counts are those of the offsets).
+    """
     from ballscrew_thermal.nodes.faults import (
-        Feeder, rss_mb, stop, T0, thermal_model_process)
+        Feeder, node_process, rss_mb, stop, T0, thermal_model_process)
 
     tmp = tempfile.mkdtemp(prefix='node-bench-')
-    proc = thermal_model_process({'checkpoint_file': f'{tmp}/bench.npz', **(node_params or {})},
-                                 os.path.join(tmp, 'thermal_model.log'))
+    log = os.path.join(tmp, 'thermal_model.log')
+    if bare:
+        proc = node_process('ballscrew_thermal.nodes.bench', {}, log)
+    else:
+        proc = thermal_model_process(
+            {'checkpoint_file': f'{tmp}/bench.npz', **(node_params or {})}, log)
+    counters = _offset_counters if bare else _settled_counters
     feeder = Feeder('node_bench')
     try:
         if not feeder.wait_for_node(proc):
@@ -96,7 +141,7 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
         stamp0 = T0 + 1.0
         _feed(feeder, WARMUP_S, joint_rate_hz, temperature_rate_hz, stamp0)
         feeder.spin(0.5)  # let the offsets in flight arrive
-        before = _settled_counters(feeder)
+        before = counters(feeder)
         n0, r0 = len(feeder.sent_joint), len(feeder.offsets)
         temps0 = len(feeder.sent_temps)
         rss = [rss_mb(proc.pid)]
@@ -108,7 +153,7 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
         cpu1, wall1 = _cpu_s(proc.pid), time.monotonic()
         rss.append(rss_mb(proc.pid))
         feeder.spin(1.0)
-        after = _settled_counters(feeder)
+        after = counters(feeder)
         n1, r1 = len(feeder.sent_joint), len(feeder.offsets)
         sent_temps = len(feeder.sent_temps) - temps0
     finally:
@@ -134,6 +179,9 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
         'machine_load_average_1min': round(os.getloadavg()[0], 2),  # others share the cores
     }
     figures['offsets_lost_on_the_way'] = _sequence_gaps(feeder.offset_sequence[r0:r1])
+    if bare:
+        for key in ('temperatures_accepted_by_node', 'temperatures_lost'):
+            figures[key] = 'not counted (bare)'
     if figures['joint_states_lost'] == 0:
         # The node publishes its q-th offset for the q-th JointState it accepted (none are
         # withheld here); the offsets' publication sequence numbers give q even when some
@@ -151,6 +199,13 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
     else:
         figures['latency_ms_median'] = 'not matched (JointStates were lost)'
     return figures
+
+
+def _offset_counters(feeder: Any) -> dict[str, int]:
+    """Counters of the bare node: one offset per JointState it took (none lost here)."""
+    answered = feeder.offset_sequence[-1] if feeder.offset_sequence else 0
+    return {'joint_accepted': answered, 'joint_lost': 0,
+            'temperature_accepted': 0, 'temperature_lost': 0, 'rejected': 0}
 
 
 def _sequence_gaps(sequence: list[int]) -> int:
@@ -183,3 +238,7 @@ def _feed(feeder: Any, seconds: float, joint_rate_hz: float, temperature_rate_hz
             next_second += 1.0
         feeder.executor.spin_once(timeout_sec=max(0.0, min(
             (k / joint_rate_hz) - (time.perf_counter() - wall0), 0.001)))
+
+
+if __name__ == '__main__':
+    sys.exit(bare_main())

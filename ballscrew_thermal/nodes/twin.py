@@ -88,6 +88,9 @@ JOINT_INPUT = 'joint_states'
 COMPENSATION_POINTS = 81
 #: Pending axis samples after which the model is advanced without waiting.
 MAX_PENDING = 10000
+#: Samples after which a periodic update steps even before ``min_step_s``: a step
+#: over 1000 samples (1 s at 1 kHz) took ~25 ms, the offsets waited that long.
+STEP_SAMPLES = 100
 #: Parameters that may change while the node runs (the others fix the model or topics).
 DYNAMIC_PARAMS = frozenset({
     'publish_rate_hz', 'min_step_s', 'min_temperature_c', 'max_temperature_c',
@@ -641,10 +644,13 @@ class Twin:
         Advance the model through the buffered axis samples; True if it moved on.
 
         With ``min_span_s`` it waits (returns False) until the samples span at
-        least that much stamp time: the node steps every ``min_step_s``, since
-        the screw's thermal time constants are minutes.
+        least that much stamp time, or ``STEP_SAMPLES`` of them are buffered:
+        the node steps every ``min_step_s``, since the screw's thermal time
+        constants are minutes, but not over so many samples that the step
+        holds up the offsets of the JointStates arriving meanwhile.
         """
-        if not self._pending_t or self._pending_t[-1] - self._anchor_t < min_span_s:
+        if not self._pending_t or (len(self._pending_t) < STEP_SAMPLES
+                                   and self._pending_t[-1] - self._anchor_t < min_span_s):
             return False
         t = np.array([self._anchor_t, *self._pending_t])
         x = np.array([self._anchor_x, *self._pending_x])

@@ -28,7 +28,7 @@ from ballscrew_thermal.core.solver import ScrewModel, simulate
 from ballscrew_thermal.io.bag import jazzy_typestore
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.twin import (
-    DYNAMIC_PARAMS, JOINT_INPUT, STALE, Twin, TwinParams, WARN)
+    DYNAMIC_PARAMS, JOINT_INPUT, STALE, STEP_SAMPLES, Twin, TwinParams, WARN)
 
 T0 = 1.7e9
 KIT = messages.rosbags_kit(jazzy_typestore())
@@ -183,6 +183,18 @@ def test_stepping_every_second_is_as_good_as_every_sample():
     lazy.update()
     assert lazy.model.time_s == every.model.time_s
     assert np.max(np.abs(every.model.temperature_c - lazy.model.temperature_c)) < 0.01
+
+
+def test_a_fast_axis_steps_every_step_samples():
+    """At 1 kHz the model steps every STEP_SAMPLES samples, not once per second."""
+    twin, _ = make_twin()
+    twin.on_joint_sample(T0, 0.3, T0)
+    for k in range(1, STEP_SAMPLES):
+        twin.on_joint_sample(T0 + 0.001 * k, 0.3 + 1e-5 * k, T0)
+    assert not twin.update(min_span_s=1.0)
+    twin.on_joint_sample(T0 + 0.001 * STEP_SAMPLES, 0.301, T0)
+    assert twin.update(min_span_s=1.0)
+    assert twin.model.time_s == pytest.approx(T0 + 0.1)
 
 
 def test_outputs_are_one_object_per_state():

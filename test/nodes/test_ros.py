@@ -84,29 +84,34 @@ def test_thermal_model_node_in_process(ros, tmp_path):
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     executor.add_node(src)
-    assert spin(executor, 10.0, lambda: joint.get_subscription_count() > 0)
-    t0 = 1.7e9
-    for k in range(50):
-        msg = JointState(name=['x'], position=[0.3 + 0.001 * k])
-        msg.header.stamp.sec, msg.header.stamp.nanosec = int(t0) + k // 10, (k % 10) * 10**8
-        joint.publish(msg)
-    bad = JointState(name=['y'], position=[0.3])
-    joint.publish(bad)
-    hot = Temperature(temperature=float('nan'))
-    hot.header.frame_id = 'nut'
-    temp.publish(hot)
-    assert spin(executor, 10.0, lambda: len(got['offset']) >= 50 and got['profile'])
-    assert got['cells'] and got['cells'][0].layout.dim[0].label == 's_m'
-    profile = got['profile'][-1]
-    assert profile.layout.dim[0].label == 'cell' and profile.layout.dim[0].size == 1800
-    spin(executor, 0.3)
-    assert node.twin.inputs['joint_states'].rejected == {'no_joint': 1}
-    assert node.twin.inputs['nut'].rejected == {'non_finite': 1}
-    node.close()
-    assert (tmp_path / 'c.npz').is_file()
-    executor.shutdown()
-    node.destroy_node()
-    src.destroy_node()
+    try:  # a failure must not leave the node's subscriptions to the next tests
+        assert spin(executor, 10.0, lambda: joint.get_subscription_count() > 0)
+        t0 = 1.7e9
+        for k in range(50):
+            msg = JointState(name=['x'], position=[0.3 + 0.001 * k])
+            msg.header.stamp.sec = int(t0) + k // 10
+            msg.header.stamp.nanosec = (k % 10) * 10**8
+            joint.publish(msg)
+        bad = JointState(name=['y'], position=[0.3])
+        joint.publish(bad)
+        hot = Temperature(temperature=float('nan'))
+        hot.header.frame_id = 'nut'
+        temp.publish(hot)
+        # the latched cell positions may come after the first outputs: wait for all three
+        assert spin(executor, 10.0, lambda: len(got['offset']) >= 50 and got['profile']
+                    and got['cells'])
+        assert got['cells'][0].layout.dim[0].label == 's_m'
+        profile = got['profile'][-1]
+        assert profile.layout.dim[0].label == 'cell' and profile.layout.dim[0].size == 1800
+        spin(executor, 0.3)
+        assert node.twin.inputs['joint_states'].rejected == {'no_joint': 1}
+        assert node.twin.inputs['nut'].rejected == {'non_finite': 1}
+        node.close()
+        assert (tmp_path / 'c.npz').is_file()
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        src.destroy_node()
 
 
 def test_dynamic_parameters_are_checked_and_taken_while_running(ros, tmp_path):
@@ -162,7 +167,10 @@ def test_recorder_survives_sigkill(ros, tmp_path):
     executor = SingleThreadedExecutor()
     executor.add_node(src)
     try:
-        assert spin(executor, 20.0, lambda: pub.get_subscription_count() > 0)
+        # the recorder's own subscription, not any subscriber's (a test before may leak one)
+        assert spin(executor, 20.0, lambda: any(
+            i.node_name == 'recorder'
+            for i in src.get_subscriptions_info_by_topic('/axis/joint_states')))
         spin(executor, 0.5)
         sent = []
         end = time.monotonic() + 3.0

@@ -43,6 +43,8 @@ from ballscrew_thermal.core.errors import ThermalModelError
 
 #: What spin_lean polls (see there) is served at most this often [ns].
 COLD_PERIOD_NS = 100_000_000
+#: QoS events (an incompatible publisher, ...) only every this many polls (1 s).
+EVENT_POLLS = 10
 
 
 def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
@@ -112,8 +114,9 @@ def spin_lean(node: Any, urgent_topics: Collection[str] | None = None) -> None:
     So only the subscriptions of ``urgent_topics`` (default: all) and the
     SIGINT guard are waited on; timers on the steady clock set the wait's
     timeout instead of joining the wait set (other timers join it); the
-    other subscriptions, the services (parameter requests) and the
-    waitables (QoS events) are polled at most every ``COLD_PERIOD_NS``.
+    other subscriptions and the services (parameter requests) are polled
+    at most every ``COLD_PERIOD_NS``, the waitables (QoS events: an
+    incompatible publisher, a lost message) every ``EVENT_POLLS`` polls.
     Every ready subscription is drained (all its queued messages). The
     entity set is re-read when the node's counts change. Callbacks run in
     this thread, one at a time (callback groups are moot). Not supported:
@@ -163,6 +166,13 @@ class _Entities(NamedTuple):
         for waitable in self.waitables:
             waitable.add_to_wait_set(wait_set)
 
+    def poll(self, wait_set: Any) -> None:
+        """Run the callbacks of what is ready now, without waiting."""
+        if self.subs or self.timers or self.services or self.waitables:
+            self.add_to(wait_set)
+            wait_set.wait(0)
+            self.dispatch(wait_set)
+
     def dispatch(self, wait_set: Any) -> None:
         """Run the callbacks of what is ready in ``wait_set``."""
         if self.timers:
@@ -200,7 +210,8 @@ def _spin_entities(node: Any, context: Any, sigint: Any,
     counts = _counts(node)
     if counts[4] or counts[5]:
         raise RuntimeError('spin_lean does not handle clients or guard conditions')
-    hot, cold = _Entities([], [], [], []), _Entities([], [], [], list(node.waitables))
+    hot, cold = _Entities([], [], [], []), _Entities([], [], [], [])
+    events = _Entities([], [], [], list(node.waitables))
     for sub in node.subscriptions:
         urgent = urgent_topics is None or sub.topic_name in urgent_topics
         (hot if urgent else cold).subs.append((
@@ -215,11 +226,12 @@ def _spin_entities(node: Any, context: Any, sigint: Any,
     handles += [sigint.handle, context.handle]
     for handle in handles:
         handle.__enter__()
-    for waitable in cold.waitables:
+    for waitable in events.waitables:
         waitable.__enter__()
     try:
         hot_set, cold_set = hot.wait_set(context, guards=1), cold.wait_set(context)
-        next_cold = 0
+        event_set = events.wait_set(context)
+        next_cold = polls = 0
         while context.ok():
             hot.add_to(hot_set)
             hot_set.add_guard_condition(sigint.handle)
@@ -236,13 +248,14 @@ def _spin_entities(node: Any, context: Any, sigint: Any,
             now = time.monotonic_ns()
             if now >= next_cold:
                 next_cold = now + COLD_PERIOD_NS
-                cold.add_to(cold_set)
-                cold_set.wait(0)
-                cold.dispatch(cold_set)
+                cold.poll(cold_set)
+                if polls % EVENT_POLLS == 0:
+                    events.poll(event_set)
+                polls += 1
                 if _counts(node) != counts:
                     return
     finally:
-        for waitable in cold.waitables:
+        for waitable in events.waitables:
             waitable.__exit__(None, None, None)
         for handle in reversed(handles):
             handle.__exit__(None, None, None)

@@ -109,3 +109,44 @@ def test_spin_lean_serves_urgent_polled_timers_and_parameters():
     assert not thread.is_alive()
     assert len(outcome) == 1 and isinstance(outcome[0], ExternalShutdownException)
     lean.destroy_node()
+
+
+def test_spin_lean_still_reports_an_incompatible_publisher():
+    """The QoS events are polled (every EVENT_POLLS polls), not lost."""
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    lean_ctx, peer_ctx = rclpy.Context(), rclpy.Context()
+    rclpy.init(context=lean_ctx)
+    rclpy.init(context=peer_ctx)
+    lean = rclpy.create_node('lean_qos', context=lean_ctx)
+    peer = rclpy.create_node('peer_qos', context=peer_ctx)
+    events: list[object] = []
+    lean.create_subscription(
+        Float64, '/lean/qos', lambda m: None,
+        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+        event_callbacks=SubscriptionEventCallbacks(incompatible_qos=events.append))
+    thread = threading.Thread(target=lambda: _spin_quietly(lean))
+    thread.start()
+    try:
+        start = time.monotonic()
+        peer.create_publisher(Float64, '/lean/qos', QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        while not events and time.monotonic() < start + 10.0:
+            time.sleep(0.05)
+        assert events, 'no incompatible-QoS event within 10 s'
+        assert events[0].total_count >= 1
+    finally:
+        lean_ctx.shutdown()
+        thread.join(10.0)
+        peer.destroy_node()
+        rclpy.try_shutdown(context=peer_ctx)
+    assert not thread.is_alive()
+    lean.destroy_node()
+
+
+def _spin_quietly(node) -> None:
+    try:
+        spin_lean(node)
+    except ExternalShutdownException:
+        pass

@@ -300,6 +300,12 @@ def _offsets_in(feeder: Feeder, span: tuple[float, float]) -> int:
     return sum(1 for wall, _ in feeder.offsets if span[0] <= wall <= span[1])
 
 
+#: A returning sensor must not jump the profile: at most this per sim second. The model
+#: warms ~0.012 K/s there (condition of _trajectory); a reset or a sensor value taken as
+#: the screw's temperature moves it by K in one publication.
+MAX_PROFILE_RATE_K_PER_S = 0.03
+
+
 def run_input_faults(workdir: Path, *, silence_s: float = 300.0, time_scale: float = 1.0,
                      clock_jumps: bool = True, phase_wall_s: float = 5.0) -> dict[str, Any]:
     """
@@ -351,10 +357,10 @@ def run_input_faults(workdir: Path, *, silence_s: float = 300.0, time_scale: flo
         figures['offsets_while_silent'] = _offsets_in(feeder, silent)
         if not figures['offsets_while_silent']:
             failed.append('no offsets while a sensor was silent (model stopped)')
-        jump = _largest_profile_step(feeder, (back[0] - 5.0, back[0] + 5.0))
-        figures['largest_profile_step_at_return_k'] = round(jump, 5)
-        if not jump <= 0.1:
-            failed.append(f'profile jumped {jump:.3f} K when the sensor returned')
+        rate = _largest_profile_rate(feeder, (back[0] - 5.0, back[0] + 5.0), time_scale)
+        figures['largest_profile_rate_at_return_k_per_s'] = round(rate, 5)
+        if not rate <= MAX_PROFILE_RATE_K_PER_S:
+            failed.append(f'profile jumped {rate:.3f} K per second when the sensor returned')
         none = spans['no_sensors']
         late = (none[0] + 2.0 * stale_s / time_scale + 1.0, none[1])
         stale_all = all('STALE' in _levels(feeder, f'input {s}', late) for s in feeder.sensors)
@@ -394,10 +400,20 @@ def run_input_faults(workdir: Path, *, silence_s: float = 300.0, time_scale: flo
     return figures
 
 
-def _largest_profile_step(feeder: Feeder, span: tuple[float, float]) -> float:
-    profiles = [p for wall, p in feeder.profiles if span[0] <= wall <= span[1]]
-    steps = [float(np.max(np.abs(b - a))) for a, b in zip(profiles, profiles[1:])]
-    return max(steps) if steps else float('nan')
+def _largest_profile_rate(feeder: Feeder, span: tuple[float, float],
+                          time_scale: float) -> float:
+    """
+    Largest change of the profile per sim second between distinct profiles [K/s].
+
+    Per second, not per message: a step the node makes over two publication
+    periods (a late tick on a busy machine) changes twice as much, as it should.
+    """
+    profiles = [(wall, p) for wall, p in feeder.profiles if span[0] <= wall <= span[1]]
+    distinct = [pair for k, pair in enumerate(profiles)
+                if k == 0 or not np.array_equal(pair[1], profiles[k - 1][1])]
+    rates = [float(np.max(np.abs(b - a))) / max((wb - wa) * time_scale, 1e-9)
+             for (wa, a), (wb, b) in zip(distinct, distinct[1:])]
+    return max(rates) if rates else float('nan')
 
 
 def _warm_up(feeder: Feeder, seconds: float, rate_hz: float = 2.0) -> float:

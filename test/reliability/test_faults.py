@@ -42,7 +42,7 @@ def test_inputs_fail_and_return_on_sim_time(tmp_path):
     figures = faults.run_input_faults(tmp_path, silence_s=300.0, time_scale=60.0,
                                       phase_wall_s=3.0)
     check(figures)
-    assert figures['largest_profile_step_at_return_k'] <= 0.1
+    assert figures['largest_profile_rate_at_return_k_per_s'] <= faults.MAX_PROFILE_RATE_K_PER_S
     assert figures['resets_after_clock_jumps'] == '2'
     assert figures['node_alive'] and figures['exit_code'] == 0
 

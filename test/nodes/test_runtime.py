@@ -24,21 +24,65 @@ from __future__ import annotations
 import threading
 import time
 
+import pytest
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
 from ballscrew_thermal.nodes.runtime import COLD_PERIOD_NS, spin_lean
 
 
-def test_spin_lean_serves_urgent_polled_timers_and_parameters():
+class Spun:
+    """The lean node spun by spin_lean on a thread; how the spin ended."""
+
+    def __init__(self, node, context) -> None:
+        self.node, self.context = node, context
+        self.thread: threading.Thread | None = None
+        self.outcome: list[BaseException] = []
+
+    def start(self, **kwargs) -> None:
+        def run():
+            try:
+                spin_lean(self.node, **kwargs)
+            except BaseException as err:  # the thread's end is part of the tests
+                self.outcome.append(err)
+
+        self.thread = threading.Thread(target=run)
+        self.thread.start()
+
+    def stop(self) -> None:
+        """Shut the lean context down (SIGTERM does the same) and join the spin thread."""
+        rclpy.try_shutdown(context=self.context)
+        if self.thread is not None:
+            self.thread.join(10.0)
+            assert not self.thread.is_alive()
+
+
+@pytest.fixture
+def lean_and_peer():
+    """Make a lean node and a peer node, each in its own context, as two processes would be."""
     lean_ctx, peer_ctx = rclpy.Context(), rclpy.Context()
     rclpy.init(context=lean_ctx)
     rclpy.init(context=peer_ctx)
     lean = rclpy.create_node('lean', context=lean_ctx)
     peer = rclpy.create_node('peer', context=peer_ctx)
+    spun = Spun(lean, lean_ctx)
+    try:
+        yield lean, peer, spun
+    finally:
+        spun.stop()
+        peer.destroy_node()
+        rclpy.try_shutdown(context=peer_ctx)
+        lean.destroy_node()
+
+
+def test_spin_lean_serves_urgent_polled_timers_and_parameters(lean_and_peer):
+    lean, peer, spun = lean_and_peer
+    peer_ctx = peer.context
     lean.declare_parameter('gain', 2.5)
     echo = lean.create_publisher(Float64, '/lean/echo', 100)
     slow_got: list[float] = []
@@ -51,102 +95,63 @@ def test_spin_lean_serves_urgent_polled_timers_and_parameters():
 
     lean.create_timer(0.02, lambda: tick('steady'), clock=Clock(clock_type=ClockType.STEADY_TIME))
     lean.create_timer(0.05, lambda: tick('ros'))  # ROS clock: in the wait set
-    outcome: list[BaseException] = []
+    spun.start(urgent_topics=['/lean/urgent'])
+    executor = SingleThreadedExecutor(context=peer_ctx)
+    executor.add_node(peer)
+    urgent = peer.create_publisher(Float64, '/lean/urgent', 100)
+    slow = peer.create_publisher(Float64, '/lean/slow', 100)
+    latency: list[float] = []
+    sent: dict[float, float] = {}
+    peer.create_subscription(
+        Float64, '/lean/echo', lambda m: latency.append(time.monotonic() - sent[m.data]), 100)
 
-    def run():
-        try:
-            spin_lean(lean, urgent_topics=['/lean/urgent'])
-        except BaseException as err:  # the thread's end is part of the test
-            outcome.append(err)
+    def spin_until(cond, seconds=10.0):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not cond():
+            executor.spin_once(timeout_sec=0.01)
+        return cond()
 
-    thread = threading.Thread(target=run)
-    thread.start()
-    try:
-        executor = SingleThreadedExecutor(context=peer_ctx)
-        executor.add_node(peer)
-        urgent = peer.create_publisher(Float64, '/lean/urgent', 100)
-        slow = peer.create_publisher(Float64, '/lean/slow', 100)
-        latency: list[float] = []
-        sent: dict[float, float] = {}
-        peer.create_subscription(
-            Float64, '/lean/echo', lambda m: latency.append(time.monotonic() - sent[m.data]), 100)
-
-        def spin_until(cond, seconds=10.0):
-            end = time.monotonic() + seconds
-            while time.monotonic() < end and not cond():
-                executor.spin_once(timeout_sec=0.01)
-            return cond()
-
-        assert spin_until(lambda: urgent.get_subscription_count() and echo.get_subscription_count()
-                          and slow.get_subscription_count())
-        start = dict(ticks)
-        t_start = time.monotonic()
-        for k in range(20):
-            sent[float(k)] = time.monotonic()
-            urgent.publish(Float64(data=float(k)))
-            slow.publish(Float64(data=float(k)))
-            spin_until(lambda: len(latency) > k, 2.0)
-        assert len(latency) == 20
-        # waited on, not polled: answered far sooner than a poll period
-        assert sorted(latency)[10] < 0.2 * COLD_PERIOD_NS * 1e-9
-        assert spin_until(lambda: len(slow_got) == 20, 2.0)  # polled: all there
-        client = AsyncParameterClient(peer, 'lean')
-        assert client.wait_for_services(5.0)
-        future = client.get_parameters(['gain'])
-        assert spin_until(future.done, 5.0)
-        assert future.result().values[0].double_value == 2.5
-        spin_until(lambda: False, 0.5)
-        elapsed = time.monotonic() - t_start
-        steady = ticks['steady'] - start['steady']
-        ros = ticks['ros'] - start['ros']
-        assert 0.5 * elapsed / 0.02 <= steady <= elapsed / 0.02 + 2
-        assert 0.5 * elapsed / 0.05 <= ros <= elapsed / 0.05 + 2
-    finally:
-        lean_ctx.shutdown()
-        thread.join(10.0)
-        peer.destroy_node()
-        rclpy.try_shutdown(context=peer_ctx)
-    assert not thread.is_alive()
-    assert len(outcome) == 1 and isinstance(outcome[0], ExternalShutdownException)
-    lean.destroy_node()
+    assert spin_until(lambda: urgent.get_subscription_count() and echo.get_subscription_count()
+                      and slow.get_subscription_count())
+    start = dict(ticks)
+    t_start = time.monotonic()
+    for k in range(20):
+        sent[float(k)] = time.monotonic()
+        urgent.publish(Float64(data=float(k)))
+        slow.publish(Float64(data=float(k)))
+        spin_until(lambda: len(latency) > k, 2.0)
+    assert len(latency) == 20
+    # waited on, not polled: answered far sooner than a poll period
+    assert sorted(latency)[10] < 0.2 * COLD_PERIOD_NS * 1e-9
+    assert spin_until(lambda: len(slow_got) == 20, 2.0)  # polled: all there
+    client = AsyncParameterClient(peer, 'lean')
+    assert client.wait_for_services(5.0)
+    future = client.get_parameters(['gain'])
+    assert spin_until(future.done, 5.0)
+    assert future.result().values[0].double_value == 2.5
+    spin_until(lambda: False, 0.5)
+    elapsed = time.monotonic() - t_start
+    steady = ticks['steady'] - start['steady']
+    ros = ticks['ros'] - start['ros']
+    assert 0.5 * elapsed / 0.02 <= steady <= elapsed / 0.02 + 2
+    assert 0.5 * elapsed / 0.05 <= ros <= elapsed / 0.05 + 2
+    spun.stop()
+    assert len(spun.outcome) == 1 and isinstance(spun.outcome[0], ExternalShutdownException)
 
 
-def test_spin_lean_still_reports_an_incompatible_publisher():
+def test_spin_lean_still_reports_an_incompatible_publisher(lean_and_peer):
     """The QoS events are polled (every EVENT_POLLS polls), not lost."""
-    from rclpy.event_handler import SubscriptionEventCallbacks
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-
-    lean_ctx, peer_ctx = rclpy.Context(), rclpy.Context()
-    rclpy.init(context=lean_ctx)
-    rclpy.init(context=peer_ctx)
-    lean = rclpy.create_node('lean_qos', context=lean_ctx)
-    peer = rclpy.create_node('peer_qos', context=peer_ctx)
+    lean, peer, spun = lean_and_peer
     events: list[object] = []
     lean.create_subscription(
         Float64, '/lean/qos', lambda m: None,
         QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
         event_callbacks=SubscriptionEventCallbacks(incompatible_qos=events.append))
-    thread = threading.Thread(target=lambda: _spin_quietly(lean))
-    thread.start()
-    try:
-        start = time.monotonic()
-        peer.create_publisher(Float64, '/lean/qos', QoSProfile(
-            depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-        while not events and time.monotonic() < start + 10.0:
-            time.sleep(0.05)
-        assert events, 'no incompatible-QoS event within 10 s'
-        assert events[0].total_count >= 1
-    finally:
-        lean_ctx.shutdown()
-        thread.join(10.0)
-        peer.destroy_node()
-        rclpy.try_shutdown(context=peer_ctx)
-    assert not thread.is_alive()
-    lean.destroy_node()
-
-
-def _spin_quietly(node) -> None:
-    try:
-        spin_lean(node)
-    except ExternalShutdownException:
-        pass
+    spun.start()
+    start = time.monotonic()
+    peer.create_publisher(Float64, '/lean/qos', QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    while not events and time.monotonic() < start + 10.0:
+        time.sleep(0.05)
+    assert events, 'no incompatible-QoS event within 10 s'
+    assert events[0].total_count >= 1

@@ -440,9 +440,7 @@ def _play_once(reader: Any, topics: dict[str, str], pubs: dict[str, Any], clock_
         if stamp_ns <= clock['ns']:
             return True
         clock['ns'] = stamp_ns
-        when = kit.new('builtin_interfaces/msg/Time', sec=stamp_ns // 10**9,
-                       nanosec=stamp_ns % 10**9)
-        return publish(clock_pub, kit.new(messages.CLOCK, clock=when))
+        return publish(clock_pub, messages.clock_ns(kit, stamp_ns))
 
     def wait_until(wall: float, stamp_ns: int) -> bool:
         while ok():

@@ -154,6 +154,12 @@ def clock(kit: MessageKit, t_s: float) -> Any:
     return kit.new(CLOCK, clock=stamp(kit, t_s))
 
 
+def clock_ns(kit: MessageKit, stamp_ns: int) -> Any:
+    """rosgraph_msgs/Clock of integer nanoseconds since the epoch (exact, as bags store them)."""
+    return kit.new(CLOCK, clock=kit.new('builtin_interfaces/msg/Time', sec=stamp_ns // 10**9,
+                                        nanosec=stamp_ns % 10**9))
+
+
 def diagnostic_array(kit: MessageKit, t_s: float, statuses: Iterable[DiagStatus],
                      hardware_id: str = 'ballscrew') -> Any:
     """diagnostic_msgs/DiagnosticArray of the twin's statuses."""

@@ -91,22 +91,24 @@ def bare_main(args: list[str] | None = None) -> int:
     from sensor_msgs.msg import JointState, Temperature
     from std_msgs.msg import Float64
 
-    from ballscrew_thermal.io.dataset import KNOWN_SENSORS
     from ballscrew_thermal.nodes.runtime import run_node
     from ballscrew_thermal.nodes.thermal_model import INPUT_DEPTH
+    from ballscrew_thermal.nodes.twin import TwinParams
+
+    p = TwinParams()  # thermal_model's default topics and sensors
 
     class Bare(rclpy.node.Node):
         LEAN_SPIN = True
 
         def __init__(self) -> None:
             super().__init__('thermal_model')
-            offset = self.create_publisher(Float64, '/axis/thermal/offset', 10)
+            offset = self.create_publisher(Float64, p.topic('offset'), 10)
             msg = Float64(data=0.0)
-            joint = self.create_subscription(JointState, '/axis/joint_states',
+            joint = self.create_subscription(JointState, p.joint_topic,
                                              lambda data: offset.publish(msg), INPUT_DEPTH,
                                              raw=True)
-            for sensor in KNOWN_SENSORS:
-                self.create_subscription(Temperature, f'/axis/temperature/{sensor}',
+            for sensor in p.sensors:
+                self.create_subscription(Temperature, p.temperature_prefix + sensor,
                                          lambda data: None, INPUT_DEPTH, raw=True)
             self.URGENT_TOPICS = (joint.topic_name,)
 

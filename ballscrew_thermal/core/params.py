@@ -47,14 +47,14 @@ from ballscrew_thermal.core.errors import ParameterError
 PACKAGE_CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
 
 
-def _q(unit: str, lo: float, hi: float, doc: str, default: Any = dataclasses.MISSING,
-       lo_open: bool = False) -> Any:
+def quantity(unit: str, lo: float, hi: float, doc: str, default: Any = dataclasses.MISSING,
+             lo_open: bool = False) -> Any:
     """Declare a float field with its unit and plausible range [lo, hi]."""
     meta = {'unit': unit, 'lo': lo, 'hi': hi, 'doc': doc, 'lo_open': lo_open}
     return field(default=default, metadata=meta)
 
 
-def _opt(doc: str, default: Any) -> Any:
+def option(doc: str, default: Any) -> Any:
     """Declare a non-numeric field with a default."""
     return field(default=default, metadata={'doc': doc})
 
@@ -63,33 +63,35 @@ def _opt(doc: str, default: Any) -> Any:
 class Screw:
     """Screw shaft geometry (paper Table 1)."""
 
-    length_m: float = _q('m', 0.1, 20.0, 'full length of the screw shaft')
-    diameter_m: float = _q('m', 0.005, 0.3, 'shaft (equivalent) diameter d')
-    lead_m: float = _q('m', 0.001, 0.1, 'lead P_h: travel per revolution')
-    travel_start_m: float = _q(
+    length_m: float = quantity('m', 0.1, 20.0, 'full length of the screw shaft')
+    diameter_m: float = quantity('m', 0.005, 0.3, 'shaft (equivalent) diameter d')
+    lead_m: float = quantity('m', 0.001, 0.1, 'lead P_h: travel per revolution')
+    travel_start_m: float = quantity(
         'm', 0.0, 20.0, 'screw coordinate of the nut front edge at axis x = 0')
-    travel_m: float = _q('m', 0.001, 20.0, 'effective moving range of the axis', lo_open=True)
+    travel_m: float = quantity(
+        'm', 0.001, 20.0, 'effective moving range of the axis', lo_open=True)
 
 
 @dataclass(frozen=True)
 class Nut:
     """Ball nut (paper Table 1 and Eqs 6-9)."""
 
-    length_m: float = _q('m', 0.005, 2.0, 'length of the nut L_n')
-    preload_n: float = _q('N', 0.0, 1e5, 'nut preload F_nut_b (Eq 9)', default=0.0)
-    axial_load_n: float = _q('N', 0.0, 1e6, 'axial (feed) force F_nut_a (Eq 8)', default=0.0)
-    efficiency: float = _q('1', 0.5, 1.0, 'transmission efficiency eta (Eqs 8-9)', default=0.95)
+    length_m: float = quantity('m', 0.005, 2.0, 'length of the nut L_n')
+    preload_n: float = quantity('N', 0.0, 1e5, 'nut preload F_nut_b (Eq 9)', default=0.0)
+    axial_load_n: float = quantity('N', 0.0, 1e6, 'axial (feed) force F_nut_a (Eq 8)', default=0.0)
+    efficiency: float = quantity(
+        '1', 0.5, 1.0, 'transmission efficiency eta (Eqs 8-9)', default=0.95)
 
 
 @dataclass(frozen=True)
 class Material:
     """Screw material (paper Table 2)."""
 
-    density_kg_per_m3: float = _q('kg/m^3', 1000.0, 25000.0, 'density rho')
-    youngs_modulus_pa: float = _q('Pa', 1e9, 1e12, 'elastic modulus E')
-    specific_heat_j_per_kg_k: float = _q('J/(kg K)', 50.0, 5000.0, 'specific heat c')
-    conductivity_w_per_m_k: float = _q('W/(m K)', 0.1, 1000.0, 'heat conductivity lambda')
-    expansion_per_k: float = _q(
+    density_kg_per_m3: float = quantity('kg/m^3', 1000.0, 25000.0, 'density rho')
+    youngs_modulus_pa: float = quantity('Pa', 1e9, 1e12, 'elastic modulus E')
+    specific_heat_j_per_kg_k: float = quantity('J/(kg K)', 50.0, 5000.0, 'specific heat c')
+    conductivity_w_per_m_k: float = quantity('W/(m K)', 0.1, 1000.0, 'heat conductivity lambda')
+    expansion_per_k: float = quantity(
         '1/K', 1e-7, 1e-4, 'coefficient of linear thermal expansion alpha')
 
 
@@ -97,17 +99,17 @@ class Material:
 class Bearing:
     """A support bearing: its width on the screw and its friction data (Eqs 1-5)."""
 
-    width_m: float = _q('m', 0.001, 0.5, 'width of the bearing seat on the screw')
-    designation: str = _opt('catalogue designation', '')
-    pitch_diameter_m: float = _q('m', 0.005, 1.0, 'pitch diameter d_bm', default=0.04)
-    rows: float = _q('1', 1.0, 8.0, 'number of bearings in the set', default=1.0)
-    load_factor_f1: float = _q('1', 0.0, 0.01, 'load-torque factor f_b1 (Eq 3)', default=0.0)
-    equivalent_load_n: float = _q('N', 0.0, 1e6, 'load P_b1 = a F_br + b F_ba (Eq 5)',
-                                  default=0.0)
-    viscous_factor_f0: float = _q('1', 0.0, 20.0, 'viscous-torque factor f_b2 (Eq 4)',
-                                  default=2.0)
-    lubricant_viscosity_cst: float = _q('cSt', 1.0, 2000.0,
-                                        'kinematic viscosity of the lubricant v_b', default=30.0)
+    width_m: float = quantity('m', 0.001, 0.5, 'width of the bearing seat on the screw')
+    designation: str = option('catalogue designation', '')
+    pitch_diameter_m: float = quantity('m', 0.005, 1.0, 'pitch diameter d_bm', default=0.04)
+    rows: float = quantity('1', 1.0, 8.0, 'number of bearings in the set', default=1.0)
+    load_factor_f1: float = quantity('1', 0.0, 0.01, 'load-torque factor f_b1 (Eq 3)', default=0.0)
+    equivalent_load_n: float = quantity('N', 0.0, 1e6, 'load P_b1 = a F_br + b F_ba (Eq 5)',
+                                        default=0.0)
+    viscous_factor_f0: float = quantity('1', 0.0, 20.0, 'viscous-torque factor f_b2 (Eq 4)',
+                                        default=2.0)
+    lubricant_viscosity_cst: float = quantity(
+        'cSt', 1.0, 2000.0, 'kinematic viscosity of the lubricant v_b', default=30.0)
 
 
 @dataclass(frozen=True)
@@ -121,24 +123,25 @@ class Boundary:
     Eq 17 (``h ~ n^(2/3)``).
     """
 
-    q_front_w_per_m2: float = _q('W/m^2', 0.0, 1e5, 'x1: heat flux of the front bearing')
-    q_rear_w_per_m2: float = _q('W/m^2', 0.0, 1e5, 'x2: heat flux of the rear bearing')
-    q_nut_w_per_m2: float = _q('W/m^2', 0.0, 1e5, 'x3: heat flux of the nut')
-    h_forced_w_per_m2_k: float = _q('W/(m^2 K)', 0.0, 1000.0,
-                                    'x4: forced convection coefficient at the reference feed')
-    h_free_w_per_m2_k: float = _q('W/(m^2 K)', 0.0, 100.0,
-                                  'free convection coefficient (screw at rest)', default=9.0)
-    reference_feed_m_per_min: float = _q('m/min', 0.01, 200.0,
-                                         'feed at which x1..x4 hold', default=5.4)
+    q_front_w_per_m2: float = quantity('W/m^2', 0.0, 1e5, 'x1: heat flux of the front bearing')
+    q_rear_w_per_m2: float = quantity('W/m^2', 0.0, 1e5, 'x2: heat flux of the rear bearing')
+    q_nut_w_per_m2: float = quantity('W/m^2', 0.0, 1e5, 'x3: heat flux of the nut')
+    h_forced_w_per_m2_k: float = quantity(
+        'W/(m^2 K)', 0.0, 1000.0, 'x4: forced convection coefficient at the reference feed')
+    h_free_w_per_m2_k: float = quantity('W/(m^2 K)', 0.0, 100.0,
+                                        'free convection coefficient (screw at rest)', default=9.0)
+    reference_feed_m_per_min: float = quantity('m/min', 0.01, 200.0,
+                                               'feed at which x1..x4 hold', default=5.4)
 
 
 @dataclass(frozen=True)
 class Installation:
     """How the screw is held (paper Fig. 6)."""
 
-    method: str = _opt("'fixed_supported' (free growth) or 'fixed_fixed' (pre-stretched)",
-                       'fixed_supported')
-    prestretch_m: float = _q('m', 0.0, 0.01, 'pre-stretch of a fixed-fixed screw', default=0.0)
+    method: str = option("'fixed_supported' (free growth) or 'fixed_fixed' (pre-stretched)",
+                         'fixed_supported')
+    prestretch_m: float = quantity(
+        'm', 0.0, 0.01, 'pre-stretch of a fixed-fixed screw', default=0.0)
 
     def __post_init__(self) -> None:
         """Check the method name."""
@@ -159,12 +162,12 @@ class MachineModel:
     boundary: Boundary
     boundary_before_optimisation: Boundary | None = None
     installation: Installation = field(default_factory=Installation)
-    ambient_c: float = _q('degC', -50.0, 200.0, 'ambient (boundary) temperature T0',
-                          default=20.0)
-    initial_c: float | None = _q('degC', -50.0, 200.0,
-                                 'initial screw temperature (default: ambient)', default=None)
-    name: str = _opt('free-text name of the axis', '')
-    effects: Mapping[str, Mapping[str, float]] = _opt(
+    ambient_c: float = quantity('degC', -50.0, 200.0, 'ambient (boundary) temperature T0',
+                                default=20.0)
+    initial_c: float | None = quantity(
+        'degC', -50.0, 200.0, 'initial screw temperature (default: ambient)', default=None)
+    name: str = option('free-text name of the axis', '')
+    effects: Mapping[str, Mapping[str, float]] = option(
         'effects added to the paper model: name -> parameters', None)
 
     def __post_init__(self) -> None:
@@ -207,10 +210,12 @@ class Segment:
     A segment with zero feed is idle: the nut rests where it is.
     """
 
-    duration_s: float = _q('s', 0.0, 1e7, 'duration of the segment', lo_open=True)
-    feed_m_per_min: float = _q('m/min', 0.0, 200.0, 'feed rate v', default=0.0)
-    p1_m: float = _q('m', 0.0, 20.0, 'start of the moving range (axis coordinate)', default=0.0)
-    p2_m: float = _q('m', 0.0, 20.0, 'end of the moving range (axis coordinate)', default=0.0)
+    duration_s: float = quantity('s', 0.0, 1e7, 'duration of the segment', lo_open=True)
+    feed_m_per_min: float = quantity('m/min', 0.0, 200.0, 'feed rate v', default=0.0)
+    p1_m: float = quantity(
+        'm', 0.0, 20.0, 'start of the moving range (axis coordinate)', default=0.0)
+    p2_m: float = quantity(
+        'm', 0.0, 20.0, 'end of the moving range (axis coordinate)', default=0.0)
 
     def __post_init__(self) -> None:
         """Check the moving range."""

@@ -35,7 +35,7 @@ import numpy as np
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import (
-    _opt, _q, check_condition, default_config, load_conditions, load_machine)
+    check_condition, default_config, load_conditions, load_machine, option, quantity)
 from ballscrew_thermal.core.solver import ScrewModel, SENSORS
 
 #: Sensors whose reading is the ambient temperature.
@@ -47,39 +47,39 @@ MODELLED_SENSORS = SENSORS + AMBIENT_SENSORS
 class SimParams:
     """Parameters of the ``duty_cycle_sim`` node (one ROS parameter per field)."""
 
-    condition: str = _opt('working condition to play (a key of the conditions file)', '2')
-    conditions_file: str = _opt("working-conditions file ('' = the package's Tables 4-5)", '')
-    machine_file: str = _opt("machine parameter file ('' = the package's DK-1200 X axis)", '')
-    time_scale: float = _q('1', 0.001, 100000.0, 'simulated seconds per wall-clock second',
-                           default=1.0)
-    publish_clock: bool = _opt('publish /clock (simulated time) for use_sim_time nodes', False)
-    tick_rate_hz: float = _q('Hz', 1.0, 1000.0,
-                             'wall-clock rate of publishing (and of /clock)', default=50.0)
-    joint_rate_hz: float = _q('Hz', 0.1, 10000.0, 'JointState rate in simulated time',
-                              default=10.0)
-    temperature_rate_hz: float = _q('Hz', 0.001, 1000.0,
-                                    'temperature rate per sensor in simulated time',
-                                    default=1.0)
-    noise_std_c: float = _q('degC', 0.0, 10.0, 'standard deviation of the sensor noise',
-                            default=0.05)
-    seed: int = _opt('seed of the noise', 0)
-    joint_name: str = _opt('name of the axis joint in JointState.name', 'x')
-    sensors: tuple[str, ...] = _opt('sensors to publish', MODELLED_SENSORS)
-    joint_topic: str = _opt('axis JointState topic', '/axis/joint_states')
-    temperature_prefix: str = _opt('prefix of the temperature topics (+ sensor name)',
-                                   '/axis/temperature/')
-    start_time_s: float = _q('s', 0.0, 1e10,
-                             'stamp of the start of the condition (0 = wall clock now)',
-                             default=0.0)
-    on_end: str = _opt("at the end of the condition: 'exit' or 'hold' (rest, keep publishing)",
-                       'exit')
-    linger_s: float = _q('s', 0.0, 3600.0, 'wall-clock wait between the end and exiting',
-                         default=1.0)
-    wait_for_subscribers: int = _opt(
+    condition: str = option('working condition to play (a key of the conditions file)', '2')
+    conditions_file: str = option("working-conditions file ('' = the package's Tables 4-5)", '')
+    machine_file: str = option("machine parameter file ('' = the package's DK-1200 X axis)", '')
+    time_scale: float = quantity('1', 0.001, 100000.0, 'simulated seconds per wall-clock second',
+                                 default=1.0)
+    publish_clock: bool = option('publish /clock (simulated time) for use_sim_time nodes', False)
+    tick_rate_hz: float = quantity('Hz', 1.0, 1000.0,
+                                   'wall-clock rate of publishing (and of /clock)', default=50.0)
+    joint_rate_hz: float = quantity('Hz', 0.1, 10000.0, 'JointState rate in simulated time',
+                                    default=10.0)
+    temperature_rate_hz: float = quantity('Hz', 0.001, 1000.0,
+                                          'temperature rate per sensor in simulated time',
+                                          default=1.0)
+    noise_std_c: float = quantity('degC', 0.0, 10.0, 'standard deviation of the sensor noise',
+                                  default=0.05)
+    seed: int = option('seed of the noise', 0)
+    joint_name: str = option('name of the axis joint in JointState.name', 'x')
+    sensors: tuple[str, ...] = option('sensors to publish', MODELLED_SENSORS)
+    joint_topic: str = option('axis JointState topic', '/axis/joint_states')
+    temperature_prefix: str = option('prefix of the temperature topics (+ sensor name)',
+                                     '/axis/temperature/')
+    start_time_s: float = quantity('s', 0.0, 1e10,
+                                   'stamp of the start of the condition (0 = wall clock now)',
+                                   default=0.0)
+    on_end: str = option("at the end of the condition: 'exit' or 'hold' (rest, keep publishing)",
+                         'exit')
+    linger_s: float = quantity('s', 0.0, 3600.0, 'wall-clock wait between the end and exiting',
+                               default=1.0)
+    wait_for_subscribers: int = option(
         'start the condition once the JointState topic has this many subscribers', 0)
-    solver: str = _opt("plant FDM solver: 'implicit' or 'explicit'", 'implicit')
-    dx_m: float = _q('m', 1e-4, 0.2, 'plant cell size', default=0.001)
-    dt_s: float = _q('s', 1e-3, 3600.0, 'largest plant time step', default=60.0)
+    solver: str = option("plant FDM solver: 'implicit' or 'explicit'", 'implicit')
+    dx_m: float = quantity('m', 1e-4, 0.2, 'plant cell size', default=0.001)
+    dt_s: float = quantity('s', 1e-3, 3600.0, 'largest plant time step', default=60.0)
 
     def __post_init__(self) -> None:
         """Check the non-numeric fields."""

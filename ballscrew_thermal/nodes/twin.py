@@ -68,7 +68,7 @@ from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
 from ballscrew_thermal.core.params import (
-    _opt, _q, from_mapping, load_machine, machine_to_mapping, MachineModel)
+    from_mapping, load_machine, machine_to_mapping, MachineModel, option, quantity)
 from ballscrew_thermal.core.solver import Grid, ScrewModel, SENSORS, SOLVERS
 from ballscrew_thermal.io.dataset import (
     decode_joint_state, decode_temperature, KNOWN_SENSORS)
@@ -108,69 +108,69 @@ Log = Callable[[str, str], None]
 class TwinParams:
     """Parameters of the ``thermal_model`` node (one ROS parameter per field)."""
 
-    machine_file: str = _opt("machine parameter file ('' = the package's DK-1200 X axis)", '')
-    solver: str = _opt("FDM solver: 'implicit' or 'explicit'", 'implicit')
-    dx_m: float = _q('m', 1e-4, 0.2, 'cell size of the FDM grid', default=0.001)
-    dt_s: float = _q('s', 1e-3, 3600.0, 'largest model time step', default=60.0)
-    theta: float = _q('1', 0.5, 1.0, 'implicitness (0.5 Crank-Nicolson, 1 backward Euler)',
-                      default=0.5)
-    joint_name: str = _opt('name of the axis joint in JointState.name', 'x')
-    sensors: tuple[str, ...] = _opt('temperature sensors to subscribe to', KNOWN_SENSORS)
-    ambient_sensors: tuple[str, ...] = _opt(
+    machine_file: str = option("machine parameter file ('' = the package's DK-1200 X axis)", '')
+    solver: str = option("FDM solver: 'implicit' or 'explicit'", 'implicit')
+    dx_m: float = quantity('m', 1e-4, 0.2, 'cell size of the FDM grid', default=0.001)
+    dt_s: float = quantity('s', 1e-3, 3600.0, 'largest model time step', default=60.0)
+    theta: float = quantity('1', 0.5, 1.0, 'implicitness (0.5 Crank-Nicolson, 1 backward Euler)',
+                            default=0.5)
+    joint_name: str = option('name of the axis joint in JointState.name', 'x')
+    sensors: tuple[str, ...] = option('temperature sensors to subscribe to', KNOWN_SENSORS)
+    ambient_sensors: tuple[str, ...] = option(
         'sensors whose mean is the boundary (ambient) temperature', ('ambient_1', 'ambient_2'))
-    joint_topic: str = _opt('axis JointState topic', '/axis/joint_states')
-    temperature_prefix: str = _opt('prefix of the temperature topics (+ sensor name)',
-                                   '/axis/temperature/')
-    output_prefix: str = _opt('prefix of the output topics', '/axis/thermal/')
-    publish_rate_hz: float = _q('Hz', 0.01, 1000.0, 'rate of the profile outputs',
-                                default=10.0)
-    min_step_s: float = _q(
+    joint_topic: str = option('axis JointState topic', '/axis/joint_states')
+    temperature_prefix: str = option('prefix of the temperature topics (+ sensor name)',
+                                     '/axis/temperature/')
+    output_prefix: str = option('prefix of the output topics', '/axis/thermal/')
+    publish_rate_hz: float = quantity('Hz', 0.01, 1000.0, 'rate of the profile outputs',
+                                      default=10.0)
+    min_step_s: float = quantity(
         's', 0.0, 3600.0, 'stamp time gathered before the model advances (publications in '
         'between repeat the last state; the offset follows every position)', default=1.0)
-    offset_on_joint_state: bool = _opt('publish the offset on every JointState', True)
-    min_temperature_c: float = _q('degC', -273.15, 1000.0,
-                                  'lowest plausible sensor temperature', default=-50.0)
-    max_temperature_c: float = _q('degC', -273.15, 1000.0,
-                                  'highest plausible sensor temperature', default=200.0)
-    travel_margin_m: float = _q('m', 0.0, 1.0,
-                                'tolerance on positions outside the travel', default=0.005)
-    joint_stale_s: float = _q('s', 0.01, 3600.0, 'joint states older than this are stale',
-                              default=1.0)
-    temperature_stale_s: float = _q('s', 0.01, 86400.0,
-                                    'temperatures older than this are stale', default=5.0)
-    max_gap_s: float = _q('s', 0.01, 86400.0,
-                          'longer gaps between axis samples: the nut rests', default=5.0)
-    max_backward_jump_s: float = _q(
+    offset_on_joint_state: bool = option('publish the offset on every JointState', True)
+    min_temperature_c: float = quantity('degC', -273.15, 1000.0,
+                                        'lowest plausible sensor temperature', default=-50.0)
+    max_temperature_c: float = quantity('degC', -273.15, 1000.0,
+                                        'highest plausible sensor temperature', default=200.0)
+    travel_margin_m: float = quantity('m', 0.0, 1.0,
+                                      'tolerance on positions outside the travel', default=0.005)
+    joint_stale_s: float = quantity('s', 0.01, 3600.0, 'joint states older than this are stale',
+                                    default=1.0)
+    temperature_stale_s: float = quantity('s', 0.01, 86400.0,
+                                          'temperatures older than this are stale', default=5.0)
+    max_gap_s: float = quantity('s', 0.01, 86400.0,
+                                'longer gaps between axis samples: the nut rests', default=5.0)
+    max_backward_jump_s: float = quantity(
         's', 0.0, 86400.0, 'a stamp further back than this resets the model', default=1.0)
-    max_forward_jump_s: float = _q(
+    max_forward_jump_s: float = quantity(
         's', 1.0, 3.2e7, 'a stamp further ahead than this resets the model', default=604800.0)
-    checkpoint_file: str = _opt(
+    checkpoint_file: str = option(
         "checkpoint file ('' = $ROS_HOME/ballscrew_thermal/<node>.checkpoint.npz)", '')
-    checkpoint_period_s: float = _q('s', 0.0, 86400.0,
-                                    'wall-clock period of checkpoints (0 = only on shutdown)',
-                                    default=60.0)
-    checkpoint_max_age_s: float = _q(
+    checkpoint_period_s: float = quantity(
+        's', 0.0, 86400.0, 'wall-clock period of checkpoints (0 = only on shutdown)',
+        default=60.0)
+    checkpoint_max_age_s: float = quantity(
         's', 0.0, 3.2e7, 'a checkpoint older than this (in stamp time) is not restored',
         default=3600.0)
-    restore_checkpoint: bool = _opt('restore the checkpoint on start when it fits', True)
-    restart_bridge_s: float = _q(
+    restore_checkpoint: bool = option('restore the checkpoint on start when it fits', True)
+    restart_bridge_s: float = quantity(
         's', 0.0, 3600.0, 'a restart at most this long after the checkpoint takes the nut '
         'straight on to its new position (longer: the nut rests over the downtime)',
         default=30.0)
-    reference_position_m: float = _q(
+    reference_position_m: float = quantity(
         'm', -20.0, 20.0, 'axis position x of the reference of the linear compensation',
         default=0.0)
-    log_period_s: float = _q('s', 0.0, 3600.0,
-                             'at most one log line per input and reason this often',
-                             default=5.0)
-    max_offset_m: float = _q('m', 1e-6, 0.01,
-                             'largest offset magnitude published (larger: clamped)',
-                             default=300e-6)
-    max_offset_rate_m_per_s: float = _q(
+    log_period_s: float = quantity('s', 0.0, 3600.0,
+                                   'at most one log line per input and reason this often',
+                                   default=5.0)
+    max_offset_m: float = quantity('m', 1e-6, 0.01,
+                                   'largest offset magnitude published (larger: clamped)',
+                                   default=300e-6)
+    max_offset_rate_m_per_s: float = quantity(
         'm/s', 1e-9, 0.01, 'largest change of the published offset per stamp second '
         '(slew limit; includes the change from axis motion)', default=50e-6)
-    lean_spin: bool = _opt("spin with the package's lean loop (one wait set, about half "
-                           "the CPU of rclpy's executor); false: SingleThreadedExecutor", True)
+    lean_spin: bool = option("spin with the package's lean loop (one wait set, about half "
+                             "the CPU of rclpy's executor); false: SingleThreadedExecutor", True)
 
     def __post_init__(self) -> None:
         """Check the non-numeric fields."""

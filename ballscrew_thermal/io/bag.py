@@ -442,6 +442,15 @@ class BagWriter:
             self._msgdefs[topic] = msgdef
             self._topics[topic] = _TopicMeta(topic, msgtype, rihs01, tuple(offered_qos))
 
+    def offered_qos(self, topic: str) -> tuple[Qos, ...]:
+        """Return the QoS profiles recorded for a topic (as metadata.yaml will hold them)."""
+        with self._cond:
+            meta = self._topics.get(topic)
+            if meta is None:
+                msg = f'Topic {topic} was not added to bag {self.path}; call add_topic() first.'
+                raise BagError(msg)
+            return meta.qos
+
     def set_offered_qos(self, topic: str, offered_qos: Sequence[Qos]) -> None:
         """
         Replace the QoS profiles recorded for a topic (publishers came or went).

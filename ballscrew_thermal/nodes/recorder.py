@@ -145,8 +145,6 @@ class Recorder(Node):
         self.writer = writer
         self.wanted = None if topics is None else set(topics)
         self.counts: dict[str, int] = {}
-        #: QoS profiles recorded per topic (rosbags Qos), as in metadata.yaml
-        self.offered: dict[str, list[Qos]] = {}
         self._subscription_qos: dict[str, QoSProfile] = {}
         self._publisher_gids: dict[str, set[bytes]] = {}
         self._refused: set[str] = set()
@@ -181,7 +179,6 @@ class Recorder(Node):
                 continue
             qos = subscription_qos(infos)
             self.counts[topic] = 0
-            self.offered[topic] = offered
             self._subscription_qos[topic] = qos
             self._publisher_gids[topic] = {bytes(i.endpoint_gid) for i in infos}
             self.create_subscription(cls, topic, functools.partial(self._on_message, topic),
@@ -196,7 +193,7 @@ class Recorder(Node):
         current = {bytes(i.endpoint_gid): i for i in infos}
         new = [info for gid, info in current.items() if gid not in self._publisher_gids[topic]]
         self._publisher_gids[topic] = set(current)
-        added = False
+        offered = list(self.writer.offered_qos(topic))
         subscribed = self._subscription_qos[topic]
         for info in new:
             compatible, reason = qos_check_compatible(info.qos_profile, subscribed)
@@ -207,11 +204,10 @@ class Recorder(Node):
                     f'match; its messages are not recorded: {reason}')
                 continue
             qos = rosbags_qos(info.qos_profile)
-            if qos not in self.offered[topic]:
-                self.offered[topic].append(qos)
-                added = True
-        if added:
-            self.writer.set_offered_qos(topic, self.offered[topic])
+            if qos not in offered:
+                offered.append(qos)
+        if len(offered) > len(self.writer.offered_qos(topic)):
+            self.writer.set_offered_qos(topic, offered)
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.writer.write(topic, time.time_ns(), data)

@@ -409,8 +409,11 @@ def test_offered_qos_updated_while_recording_and_kept_by_recover(tmp_path: Path)
         writer.write('/t', 2 * 10**18, temperature_msg(2 * 10**18, 2.0))
         wait_for_splits(2)
         writer.set_offered_qos('/t', [LATCHED, VOLATILE, VOLATILE._replace(depth=7)])
+        assert writer.offered_qos('/t') == (LATCHED, VOLATILE, VOLATILE._replace(depth=7))
         with pytest.raises(BagError, match='call add_topic'):
             writer.set_offered_qos('/u', [])
+        with pytest.raises(BagError, match='call add_topic'):
+            writer.offered_qos('/u')
     assert len(list(bag.glob('*.mcap'))) == 2
     assert BagReader(bag).offered_qos('/t') == (LATCHED, VOLATILE, VOLATILE._replace(depth=7))
     (bag / 'metadata.yaml').unlink()

@@ -392,7 +392,7 @@ def test_recorder_adds_the_qos_of_later_publishers(tmp_path, capfd):
             pub.publish(Float64(data=float(k)))
         assert spin(lambda: rec.counts[DATA] >= 2)
         spin(lambda: False, 0.3)
-        offered = list(rec.offered[DATA])
+        offered = list(rec.writer.offered_qos(DATA))
         executor.shutdown()
         rec.destroy_node()
         src.destroy_node()

@@ -34,6 +34,8 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    # node-bench's compiled floor, built when measured (not a compiled part of the package)
+    package_data={package_name: ['nodes/floor_responder.c']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

@@ -27,7 +27,7 @@ HEADER = 'Licensed under the Apache License, Version 2.0'
 
 def test_copyright():
     files = [f for top in ('ballscrew_thermal', 'test', 'config')
-             for f in sorted((ROOT / top).rglob('*.py'))]
+             for pattern in ('*.py', '*.c') for f in sorted((ROOT / top).rglob(pattern))]
     assert files
     missing = [str(f.relative_to(ROOT)) for f in files
                if f.stat().st_size and HEADER not in f.read_text(encoding='utf-8')[:1000]]

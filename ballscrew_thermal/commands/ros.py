@@ -105,11 +105,12 @@ def register(subparsers: Any) -> None:
                               help='CPU share and latency of thermal_model (prints figures)')
     p.add_argument('--duration', type=positive_float, default=30.0, help='seconds measured')
     p.add_argument('--joint-rate', type=positive_float, default=100.0, help='JointState Hz')
-    p.add_argument('--executor', choices=('lean', 'stock', 'bare', 'both', 'all'),
+    p.add_argument('--executor', choices=('lean', 'stock', 'bare', 'compiled', 'both', 'all'),
                    default='lean',
                    help="the node's lean spin loop, rclpy's SingleThreadedExecutor, the bare "
-                   'floor (same inputs and loop, no model), both = lean + stock, all = '
-                   'bare + lean + stock, one after the other')
+                   'floor (same inputs and loop, no model), the compiled floor (same inputs, '
+                   'answered in C, no Python per message), both = lean + stock, all = '
+                   'compiled + bare + lean + stock, one after the other')
     p.add_argument('--temperature-rate', type=positive_float, default=1.0,
                    help='Hz per temperature sensor (8 sensors)')
     p.set_defaults(func=cmd_node_bench)
@@ -539,11 +540,16 @@ def cmd_node_bench(args: argparse.Namespace) -> int:
     """Measure thermal_model's CPU share and JointState -> offset latency; print them."""
     from ballscrew_thermal.nodes.bench import run_bench
 
-    variants = {'both': ['lean', 'stock'], 'all': ['bare', 'lean', 'stock']}.get(
+    variants = {'both': ['lean', 'stock'], 'all': ['compiled', 'bare', 'lean', 'stock']}.get(
         args.executor, [args.executor])
     for variant in variants:
-        figures = run_bench(args.duration, args.joint_rate, args.temperature_rate,
-                            {'lean_spin': variant == 'lean'}, bare=variant == 'bare')
+        try:
+            figures = run_bench(args.duration, args.joint_rate, args.temperature_rate,
+                                variant=variant)
+        except RuntimeError as err:  # the compiled floor needs a C compiler and rcl headers
+            if variant != 'compiled':
+                raise
+            figures = {'not measured': str(err)}
         for key, value in figures.items():
             print(f'{variant} {key}: {value}' if len(variants) > 1 else f'{key}: {value}')
     return 0

@@ -26,23 +26,36 @@ wall second, its resident memory once a second, and the latency from
 publishing each JointState to receiving the offset the node publishes for
 it (both clocks are this process's, so no clock offset enters).
 
-The ``bare`` variant runs :func:`bare_main` instead of ``thermal_model``: the
-same subscriptions and the same spin loop, but each JointState gets a
-constant offset and nothing else is done. Measured beside the node, it
-says how much of the node's CPU is the rclpy/DDS floor of this design.
+Two floors run :func:`floor_main` instead of ``thermal_model``, with the
+same subscriptions and QoS, each JointState answered by a constant offset
+and nothing else done. ``bare``: in Python, by the node's own spin loop;
+measured beside the node, it says how much of the node's CPU is the
+rclpy/DDS cost of this design. ``compiled``: in C (``floor_responder.c``,
+compiled here against the rcl headers of the ROS install, see
+:func:`build_floor_responder`), from the middleware's thread with no Python
+per message: what answering JointState costs a process at all.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
+from pathlib import Path
+import signal
+import subprocess
 import sys
+import sysconfig
 import tempfile
+import threading
 import time
 from typing import Any
 
 import numpy as np
 
 WARMUP_S = 3.0
+#: What ``node-bench --executor`` measures: the node (lean or stock spin) or a floor.
+VARIANTS = ('bare', 'compiled', 'lean', 'stock')
+FLOOR_SOURCE = Path(__file__).with_name('floor_responder.c')
 
 
 def _cpu_s(pid: int) -> float:
@@ -85,9 +98,64 @@ def _settled_counters(feeder: Any, timeout_s: float = 20.0) -> dict[str, int]:
     return last
 
 
-def bare_main(args: list[str] | None = None) -> int:
-    """Run the floor node: thermal_model's inputs and spin loop, a constant offset, no model."""
+def ros_prefixes() -> list[Path]:
+    """Install prefixes holding rcl's headers: this venv (PyPI wheels), then AMENT_PREFIX_PATH."""
+    candidates = [Path(sys.prefix)]
+    candidates += [Path(p) for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+                   if p]
+    return [p for p in candidates if (p / 'include' / 'rcl' / 'rcl' / 'rcl.h').is_file()
+            or (p / 'include' / 'rcl' / 'rcl.h').is_file()]
+
+
+def build_floor_responder(directory: str | Path) -> Path:
+    """
+    Compile ``floor_responder.c`` into ``directory``; return the extension module's path.
+
+    Uses this Python's C compiler and headers, and rcl's headers and
+    libraries from :func:`ros_prefixes`. Raises RuntimeError saying why
+    when they are missing or the compiler fails.
+    """
+    prefixes = ros_prefixes()
+    if not prefixes:
+        raise RuntimeError(f'no rcl headers under {sys.prefix} or AMENT_PREFIX_PATH')
+    out = Path(directory) / ('floor_responder' + sysconfig.get_config_var('EXT_SUFFIX'))
+    cmd = (sysconfig.get_config_var('CC') or 'cc').split()
+    cmd += ['-O2', '-shared', '-fPIC', '-o', str(out), str(FLOOR_SOURCE),
+            '-I' + sysconfig.get_paths()['include']]
+    for prefix in prefixes:
+        include = prefix / 'include'
+        cmd += ['-I' + str(include)] + sorted('-I' + str(d) for d in include.iterdir()
+                                              if d.is_dir())
+        cmd += ['-L' + str(prefix / 'lib')]
+    cmd += ['-lrcl', '-lrmw', '-lrcutils']
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    except OSError as err:
+        raise RuntimeError(f'cannot run the C compiler {cmd[0]}: {err}') from err
+    if done.returncode != 0:
+        tail = ' | '.join(done.stderr.strip().splitlines()[-3:])
+        raise RuntimeError(f'cannot compile {FLOOR_SOURCE.name}: {tail}')
+    return out
+
+
+def load_floor_responder(path: str | Path) -> Any:
+    """Import the compiled floor (after rclpy, whose libraries resolve its rcl symbols)."""
+    spec = importlib.util.spec_from_file_location('floor_responder', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def floor_main(args: list[str] | None = None) -> int:
+    """
+    Run a floor node: thermal_model's inputs, a constant offset, no model.
+
+    ROS parameters: ``floor`` (``python``: answered by the lean spin loop;
+    ``compiled``: by the extension at ``library``, no Python spins).
+    """
+    import rclpy
     import rclpy.node
+    from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState, Temperature
     from std_msgs.msg import Float64
 
@@ -97,44 +165,76 @@ def bare_main(args: list[str] | None = None) -> int:
 
     p = TwinParams()  # thermal_model's default topics and sensors
 
-    class Bare(rclpy.node.Node):
+    class Floor(rclpy.node.Node):
         LEAN_SPIN = True
 
         def __init__(self) -> None:
             super().__init__('thermal_model')
-            offset = self.create_publisher(Float64, p.topic('offset'), 10)
+            self.floor = self.declare_parameter('floor', 'python').value
+            self.library = self.declare_parameter('library', '').value
+            self.offset = self.create_publisher(Float64, p.topic('offset'), 10)
             msg = Float64(data=0.0)
-            joint = self.create_subscription(JointState, p.joint_topic,
-                                             lambda data: offset.publish(msg), INPUT_DEPTH,
-                                             raw=True)
-            for sensor in p.sensors:
+            self.joint = self.create_subscription(
+                JointState, p.joint_topic, lambda data: self.offset.publish(msg), INPUT_DEPTH,
+                raw=True)
+            self.temperatures = [
                 self.create_subscription(Temperature, p.temperature_prefix + sensor,
                                          lambda data: None, INPUT_DEPTH, raw=True)
-            self.URGENT_TOPICS = (joint.topic_name,)
+                for sensor in p.sensors]
+            self.URGENT_TOPICS = (self.joint.topic_name,)
 
-    return run_node(Bare, sys.argv if args is None else args)
+    argv = sys.argv if args is None else args
+    if 'floor:=compiled' not in argv:  # decided before rclpy.init: who handles signals
+        return run_node(Floor, argv)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node = Floor()
+    responder = load_floor_responder(Path(node.library))
+    try:
+        responder.attach(node.joint.handle.pointer, node.offset.handle.pointer, 0.0)
+        for sub in node.temperatures:
+            responder.attach(sub.handle.pointer)
+        while not stop.wait(1.0):
+            pass
+    finally:
+        responder.detach_all()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
 
 
 def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
               temperature_rate_hz: float = 1.0,
-              node_params: dict[str, Any] | None = None, *, bare: bool = False
+              node_params: dict[str, Any] | None = None, *, variant: str = 'lean'
               ) -> dict[str, Any]:
     """
     Run the benchmark; return the figures (counts, CPU %, latency in ms, memory in MB).
 
-    ``bare``: measure :func:`bare_main` instead of ``thermal_model`` (it
-    publishes no ``/diagnostics``: its counts are those of the offsets).
+    ``variant``: one of :data:`VARIANTS`; ``bare`` and ``compiled`` measure
+    :func:`floor_main` instead of ``thermal_model`` (they publish no
+    ``/diagnostics``: their counts are those of the offsets). ``compiled``
+    raises RuntimeError when the responder cannot be built here.
     """
     from ballscrew_thermal.nodes.faults import (
         Feeder, node_process, rss_mb, stop, T0, thermal_model_process)
 
+    if variant not in VARIANTS:
+        raise ValueError(f'variant {variant!r} is not one of {", ".join(VARIANTS)}')
     tmp = tempfile.mkdtemp(prefix='node-bench-')
     log = os.path.join(tmp, 'thermal_model.log')
-    if bare:
-        proc = node_process('ballscrew_thermal.nodes.bench', {}, log)
+    bare = variant in ('bare', 'compiled')
+    if variant == 'compiled':
+        library = build_floor_responder(tmp)
+        proc = node_process('ballscrew_thermal.nodes.bench',
+                            {'floor': 'compiled', 'library': library}, log)
+    elif bare:
+        proc = node_process('ballscrew_thermal.nodes.bench', {'floor': 'python'}, log)
     else:
-        proc = thermal_model_process(
-            {'checkpoint_file': f'{tmp}/bench.npz', **(node_params or {})}, log)
+        proc = thermal_model_process({'checkpoint_file': f'{tmp}/bench.npz',
+                                      'lean_spin': variant == 'lean', **(node_params or {})},
+                                     log)
     counters = _offset_counters if bare else _settled_counters
     feeder = Feeder('node_bench')
     try:
@@ -183,7 +283,7 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
     figures['offsets_lost_on_the_way'] = _sequence_gaps(feeder.offset_sequence[r0:r1])
     if bare:
         for key in ('temperatures_accepted_by_node', 'temperatures_lost'):
-            figures[key] = 'not counted (bare)'
+            figures[key] = f'not counted ({variant})'
     if figures['joint_states_lost'] == 0:
         # The node publishes its q-th offset for the q-th JointState it accepted (none are
         # withheld here); the offsets' publication sequence numbers give q even when some
@@ -243,4 +343,4 @@ def _feed(feeder: Any, seconds: float, joint_rate_hz: float, temperature_rate_hz
 
 
 if __name__ == '__main__':
-    sys.exit(bare_main())
+    sys.exit(floor_main())

@@ -24,7 +24,7 @@ import pytest
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import default_config, load_conditions, load_machine
-from ballscrew_thermal.core.solver import ScrewModel, simulate
+from ballscrew_thermal.core.solver import ScrewModel, sensor_temperatures, simulate
 from ballscrew_thermal.io.bag import jazzy_typestore
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.twin import (
@@ -150,9 +150,19 @@ def test_matches_simulate_and_bursts_are_buffered():
     out = twin.outputs()
     assert out.offset_m == pytest.approx(float(ref.deviation_um([out.x_m])[-1, 0]) * 1e-6,
                                          abs=0.1e-6)
+    # the straight line is the least-squares fit of the offline deviation over the travel
+    targets = np.linspace(0.0, machine.screw.travel_m, 81)
+    want_slope, want_offset = np.polyfit(targets, ref.deviation_um(targets)[-1] * 1e-6, 1)
     offset, slope, ref_x = out.compensation
-    assert ref_x == 0.0 and offset > 0.0 and slope > 0.0
-    assert set(out.predicted_c) == {'front_bearing', 'rear_bearing', 'nut'}
+    assert ref_x == 0.0
+    assert offset == pytest.approx(want_offset, abs=0.1e-6)
+    assert slope == pytest.approx(want_slope, abs=0.2e-6)
+    assert abs(slope - offset) > 1e-6  # a swap of the two would not pass
+    # what the sensors should read: the offline field, the nut where the axis is now
+    want_c = sensor_temperatures(twin.model, ref.temperature_c[-1], out.x_m)
+    assert set(out.predicted_c) == set(want_c) == {'front_bearing', 'rear_bearing', 'nut'}
+    for name, value in want_c.items():
+        assert out.predicted_c[name] == pytest.approx(value, abs=0.05)
 
 
 def test_stepping_every_second_is_as_good_as_every_sample():
@@ -316,9 +326,14 @@ def test_the_twin_runs_a_model_file_with_effects(tmp_path):
     traj = Trajectory.from_condition(cond).shifted(T0)
     plain, _ = make_twin(dx_m=0.004)
     with_effects, _ = make_twin(dx_m=0.004, machine_file=str(model_file))
-    for twin in (plain, with_effects):
-        feed(twin, traj, T0, T0 + 1800.0)
-    x = with_effects.x_m
+    feed(plain, traj, T0, T0 + 1800.0)
+    lag = []  # (model time, shaft's rise) at each read, as the node reads at each publication
+    for start in np.arange(T0, T0 + 1800.0, 10.0):
+        feed(with_effects, traj, float(start), float(start) + 10.0)
+        x = with_effects.x_m
+        shaft = with_effects.model.sensors_c(x)['front_bearing']
+        read = with_effects.predicted_sensors_c(x)['front_bearing']
+        lag.append((with_effects.model.time_s, shaft - 20.0))
     # the same model run in one go by the batch form of the effects
     kw = effects.model_kwargs(machine, traj, with_effects.model.faces_m)
     ambient = kw.pop('ambient')
@@ -330,10 +345,14 @@ def test_the_twin_runs_a_model_file_with_effects(tmp_path):
     assert with_effects.offset_m(x) == pytest.approx(expected, abs=0.3e-6)
     assert with_effects.offset_m(x) > plain.offset_m(x) + 5e-6
     assert with_effects.model.temperature_c[0] > plain.model.temperature_c[0] + 0.5
-    # the housing sensor reads a lagged half of the shaft's rise
-    shaft = with_effects.model.sensors_c(x)['front_bearing']
-    read = with_effects.predicted_sensors_c(x)['front_bearing']
-    assert 20.0 < read < 20.0 + 0.5 * (shaft - 20.0) + 1e-9
+    # the housing sensor reads half the shaft's rise through a 300 s first-order lag, each
+    # read's rise held since the previous read: y_k = y_(k-1) a_k + rise_k (1 - a_k)
+    lagged = lag[0][1]
+    for (t_prev, _), (t_k, rise_k) in zip(lag, lag[1:]):
+        a_k = np.exp(-(t_k - t_prev) / 300.0)
+        lagged = lagged * a_k + rise_k * (1.0 - a_k)
+    assert read == pytest.approx(20.0 + 0.5 * lagged, abs=1e-9)
+    assert read < 20.0 + 0.5 * (shaft - 20.0) - 0.05  # the lag shows: the shaft is warming
     assert with_effects.outputs().predicted_c['front_bearing'] == pytest.approx(read)
 
 
@@ -341,6 +360,7 @@ def test_effect_states_are_checkpointed_and_reset_cold(tmp_path):
     """Warm-up activities and lagged sensors survive a restart; a cold start clears them."""
     import yaml
 
+    from ballscrew_thermal.core import effects
     from ballscrew_thermal.core.params import machine_to_mapping
     machine = dataclasses.replace(load_machine(), effects={
         'structure_growth': {'coeff_um_per_m': 20.0, 'tau_s': 600.0},
@@ -352,7 +372,10 @@ def test_effect_states_are_checkpointed_and_reset_cold(tmp_path):
     feed(first, traj, T0, T0 + 600.0)
     first.predicted_sensors_c(first.x_m)
     saved = first.save()
-    assert saved.effects['activity']['structure_growth'] > 0.5  # 1 - exp(-1) of the motion
+    # the live activity is the batch form's first-order lag of the motion, at the same time
+    want = float(effects.Activity(traj, 600.0).value(first.model.time_s))
+    assert saved.effects['activity']['structure_growth'] == pytest.approx(want, abs=1e-3)
+    assert want > 0.5
     assert set(saved.effects['lag']) == {'front_bearing', 'rear_bearing', 'nut'}
     second, _ = make_twin(tmp_path, dx_m=0.004, machine_file=str(model_file))
     second.on_joint_sample(T0 + 600.5, float(traj.position_m(T0 + 600.5)), T0)

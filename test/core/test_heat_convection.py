@@ -66,16 +66,44 @@ def test_flux_over_the_lateral_area():
     assert heat.heat_flux_w_per_m2(8.45, area) == pytest.approx(8.45 / 0.0139487, rel=1e-5)
 
 
+def _eqs_1_4_w(f1, load_n, dm_mm, f0, nu_cst, rows, n):
+    """Return the heat [W] of a bearing set by Eqs 1-4 (v n >= 2000 here)."""
+    m1 = f1 * load_n * dm_mm  # Eq 3 [N mm]
+    m2 = 1e-7 * f0 * (nu_cst * n) ** (2.0 / 3.0) * dm_mm ** 3  # Eq 4 [N mm]
+    return 1.047e-4 * n * (m1 + m2) * rows  # Eqs 1-2
+
+
+# bearing data of config/dk1200_x_axis.yaml: f1, P [N], dm [mm], f0, v [cSt], rows
+FRONT = (0.00027, 150.0, 42.5, 2.0, 30.0, 2.0)
+REAR = (0.0002, 100.0, 38.5, 1.5, 30.0, 1.0)
+
+
 def test_heat_follows_the_screw_speed():
     m = load_machine()
     assert heat.nut_speed_factor(225.0, 450.0) == pytest.approx(0.5)
     assert heat.bearing_speed_factor(m.front_bearing, 450.0, 450.0) == pytest.approx(1.0)
-    half = float(heat.bearing_speed_factor(m.front_bearing, 225.0, 450.0))
     # the load torque part scales with n, the viscous part with n^(5/3)
-    assert 0.5 ** (5.0 / 3.0) < half < 0.5
-    fluxes = heat.computed_fluxes(m, 5.4)
-    assert set(fluxes) == {'q_front_w_per_m2', 'q_rear_w_per_m2', 'q_nut_w_per_m2'}
-    assert all(v > 0.0 for v in fluxes.values())
+    front = _eqs_1_4_w(*FRONT, 225.0) / _eqs_1_4_w(*FRONT, 450.0)
+    rear = _eqs_1_4_w(*REAR, 225.0) / _eqs_1_4_w(*REAR, 450.0)
+    assert front == pytest.approx(0.34553, rel=1e-4)
+    assert rear == pytest.approx(0.34032, rel=1e-4)
+    assert float(heat.bearing_speed_factor(m.front_bearing, 225.0, 450.0)) == pytest.approx(
+        front, rel=1e-6)
+    assert float(heat.bearing_speed_factor(m.rear_bearing, 225.0, 450.0)) == pytest.approx(
+        rear, rel=1e-6)
+    # Eqs 1-10 at 5.4 m/min (450 r/min), q = Q / (pi d l)
+    # front: M1 = 1.72125, M2 = 8.70468 N mm, Q = 0.98244 W over 26 mm
+    # rear: M1 = 0.77, M2 = 4.85321 N mm, Q = 0.26494 W over 9 mm
+    # nut, Eqs 6-9 with no axial load: M = 1000 * 0.012 / (2 pi 0.95) * (1 - 0.95^2)
+    nut_w = 2.0 * math.pi * 450.0 / 60.0 * 1000.0 * 0.012 / (2.0 * math.pi * 0.95) * (
+        1.0 - 0.95 ** 2)
+    assert nut_w == pytest.approx(9.2368, rel=1e-4)
+    want = {'q_front_w_per_m2': _eqs_1_4_w(*FRONT, 450.0) / (math.pi * 0.037 * 0.026),
+            'q_rear_w_per_m2': _eqs_1_4_w(*REAR, 450.0) / (math.pi * 0.037 * 0.009),
+            'q_nut_w_per_m2': nut_w / (math.pi * 0.037 * 0.12)}
+    assert want == pytest.approx({'q_front_w_per_m2': 325.07, 'q_rear_w_per_m2': 253.25,
+                                  'q_nut_w_per_m2': 662.20}, rel=1e-4)
+    assert heat.computed_fluxes(m, 5.4) == pytest.approx(want, rel=1e-9)
 
 
 def test_forced_convection_by_hand():

@@ -23,6 +23,7 @@ import math
 import numpy as np
 import pytest
 
+from ballscrew_thermal.core import heat
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError, StabilityError
 from ballscrew_thermal.core.growth import (
@@ -113,8 +114,8 @@ def test_energy_is_conserved(solver, name, dx, t_end):
     res = _run(M, name, [t_end], solver=solver, dx_m=dx)
     e = res.energy
     assert e['heat_in_j'] > 0 and e['convected_j'] > 0
-    # heat in = stored + convected within 0.1 %
-    assert abs(e['heat_in_j'] - e['stored_j'] - e['convected_j']) < 1e-3 * e['heat_in_j']
+    # heat in = stored + convected, exact up to rounding
+    assert abs(e['heat_in_j'] - e['stored_j'] - e['convected_j']) < 1e-9 * e['heat_in_j']
     stored = 7850 * 448 * math.pi * 0.037 ** 2 / 4 * dx * np.sum(res.temperature_c[-1] - 20.0)
     assert e['stored_j'] == pytest.approx(stored, rel=1e-12)
 
@@ -125,7 +126,7 @@ def test_implicit_agrees_with_the_literal_explicit_scheme():
     exp = _run(M, '4', times, solver='explicit')
     imp = _run(M, '4', times)
     assert np.abs(imp.temperature_c - exp.temperature_c).max() < 0.05
-    assert 1e6 * np.abs(imp.growth_faces_m - exp.growth_faces_m).max() < 0.2
+    assert 1e6 * np.abs(imp.growth_faces_m - exp.growth_faces_m).max() < 0.02
 
 
 def test_halving_dx_and_dt_changes_results_below_tolerance():
@@ -133,10 +134,10 @@ def test_halving_dx_and_dt_changes_results_below_tolerance():
     base = _run(M, '1', times)
     fine = _run(M, '1', times, dx_m=0.0005, dt_s=30.0)
     coarse_t = fine.temperature_c.reshape(times.size, -1, 2).mean(axis=2)
-    assert np.abs(base.temperature_c - coarse_t).max() < 0.05
-    assert 1e6 * np.abs(base.growth_faces_m - fine.growth_faces_m[:, ::2]).max() < 0.2
+    assert np.abs(base.temperature_c - coarse_t).max() < 0.01
+    assert 1e6 * np.abs(base.growth_faces_m - fine.growth_faces_m[:, ::2]).max() < 0.02
     for k in base.sensors_c:
-        assert np.abs(base.sensors_c[k] - fine.sensors_c[k]).max() < 0.05
+        assert np.abs(base.sensors_c[k] - fine.sensors_c[k]).max() < 0.01
 
 
 def test_crank_nicolson_is_second_order_in_time():
@@ -174,9 +175,18 @@ def test_heat_and_convection_follow_the_segment_feed():
     idle = model.forcing(traj, 1300.0, 1360.0, 20.0)
     nut_heat = math.pi * 0.037 * 0.12 * 605.7
     front_heat = math.pi * 0.037 * 0.026 * 1788.6
-    assert full.heat_w.sum() == pytest.approx(nut_heat + front_heat
-                                              + math.pi * 0.037 * 0.009 * 1027.3)
+    rear_heat = math.pi * 0.037 * 0.009 * 1027.3
+    assert full.heat_w.sum() == pytest.approx(nut_heat + front_heat + rear_heat)
     assert half.heat_w[400:1500].sum() == pytest.approx(0.5 * nut_heat)  # Eq 6: Q ~ n
+    # bearings at 225 of 450 r/min by Eqs 1-4 (factors checked by hand in
+    # test_heat_convection); at 1 mm cells 0-25 are the 26 mm front seat, the last 9 the rear
+    half_front = front_heat * float(heat.bearing_speed_factor(M.front_bearing, 225.0, 450.0))
+    half_rear = rear_heat * float(heat.bearing_speed_factor(M.rear_bearing, 225.0, 450.0))
+    assert half_front == pytest.approx(1.8677, rel=1e-4)
+    assert half_rear == pytest.approx(0.36574, rel=1e-4)
+    assert half.heat_w[:26].sum() == pytest.approx(half_front, rel=1e-9)
+    assert half.heat_w[-9:].sum() == pytest.approx(half_rear, rel=1e-9)
+    assert half.heat_w.sum() == pytest.approx(half_front + half_rear + 0.5 * nut_heat)
     assert idle.heat_w.sum() == 0.0
     # convection of a free cell: h P dx with h(n) ~ n^(2/3) (Eq 17), 9 W/m2K at rest
     assert full.conductance_w_per_k[300] == pytest.approx(67.2 * pdx)
@@ -184,11 +194,16 @@ def test_heat_and_convection_follow_the_segment_feed():
     assert idle.conductance_w_per_k[300] == pytest.approx(9.0 * pdx)
 
 
-def test_sensors_of_a_uniform_screw():
+def test_sensors_of_a_linear_profile():
+    """A window's mean of a linear profile is its value at the window's centre."""
     model = ScrewModel(M)
-    model.reset(23.5)
+    model.reset(20.0 + 10.0 * model.s_m)  # exact cell means of T(s) = 20 + 10 s
+    # front [0, 26 mm], rear [1.791, 1.8 m], nut at x = 0.4: [0.46 + 0.4, + 0.12 m]
     assert model.sensors_c(0.4) == pytest.approx(
-        {'front_bearing': 23.5, 'rear_bearing': 23.5, 'nut': 23.5})
+        {'front_bearing': 20.0 + 10.0 * 0.013, 'rear_bearing': 20.0 + 10.0 * 1.7955,
+         'nut': 20.0 + 10.0 * 0.92}, abs=1e-9)
+    assert model.sensors_c(0.4) == pytest.approx(
+        {'front_bearing': 20.13, 'rear_bearing': 37.955, 'nut': 29.2}, abs=1e-9)
 
 
 def test_growth_eqs_31_32_by_hand():
@@ -216,8 +231,14 @@ def test_installation_methods():
 
 def test_fixed_fixed_model_deviation_is_smaller():
     ff = dataclasses.replace(M, installation=Installation('fixed_fixed', 40e-6))
-    free = _run(M, '2', [10800.0], dx_m=0.002).deviation_um([0.8])[0, 0]
+    free_run = _run(M, '2', [10800.0], dx_m=0.002)
+    free = free_run.deviation_um([0.8])[0, 0]
     held = _run(ff, '2', [10800.0], dx_m=0.002).deviation_um([0.8])[0, 0]
+    # Eq 32 held at both ends: u(s) = E(s) - s / L * min(E(L), pre-stretch),
+    # nut middle at s = 0.46 + 0.8 + 0.06 = 1.32 m
+    free_end = 1e6 * free_run.growth_faces_m[-1, -1]
+    assert free_end < 40.0  # the 40 um pre-stretch is not used up
+    assert held == pytest.approx(free - 1.32 / 1.8 * free_end, abs=1e-3)  # about 4.702 um
     assert 0.0 < held < free - 10.0
 
 

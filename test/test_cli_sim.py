@@ -21,8 +21,10 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 
 from ballscrew_thermal.cli import main
+from ballscrew_thermal.core.params import BOUNDARY_OVERRIDES, default_config, load_conditions
 
 
 def test_simulate_writes_summary_and_plots(tmp_path, capsys):
@@ -78,6 +80,9 @@ def test_simulate_every_paper_condition(tmp_path, name):
     out = tmp_path / name
     assert main(['simulate', '--condition', name, '--dx', '0.004', '--out', str(out)]) == 0
     summary = json.loads((out / 'summary.json').read_text())
+    # the condition's boundary overrides (Table 4 for A, B) are the ones simulated
+    for key, value in load_conditions()[name].overrides.items():
+        assert summary['boundary'][key] == value, key
     duration = 5400.0 if name == '5' else 10800.0
     assert summary['t_s'][-1] == duration
     temps = np.array(summary['T_C'])
@@ -86,10 +91,42 @@ def test_simulate_every_paper_condition(tmp_path, name):
     assert (out / 'temperature_deviation.png').exists() and (out / 'sensors.png').exists()
 
 
+def test_simulate_table4_b_is_a_plus_the_nut_alone(tmp_path):
+    """
+    Superpose the heat sources: B - A equals a run with only their difference.
+
+    With fixed convection the model is linear in the heat fluxes, so A and B
+    must share motion and convection; the difference run N keeps both and
+    sets every heat flux to B's minus A's (the nut's alone, in Table 4).
+    """
+    data = yaml.safe_load(default_config('working_conditions.yaml').read_text())['conditions']
+    a, b = data['A'], data['B']
+    assert a['segments'] == b['segments']
+    assert set(a['overrides']) == set(b['overrides']) == set(BOUNDARY_OVERRIDES)
+    h_key = 'h_forced_w_per_m2_k'
+    assert a['overrides'][h_key] == b['overrides'][h_key]
+    diff = {k: b['overrides'][k] - a['overrides'][k] for k in BOUNDARY_OVERRIDES if k != h_key}
+    assert [k for k, v in diff.items() if v != 0.0] == ['q_nut_w_per_m2']
+    n = {'description': 'B - A', 'segments': b['segments'],
+         'overrides': {**diff, h_key: b['overrides'][h_key]}}
+    conditions = tmp_path / 'conditions.yaml'
+    conditions.write_text(yaml.safe_dump({'conditions': {'A': a, 'B': b, 'N': n}}))
+    runs = {}
+    for name in ('A', 'B', 'N'):
+        out = tmp_path / name
+        assert main(['simulate', '--condition', name, '--conditions', str(conditions),
+                     '--dx', '0.004', '--no-plots', '--out', str(out)]) == 0
+        runs[name] = json.loads((out / 'summary.json').read_text())
+    dev = {k: np.array(v['deviation_um']) for k, v in runs.items()}
+    rise = {k: np.array(v['T_C']) - 20.0 for k, v in runs.items()}
+    assert dev['N'][-1, -1] > 1.0  # the nut alone grows the screw noticeably
+    # summary values are rounded to 1e-4 um and 1e-5 K
+    np.testing.assert_allclose(dev['B'] - dev['A'], dev['N'], rtol=0, atol=5e-4)
+    np.testing.assert_allclose(rise['B'] - rise['A'], rise['N'], rtol=0, atol=5e-5)
+
+
 def test_simulate_runs_a_model_with_effects_as_it_is(tmp_path):
     """A model.yaml with effects (as close-loop writes it) changes what simulate reports."""
-    import yaml
-    from ballscrew_thermal.core.params import default_config
     data = yaml.safe_load(default_config('dk1200_x_axis.yaml').read_text())
     data['effects'] = {'structure_growth': {'coeff_um_per_m': 10.0, 'tau_s': 600.0},
                        'sensor_lag': {'tau_s': 300.0, 'gain': 0.5}}

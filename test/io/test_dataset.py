@@ -249,6 +249,24 @@ def test_missing_deviation_csv_and_bad_yaml(tmp_path: Path) -> None:
         load_dataset(root)
 
 
+def test_nonfinite_deviation_rows_dropped_and_counted(tmp_path: Path) -> None:
+    """A row with NaN/inf in any of the three columns is dropped and counted."""
+    text = ('stamp_s,target_m,deviation_um\n'
+            '1,0.0,1.0\n'
+            '1,0.4,nan\n'
+            '1,inf,2.0\n'
+            'nan,0.8,3.0\n'
+            '1,0.8,-inf\n'
+            '2,0.0,1.5\n')
+    ds = load_dataset(make_bag_dataset(tmp_path / 'ds', joints(), csv_text=text))
+    assert ds.dropped_nonfinite == {'deviation.csv': 4}
+    assert 'deviation.csv: dropped 4 row(s) with NaN/inf values' in ds.notes
+    assert [s.stamp_s for s in ds.sweeps] == [1.0, 2.0]
+    np.testing.assert_array_equal(ds.sweeps[0].target_m, [0.0])
+    np.testing.assert_array_equal(ds.sweeps[0].deviation_um, [1.0])
+    np.testing.assert_array_equal(ds.sweeps[1].deviation_um, [1.5])
+
+
 def test_csv_any_column_order_comments_extra_columns(tmp_path: Path) -> None:
     """Columns in any order, comments, extra columns, sweeps of different targets."""
     text = ('# interferometer export\n'

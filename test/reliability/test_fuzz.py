@@ -29,7 +29,7 @@ import importlib.util
 import math
 from pathlib import Path
 
-from hypothesis import given, HealthCheck, settings, strategies as st
+from hypothesis import example, given, HealthCheck, settings, strategies as st
 import numpy as np
 import yaml
 
@@ -92,11 +92,17 @@ def _loaded_or_refused(root: Path, name: str) -> None:
         assert name in str(err) or 'bag' in str(err)
     else:
         for sweep in ds.sweeps:
+            assert math.isfinite(sweep.stamp_s)
             assert np.all(np.isfinite(sweep.target_m))
+            assert np.all(np.isfinite(sweep.deviation_um))
+            assert sweep.target_m.shape == sweep.deviation_um.shape
 
 
 @SETTINGS
 @given(csv_texts())
+@example(CSV.replace(',5.4\n', ',nan\n'))  # the draw seldom makes one of these loadable
+@example(CSV.replace('2.0,0.4', 'inf,0.4'))
+@example(CSV.replace('0.0,3.3', '-inf,3.3'))
 def test_fuzzed_deviation_csv_is_loaded_or_refused_by_name(tmp_path_factory, text):
     root = dataset(tmp_path_factory)
     (root / 'deviation.csv').write_text(text)

@@ -24,6 +24,8 @@ from ballscrew_thermal.core.effects import simulate_effects
 from ballscrew_thermal.core.response import BOUNDARY_KEYS
 
 TABLE3 = (1788.6, 1027.3, 605.7, 67.2)
+# the values are recovered within 0.19 % (Table 3) and 0.26 % (moved truth): 2x margin
+RTOL = 5e-3
 
 
 @pytest.fixture(scope='module')
@@ -50,11 +52,11 @@ def test_superposition_matches_the_solver(machine, clean):  # noqa: ANN001
 def test_rsm_recovers_table3(clean):  # noqa: ANN001
     res = cal.rsm_calibrate(clean)
     got = [res.optimum.boundary[k] for k in BOUNDARY_KEYS]
-    assert np.allclose(got, TABLE3, rtol=0.03), got
+    assert np.allclose(got, TABLE3, rtol=RTOL), got
     assert res.r2[-1] > 0.99
     direct = cal.fit(clean)
     got_d = [direct.boundary[k] for k in BOUNDARY_KEYS]
-    assert np.allclose(got_d, TABLE3, rtol=0.03), got_d
+    assert np.allclose(got_d, TABLE3, rtol=RTOL), got_d
     # the optimum, checked by a real simulation, agrees with the superposition
     sim = cal.simulated_objective(clean[0].machine, res.optimum, clean[0].obs)
     assert sim == pytest.approx(res.optimum.per_dataset[0], rel=0.05)
@@ -62,7 +64,6 @@ def test_rsm_recovers_table3(clean):  # noqa: ANN001
 
 def test_rsm_moves_with_the_truth(machine, make_responses, plant_tools):  # noqa: ANN001
     """A plant with other boundary values is not answered with Table 3."""
-    import dataclasses
     from ballscrew_thermal.core import plant
     from ballscrew_thermal.core.params import load_conditions
     from ballscrew_thermal.core.response import observations_from_dataset, Responses
@@ -75,6 +76,9 @@ def test_rsm_moves_with_the_truth(machine, make_responses, plant_tools):  # noqa
         data = plant.run_plant(truth, short(conds[n]), {}, seed=20 + i, settings=settings)
         resp.append(Responses(machine, observations_from_dataset(plant.as_dataset(data),
                                                                  machine)))
-    got = [cal.rsm_calibrate(resp).optimum.boundary[k] for k in BOUNDARY_KEYS]
-    assert np.allclose(got, (2200.0, 1300.0, 800.0, 85.0), rtol=0.03), got
-    assert dataclasses.is_dataclass(truth)
+    res = cal.rsm_calibrate(resp)
+    got = [res.optimum.boundary[k] for k in BOUNDARY_KEYS]
+    assert np.allclose(got, (2200.0, 1300.0, 800.0, 85.0), rtol=RTOL), got
+    assert res.r2[-1] > 0.99
+    got_d = [cal.fit(resp).boundary[k] for k in BOUNDARY_KEYS]
+    assert np.allclose(got_d, (2200.0, 1300.0, 800.0, 85.0), rtol=RTOL), got_d

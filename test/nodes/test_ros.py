@@ -239,7 +239,8 @@ def test_replay_writes_all_outputs(tmp_path, capsys):
     traj = Trajectory.from_condition(cond, start_s=t0)
     t = t0 + np.arange(0.0, 600.0, 0.2)
     tt = t0 + np.arange(0.0, 600.0, 1.0)
-    temps = {s: (tt, 20.0 + 0.001 * (tt - t0)) for s in ('nut', 'ambient_1', 'unknown_x')}
+    temps = {s: (tt, 20.0 + 0.001 * (tt - t0)) for s in ('nut', 'unknown_x')}
+    temps['ambient_1'] = (tt, np.full(tt.size, 20.0))  # the boundary simulate assumes
     write_dataset(tmp_path / 'ds', joint_stamp_s=t, position_m=traj.position_m(t),
                   temperatures=temps, sweeps=([t0 + 600.0] * 2, [0.0, 0.8], [1.0, 2.0]))
     out = tmp_path / 'out'
@@ -254,6 +255,18 @@ def test_replay_writes_all_outputs(tmp_path, capsys):
                  'predicted/nut'):
         assert counts[f'/axis/thermal/{name}'] > 0
     assert {'/axis/joint_states', '/axis/temperature/nut', '/diagnostics'} <= topics
+    # what the bag holds last is the offline model of the same 600 s of motion
+    last = {m.topic: m.data for m in read_bag(out, topics=[
+        '/axis/thermal/offset', '/axis/thermal/temperature_profile'])}
+    ref = simulate(load_machine(), traj.shifted(-t0), [0.0, t[-1] - t0])
+    x_end = float(traj.position_m(t[-1]))
+    want_um = float(ref.deviation_um([x_end])[-1, 0])
+    assert want_um > 1.0
+    # the twin integrates the 5 Hz samples, simulate the exact motion: 0.11 um and 0.085 K
+    # apart here; the offset at the previous output's position would be 1.1 um off
+    assert last['/axis/thermal/offset'].data * 1e6 == pytest.approx(want_um, abs=0.25)
+    profile = np.asarray(last['/axis/thermal/temperature_profile'].data)
+    assert np.max(np.abs(profile - ref.temperature_c[-1])) < 0.15
     assert cli_main(['replay', str(tmp_path / 'ds'), '--out', str(out)]) == 1
     assert 'exists already' in capsys.readouterr().err
 

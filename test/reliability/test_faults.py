@@ -18,7 +18,7 @@ Faults of the live nodes (issue 5's "Faults" list), thermal_model in its own pro
 The fast tier shortens what the issue gives in real time: the 5-min silent
 sensor runs on sim time at 60x (``/clock`` from the test, 300 sim seconds in
 5 wall seconds). Kills are real SIGKILLs. The full disk is a 1 MB tmpfs
-(needs root; skipped otherwise), the read-only case a read-only remount of
+(needs root; skipped otherwise, but not under CI), the read-only case a read-only remount of
 it (or a mode-0555 directory when not root). The ``slow`` tests run the
 silent sensor in real time (5 min) and sqlite3 recording; the
 ``ballscrew-thermal stress --faults`` command prints the same figures.
@@ -27,6 +27,7 @@ silent sensor in real time (5 min) and sqlite3 recording; the
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
@@ -63,7 +64,9 @@ def test_recorder_sigkilled_loses_at_most_the_last_second(tmp_path):
 def test_full_or_read_only_disk(tmp_path, read_only):
     try:
         figures = faults.run_full_disk(tmp_path, read_only=read_only)
-    except PermissionError as err:
+    except PermissionError as err:  # no tmpfs mount here; CI has the rights: never skip there
+        if os.environ.get('CI'):
+            raise
         pytest.skip(str(err))
     check(figures)
     assert figures['recorder_exit_code'] == 1

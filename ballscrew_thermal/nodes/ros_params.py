@@ -24,8 +24,8 @@ it then builds the dataclass with
 checked once, and a bad value raises
 :class:`~ballscrew_thermal.core.errors.ParameterError` naming the node and
 the parameter. :func:`updated_params` checks values set while the node runs
-the same way.
-the parameter.
+the same way. A value given for a parameter the node does not have (a
+typo in a params file) is logged as a warning, since ROS ignores it.
 """
 
 from __future__ import annotations
@@ -118,9 +118,23 @@ def declare_params(node: Node, cls: type[T], dynamic: Collection[str] = ()) -> T
             value = param.value
         except (InvalidParameterTypeException, InvalidParameterValueException,
                 ParameterUninitializedException) as err:
-            raise ParameterError(f'{where}{fld.name}: {err}') from None
+            hint = (' (a floating-point value needs a decimal point, e.g. 1.0)'
+                    if hints[fld.name] is float
+                    and isinstance(err, InvalidParameterTypeException) else '')
+            raise ParameterError(f'{where}{fld.name}: {err}{hint}') from None
         values[fld.name] = _field_value(hints[fld.name], value)
+    for name in unknown_overrides(node):
+        node.get_logger().warning(
+            f'{where}{name} is set (params file or -p) but is not a parameter of this '
+            'node: ignored. A typo?')
     return from_mapping(cls, values, where)
+
+
+def unknown_overrides(node: Node) -> list[str]:
+    """Names given values for ``node`` (params files, ``-p``) that it has not declared."""
+    overrides = getattr(node, '_parameter_overrides', {})  # rclpy keeps them there
+    return sorted(name for name in overrides
+                  if not node.has_parameter(name) and not name.startswith('qos_overrides.'))
 
 
 def _field_value(hint: Any, value: Any) -> Any:

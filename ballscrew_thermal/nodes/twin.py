@@ -419,6 +419,11 @@ class Twin:
         #: screw coordinate of the deviation at axis position 0 (it moves with x one to one)
         self._s_at_x0 = float(deviation_positions_m(self.machine, 0.0))
         self._apply_limits()
+        for sensor in params.sensors:  # allowed by the data contract, but maybe a typo
+            if sensor not in KNOWN_SENSORS:
+                self._log('warn', f'{sensor}/unknown',
+                          f'sensor {sensor!r} is not one of Table 6 ({", ".join(KNOWN_SENSORS)})'
+                          ': its topic is monitored, the model neither uses nor predicts it')
 
     def _apply_limits(self) -> None:
         """Set what follows from the parameters' limits (at start and on reconfigure)."""

@@ -44,6 +44,7 @@ from ballscrew_thermal.core.params import load_conditions, load_machine
 from ballscrew_thermal.core.solver import simulate
 from ballscrew_thermal.io.bag import BagReader, read_bag
 from ballscrew_thermal.io.dataset import write_dataset
+from ballscrew_thermal.nodes.ros_params import unknown_overrides
 from ballscrew_thermal.nodes.thermal_model import ThermalModel
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -143,6 +144,16 @@ def test_bad_parameter_is_a_clear_error(ros):
         ThermalModel(parameter_overrides=[Parameter('dx_m', value=5.0)])
     with pytest.raises(ParameterError, match='solver'):
         ThermalModel(parameter_overrides=[Parameter('solver', value='magic')])
+    with pytest.raises(ParameterError, match=r'dx_m: .*INTEGER.*needs a decimal point'):
+        ThermalModel(parameter_overrides=[Parameter('dx_m', value=1)])
+    # a typo is not an error in ROS (the value is ignored), but the node says so
+    node = ThermalModel(parameter_overrides=[Parameter('min_step_sec', value=2.0),
+                                             Parameter('min_step_s', value=2.0)])
+    try:
+        assert unknown_overrides(node) == ['min_step_sec']
+        assert node.params.min_step_s == 2.0
+    finally:
+        node.destroy_node()
 
 
 def test_node_process_exits_1_on_bad_params(tmp_path):

@@ -136,6 +136,14 @@ def test_stale_inputs_are_reported():
     assert any('stale' in text for _, text in logs)
 
 
+def test_a_sensor_outside_table_6_is_monitored_with_a_warning():
+    """A misspelt sensor is not an error (the contract allows others), but it is said."""
+    twin, logs = make_twin(sensors=('front_bearin', 'ambient_1', 'ambient_2'))
+    assert [level for level, text in logs if "'front_bearin'" in text] == ['warn']
+    assert 'front_bearin' in twin.inputs and len(logs) == 1
+    assert make_twin()[1] == []
+
+
 def test_matches_simulate_and_bursts_are_buffered():
     machine = load_machine()
     cond = load_conditions()['2']

@@ -19,8 +19,9 @@ The ``ballscrew-thermal`` command line: one console script, subcommands.
 Each area of the package registers its subcommands from its own module in
 :mod:`ballscrew_thermal.commands` (``register(subparsers)``; each parser sets
 ``func(args) -> int``). Errors a user can cause (:class:`ThermalModelError`,
-bad arguments) print ``ERROR: ...`` on stderr and exit 1; logging is
-configured here and nowhere else.
+bad arguments, and an :class:`OSError` such as an ``--out`` that cannot be
+created) print ``ERROR: ...`` on stderr and exit 1; logging is configured here
+and nowhere else.
 """
 
 from __future__ import annotations
@@ -57,6 +58,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def os_error_message(exc: OSError) -> str:
+    """Name the file(s) of an OSError and what is wrong, e.g. ``out: File exists``."""
+    files = [str(f) for f in (exc.filename, exc.filename2) if f is not None]
+    if not files or not exc.strerror:
+        return str(exc)
+    return f'{" -> ".join(files)}: {exc.strerror}'
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     parser = build_parser()
@@ -67,6 +76,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except ThermalModelError as exc:
         print(f'ERROR: {exc}', file=sys.stderr)
+        return 1
+    except OSError as exc:
+        logging.getLogger(__name__).debug('traceback of the error below', exc_info=True)
+        print(f'ERROR: {os_error_message(exc)}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr)

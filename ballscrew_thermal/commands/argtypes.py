@@ -39,6 +39,9 @@ def time_list(text: str) -> list[float]:
     except ValueError:
         raise argparse.ArgumentTypeError(
             f'{text!r}: expected comma separated seconds, e.g. 1800,3600') from None
-    if not values or any(v < 0.0 or not math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f'{text!r}: times must be >= 0 s')
+    if not values:
+        raise argparse.ArgumentTypeError(
+            f'{text!r}: no times in the list; expected comma separated seconds, e.g. 1800,3600')
+    if any(v < 0.0 or not math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f'{text!r}: times must be finite and >= 0 s')
     return sorted(values)

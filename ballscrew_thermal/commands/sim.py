@@ -37,7 +37,7 @@ from ballscrew_thermal.core import effects
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import (
-    check_condition, Condition, load_conditions, load_machine, MachineModel)
+    check_cell_size, check_condition, Condition, load_conditions, load_machine, MachineModel)
 from ballscrew_thermal.core.solver import (
     DEFAULT_DT_S, DEFAULT_DX_M, Grid, ScrewModel, simulate, SimulationResult)
 
@@ -165,6 +165,7 @@ def summary_dict(run: ConditionRun, cond: Condition, args: argparse.Namespace
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``simulate``."""
     machine, cond = resolve_condition(args)
+    check_cell_size(args.dx, machine.screw.length_m, '--dx')
     if args.times is None:
         out_times = sorted({*np.arange(1800.0, cond.duration_s, 1800.0).tolist(),
                             cond.duration_s})
@@ -173,12 +174,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if len(out_times) < len(args.times):
             raise ParameterError(f'--times: condition {cond.name} lasts only '
                                  f'{cond.duration_s:g} s')
+    args.out.mkdir(parents=True, exist_ok=True)  # before the run: a bad --out fails at once
     t0 = time.perf_counter()
     run = run_condition(machine, cond, out_times, solver=args.solver, dx_m=args.dx,
                         dt_s=args.dt, progress=args.progress)
     res = run.result
     elapsed = time.perf_counter() - t0
-    args.out.mkdir(parents=True, exist_ok=True)
     summary = summary_dict(run, cond, args)
     summary['elapsed_s'] = round(elapsed, 4)
     (args.out / 'summary.json').write_text(json.dumps(summary, indent=1))

@@ -45,6 +45,10 @@ import yaml
 from ballscrew_thermal.core.errors import ParameterError
 
 PACKAGE_CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
+#: Plausible cell size of the FDM grid (``quantity(**CELL_SIZE_M, default=...)``).
+CELL_SIZE_M = {'unit': 'm', 'lo': 1e-4, 'hi': 0.2, 'doc': 'cell size of the FDM grid'}
+#: Most cells of a grid: the run time grows faster than the cell count.
+MAX_CELLS = 100_000
 
 
 def quantity(unit: str, lo: float, hi: float, doc: str, default: Any = dataclasses.MISSING,
@@ -300,7 +304,8 @@ def from_mapping(cls: type, data: Any, where: str) -> Any:
 
     """
     if not isinstance(data, Mapping):
-        raise ParameterError(f'{where}: expected a mapping of keys, got {data!r}')
+        at = where if where.endswith(': ') else f'{where}: '
+        raise ParameterError(f'{at}expected a mapping of keys, got {data!r}')
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(map(str, data)) - set(fields))
@@ -385,13 +390,19 @@ def _read_yaml(path: Path) -> Any:
         raise ParameterError(f'{path}: no such file') from None
     except IsADirectoryError:
         raise ParameterError(f'{path}: is a directory, expected a YAML file') from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f'{path}: not UTF-8 text (byte {exc.start}); '
+                             'expected a UTF-8 YAML file') from None
     try:
-        return yaml.safe_load(text)
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         at = f' at line {mark.line + 1}' if mark is not None else ''
         raise ParameterError(f'{path}: not valid YAML{at}: '
                              f'{getattr(exc, "problem", exc)}') from None
+    if data is None:
+        raise ParameterError(f'{path}: empty file, expected a mapping of keys')
+    return data
 
 
 def config_dirs() -> list[Path]:
@@ -438,8 +449,13 @@ def load_conditions(path: str | Path | None = None) -> dict[str, Condition]:
     path = Path(path) if path is not None else default_config('working_conditions.yaml')
     data = _read_yaml(path)
     where = f'{path}: '
-    if not isinstance(data, Mapping) or not isinstance(data.get('conditions'), Mapping):
+    if not isinstance(data, Mapping):
+        raise ParameterError(f'{where}expected a mapping with the key conditions, got {data!r}')
+    if 'conditions' not in data:
         raise ParameterError(f'{where}conditions: missing key (a mapping name -> condition)')
+    if not isinstance(data['conditions'], Mapping):
+        raise ParameterError(f'{where}conditions: expected a mapping name -> condition, '
+                             f'got {data["conditions"]!r}')
     unknown = sorted(set(data) - {'conditions'})
     if unknown:
         raise ParameterError(f'{where}unknown key {unknown[0]!r} (known: conditions)')
@@ -472,6 +488,18 @@ def load_conditions(path: str | Path | None = None) -> dict[str, Condition]:
             raise ParameterError(f'{key}.description: expected text')
         out[str(name)] = Condition(str(name), segments, description, checked)
     return out
+
+
+def check_cell_size(dx_m: float, length_m: float, where: str = 'dx_m') -> float:
+    """Check a cell size against :data:`CELL_SIZE_M` and :data:`MAX_CELLS`."""
+    dx_m = _check_number(dx_m, CELL_SIZE_M, where)
+    cells = round(length_m / dx_m)
+    if cells > MAX_CELLS:
+        raise ParameterError(
+            f'{where}: {dx_m:g} m cuts the {length_m:g} m screw into {cells} cells, more than '
+            f'{MAX_CELLS} (the run time grows faster than the cell count); use at least '
+            f'{length_m / MAX_CELLS:g} m')
+    return dx_m
 
 
 def check_condition(condition: Condition, machine: MachineModel, source: str = '') -> None:

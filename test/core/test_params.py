@@ -25,8 +25,8 @@ import yaml
 
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import (
-    check_condition, default_config, load_conditions, load_machine, machine_from_mapping,
-    machine_to_mapping)
+    check_cell_size, check_condition, default_config, load_conditions, load_machine,
+    machine_from_mapping, machine_to_mapping, MAX_CELLS)
 
 
 def test_bundled_machine_holds_the_paper_tables():
@@ -105,6 +105,27 @@ def test_missing_and_invalid_yaml_files(tmp_path):
         load_machine(bad)
 
 
+@pytest.mark.parametrize('load', [load_machine, load_conditions])
+@pytest.mark.parametrize('content, match', [
+    (b'\xff\xfe', r'm\.yaml: not UTF-8 text \(byte 0\)'),
+    (b'', r'm\.yaml: empty file, expected a mapping of keys$'),
+    (b'# only a comment\n', r'm\.yaml: empty file, expected a mapping of keys$'),
+])
+def test_unreadable_or_empty_yaml_files(tmp_path, load, content, match):
+    path = tmp_path / 'm.yaml'
+    path.write_bytes(content)
+    with pytest.raises(ParameterError, match=match):
+        load(path)
+
+
+def test_top_level_that_is_not_a_mapping_names_the_file_once(tmp_path):
+    path = tmp_path / 'list.yaml'
+    path.write_text('[1, 2]\n')
+    with pytest.raises(ParameterError) as err:
+        load_machine(path)
+    assert str(err.value) == f'{path}: expected a mapping of keys, got [1, 2]'
+
+
 def _conditions_file(tmp_path: Path, body: str) -> Path:
     path = tmp_path / 'conditions.yaml'
     path.write_text(textwrap.dedent(body))
@@ -141,6 +162,12 @@ def _conditions_file(tmp_path: Path, body: str) -> Path:
     ("""
      condition: {}
      """, r'conditions: missing key'),
+    ("""
+     conditions: 5
+     """, r'conditions: expected a mapping name -> condition, got 5$'),
+    ("""
+     - conditions
+     """, r"expected a mapping with the key conditions, got \['conditions'\]$"),
 ])
 def test_bad_conditions_file_is_refused_naming_file_and_key(tmp_path, body, match):
     path = _conditions_file(tmp_path, body)
@@ -157,6 +184,19 @@ def test_condition_beyond_the_travel_is_refused(tmp_path):
     cond = load_conditions(path)['far']
     with pytest.raises(ParameterError, match=r'far\.segments\[0\]\.p2_m: 0\.9 m is beyond'):
         check_condition(cond, load_machine(), f'{path}: ')
+
+
+def test_cell_size_is_bounded_in_size_and_in_cell_count():
+    assert check_cell_size(0.001, 1.8) == 0.001
+    assert check_cell_size(1e-4, 1.8) == 1e-4
+    with pytest.raises(ParameterError, match=r'--dx: 1e-06 m is outside the plausible range '
+                       r'0\.0001\.\.0\.2 m \(cell size of the FDM grid\)'):
+        check_cell_size(1e-6, 1.8, '--dx')
+    with pytest.raises(ParameterError, match='was it given in mm'):
+        check_cell_size(5.0, 1.8)
+    with pytest.raises(ParameterError, match=rf'dx_m: 0\.0001 m cuts the 15 m screw into '
+                       rf'150000 cells, more than {MAX_CELLS} .*use at least 0\.00015 m'):
+        check_cell_size(1e-4, 15.0)
 
 
 def test_overrides_replace_boundary_values():

@@ -657,11 +657,13 @@ def _load_metadata(bag: Path) -> dict[str, Any]:
         raise BagError(msg)
     try:
         text = metapath.read_text(encoding='utf8')
+    except PermissionError as err:
+        msg = f'{metapath}: cannot read: {err.strerror}.'
+        raise BagError(msg) from None
+    try:
         info = yaml.safe_load(text)['rosbag2_bagfile_information']
         files = [str(x) for x in info['relative_file_paths']]
         storage = str(info['storage_identifier'])
-    except PermissionError:
-        raise
     except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError) as err:
         msg = (f'{metapath} is not a valid rosbag2 metadata file ({err!r}); run '
                f'`ballscrew-thermal recover {bag}` to rebuild it.')
@@ -681,15 +683,30 @@ def _load_metadata(bag: Path) -> dict[str, Any]:
     return info
 
 
-def _storage_error(path: Path, err: BaseException) -> BagError:
-    text = str(err) or type(err).__name__
+def _storage_error(
+    path: Path, err: BaseException, what: str = '', bag: Path | None = None
+) -> BagError:
+    if isinstance(err, PermissionError):
+        return BagError(f'{path}: cannot read: {err.strerror}.')
+    text = f'{type(err).__name__}: {err}' if str(err) else type(err).__name__
     if path.suffix == '.mcap':
-        hint = 'truncated or incomplete MCAP file (its writer may have died)'
+        hint = 'truncated, incomplete or damaged MCAP file (its writer may have died)'
     elif path.suffix == '.db3':
         hint = 'truncated or corrupt sqlite3 database'
     else:
         hint = 'unreadable storage file'
-    return BagError(f'{path}: {hint}: {text}')
+    tail = f'; run `ballscrew-thermal recover {bag}` to salvage its messages' if bag else ''
+    return BagError(f'{path}: {hint}: {what}{text}{tail}')
+
+
+def _check_counts(path: Path, conns: Iterable[Any], read: dict[int, int], tail: str = '') -> None:
+    """Refuse a file that lists more messages than it yields (rosbags skips damaged chunks)."""
+    short = [f'{c.topic}: {read.get(c.id, 0)} of {c.msgcount}' for c in conns
+             if read.get(c.id, 0) < c.msgcount]
+    if short:
+        msg = (f'{path}: damaged storage file: it lists more messages than can be read '
+               f'({"; ".join(short)}){tail}')
+        raise BagError(msg)
 
 
 class BagReader:
@@ -707,7 +724,8 @@ class BagReader:
     ------
     BagError
         The path is not a bag directory, metadata.yaml is missing or
-        invalid, or a storage file is truncated; the message names the file.
+        invalid, or a storage file is truncated or damaged; the message names
+        the file.
 
     """
 
@@ -723,6 +741,9 @@ class BagReader:
             x['topic_metadata']['name']: x['topic_metadata']['type']
             for x in self.metadata.get('topics_with_message_count') or []
         }
+        #: storage file of the message yielded last and its index among the messages of
+        #: its topic in that file (for error messages)
+        self.position: tuple[Path, int] | None = None
 
     def __enter__(self) -> BagReader:
         """Return self."""
@@ -761,28 +782,34 @@ class BagReader:
         try:
             reader = Reader(path)
             reader.open()
-        except PermissionError:
+        except MemoryError:
             raise
-        except (ReaderError, OSError, sqlite3.Error, struct.error, ValueError,
-                AssertionError, IndexError, KeyError) as err:
-            raise _storage_error(path, err) from None
+        except Exception as err:  # rosbags raises assorted errors on damaged files
+            raise _storage_error(path, err, 'opening failed: ', self.path) from None
         try:
             conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
             if not conns:
                 return
             stream = reader.messages(connections=conns)
+            index = 0
+            read: dict[int, int] = {}
             while True:
                 try:
                     conn, stamp_ns, data = next(stream)
                 except StopIteration:
+                    _check_counts(path, conns, read, f'; run `ballscrew-thermal recover '
+                                  f'{self.path}` to salvage its messages')
                     return
-                except PermissionError:
+                except MemoryError:
                     raise
-                except (ReaderError, OSError, sqlite3.Error, struct.error, ValueError,
-                        AssertionError, IndexError, KeyError) as err:
-                    raise _storage_error(path, err) from None
+                except Exception as err:  # e.g. OverflowError on a garbled record size
+                    what = f'reading failed after {index} message(s): '
+                    raise _storage_error(path, err, what, self.path) from None
+                self.position = (path, read.get(conn.id, 0))
+                read[conn.id] = self.position[1] + 1
+                index += 1
                 if not raw:
-                    data = self._deserialize(path, conn.topic, conn.msgtype, data)
+                    data = self._deserialize(self.position, conn.topic, conn.msgtype, data)
                 yield BagMessage(conn.topic, conn.msgtype, stamp_ns, data)
         finally:
             with contextlib.suppress(Exception):
@@ -819,15 +846,48 @@ class BagReader:
         msg = f'{self.path}: no topic {topic}.'
         raise BagError(msg)
 
-    def _deserialize(self, path: Path, topic: str, msgtype: str, data: Any) -> Any:
+    def _deserialize(
+        self, position: tuple[Path, int], topic: str, msgtype: str, data: Any
+    ) -> Any:
         try:
             return self.typestore.deserialize_cdr(data, msgtype)
         except KeyError:
-            msg = f'{path}: topic {topic}: message type {msgtype} is not in the typestore.'
+            msg = (f'{position[0]}: topic {topic}: message type {msgtype} is not in the '
+                   'typestore.')
             raise BagError(msg) from None
         except Exception as err:  # rosbags raises assorted errors on bad CDR
-            msg = f'{path}: topic {topic}: cannot deserialise {msgtype}: {err}'
-            raise BagError(msg) from None
+            raise damaged_message_error(self.path, position, topic, err) from None
+
+
+def damaged_message_error(
+    bag: Path, position: tuple[Path, int], topic: str, err: BaseException
+) -> BagError:
+    """
+    Return the error for a message whose CDR bytes do not decode.
+
+    Parameters
+    ----------
+    bag
+        The bag directory.
+    position
+        Storage file and index of the message among those of its topic in it
+        (``BagReader.position``).
+    topic
+        The message's topic.
+    err
+        What the decoder raised.
+
+    Returns
+    -------
+    BagError
+        Names the file, topic and message and says how to get past it.
+
+    """
+    path, index = position
+    return BagError(
+        f'{path}: topic {topic}: message {index} of the topic in this file cannot be '
+        f'decoded ({err}); the file is damaged: run `ballscrew-thermal recover {bag}`, '
+        'which sets it aside and keeps the messages that decode.')
 
 
 #: Durations that mean infinite: RMW_DURATION_INFINITE and the values of Foxy RMWs.
@@ -992,8 +1052,22 @@ class _Salvaged(NamedTuple):
     messages: list[tuple[str, int, bytes]]
 
 
+def _checkable(typestore: Typestore, msgtype: str, rihs01: str) -> bool:
+    """Whether the typestore decodes a type as it was recorded (same hash, if known)."""
+    return msgtype in typestore.types and (
+        not rihs01.startswith('RIHS01_') or rihs01 == typestore.hash_rihs01(msgtype))
+
+
+def _decodes(typestore: Typestore, msgtype: str, data: Any) -> bool:
+    try:
+        typestore.deserialize_cdr(data, msgtype)
+    except Exception:  # rosbags raises assorted errors on bad CDR
+        return False
+    return True
+
+
 def _scan_complete(path: Path, typestore: Typestore) -> tuple[_FileInfo, list[_TopicMeta]]:
-    """Read one complete storage file fully; BagError if it is not complete."""
+    """Read and decode one storage file fully; BagError if it is not complete or damaged."""
     try:
         reader = Reader(path)
         reader.open()
@@ -1004,9 +1078,19 @@ def _scan_complete(path: Path, typestore: Typestore) -> tuple[_FileInfo, list[_T
     try:
         counts: dict[str, int] = {}
         start, end = 2**63 - 1, 0
-        for conn, stamp_ns, _ in reader.messages():
+        checked: dict[int, bool] = {}
+        read: dict[int, int] = {}
+        for conn, stamp_ns, data in reader.messages():
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            index = read.get(conn.id, 0)
+            read[conn.id] = index + 1
             start, end = min(start, stamp_ns), max(end, stamp_ns)
+            if conn.id not in checked:
+                checked[conn.id] = _checkable(typestore, conn.msgtype, conn.digest)
+            if checked[conn.id] and not _decodes(typestore, conn.msgtype, data):
+                msg = f'{path}: topic {conn.topic}: message {index} does not decode'
+                raise BagError(msg)
+        _check_counts(path, reader.connections, read)
         metas = []
         for conn in reader.connections:
             rihs01 = conn.digest if conn.digest.startswith('RIHS01_') else ''
@@ -1014,7 +1098,7 @@ def _scan_complete(path: Path, typestore: Typestore) -> tuple[_FileInfo, list[_T
                 rihs01 = typestore.hash_rihs01(conn.msgtype)
             qos = tuple(getattr(conn.ext, 'offered_qos_profiles', ()) or ())
             metas.append(_TopicMeta(conn.topic, conn.msgtype, rihs01, qos))
-    except PermissionError:
+    except (PermissionError, BagError):
         raise
     except Exception as err:
         raise _storage_error(path, err) from None
@@ -1135,9 +1219,12 @@ def _salvage_sqlite3(path: Path) -> _Salvaged:
 
 def _write_salvaged(
     salvaged: _Salvaged, target: Path, storage: str, typestore: Typestore
-) -> tuple[int, list[str]]:
-    """Write salvaged messages to a complete storage file; return count, lost topics."""
+) -> tuple[int, list[str], int]:
+    """Write salvaged messages that decode to a complete file; return count, lost, damaged."""
     lost = []
+    damaged = 0
+    checkable = {topic: meta[0] for topic, meta in salvaged.topics.items()
+                 if _checkable(typestore, meta[0], meta[2])}
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         bag = Path(tmp) / target.stem
         writer = BagWriter(bag, storage=storage, split_s=1e9, fsync=True,
@@ -1153,13 +1240,15 @@ def _write_salvaged(
                 writer.add_topic(topic, msgtype, offered_qos=qos,
                                  msgdef=msgdef or None, rihs01=rihs01 or None)
             for topic, stamp_ns, data in sorted(salvaged.messages, key=lambda m: m[1]):
-                if topic in writer.topics:
+                if topic in checkable and not _decodes(typestore, checkable[topic], data):
+                    damaged += 1
+                elif topic in writer.topics:
                     writer.write(topic, stamp_ns, data)
                     count += 1
         if count:
             produced = bag / f'{bag.name}_0{STORAGE_SUFFIX[storage]}'
             os.replace(produced, target)
-    return count, lost
+    return count, lost, damaged
 
 
 def _move_aside(bag: Path, piece: Path, report: list[str], why: str) -> None:
@@ -1183,9 +1272,12 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
     """
     Make a bag whose writer died readable again.
 
-    Salvages the messages of incomplete storage files (the partial split under
-    ``.writing/``, a truncated MCAP, an uncommitted sqlite3 database) into new,
-    complete files, moves every incomplete or unreadable original into
+    Salvages the messages of incomplete or damaged storage files (the partial
+    split under ``.writing/``, a truncated MCAP, an uncommitted sqlite3
+    database, a file with fewer messages than its summary lists or with a
+    message of a known type that does not decode) into new, complete files,
+    leaving out messages that do not decode; moves
+    every incomplete, damaged or unreadable original into
     ``<bag>/set_aside/`` (listed in ``set_aside/REPORT.txt`` and logged as
     warnings; nothing is deleted), and rebuilds ``metadata.yaml`` from the
     complete storage files present. The previous metadata.yaml, if any, is
@@ -1261,8 +1353,8 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
         target = bag / storage_file.name
         if piece == storage_file or target.exists():
             target = bag / f'{storage_file.stem}_salvaged{suffix}'
-        count, lost = _write_salvaged(salvaged, target, storage, typestore)
-        why = 'incomplete storage file'
+        count, lost, damaged = _write_salvaged(salvaged, target, storage, typestore)
+        why = 'incomplete or damaged storage file'
         if count:
             why += f', {count} message(s) salvaged into {target.name}'
             info, metas = _scan_complete(target, typestore)
@@ -1271,6 +1363,8 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
                 _add_topic_meta(topics, meta)
         else:
             why += ', no message could be salvaged'
+        if damaged:
+            why += f'; {damaged} damaged message(s) that do not decode left out'
         if lost:
             why += f'; topics of unknown type not salvaged: {", ".join(lost)}'
         for extra in ('-journal', '-wal', '-shm'):

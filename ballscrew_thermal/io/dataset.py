@@ -50,7 +50,8 @@ import numpy as np
 import yaml
 
 from ballscrew_thermal.core.errors import DatasetError
-from ballscrew_thermal.io.bag import BagReader, BagWriter, jazzy_typestore
+from ballscrew_thermal.io.bag import (
+    BagReader, BagWriter, damaged_message_error, jazzy_typestore)
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -70,6 +71,11 @@ KNOWN_SENSORS = (
     'front_bearing', 'rear_bearing', 'nut', 'motor', 'slide', 'beam', 'ambient_1', 'ambient_2',
 )
 DEVIATION_COLUMNS = ('stamp_s', 'target_m', 'deviation_um')
+#: A sweep's stamp_s is on the clock of header.stamp (the contract), but may lie
+#: outside the recording (a cool-down sweep after it stopped): the model takes the
+#: axis at rest there. Farther out than the recording's own length, and this [s],
+#: it is on another clock (milliseconds, another epoch) and is refused.
+SWEEP_OUTSIDE_MAX_S = 3600.0
 
 _HEAD = struct.Struct('<iII')  # stamp.sec, stamp.nanosec, len(frame_id)
 _U32 = struct.Struct('<I')
@@ -300,6 +306,8 @@ class _Loader:
         self.notes: list[str] = []
         self.dropped: dict[str, int] = {}
         self.out_of_order: dict[str, int] = {}
+        self.sweep_lines: list[int] = []  # first line of each sweep in deviation.csv
+        self.reader: BagReader | None = None
 
     def note_drop(self, where: str, count: int, what: str) -> None:
         if count:
@@ -307,7 +315,7 @@ class _Loader:
             self.notes.append(f'{where}: dropped {count} {what}')
 
     def read_bag(self) -> tuple[dict[str, Any], dict[str, TemperatureSeries], list[str]]:
-        reader = BagReader(self.bag)
+        reader = self.reader = BagReader(self.bag)
         topics = reader.topics
         if JOINT_TOPIC not in topics:
             msg = (f'{self.bag}: no {JOINT_TOPIC} topic (topics: '
@@ -386,8 +394,8 @@ class _Loader:
         try:
             return decode(*args)
         except Exception as err:  # rosbags raises assorted errors on bad CDR
-            msg = f'{self.bag}: topic {topic}: cannot decode a message: {err}'
-            raise DatasetError(msg) from None
+            assert self.reader is not None and self.reader.position is not None
+            raise damaged_message_error(self.bag, self.reader.position, topic, err) from None
 
     def joint_arrays(self, rows: list[tuple[int, int, float, float]]) -> dict[str, Any]:
         table = np.array(rows, dtype=np.float64)
@@ -445,9 +453,7 @@ class _Loader:
             msg = f'{self.root}: no deviation.csv (the data contract requires it).'
             raise DatasetError(msg)
         try:
-            text = path.read_text(encoding='utf8')
-        except PermissionError:
-            raise
+            text = path.read_text(encoding='utf-8-sig')  # Excel starts its CSV with a BOM
         except (OSError, UnicodeDecodeError) as err:
             msg = f'{path}: cannot read: {err}'
             raise DatasetError(msg) from None
@@ -495,6 +501,7 @@ class _Loader:
             raise DatasetError(msg)
         starts = np.flatnonzero(np.r_[True, np.diff(values[:, 0]) != 0.0])
         ends = np.r_[starts[1:], values.shape[0]]
+        self.sweep_lines = [int(linenos[a:b].min()) for a, b in zip(starts, ends)]
         return tuple(
             Sweep(float(values[a, 0]), values[a:b, 1].copy(), values[a:b, 2].copy())
             for a, b in zip(starts, ends))
@@ -504,10 +511,13 @@ class _Loader:
         if not path.exists():
             return '', None
         try:
-            content = yaml.safe_load(path.read_text(encoding='utf8'))
-        except PermissionError:
-            raise
-        except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+            text = path.read_text(encoding='utf8')
+        except (OSError, UnicodeDecodeError) as err:
+            msg = f'{path}: cannot read: {err}'
+            raise DatasetError(msg) from None
+        try:
+            content = yaml.safe_load(text)
+        except yaml.YAMLError as err:
             msg = f'{path}: not valid YAML: {err}'
             raise DatasetError(msg) from None
         if content is None:
@@ -524,6 +534,26 @@ class _Loader:
             msg = f'{path}: machine_file must be a file name, got {type(machine).__name__}.'
             raise DatasetError(msg)
         return description, machine
+
+    def check_sweeps(self, sweeps: Sequence[Sweep], stamps: Sequence[FloatArray]) -> None:
+        """Note sweeps outside the span of the bag's header.stamp values; refuse far ones."""
+        low = min(float(s[0]) for s in stamps if s.size)
+        high = max(float(s[-1]) for s in stamps if s.size)
+        limit = max(SWEEP_OUTSIDE_MAX_S, high - low)
+        csv = self.root / 'deviation.csv'
+        for sweep, line in zip(sweeps, self.sweep_lines):
+            if low <= sweep.stamp_s <= high:
+                continue
+            side = 'before' if sweep.stamp_s < low else 'after'
+            distance = low - sweep.stamp_s if side == 'before' else sweep.stamp_s - high
+            where = (f'{csv}: line {line}: sweep at stamp_s {sweep.stamp_s!r} is '
+                     f'{distance:.6g} s {side} the header.stamp values of {self.bag} '
+                     f'[{low!r}, {high!r}]')
+            if distance > limit:
+                msg = (f'{where}, farther than the recording is long (or {limit:g} s): '
+                       "stamp_s must be seconds on the bag's clock.")
+                raise DatasetError(msg)
+            self.notes.append(f'{where}: the axis is taken at rest there')
 
 
 def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x') -> Dataset:
@@ -561,6 +591,8 @@ def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x') -> Dataset:
     description, machine_file = loader.read_description()
     sweeps = loader.read_deviation()
     joint_data, temperatures, skipped = loader.read_bag()
+    loader.check_sweeps(sweeps, [joint_data['joint_stamp_s']]
+                        + [s.stamp_s for s in temperatures.values()])
     return Dataset(
         path=root,
         temperatures=temperatures,

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import random
 import signal
 import subprocess
 import sys
@@ -281,6 +282,53 @@ def test_recover_partial_split_in_writing_dir(tmp_path: Path, storage: str) -> N
     # the 'late' messages repeat the stamps of the first ten, salvaged from the partial file
     assert sorted(stamps) == sorted(2 * [10**18 + k * 10**9 for k in range(10)])
     assert 'salvaged' in (bag / 'set_aside' / 'REPORT.txt').read_text()
+
+
+DAMAGE = {  # seed of the 5000 random bytes: how rosbags fails on them
+    3: 'reading failed after 0 message.*OverflowError',  # a record length garbled
+    0: 'it lists more messages than can be read .*: \\d+ of 2000',  # silently skipped
+}
+
+
+@pytest.mark.parametrize(('seed', 'failure'), DAMAGE.items())
+def test_damaged_mcap_named_and_recovered(tmp_path: Path, seed: int, failure: str) -> None:
+    """Random bytes in the middle of an MCAP: a BagError naming it; recover keeps what decodes."""
+    bag = tmp_path / 'bag'
+    with BagWriter(bag, split_s=1e9) as writer:
+        writer.add_topic('/axis/temperature/nut', TEMPERATURE)
+        for k in range(2000):
+            writer.write('/axis/temperature/nut', 10**18 + k * 10**9,
+                         temperature_msg(10**18 + k * 10**9, float(k)))
+    (victim,) = bag.glob('*.mcap')
+    data = bytearray(victim.read_bytes())
+    data[len(data) // 2:len(data) // 2 + 5000] = random.Random(seed).randbytes(5000)
+    victim.write_bytes(data)
+    with pytest.raises(BagError, match=f'{victim}: .*{failure}.*ballscrew-thermal recover'):
+        list(read_bag(bag))
+    recover_bag(bag)
+    assert 'damaged' in (bag / 'set_aside' / 'REPORT.txt').read_text()
+    values = [m.data.temperature for m in read_bag(bag)]
+    assert 1000 < len(values) < 2000
+    # the message the garbage starts in may keep its header and decode to a wrong value
+    assert sum(v != k for k, v in enumerate(values)) <= 1
+
+
+def test_unreadable_metadata_and_storage_named(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No read permission on metadata.yaml or a storage file: a BagError naming it."""
+    bag = tmp_path / 'bag'
+    write_small_bag(bag, 'mcap', count=3, split_s=1e9)
+
+    def denied(*args: object, **kwargs: object) -> None:
+        raise PermissionError(13, 'Permission denied')
+
+    monkeypatch.setattr('ballscrew_thermal.io.bag.Reader', denied)
+    with pytest.raises(BagError, match='bag_0.mcap: cannot read: Permission denied'):
+        list(read_bag(bag))
+    monkeypatch.setattr(Path, 'read_text', denied)  # root may read anything: no chmod
+    with pytest.raises(BagError, match='metadata.yaml: cannot read: Permission denied'):
+        BagReader(bag)
 
 
 def test_recover_refusals(tmp_path: Path) -> None:

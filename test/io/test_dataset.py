@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+import re
 import time
 
 from hypothesis import given, settings, strategies as st
@@ -25,7 +26,7 @@ import numpy as np
 import pytest
 
 from ballscrew_thermal.core.errors import BagError, DatasetError
-from ballscrew_thermal.io.bag import BagWriter, jazzy_typestore
+from ballscrew_thermal.io.bag import BagWriter, jazzy_typestore, recover_bag
 from ballscrew_thermal.io.dataset import (
     _slow_joint_state, _slow_temperature, decode_joint_state, decode_temperature,
     KNOWN_SENSORS, load_dataset, write_dataset)
@@ -123,7 +124,7 @@ def make_bag_dataset(root: Path, messages, csv_text: str | None = None) -> Path:
             writer.add_topic(topic, msgtype)
             writer.write(topic, 10**18 + k, msg)
     if csv_text is None:
-        csv_text = 'stamp_s,target_m,deviation_um\n1.0,0.0,1.0\n'
+        csv_text = f'stamp_s,target_m,deviation_um\n{T0!r},0.0,1.0\n'
     (root / 'deviation.csv').write_text(csv_text)
     return root
 
@@ -251,17 +252,18 @@ def test_missing_deviation_csv_and_bad_yaml(tmp_path: Path) -> None:
 
 def test_nonfinite_deviation_rows_dropped_and_counted(tmp_path: Path) -> None:
     """A row with NaN/inf in any of the three columns is dropped and counted."""
+    a, b = T0, T0 + 0.2
     text = ('stamp_s,target_m,deviation_um\n'
-            '1,0.0,1.0\n'
-            '1,0.4,nan\n'
-            '1,inf,2.0\n'
+            f'{a},0.0,1.0\n'
+            f'{a},0.4,nan\n'
+            f'{a},inf,2.0\n'
             'nan,0.8,3.0\n'
-            '1,0.8,-inf\n'
-            '2,0.0,1.5\n')
+            f'{a},0.8,-inf\n'
+            f'{b},0.0,1.5\n')
     ds = load_dataset(make_bag_dataset(tmp_path / 'ds', joints(), csv_text=text))
     assert ds.dropped_nonfinite == {'deviation.csv': 4}
     assert 'deviation.csv: dropped 4 row(s) with NaN/inf values' in ds.notes
-    assert [s.stamp_s for s in ds.sweeps] == [1.0, 2.0]
+    assert [s.stamp_s for s in ds.sweeps] == [a, b]
     np.testing.assert_array_equal(ds.sweeps[0].target_m, [0.0])
     np.testing.assert_array_equal(ds.sweeps[0].deviation_um, [1.0])
     np.testing.assert_array_equal(ds.sweeps[1].deviation_um, [1.5])
@@ -269,18 +271,87 @@ def test_nonfinite_deviation_rows_dropped_and_counted(tmp_path: Path) -> None:
 
 def test_csv_any_column_order_comments_extra_columns(tmp_path: Path) -> None:
     """Columns in any order, comments, extra columns, sweeps of different targets."""
+    a, b = T0 + 0.1, T0 + 0.2
     text = ('# interferometer export\n'
             'note , deviation_um,stamp_s,target_m\n'
-            'a,1.5,100.0,0.2\n'
+            f'a,1.5,{a},0.2\n'
             '# mid comment\n'
-            'b,1.0,100.0,0.0\n'
-            'c,2.0,200.0,0.1\n')
+            f'b,1.0,{a},0.0\n'
+            f'c,2.0,{b},0.1\n')
     ds = load_dataset(make_bag_dataset(tmp_path / 'ds', joints(), csv_text=text))
-    assert [s.stamp_s for s in ds.sweeps] == [100.0, 200.0]
+    assert [s.stamp_s for s in ds.sweeps] == [a, b]
     np.testing.assert_array_equal(ds.sweeps[0].target_m, [0.0, 0.2])
     np.testing.assert_array_equal(ds.sweeps[0].deviation_um, [1.0, 1.5])
     np.testing.assert_array_equal(ds.sweeps[1].target_m, [0.1])
     assert ds.description == '' and ds.machine_file is None
+
+
+def test_csv_with_utf8_bom(tmp_path: Path) -> None:
+    """A byte-order mark before the header (Excel writes one) is not part of 'stamp_s'."""
+    root = make_bag_dataset(tmp_path / 'ds', joints())
+    csv_path = root / 'deviation.csv'
+    csv_path.write_bytes(b'\xef\xbb\xbf' + csv_path.read_bytes())
+    assert load_dataset(root).sweeps[0].stamp_s == T0
+
+
+def test_unreadable_files_named(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """No read permission on deviation.csv or dataset.yaml: a DatasetError naming the file."""
+    root = write_dataset(tmp_path / 'ds', **sample_arrays())
+    read_text = Path.read_text
+    denied = set()
+
+    def guarded(self: Path, *args, **kwargs) -> str:
+        if self.name in denied:  # root may read anything: no chmod
+            raise PermissionError(13, 'Permission denied', str(self))
+        return read_text(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, 'read_text', guarded)
+    for name in ('deviation.csv', 'dataset.yaml'):
+        denied.add(name)
+        with pytest.raises(DatasetError, match=f'{name}: cannot read: .*Permission denied'):
+            load_dataset(root)
+
+
+def test_sweep_outside_the_bag_noted_or_refused(tmp_path: Path) -> None:
+    """
+    A sweep outside the recording loads with a note; one on another clock is refused.
+
+    The contract puts stamp_s on the bag's clock, not inside the recording: a
+    cool-down sweep after the last message is valid (the axis is taken at
+    rest). Farther out than the recording is long, and an hour, it is not the
+    bag's clock (a 1e9 s typo once asked calibrate for 268 GiB).
+    """
+    cooling = [('/axis/temperature/nut', TEMP, temperature(T0 + k, 'nut', 20.0))
+               for k in (0.0, 300.0, 600.0)]  # joint states end at T0 + 0.4
+    head = 'stamp_s,target_m,deviation_um\n'
+    span = rf'the header.stamp values of \S+/bag \[{T0!r}, {T0 + 600.0!r}\]'
+    ok = f'{head}{T0},0.0,0.0\n{T0 + 600},0.0,1.0\n{T0 + 600 + 2000},0.0,0.9\n'
+    ds = load_dataset(make_bag_dataset(tmp_path / 'ok', joints() + cooling, csv_text=ok))
+    assert [s.stamp_s - T0 for s in ds.sweeps] == [0.0, 600.0, 2600.0]
+    notes = [n for n in ds.notes if 'sweep' in n]  # the sweep at T0 + 600 is inside
+    assert len(notes) == 1
+    assert re.search(rf'line 4: sweep .* is 2000 s after {span}: the axis is taken at rest',
+                     notes[0])
+    late = f'{head}{T0},0.0,0.0\n{T0 + 1e9},0.0,1.0\n{T0 + 1e9},0.4,1.0\n'
+    with pytest.raises(DatasetError, match=rf'deviation.csv: line 3: sweep at stamp_s '
+                       rf'{T0 + 1e9!r} is 9\.99999e\+08 s after {span}, farther than'):
+        load_dataset(make_bag_dataset(tmp_path / 'late', joints() + cooling, csv_text=late))
+    early = f'{head}{T0 - 3601},0.0,0.0\n{T0},0.0,1.0\n'
+    with pytest.raises(DatasetError, match=f'line 2: .* is 3601 s before {span}'):
+        load_dataset(make_bag_dataset(tmp_path / 'early', joints() + cooling, csv_text=early))
+
+
+def test_undecodable_message_named_and_recovered(tmp_path: Path) -> None:
+    """A message that does not decode names file, topic and index; recover sets it aside."""
+    garbage = b'\x00\x01\x00\x00' + bytes(8) + b'\xff\xff\xff\x7f'  # frame_id of 2 GB
+    msgs = joints(5)
+    msgs.insert(2, ('/axis/joint_states', JS, garbage))
+    root = make_bag_dataset(tmp_path / 'ds', msgs)
+    with pytest.raises(BagError, match=r'bag_0.mcap: topic /axis/joint_states: message 2 of '
+                       r'the topic in this file cannot be decoded .*ballscrew-thermal recover'):
+        load_dataset(root)
+    recover_bag(root / 'bag')
+    assert load_dataset(root).joint_stamp_s.size == 5
 
 
 names = st.lists(st.text(alphabet='abcxyz_', min_size=0, max_size=6), max_size=4)

@@ -48,7 +48,9 @@ _SPEC.loader.exec_module(params_fuzz)
 SETTINGS = settings(max_examples=150, derandomize=True, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow,
                                            HealthCheck.function_scoped_fixture])
-CSV = 'stamp_s,target_m,deviation_um\n1.0,0.0,3.1\n1.0,0.4,5.4\n2.0,0.0,3.3\n2.0,0.4,5.6\n'
+# sweeps on the clock of the data set's bag (T0 = 1.7e9 s)
+CSV = ('stamp_s,target_m,deviation_um\n1700000001.0,0.0,3.1\n1700000001.0,0.4,5.4\n'
+       '1700000002.0,0.0,3.3\n1700000002.0,0.4,5.6\n')
 CELLS = st.one_of(st.sampled_from(['', 'nan', 'inf', '-1e400', 'x', '1.0', ' 2 ', '#', '"']),
                   st.text(alphabet='0123456789.,-e#x\n ', max_size=6))
 CDR = _Messages()
@@ -101,7 +103,7 @@ def _loaded_or_refused(root: Path, name: str) -> None:
 @SETTINGS
 @given(csv_texts())
 @example(CSV.replace(',5.4\n', ',nan\n'))  # the draw seldom makes one of these loadable
-@example(CSV.replace('2.0,0.4', 'inf,0.4'))
+@example(CSV.replace('1700000002.0,0.4', 'inf,0.4'))
 @example(CSV.replace('0.0,3.3', '-inf,3.3'))
 def test_fuzzed_deviation_csv_is_loaded_or_refused_by_name(tmp_path_factory, text):
     root = dataset(tmp_path_factory)

@@ -35,7 +35,8 @@ import numpy as np
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import (
-    check_condition, default_config, load_conditions, load_machine, option, quantity)
+    CELL_SIZE_M, check_condition, default_config, load_conditions, load_machine, option,
+    quantity)
 from ballscrew_thermal.core.solver import ScrewModel, SENSORS
 
 #: Sensors whose reading is the ambient temperature.
@@ -78,7 +79,7 @@ class SimParams:
     wait_for_subscribers: int = option(
         'start the condition once the JointState topic has this many subscribers', 0)
     solver: str = option("plant FDM solver: 'implicit' or 'explicit'", 'implicit')
-    dx_m: float = quantity('m', 1e-4, 0.2, 'plant cell size', default=0.001)
+    dx_m: float = quantity(**{**CELL_SIZE_M, 'doc': 'plant cell size'}, default=0.001)
     dt_s: float = quantity('s', 1e-3, 3600.0, 'largest plant time step', default=60.0)
 
     def __post_init__(self) -> None:

@@ -68,7 +68,8 @@ from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
 from ballscrew_thermal.core.params import (
-    from_mapping, load_machine, machine_to_mapping, MachineModel, option, quantity)
+    CELL_SIZE_M, from_mapping, load_machine, machine_to_mapping, MachineModel, option,
+    quantity)
 from ballscrew_thermal.core.solver import Grid, ScrewModel, SENSORS, SOLVERS
 from ballscrew_thermal.io.dataset import (
     decode_joint_state, decode_temperature, KNOWN_SENSORS)
@@ -110,7 +111,7 @@ class TwinParams:
 
     machine_file: str = option("machine parameter file ('' = the package's DK-1200 X axis)", '')
     solver: str = option("FDM solver: 'implicit' or 'explicit'", 'implicit')
-    dx_m: float = quantity('m', 1e-4, 0.2, 'cell size of the FDM grid', default=0.001)
+    dx_m: float = quantity(**CELL_SIZE_M, default=0.001)
     dt_s: float = quantity('s', 1e-3, 3600.0, 'largest model time step', default=60.0)
     theta: float = quantity('1', 0.5, 1.0, 'implicitness (0.5 Crank-Nicolson, 1 backward Euler)',
                             default=0.5)

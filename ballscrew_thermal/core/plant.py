@@ -22,6 +22,13 @@ chain of the data contract: bearing and nut sensors on 1 Hz with Gaussian
 noise and quantisation, ambient sensors, one sensor dropout, joint states at
 5 Hz and interferometer sweeps with noise. The machine starts cold at a
 random ambient. Nothing of the truth is written into the data set.
+
+Injected parameters must be plausible (:func:`check_injected`): a library
+effect's within its ``EffectSpec.bounds`` (the range the loop fits: a drift
+of 5 degC/h is 17 K over a 3.5-h run, beyond any workshop), a hot spot on the
+screw ``[0, screw.length_m]`` with a width up to the screw's length and at
+most the library's largest extra heat (``motor_heat``'s 50 W, six times
+the largest source: the nut's 606 W/m^2 of Table 3 over its 0.014 m^2).
 """
 
 from __future__ import annotations
@@ -95,6 +102,28 @@ def parse_effects(text: str) -> dict[str, dict[str, float]]:
     return out
 
 
+def check_injected(machine: MachineModel, effects: Mapping[str, Mapping[str, float]],
+                   where: str = '--effects') -> None:
+    """Raise :class:`ParameterError` for an injected parameter that is not plausible."""
+    length = machine.screw.length_m
+    p_lo, p_hi = REGISTRY['motor_heat'].bounds[0]
+    undeclared = {'hot_spot': {
+        's_m': (0.0, length, f'the screw 0..{length:g} m (screw.length_m)'),
+        'width_m': (1e-6, length, f'1e-06..{length:g} m (up to the screw length)'),
+        'power_w': (p_lo, p_hi, f'{p_lo:g}..{p_hi:g} W (as motor_heat.power_w)')}}
+    for name, params in effects.items():
+        if name in REGISTRY:
+            spec = REGISTRY[name]
+            bounds = {k: (lo, hi, f'the plausible {lo:g}..{hi:g} (the range the loop fits)')
+                      for k, (lo, hi) in zip(spec.params, spec.bounds)}
+        else:
+            bounds = undeclared.get(name, {})
+        for key, value in params.items():
+            if key in bounds and not bounds[key][0] <= value <= bounds[key][1]:  # NaN too
+                raise ParameterError(f'{where}: {name}.{key} = {value:g} is outside '
+                                     f'{bounds[key][2]}')
+
+
 def _hot_spot(trajectory: Trajectory, p: Mapping[str, float]
               ) -> Callable[[FloatArray], Callable[[float, float], FloatArray]]:
     """Heat of ``power_w`` spread uniformly over ``s_m +- width_m / 2`` while running."""
@@ -122,6 +151,7 @@ def run_plant(machine: MachineModel, condition: Condition,
     effects = dict(effects or {})
     known = {k: v for k, v in effects.items() if k in REGISTRY}
     check_effects(known, '--effects')
+    check_injected(machine, effects)
     ambient0 = machine.ambient_c + float(rng.uniform(-2.0, 2.0))
     truth = dataclasses.replace(condition.apply(machine), effects=known, ambient_c=ambient0,
                                 initial_c=None)

@@ -40,7 +40,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import functools
 import math
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -49,8 +49,9 @@ from scipy.linalg import lapack
 
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
 from ballscrew_thermal.core.effects import Activity, front_end_cells, hat_basis
-from ballscrew_thermal.core.errors import CalibrationError
+from ballscrew_thermal.core.errors import CalibrationError, DatasetError
 from ballscrew_thermal.core.growth import deviation_positions_m
+from ballscrew_thermal.core.guard import GuardLimits
 from ballscrew_thermal.core.params import MachineModel
 from ballscrew_thermal.core.solver import ScrewModel, SENSORS
 
@@ -69,6 +70,8 @@ TAU_NODES = np.exp(np.arange(math.log(36.0), math.log(50000.0), math.log(1.25)))
 CHANNELS = ('front_bearing', 'rear_bearing', 'nut', 'deviation')
 #: Typical noise of the contract's sensors, used where the data do not tell.
 DEFAULT_SIGMA = {'temperature': 0.042, 'deviation': 0.5}
+#: Positions this far outside the travel pass (the default of the node's travel_margin_m) [m].
+TRAVEL_MARGIN_M = 0.005
 
 
 @dataclass(frozen=True)
@@ -117,9 +120,13 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     differences of the bearing sensors (without them: the declared
     variance of the sensors, else 0.042 degC); the deviation noise is
     ``deviation_sigma_um`` (default 0.5 um, the contract's interferometer).
+    Positions and temperatures in other units are refused
+    (:func:`check_positions`, :func:`check_temperatures`).
     """
     ds = dataset
     temps = ds.temperatures
+    check_positions(ds, machine)
+    check_temperatures(ds, [k for k in temps if k in SENSORS or k.startswith('ambient')])
     starts = [float(ds.joint_stamp_s[0])] + [float(s.stamp_s[0]) for s in temps.values()
                                              if s.stamp_s.size]
     t0 = min(starts)
@@ -154,6 +161,45 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
         sweep_t_s=np.array([s.stamp_s - t0 for s in sweeps]),
         targets_m=tuple(s.target_m for s in sweeps),
         deviation_um=tuple(s.deviation_um for s in sweeps), sigma=sig)
+
+
+def check_positions(dataset: object, machine: MachineModel,
+                    margin_m: float = TRAVEL_MARGIN_M) -> None:
+    """
+    Refuse a data set whose axis positions leave the travel ``[0, screw.travel_m]``.
+
+    ``margin_m`` is the tolerance; positions in mm otherwise pass silently
+    into a fit (the nut runs off the screw) or a replay (the twin rejects
+    every sample).
+    """
+    from ballscrew_thermal.io.dataset import JOINT_TOPIC
+    x = dataset.position_m[np.isfinite(dataset.position_m)]
+    travel = machine.screw.travel_m
+    bad = (x < -margin_m) | (x > travel + margin_m)
+    if np.any(bad):
+        raise DatasetError(f'{getattr(dataset, "path", "dataset")}: {JOINT_TOPIC}: positions '
+                           f'{x.min():g}..{x.max():g} m ({int(bad.sum())} of {x.size} samples) '
+                           f'are outside the travel 0..{travel:g} m of the machine '
+                           '(screw.travel_m); positions are axis coordinates x in metres '
+                           '(REP-103), not mm')
+
+
+def check_temperatures(dataset: object, sensors: Sequence[str],
+                       limits_c: tuple[float, float] = (GuardLimits.min_temperature_c,
+                                                        GuardLimits.max_temperature_c)) -> None:
+    """Refuse temperatures of ``sensors`` outside the node's plausible range (-50..200 degC)."""
+    from ballscrew_thermal.io.dataset import TEMPERATURE_PREFIX
+    lo, hi = limits_c
+    for sensor in sensors:
+        v = dataset.temperatures[sensor].temperature_c
+        v = v[np.isfinite(v)]
+        bad = (v < lo) | (v > hi)
+        if np.any(bad):
+            raise DatasetError(f'{getattr(dataset, "path", "dataset")}: {TEMPERATURE_PREFIX}'
+                               f'{sensor}: temperatures {v.min():g}..{v.max():g} degC '
+                               f'({int(bad.sum())} of {v.size} samples) are outside the '
+                               f'plausible {lo:g}..{hi:g} degC; temperatures are in degC '
+                               '(sensor_msgs/Temperature), not K')
 
 
 def trajectory_from_joint(t_s: FloatArray, x_m: FloatArray, v_m_per_s: FloatArray

@@ -21,24 +21,35 @@ Offline replay: the twin over a measured data set, as fast as it goes.
 clock), and writes a new bag with the data set's input messages (copied
 byte for byte) and the twin's outputs (the topics of the live node,
 received at the model time), so that Foxglove and PlotJuggler show
-measured and predicted side by side.
+measured and predicted side by side. If the twin's bad-input rules took no
+axis sample, or rejected most samples of an input (positions in mm are
+outside the travel, temperatures in K outside the plausible range), the
+replay raises :class:`~ballscrew_thermal.core.errors.DatasetError` saying
+why and leaves no bag.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ballscrew_thermal.core.errors import DatasetError
+from ballscrew_thermal.core.response import check_positions, check_temperatures
 from ballscrew_thermal.io.bag import BagReader, BagWriter, jazzy_typestore
+from ballscrew_thermal.io.dataset import JOINT_TOPIC, TEMPERATURE_PREFIX
 from ballscrew_thermal.nodes import messages
-from ballscrew_thermal.nodes.twin import predicted_sensors, Twin
+from ballscrew_thermal.nodes.twin import JOINT_INPUT, predicted_sensors, Twin
 
 if TYPE_CHECKING:
     from ballscrew_thermal.core.params import MachineModel
     from ballscrew_thermal.io.dataset import Dataset
     from ballscrew_thermal.nodes.twin import TwinParams
+
+#: Reasons the twin counts for an axis sample it still takes (not rejections).
+TAKEN = ('gap', 'clock_jump')
 
 
 def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[str], *,
@@ -67,6 +78,11 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
     -------
     dict
         Messages written per topic.
+
+    Raises
+    ------
+    DatasetError
+        The twin took no axis sample or rejected most samples of an input.
 
     """
     twin = Twin(params, machine)
@@ -127,4 +143,32 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
                 twin.on_temperature(sensors[kind - 1], sensors[kind - 1], stamp,
                                     float(ts.temperature_c[i]), stamp)
         emit(True)
+    try:
+        _check_rejections(twin, dataset, sensors)
+    except DatasetError:
+        shutil.rmtree(out, ignore_errors=True)  # made by BagWriter: out did not exist
+        raise
     return counts
+
+
+def _check_rejections(twin: Twin, dataset: Dataset, sensors: list[str]) -> None:
+    """Raise if the twin took no axis sample or rejected most samples of an input."""
+    p = twin.params
+    inputs = [(JOINT_INPUT, JOINT_TOPIC, dataset.joint_stamp_s.size)] + [
+        (s, TEMPERATURE_PREFIX + s, dataset.temperatures[s].stamp_s.size) for s in sensors]
+    for name, topic, total in inputs:
+        health = twin.inputs[name]
+        rejected = {k: v for k, v in health.rejected.items() if k not in TAKEN}
+        if sum(rejected.values()) <= health.accepted and (health.accepted or name != JOINT_INPUT):
+            continue
+        why = (f'the twin accepted {health.accepted} of {total} samples (rejected: '
+               f"{', '.join(f'{k} {v}' for k, v in sorted(rejected.items())) or 'none'}; "
+               f'last: {health.last_reason or "-"}); no bag written')
+        try:  # the range found and the unit, where values are out of range
+            if name == JOINT_INPUT:
+                check_positions(dataset, twin.machine, p.travel_margin_m)
+            else:
+                check_temperatures(dataset, [name], (p.min_temperature_c, p.max_temperature_c))
+        except DatasetError as err:
+            raise DatasetError(f'{err}; {why}') from None
+        raise DatasetError(f'{dataset.path}: {topic}: {why}')

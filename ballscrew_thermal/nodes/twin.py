@@ -70,6 +70,7 @@ from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
 from ballscrew_thermal.core.params import (
     CELL_SIZE_M, from_mapping, load_machine, machine_to_mapping, MachineModel, option,
     quantity)
+from ballscrew_thermal.core.response import TRAVEL_MARGIN_M
 from ballscrew_thermal.core.solver import Grid, ScrewModel, SENSORS, SOLVERS
 from ballscrew_thermal.io.dataset import (
     decode_joint_state, decode_temperature, KNOWN_SENSORS)
@@ -133,8 +134,8 @@ class TwinParams:
                                         'lowest plausible sensor temperature', default=-50.0)
     max_temperature_c: float = quantity('degC', -273.15, 1000.0,
                                         'highest plausible sensor temperature', default=200.0)
-    travel_margin_m: float = quantity('m', 0.0, 1.0,
-                                      'tolerance on positions outside the travel', default=0.005)
+    travel_margin_m: float = quantity('m', 0.0, 1.0, 'tolerance on positions outside the travel',
+                                      default=TRAVEL_MARGIN_M)
     joint_stale_s: float = quantity('s', 0.01, 3600.0, 'joint states older than this are stale',
                                     default=1.0)
     temperature_stale_s: float = quantity('s', 0.01, 86400.0,

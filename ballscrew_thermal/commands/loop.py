@@ -29,7 +29,7 @@ import logging
 from pathlib import Path
 import tempfile
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import yaml
@@ -44,6 +44,23 @@ from ballscrew_thermal.core.response import observations_from_dataset, Responses
 LOG = logging.getLogger(__name__)
 MODEL_DX_M = 0.005
 MODEL_DT_S = 30.0
+#: Evidence of the loop with one training set (nothing to hold out).
+IN_SAMPLE = ('one --train set: no cross-validation (leave-one-out needs two); the evidence '
+             'is the training objective, which favours extra effects')
+
+
+def int_at_least(low: int) -> Callable[[str], int]:
+    """Return an argparse type: an integer >= ``low``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f'{text!r} must be >= {low}')
+        return value
+
+    return parse
 
 
 def register(subparsers: Any) -> None:
@@ -70,10 +87,10 @@ def register(subparsers: Any) -> None:
     loop.add_argument('--test', nargs='+', required=True, type=Path)
     loop.add_argument('--out', required=True, type=Path)
     loop.add_argument('--machine', type=Path, default=None)
-    loop.add_argument('--max-effects', type=int, default=2)
+    loop.add_argument('--max-effects', type=int_at_least(0), default=2)
     loop.add_argument('--deviation-sigma-um', type=positive_float, default=None,
                       help='uncertainty of the deviation readings [um] (default 0.5)')
-    loop.add_argument('--workers', type=int, default=None,
+    loop.add_argument('--workers', type=int_at_least(1), default=None,
                       help='processes for the candidate fits (default: 2 if a core is idle)')
     loop.set_defaults(func=run_close_loop)
 
@@ -84,7 +101,7 @@ def register(subparsers: Any) -> None:
     b.add_argument('--seed', type=int, default=1)
     b.add_argument('--in-memory', action='store_true',
                    help='skip writing and reading the bags (loop only)')
-    b.add_argument('--workers', type=int, default=None,
+    b.add_argument('--workers', type=int_at_least(1), default=None,
                    help='processes for the candidate fits (default: 2 if a core is idle)')
     b.set_defaults(func=run_bench)
 
@@ -165,6 +182,11 @@ def run_close_loop(args: argparse.Namespace) -> int:
     report, base, final = diagnosis.close_loop(train, test, args.max_effects, args.workers)
     report['train'] = [str(p) for p in args.train]
     report['test'] = [str(p) for p in args.test]
+    if len(train) < 2:
+        report['evidence_note'] = IN_SAMPLE
+        for e in report['effects']:
+            e['evidence'] = e['evidence'].replace('cross-validated', 'training')
+        print(f'note: {IN_SAMPLE}')
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / 'report.json').write_text(json.dumps(report, indent=2), encoding='utf8')
     _write_model(args.out / 'model.yaml', final.machine(machine))
@@ -251,6 +273,8 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
     within = 'within' if report['after_within_noise'] else 'NOT within'
     lines = ['# Closed-loop report', '', f"Verdict: **{report['verdict']}**; the final model "
              f'is {within} the noise on the train sets', '']
+    if 'evidence_note' in report:
+        lines += [f"Note: {report['evidence_note']}.", '']
     for e in report['effects']:
         loc = f", location {e['location_m']} m" if 'location_m' in e else ''
         lines.append(f"- {e['name']}: {e['params']}{loc}; {e['evidence']}")

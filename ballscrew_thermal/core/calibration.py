@@ -319,6 +319,8 @@ class Fitter:
                ) -> FloatArray:
         """Linear parameters fitted on the data sets ``subset`` (default all)."""
         use = [normals[i] for i in (range(len(normals)) if subset is None else subset)]
+        if not use:
+            raise CalibrationError('no data set to fit')
         n_lin = use[0].g.shape[0]
         lo, hi = _linear_bounds(self.effects, self.n_basis)
         return solve(use, lo, hi, _regulariser(self.effects, n_lin, self.n_basis, use))
@@ -421,8 +423,11 @@ class Fitter:
 
         Each fold starts from ``fit`` (x1..x4, the effects' amplitudes and
         nonlinear parameters all refitted); the friction feedback keeps the
-        lubricant rise of ``fit``.
+        lubricant rise of ``fit``. With one data set nothing can be held out:
+        its objective under ``fit`` itself (in-sample) is returned.
         """
+        if len(self.designs) < 2:
+            return np.array(fit.per_dataset)
         out = []
         for k in range(len(self.designs)):
             others = [i for i in range(len(self.designs)) if i != k]
@@ -597,20 +602,23 @@ def rsm_calibrate(responses: Sequence[Responses], iterations: int = 20,
 
 def simulated_objective(machine: MachineModel, result: Fit, obs: Observations, *,
                         dx_m: float = 0.005, dt_s: float = 30.0) -> float:
-    """Weighted Eq 36 of a fit on one data set, by a real simulation of the model."""
+    """
+    Weighted Eq 36 of a fit on one data set, by a real simulation of the model.
+
+    Sweeps may have different targets: the model's deviation (Eqs 31-32) is
+    simulated at all of them and each sweep compared at its own.
+    """
     m = dataclasses.replace(result.machine(machine), ambient_c=obs.initial_c, initial_c=None)
     sensors = {k: v[0] for k, v in obs.sensors.items()}
-    targets = obs.targets_m[0] if obs.targets_m else np.zeros(1)
-    if any(t.shape != targets.shape or np.any(t != targets) for t in obs.targets_m):
-        raise CalibrationError(f'{obs.name}: sweeps with different targets are not supported '
-                               'by the simulation check')
+    targets = np.unique(np.concatenate(obs.targets_m)) if obs.targets_m else np.zeros(1)
     readings, dev = simulate_effects(m, obs.trajectory, sensors, obs.sweep_t_s, targets,
                                      dx_m=dx_m, dt_s=dt_s)
     chans = obs.channels
     total = 0.0
     for ch in chans:
         if ch == 'deviation':
-            err = dev.ravel() - obs.values(ch)
+            own = [row[np.searchsorted(targets, t)] for row, t in zip(dev, obs.targets_m)]
+            err = np.concatenate(own) - obs.values(ch)
         else:
             err = readings[ch] - obs.sensors[ch][1]
         total += float(np.mean(err ** 2)) / obs.sigma[ch] ** 2

@@ -688,7 +688,7 @@ def _storage_error(
 ) -> BagError:
     if isinstance(err, PermissionError):
         return BagError(f'{path}: cannot read: {err.strerror}.')
-    text = f'{type(err).__name__}: {err}' if str(err) else type(err).__name__
+    text = f'{type(err).__name__}: {str(err).rstrip(".")}' if str(err) else type(err).__name__
     if path.suffix == '.mcap':
         hint = 'truncated, incomplete or damaged MCAP file (its writer may have died)'
     elif path.suffix == '.db3':

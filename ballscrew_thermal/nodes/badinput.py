@@ -215,12 +215,15 @@ def _refusal(group: str, what: str, handler: str, root: Path,
     return BadInputRow(group, what, handler, outcome, got, _tree_hash(root) == before)
 
 
-def _small_dataset(path: Path, storage: str = 'mcap') -> Path:
+def _small_dataset(path: Path, storage: str = 'mcap', position_scale: float = 1.0,
+                   temperature_offset_c: float = 0.0) -> Path:
+    """Write 20 s of data (a scale or offset writes them in other units)."""
     js = T0 + np.arange(200) * 0.1
     tt = T0 + np.arange(20) * 1.0
     return write_dataset(
-        path, joint_stamp_s=js, position_m=0.4 + 0.3 * np.sin(js - T0),
-        temperatures={s: (tt, 20.0 + 0.01 * np.arange(tt.size)) for s in KNOWN_SENSORS[:3]},
+        path, joint_stamp_s=js, position_m=position_scale * (0.4 + 0.3 * np.sin(js - T0)),
+        temperatures={s: (tt, temperature_offset_c + 20.0 + 0.01 * np.arange(tt.size))
+                      for s in KNOWN_SENSORS[:3]},
         sweeps=(np.r_[np.full(3, T0), np.full(3, T0 + 10.0)], np.tile([0.0, 0.4, 0.8], 2),
                 np.array([3.1, 5.4, 7.0, 3.3, 5.6, 7.5])), storage=storage)
 
@@ -238,6 +241,14 @@ def _file_rows(tmp: Path) -> list[BadInputRow]:
         _truncate(victim)
         rows.append(_refusal('bag', f'truncated {suffix} bag', 'read_bag', root,
                              lambda bag=root / 'bag': list(read_bag(bag))))
+    root = _small_dataset(tmp / 'damaged_mcap')
+    (victim,) = (p for p in (root / 'bag').iterdir() if p.suffix == '.mcap')
+    data = bytearray(victim.read_bytes())
+    middle = len(data) // 2
+    data[middle:middle + 64] = np.random.default_rng(3).bytes(64)
+    victim.write_bytes(bytes(data))
+    rows.append(_refusal('bag', 'MCAP bag with 64 random bytes in the middle', 'read_bag', root,
+                         lambda bag=root / 'bag': list(read_bag(bag))))
     root = _small_dataset(tmp / 'no_metadata')
     (root / 'bag' / 'metadata.yaml').unlink()
     rows.append(_refusal('bag', 'bag with no metadata.yaml', 'BagReader', root,
@@ -253,11 +264,21 @@ def _file_rows(tmp: Path) -> list[BadInputRow]:
         ('deviation.csv duplicated sweep rows',
          'stamp_s,target_m,deviation_um\n1,0,1\n1,0.1,2\n1,0.0,3\n'),
     ]
+    csv_cases.append(('deviation.csv sweep on another clock (stamp_s 1 for a bag at 1.7e9 s)',
+                      'stamp_s,target_m,deviation_um\n1,0,1\n1,0.4,2\n'))
     for k, (what, text) in enumerate(csv_cases):
         root = _small_dataset(tmp / f'csv_{k}')
         (root / 'deviation.csv').write_text(text)
         rows.append(_refusal('data set', what, 'load_dataset', root,
                              lambda root=root: load_dataset(root)))
+    from ballscrew_thermal.core.response import observations_from_dataset
+    for what, name, change in (('axis positions in mm', 'in_mm', {'position_scale': 1e3}),
+                               ('temperatures in K', 'in_kelvin',
+                                {'temperature_offset_c': 273.15})):
+        root = _small_dataset(tmp / name, **change)
+        rows.append(_refusal('data set', what, 'observations_from_dataset', root,
+                             lambda root=root: observations_from_dataset(load_dataset(root),
+                                                                         load_machine())))
     return rows
 
 

@@ -87,6 +87,10 @@ def test_simulate_refuses_a_grid_too_fine_before_running(tmp_path, capsys):
     assert 'ERROR: --dx: 0.0001 m cuts the 15 m screw into 150000 cells, more than 100000' \
         in capsys.readouterr().err
     assert not out.exists()
+    # the plant, the same rule
+    assert main(['plant', '--condition', '4', '--dx-m', '1e-6', '--out', str(out)]) == 1
+    assert 'ERROR: --dx-m: 1e-06 m is outside the plausible range' in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_bad_yaml_files_are_named(tmp_path, capsys):

@@ -38,7 +38,8 @@ from ballscrew_thermal.commands.argtypes import positive_float
 from ballscrew_thermal.core import calibration as cal
 from ballscrew_thermal.core import diagnosis, plant
 from ballscrew_thermal.core.errors import CalibrationError
-from ballscrew_thermal.core.params import load_conditions, load_machine, machine_to_mapping
+from ballscrew_thermal.core.params import (
+    check_cell_size, load_conditions, load_machine, machine_to_mapping)
 from ballscrew_thermal.core.response import observations_from_dataset, Responses
 
 LOG = logging.getLogger(__name__)
@@ -122,6 +123,7 @@ def run_plant(args: argparse.Namespace) -> int:
     """Write one plant data set."""
     from ballscrew_thermal.io.dataset import write_dataset
     machine = load_machine(args.machine)
+    check_cell_size(args.dx_m, machine.screw.length_m, '--dx-m')
     conditions = load_conditions()
     if args.condition not in conditions:
         raise CalibrationError(f'--condition: {args.condition!r} is not one of '

@@ -101,7 +101,7 @@ REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
 
 def check_effects(effects: Mapping[str, Mapping[str, float]], where: str = 'effects'
                   ) -> None:
-    """Raise :class:`ParameterError` for an unknown effect or parameter."""
+    """Raise :class:`ParameterError` for an unknown effect or parameter, or one off its bounds."""
     for name, params in effects.items():
         spec = REGISTRY.get(name)
         if spec is None:
@@ -115,6 +115,10 @@ def check_effects(effects: Mapping[str, Mapping[str, float]], where: str = 'effe
         missing = [p for p in spec.params if p not in params]
         if missing:
             raise ParameterError(f'{where}.{name}.{missing[0]}: missing parameter')
+        for key, (lo, hi) in zip(spec.params, spec.bounds):
+            if not lo <= params[key] <= hi:  # NaN too
+                raise ParameterError(f'{where}.{name}.{key} = {params[key]:g} is outside the '
+                                     f'plausible {lo:g}..{hi:g} (the range the loop fits)')
 
 
 # ----------------------------------------------------------------- building blocks

@@ -31,6 +31,7 @@ coordinate ``x`` runs over the travel, and the nut covers
 
 from __future__ import annotations
 
+import collections.abc
 import dataclasses
 from dataclasses import dataclass, field
 import math
@@ -340,6 +341,8 @@ def from_mapping(cls: type, data: Any, where: str) -> Any:
                 kwargs[name] = from_mapping(inner[0], value, key)
             else:
                 kwargs[name] = _check_effects(value, key)
+        elif typing.get_origin(tp) is collections.abc.Mapping:  # the effects
+            kwargs[name] = _check_effects({} if value is None else value, key)
         else:
             kwargs[name] = value
     try:
@@ -370,6 +373,8 @@ def _check_effects(value: Any, where: str) -> dict[str, dict[str, float]]:
                                      f'got {val!r}')
             checked[str(key)] = float(val)
         out[str(name)] = checked
+    from ballscrew_thermal.core.effects import check_effects  # effects imports this module
+    check_effects(out, where)
     return out
 
 

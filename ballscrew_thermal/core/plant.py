@@ -104,24 +104,18 @@ def parse_effects(text: str) -> dict[str, dict[str, float]]:
 
 def check_injected(machine: MachineModel, effects: Mapping[str, Mapping[str, float]],
                    where: str = '--effects') -> None:
-    """Raise :class:`ParameterError` for an injected parameter that is not plausible."""
+    """Raise :class:`ParameterError` for an injected effect that is unknown or not plausible."""
+    check_effects({k: v for k, v in effects.items() if k in REGISTRY}, where)
     length = machine.screw.length_m
     p_lo, p_hi = REGISTRY['motor_heat'].bounds[0]
-    undeclared = {'hot_spot': {
+    bounds = {  # hot_spot, the effect in no list
         's_m': (0.0, length, f'the screw 0..{length:g} m (screw.length_m)'),
         'width_m': (1e-6, length, f'1e-06..{length:g} m (up to the screw length)'),
-        'power_w': (p_lo, p_hi, f'{p_lo:g}..{p_hi:g} W (as motor_heat.power_w)')}}
-    for name, params in effects.items():
-        if name in REGISTRY:
-            spec = REGISTRY[name]
-            bounds = {k: (lo, hi, f'the plausible {lo:g}..{hi:g} (the range the loop fits)')
-                      for k, (lo, hi) in zip(spec.params, spec.bounds)}
-        else:
-            bounds = undeclared.get(name, {})
-        for key, value in params.items():
-            if key in bounds and not bounds[key][0] <= value <= bounds[key][1]:  # NaN too
-                raise ParameterError(f'{where}: {name}.{key} = {value:g} is outside '
-                                     f'{bounds[key][2]}')
+        'power_w': (p_lo, p_hi, f'{p_lo:g}..{p_hi:g} W (as motor_heat.power_w)')}
+    for key, value in effects.get('hot_spot', {}).items():
+        if key in bounds and not bounds[key][0] <= value <= bounds[key][1]:  # NaN too
+            raise ParameterError(f'{where}.hot_spot.{key} = {value:g} is outside '
+                                 f'{bounds[key][2]}')
 
 
 def _hot_spot(trajectory: Trajectory, p: Mapping[str, float]
@@ -150,7 +144,6 @@ def run_plant(machine: MachineModel, condition: Condition,
     rng = np.random.default_rng(seed)
     effects = dict(effects or {})
     known = {k: v for k, v in effects.items() if k in REGISTRY}
-    check_effects(known, '--effects')
     check_injected(machine, effects)
     ambient0 = machine.ambient_c + float(rng.uniform(-2.0, 2.0))
     truth = dataclasses.replace(condition.apply(machine), effects=known, ambient_c=ambient0,

@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+import re
 import textwrap
 
 import pytest
@@ -206,3 +207,17 @@ def test_overrides_replace_boundary_values():
             b.h_forced_w_per_m2_k) == (1332.5, 1200.0, 865.2, 70.0)
     with pytest.raises(ParameterError, match='negative'):
         m.with_boundary(q_nut_w_per_m2=-5.0)
+
+
+@pytest.mark.parametrize('effects, message', [
+    ({'sensor_lag': {'tau_s': 5.0, 'gain': 0.5}},
+     r'effects\.sensor_lag\.tau_s = 5 is outside the plausible 10\.\.7200'),
+    ({'warp_drive': {}}, r'effects\.warp_drive: unknown effect'),
+    ({'motor_heat': {'power_w': 5.0}}, r'effects\.motor_heat\.tau_s: missing parameter')])
+def test_machine_file_effects_are_checked_at_load_naming_the_file(tmp_path, effects, message):
+    """A model.yaml's effects get the loop's bounds and names at load, not first at use."""
+    data = yaml.safe_load(default_config('dk1200_x_axis.yaml').read_text())
+    path = tmp_path / 'model.yaml'
+    path.write_text(yaml.safe_dump({**data, 'effects': effects}))
+    with pytest.raises(ParameterError, match=re.escape(str(path)) + '.*' + message):
+        load_machine(path)

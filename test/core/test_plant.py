@@ -33,7 +33,7 @@ from ballscrew_thermal.core.params import load_machine
      'plausible -5..5'),
     ('sensor_lag:tau_s=nan', 'sensor_lag.tau_s = nan is outside')])
 def test_implausible_effects_are_refused(text, message):  # noqa: ANN001
-    with pytest.raises(ParameterError, match='--effects: ' + message.replace('.', r'\.')
+    with pytest.raises(ParameterError, match=r'--effects\.' + message.replace('.', r'\.')
                        .replace('+', r'\+')):
         plant.check_injected(load_machine(), plant.parse_effects(text))
 

@@ -442,14 +442,18 @@ class BagWriter:
             self._msgdefs[topic] = msgdef
             self._topics[topic] = _TopicMeta(topic, msgtype, rihs01, tuple(offered_qos))
 
+    def _registered(self, topic: str) -> _TopicMeta:
+        """Return a topic added with :meth:`add_topic` (the caller holds the lock)."""
+        meta = self._topics.get(topic)
+        if meta is None:
+            msg = f'Topic {topic} was not added to bag {self.path}; call add_topic() first.'
+            raise BagError(msg)
+        return meta
+
     def offered_qos(self, topic: str) -> tuple[Qos, ...]:
         """Return the QoS profiles recorded for a topic (as metadata.yaml will hold them)."""
         with self._cond:
-            meta = self._topics.get(topic)
-            if meta is None:
-                msg = f'Topic {topic} was not added to bag {self.path}; call add_topic() first.'
-                raise BagError(msg)
-            return meta.qos
+            return self._registered(topic).qos
 
     def set_offered_qos(self, topic: str, offered_qos: Sequence[Qos]) -> None:
         """
@@ -467,11 +471,8 @@ class BagWriter:
 
         """
         with self._cond:
-            meta = self._topics.get(topic)
-            if meta is None:
-                msg = f'Topic {topic} was not added to bag {self.path}; call add_topic() first.'
-                raise BagError(msg)
-            self._topics[topic] = dataclasses.replace(meta, qos=tuple(offered_qos))
+            self._topics[topic] = dataclasses.replace(self._registered(topic),
+                                                      qos=tuple(offered_qos))
 
     def write(self, topic: str, stamp_ns: int, message: Any) -> None:
         """
@@ -695,8 +696,12 @@ def _storage_error(
         hint = 'truncated or corrupt sqlite3 database'
     else:
         hint = 'unreadable storage file'
-    tail = f'; run `ballscrew-thermal recover {bag}` to salvage its messages' if bag else ''
-    return BagError(f'{path}: {hint}: {what}{text}{tail}')
+    return BagError(f'{path}: {hint}: {what}{text}{_recover_hint(bag)}')
+
+
+def _recover_hint(bag: Path | None) -> str:
+    """Return the advice appended to a storage file's error ('' without a bag)."""
+    return f'; run `ballscrew-thermal recover {bag}` to salvage its messages' if bag else ''
 
 
 def _check_counts(path: Path, conns: Iterable[Any], read: dict[int, int], tail: str = '') -> None:
@@ -797,8 +802,7 @@ class BagReader:
                 try:
                     conn, stamp_ns, data = next(stream)
                 except StopIteration:
-                    _check_counts(path, conns, read, f'; run `ballscrew-thermal recover '
-                                  f'{self.path}` to salvage its messages')
+                    _check_counts(path, conns, read, _recover_hint(self.path))
                     return
                 except MemoryError:
                     raise
@@ -1066,8 +1070,14 @@ def _decodes(typestore: Typestore, msgtype: str, data: Any) -> bool:
     return True
 
 
-def _scan_complete(path: Path, typestore: Typestore) -> tuple[_FileInfo, list[_TopicMeta]]:
-    """Read and decode one storage file fully; BagError if it is not complete or damaged."""
+def _scan_complete(path: Path, typestore: Typestore, *, decode: bool = True
+                   ) -> tuple[_FileInfo, list[_TopicMeta]]:
+    """
+    Read and decode one storage file fully; BagError if it is not complete or damaged.
+
+    ``decode=False`` skips decoding the messages (a file written from messages
+    already checked).
+    """
     try:
         reader = Reader(path)
         reader.open()
@@ -1086,7 +1096,7 @@ def _scan_complete(path: Path, typestore: Typestore) -> tuple[_FileInfo, list[_T
             read[conn.id] = index + 1
             start, end = min(start, stamp_ns), max(end, stamp_ns)
             if conn.id not in checked:
-                checked[conn.id] = _checkable(typestore, conn.msgtype, conn.digest)
+                checked[conn.id] = decode and _checkable(typestore, conn.msgtype, conn.digest)
             if checked[conn.id] and not _decodes(typestore, conn.msgtype, data):
                 msg = f'{path}: topic {conn.topic}: message {index} does not decode'
                 raise BagError(msg)
@@ -1357,7 +1367,7 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
         why = 'incomplete or damaged storage file'
         if count:
             why += f', {count} message(s) salvaged into {target.name}'
-            info, metas = _scan_complete(target, typestore)
+            info, metas = _scan_complete(target, typestore, decode=False)  # just checked
             files.append(info)
             for meta in metas:
                 _add_topic_meta(topics, meta)

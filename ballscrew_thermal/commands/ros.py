@@ -33,7 +33,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import yaml
 
@@ -382,19 +382,15 @@ def cmd_play(args: argparse.Namespace) -> int:
                 p.topic_name for p in waited if p.get_subscription_count() == 0), flush=True)
             while context.ok() and any(p.get_subscription_count() == 0 for p in waited):
                 time.sleep(0.01)
-        end = time.monotonic() + args.discovery_wait  # let subscribers discover the publishers
-        while context.ok() and time.monotonic() < end:
-            time.sleep(0.05)
+        _sleep_while(context.ok, args.discovery_wait)  # subscribers discover the publishers
         while context.ok():
-            passed = _play_once(reader, topics, pubs, clock_pub, kit, args.rate, context.ok,
-                                count)
+            passed = _play_once(reader, topics, pubs, clock_pub, kit, args.rate, count,
+                                context.ok)
             if not args.loop or not passed:  # an empty bag is not looped over
                 break
         # DDS sends asynchronously: a writer destroyed right after its last message can
         # lose it (waiting for the acknowledgements would take a heartbeat period, ~3 s)
-        end = time.monotonic() + 0.3
-        while context.ok() and time.monotonic() < end:
-            time.sleep(0.05)
+        _sleep_while(context.ok, 0.3)
         print(f'played {count[0]} messages from {args.bag}'
               + ('' if context.ok() else ' (stopped)'), flush=True)
     except KeyboardInterrupt:
@@ -405,16 +401,24 @@ def cmd_play(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sleep_while(ok: Callable[[], bool], seconds: float, poll_s: float = 0.05) -> None:
+    """Sleep ``seconds``, or less when ``ok()`` turns false (checked every ``poll_s``)."""
+    end = time.monotonic() + seconds
+    while ok() and time.monotonic() < end:
+        time.sleep(min(poll_s, max(end - time.monotonic(), 0.0)))
+
+
 def _play_once(reader: Any, topics: dict[str, str], pubs: dict[str, Any], clock_pub: Any,
-               kit: Any, rate: float, ok: Any = None, tally: list[int] | None = None) -> int:
+               kit: Any, rate: float, tally: list[int], ok: Any = None) -> int:
     """
     Publish the bag once, paced by its receive stamps over ``rate``.
 
     ``/clock`` (when ``clock_pub``) carries the bag time: the first and the
     last message's stamp exactly and, in between, 100 times per wall second
-    the time interpolated between messages, never going back. Returns the
-    number of messages published (also added to ``tally[0]`` one by one);
-    returns early when ``ok()`` turns false.
+    the time interpolated between messages, never going back. Adds each
+    message published to ``tally[0]`` as it goes (a signal may end the pass)
+    and returns how many this pass published; returns early when ``ok()``
+    turns false.
     """
     from ballscrew_thermal.nodes import messages
 
@@ -425,7 +429,7 @@ def _play_once(reader: Any, topics: dict[str, str], pubs: dict[str, Any], clock_
     first_ns = None
     last_ns = None
     clock = {'ns': -1, 'next': 0.0}  # last /clock published, wall time of the next one
-    count = 0
+    before = tally[0]
 
     def publish(pub: Any, data: Any) -> bool:
         try:
@@ -464,19 +468,18 @@ def _play_once(reader: Any, topics: dict[str, str], pubs: dict[str, Any], clock_
             first_ns = msg.stamp_ns
             start_wall = time.monotonic()
         if not wait_until(start_wall + (msg.stamp_ns - first_ns) * 1e-9 / rate, msg.stamp_ns):
-            return count
+            break
         if clock_pub is not None and (last_ns is None or time.monotonic() >= clock['next']):
             if not publish_clock(msg.stamp_ns, time.monotonic()):
-                return count
+                break
         if not publish(pubs[msg.topic], bytes(msg.data)):
-            return count
-        count += 1
-        if tally is not None:
-            tally[0] += 1
+            break
+        tally[0] += 1
         last_ns = msg.stamp_ns
-    if clock_pub is not None and last_ns is not None:
-        publish_clock(last_ns, time.monotonic())
-    return count
+    else:
+        if clock_pub is not None and last_ns is not None:
+            publish_clock(last_ns, time.monotonic())
+    return tally[0] - before
 
 
 # -- replay ------------------------------------------------------------------------------

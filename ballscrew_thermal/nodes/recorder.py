@@ -193,7 +193,8 @@ class Recorder(Node):
         current = {bytes(i.endpoint_gid): i for i in infos}
         new = [info for gid, info in current.items() if gid not in self._publisher_gids[topic]]
         self._publisher_gids[topic] = set(current)
-        offered = list(self.writer.offered_qos(topic))
+        known = self.writer.offered_qos(topic)
+        offered = list(known)
         subscribed = self._subscription_qos[topic]
         for info in new:
             compatible, reason = qos_check_compatible(info.qos_profile, subscribed)
@@ -206,7 +207,7 @@ class Recorder(Node):
             qos = rosbags_qos(info.qos_profile)
             if qos not in offered:
                 offered.append(qos)
-        if len(offered) > len(self.writer.offered_qos(topic)):
+        if len(offered) > len(known):
             self.writer.set_offered_qos(topic, offered)
 
     def _on_message(self, topic: str, data: bytes) -> None:

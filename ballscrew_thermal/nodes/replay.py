@@ -48,9 +48,6 @@ if TYPE_CHECKING:
     from ballscrew_thermal.io.dataset import Dataset
     from ballscrew_thermal.nodes.twin import TwinParams
 
-#: Reasons the twin counts for an axis sample it still takes (not rejections).
-TAKEN = ('gap', 'clock_jump')
-
 
 def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[str], *,
                    machine: MachineModel | None = None, period_s: float = 1.0,
@@ -158,7 +155,7 @@ def _check_rejections(twin: Twin, dataset: Dataset, sensors: list[str]) -> None:
         (s, TEMPERATURE_PREFIX + s, dataset.temperatures[s].stamp_s.size) for s in sensors]
     for name, topic, total in inputs:
         health = twin.inputs[name]
-        rejected = {k: v for k, v in health.rejected.items() if k not in TAKEN}
+        rejected = health.dropped
         if sum(rejected.values()) <= health.accepted and (health.accepted or name != JOINT_INPUT):
             continue
         why = (f'the twin accepted {health.accepted} of {total} samples (rejected: '

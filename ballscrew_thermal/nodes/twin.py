@@ -215,6 +215,10 @@ class Verdict(NamedTuple):
     reason: str = ''
 
 
+#: Reasons counted in ``InputHealth.rejected`` whose sample is still taken (handled).
+HANDLED_REASONS = ('clock_jump', 'gap')
+
+
 @dataclass
 class InputHealth:
     """Counters and last value of one input."""
@@ -237,6 +241,11 @@ class InputHealth:
     def rejected_total(self) -> int:
         """Rejected messages, all reasons."""
         return sum(self.rejected.values())
+
+    @property
+    def dropped(self) -> dict[str, int]:
+        """Rejections whose sample was not taken, by reason (not the handled ones)."""
+        return {k: v for k, v in self.rejected.items() if k not in HANDLED_REASONS}
 
 
 class DiagStatus(NamedTuple):

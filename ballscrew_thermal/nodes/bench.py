@@ -170,7 +170,7 @@ def floor_main(args: list[str] | None = None) -> int:
 
         def __init__(self) -> None:
             super().__init__('thermal_model')
-            self.floor = self.declare_parameter('floor', 'python').value
+            self.declare_parameter('floor', 'python')  # read from argv, before rclpy.init
             self.library = self.declare_parameter('library', '').value
             self.offset = self.create_publisher(Float64, p.topic('offset'), 10)
             msg = Float64(data=0.0)
@@ -191,7 +191,7 @@ def floor_main(args: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     node = Floor()
-    responder = load_floor_responder(Path(node.library))
+    responder = load_floor_responder(node.library)
     try:
         responder.attach(node.joint.handle.pointer, node.offset.handle.pointer, 0.0)
         for sub in node.temperatures:

@@ -335,12 +335,10 @@ def from_mapping(cls: type, data: Any, where: str) -> Any:
             kwargs[name] = value
         elif typing.get_origin(tp) is typing.Union or 'None' in str(tp):
             inner = [a for a in typing.get_args(tp) if a is not type(None)]
-            if value is None:
-                kwargs[name] = None
-            elif inner and dataclasses.is_dataclass(inner[0]):
+            if value is not None and inner and dataclasses.is_dataclass(inner[0]):
                 kwargs[name] = from_mapping(inner[0], value, key)
             else:
-                kwargs[name] = _check_effects(value, key)
+                kwargs[name] = value
         elif typing.get_origin(tp) is collections.abc.Mapping:  # the effects
             kwargs[name] = _check_effects({} if value is None else value, key)
         else:

@@ -15,30 +15,44 @@
 """
 Effects: small physical extensions of the paper's model (Eqs 18-32).
 
-Each effect has a name, a few parameters with units and bounds, and acts on
-the model in one of four ways (``MachineModel.effects`` holds name ->
-parameters, so a ``model.yaml`` with effects runs as it is):
+Each effect is a family of forms; a form is told by its parameter names
+(``MachineModel.effects`` holds name -> parameters, so a ``model.yaml`` with
+effects runs as it is). Forms with a measured driver use a channel of the
+data contract (``motor``, ``slide``, ``beam``); without that channel the loop
+fits the parametric form instead. ``a(t)`` is the first-order warm-up of a
+part while the axis runs (:class:`Activity`), ``L_tau[u]`` the first-order
+lag ``tau dy/dt = u - y`` (:func:`lowpass`), ``t`` the time since the start
+of the data set and ``T0(t)`` the measured ambient (mean of the ambient
+sensors), else the machine's ``ambient_c``.
 
-``ambient_drift`` {rate_c_per_h}
-    The ambient (T0 of Eqs 27, 29) drifts linearly during the run; the paper
-    assumes it constant (Section 5).
+``ambient_drift``
+    The air around the screw differs from what the ambient sensors read
+    (T0 of Eqs 27, 29 becomes ``T0 + d(t)``). ``ramp`` {rate_c_per_h}:
+    ``d = rate t``; ``smooth`` {rate_c_per_h, amp_c, tau_s}:
+    ``d = rate t + amp (1 - exp(-t / tau))``.
 ``sensor_lag`` {tau_s, gain}
     The sensors sit on the housings (Section 5): each housing sensor reads
-    ``T0 + gain * lowpass_tau(T_shaft - T0)``, a thermal resistance and
-    capacity between shaft and sensor.
-``motor_heat`` {power_w, tau_s}
-    Heat through the coupling into the front end face (the paper assumes
-    none, Section 2.1): ``power_w * a(t)``, ``a`` the motor's first-order
-    warm-up while the axis runs (:class:`Activity`).
+    ``T0 + gain * L_tau[T_shaft - T0]``.
+``motor_heat``
+    Heat through the coupling into the front end face (none in the paper,
+    Section 2.1). ``warm_up`` {power_w, tau_s}: ``P = power a(t)``;
+    ``idle`` {power_w, idle_power_w, tau_s}: ``P = power a(t) + idle_power
+    (1 - exp(-t / tau))`` (a servo is warm while the axis rests);
+    ``driven`` {gain_w_per_k, tau_s}: ``P = gain L_tau[T_motor - T0]``, from
+    the measured motor temperature.
 ``friction_temperature`` {coeff_per_k}
     Friction heat falls as the lubricant warms: each source (Eqs 1-9) is
     scaled by ``max(0, 1 - coeff (T_source - T_init))``; T_source is the mean
     shaft temperature under the bearing, and the hottest cell of the travel
     for the nut.
-``structure_growth`` {coeff_um_per_m, tau_s}
-    The bed and slide grow too: a deviation ``coeff * x * a(t)`` linear in
-    the axis position, ``a`` as above (Section 5: measured curves are
-    near-linear in position).
+``structure_growth``
+    The bed and slide grow too (Section 5: measured curves are near-linear
+    in position). ``warm_up`` {coeff_um_per_m, tau_s}: a deviation
+    ``coeff x a(t)``; ``driven`` {slide_um_per_m_k, slide_um_per_k,
+    beam_um_per_m_k, beam_um_per_k, tau_s}: ``sum over c of (k_c x + l_c)
+    L_tau[T_c - T_c(0)]``, c the measured slide and beam temperatures
+    (gain per metre of x and lever of each; a channel not measured has
+    zero gains).
 ``unexplained_source`` {start_m, step_m, q_00, q_01, ...}
     A non-parametric extra heat per length [W/m] along the screw, piecewise
     linear on knots ``start_m + i * step_m``, active while the axis runs;
@@ -52,9 +66,9 @@ calibration's checks and the ROS node use these.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field as dc_field
 import math
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -70,52 +84,111 @@ FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class EffectSpec:
-    """One effect of the library: parameters, their bounds and how it acts."""
+class Form:
+    """One form of an effect: its parameters, their plausible bounds and what drives it."""
 
     name: str
-    params: tuple[str, ...]           #: fitted parameters
+    params: tuple[str, ...]           #: parameters, in the order of ``bounds``
+    bounds: tuple[tuple[float, float], ...]  #: plausible range of each (the loop's box)
+    default: tuple[float, ...]        #: a typical value (plant default)
+    drivers: tuple[str, ...] = ()     #: measured channels it needs (any one of them)
+
+
+@dataclass(frozen=True)
+class EffectSpec:
+    """One effect of the library: its basic form, other forms and how it acts."""
+
+    name: str
+    params: tuple[str, ...]           #: parameters of the basic form
     bounds: tuple[tuple[float, float], ...]  #: plausible range of each
     default: tuple[float, ...]        #: a typical value (plant default)
     kind: str                         #: 'ambient', 'output', 'heat' or 'scale'
     doc: str
+    more: tuple[Form, ...] = ()       #: the other forms
+    basic_name: str = 'basic'         #: name of the basic form
+
+    @property
+    def forms(self) -> tuple[Form, ...]:
+        """Every form, the basic one first."""
+        return (Form(self.basic_name, self.params, self.bounds, self.default),) + self.more
+
+    def form(self, name: str) -> Form:
+        """Return the form called ``name``."""
+        for f in self.forms:
+            if f.name == name:
+                return f
+        raise ParameterError(f'{self.name}: no form {name!r} (forms: '
+                             f'{", ".join(f.name for f in self.forms)})')
+
+    def form_of(self, params: Mapping[str, float]) -> Form:
+        """Return the form whose parameters ``params`` are (told by their names)."""
+        keys = {k for k in params if not (self.name == 'unexplained_source'
+                                          and k.startswith('q_'))}
+        for f in self.forms:
+            if keys == set(f.params):
+                return f
+        best = min(self.forms, key=lambda f: len(keys ^ set(f.params)))
+        extra = sorted(keys - set(best.params))
+        if extra:
+            raise ParameterError(f'{extra[0]}: unknown parameter (known: '
+                                 f'{", ".join(best.params)}; forms: {_forms_text(self)})')
+        missing = [p for p in best.params if p not in keys]
+        raise ParameterError(f'{missing[0]}: missing parameter (forms: {_forms_text(self)})')
+
+
+def _forms_text(spec: EffectSpec) -> str:
+    return '; '.join(f'{f.name} {{{", ".join(f.params)}}}' for f in spec.forms)
 
 
 REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
     EffectSpec('ambient_drift', ('rate_c_per_h',), ((-5.0, 5.0),), (0.6,), 'ambient',
-               'ambient temperature drifts linearly during the run'),
+               'the air around the screw drifts from what the ambient sensors read',
+               (Form('smooth', ('rate_c_per_h', 'amp_c', 'tau_s'),
+                     ((-5.0, 5.0), (-10.0, 10.0), (300.0, 10800.0)), (0.0, 1.0, 3600.0)),),
+               'ramp'),
     EffectSpec('sensor_lag', ('tau_s', 'gain'), ((10.0, 7200.0), (0.2, 1.2)), (900.0, 0.7),
                'output', 'housing sensors lag and attenuate the shaft temperature'),
     EffectSpec('motor_heat', ('power_w', 'tau_s'), ((-50.0, 50.0), (60.0, 30000.0)),
-               (4.0, 1800.0), 'heat', 'heat from the motor through the coupling'),
+               (4.0, 1800.0), 'heat', 'heat from the motor through the coupling',
+               (Form('idle', ('power_w', 'idle_power_w', 'tau_s'),
+                     ((-50.0, 50.0), (-50.0, 50.0), (60.0, 30000.0)), (4.0, 1.0, 1800.0)),
+                Form('driven', ('gain_w_per_k', 'tau_s'), ((-5.0, 5.0), (60.0, 30000.0)),
+                     (0.3, 600.0), ('motor',))),
+               'warm_up'),
     EffectSpec('friction_temperature', ('coeff_per_k',), ((-0.05, 0.2),), (0.03,), 'scale',
                'friction heat falls as the lubricant warms'),
     EffectSpec('structure_growth', ('coeff_um_per_m', 'tau_s'),
                ((-100.0, 100.0), (60.0, 30000.0)), (15.0, 3600.0), 'output',
-               'bed and slide growth, a deviation linear in position'),
+               'bed and slide growth, a deviation linear in position',
+               (Form('driven', ('slide_um_per_m_k', 'slide_um_per_k', 'beam_um_per_m_k',
+                                'beam_um_per_k', 'tau_s'),
+                     ((-50.0, 50.0), (-20.0, 20.0), (-50.0, 50.0), (-20.0, 20.0),
+                      (60.0, 30000.0)), (0.0, 0.0, 5.0, 1.0, 600.0), ('slide', 'beam')),),
+               'warm_up'),
     EffectSpec('unexplained_source', ('start_m', 'step_m'), ((0.0, 20.0), (0.01, 2.0)),
                (0.0, 0.1), 'heat',
                'non-parametric extra heat along the screw, from the residual'),
 )}
 
 
+def form_name(name: str, params: Mapping[str, float]) -> str:
+    """Name of the form of effect ``name`` that ``params`` are."""
+    return REGISTRY[name].form_of(params).name
+
+
 def check_effects(effects: Mapping[str, Mapping[str, float]], where: str = 'effects'
                   ) -> None:
-    """Raise :class:`ParameterError` for an unknown effect or parameter, or one off its bounds."""
+    """Raise :class:`ParameterError` for an unknown effect, form or parameter, or one off its bounds."""
     for name, params in effects.items():
         spec = REGISTRY.get(name)
         if spec is None:
             raise ParameterError(f'{where}.{name}: unknown effect (known: '
                                  f'{", ".join(REGISTRY)})')
-        for key in params:
-            if key not in spec.params and not (name == 'unexplained_source'
-                                               and key.startswith('q_')):
-                raise ParameterError(f'{where}.{name}.{key}: unknown parameter (known: '
-                                     f'{", ".join(spec.params)})')
-        missing = [p for p in spec.params if p not in params]
-        if missing:
-            raise ParameterError(f'{where}.{name}.{missing[0]}: missing parameter')
-        for key, (lo, hi) in zip(spec.params, spec.bounds):
+        try:
+            form = spec.form_of(params)
+        except ParameterError as exc:
+            raise ParameterError(f'{where}.{name}.{exc}') from None
+        for key, (lo, hi) in zip(form.params, form.bounds):
             if not lo <= params[key] <= hi:  # NaN too
                 raise ParameterError(f'{where}.{name}.{key} = {params[key]:g} is outside the '
                                      f'plausible {lo:g}..{hi:g} (the range the loop fits)')
@@ -224,6 +297,143 @@ def lowpass(t_s: FloatArray, u: FloatArray, tau_s: float, hold: str = 'zero'
     return y
 
 
+def lag_step(y0: float, u0: float, u1: float, dt_s: float, tau_s: float) -> float:
+    """One exact step of ``tau dy/dt = u - y`` over ``dt_s``, ``u`` linear from u0 to u1."""
+    r = dt_s / tau_s
+    e = math.exp(-r)
+    frac = -math.expm1(-r) / r if r > 1e-12 else 1.0
+    return e * y0 + u1 - e * u0 - (u1 - u0) * frac
+
+
+def smooth(t_s: FloatArray, values: FloatArray, window_s: float) -> FloatArray:
+    """
+    Local linear regression of irregular samples over a centred ``window_s``.
+
+    Zero phase and exact for a linear course, at the ends too (where a
+    running mean would lag by half a window of the trend); a window with
+    one distinct time keeps its mean.
+    """
+    t = np.asarray(t_s, dtype=float)
+    v = np.asarray(values, dtype=float)
+    if t.size == 0:
+        return v.copy()
+    tc = t - t[0]
+
+    def cum(x: FloatArray) -> FloatArray:
+        return np.concatenate(([0.0], np.cumsum(x)))
+
+    c0, c1, c2 = cum(np.ones(t.size)), cum(tc), cum(tc * tc)
+    cy, cty = cum(v), cum(tc * v)
+    lo = np.searchsorted(t, t - 0.5 * window_s, side='left')
+    hi = np.searchsorted(t, t + 0.5 * window_s, side='right')
+    n, s1, s2 = c0[hi] - c0[lo], c1[hi] - c1[lo], c2[hi] - c2[lo]
+    sy, sty = cy[hi] - cy[lo], cty[hi] - cty[lo]
+    # moments about each sample's own time
+    m1 = s1 - n * tc
+    m2 = s2 - 2.0 * tc * s1 + n * tc * tc
+    my = sty - tc * sy
+    det = n * m2 - m1 * m1
+    ok = det > 1e-9 * np.maximum(n * m2, 1e-300)
+    return np.where(ok, (sy * m2 - my * m1) / np.where(ok, det, 1.0), sy / n)
+
+
+#: Sensors of the structure (slide, bed) that drive ``structure_growth``.
+STRUCTURE_SENSORS = ('slide', 'beam')
+#: Spacing of the grid that measured inputs are held on [s].
+MEASURED_STEP_S = 10.0
+#: Window of the running mean that filters measured inputs to their noise [s].
+MEASURED_WINDOW_S = 300.0
+
+
+@dataclass(frozen=True)
+class Measured:
+    """
+    Measured inputs of the model on a uniform grid of the model clock.
+
+    ``ambient_c`` is T0(t), the mean of the ambient sensors (None: the
+    machine's ``ambient_c``). ``drivers`` are the rises that drive effects
+    [K]: ``motor`` = T_motor - T0, ``slide`` and ``beam`` their rise since
+    the start. Between grid points the
+    inputs are linear; before and after the samples they are held.
+    """
+
+    t_s: FloatArray
+    ambient_c: FloatArray | None
+    drivers: Mapping[str, FloatArray]
+    sources: Mapping[str, tuple[str, ...]] = dc_field(default_factory=dict)  #: sensors behind each
+
+    @classmethod
+    def from_series(cls, t_end_s: float, series: Mapping[str, tuple[FloatArray, FloatArray]],
+                    initial_c: float, window_s: float = MEASURED_WINDOW_S) -> 'Measured':
+        """
+        Build from raw sensor series (t [s], degC) of the contract's names.
+
+        Each series is filtered by a running mean over ``window_s`` and
+        interpolated on the grid; the ambient is the mean of ``ambient_*``.
+        """
+        n = max(2, int(math.ceil(t_end_s / MEASURED_STEP_S)) + 1)
+        grid = np.linspace(0.0, max(t_end_s, MEASURED_STEP_S), n)
+
+        def on_grid(names: list[str]) -> FloatArray | None:
+            rows = [np.interp(grid, series[k][0], smooth(series[k][0], series[k][1], window_s))
+                    for k in names]
+            return np.mean(rows, axis=0) if rows else None
+
+        usable = {k: v for k, v in series.items() if np.asarray(v[0]).size >= 2}
+        amb_names = sorted(k for k in usable if k.startswith('ambient'))
+        ambient = on_grid(amb_names)
+        drivers: dict[str, FloatArray] = {}
+        sources: dict[str, tuple[str, ...]] = {'ambient': tuple(amb_names)}
+        if 'motor' in usable:
+            base = ambient if ambient is not None else np.full(grid.size, initial_c)
+            drivers['motor'] = on_grid(['motor']) - base  # type: ignore[operator]
+            sources['motor'] = ('motor',)
+        for k in STRUCTURE_SENSORS:
+            if k in usable:
+                row = on_grid([k])
+                drivers[k] = row - row[0]  # type: ignore[index]
+                sources[k] = (k,)
+        return cls(grid, ambient, drivers, sources)
+
+    def ambient_mean(self, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
+        """Mean of T0 over [ta, tb] (the grid's linear interpolant) [degC]."""
+        assert self.ambient_c is not None
+        return self._mean(self.ambient_c, ta_s, tb_s)
+
+    def _mean(self, y: FloatArray, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
+        t = self.t_s
+        cum = np.concatenate(([0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))))
+
+        def integral(x: FloatArray) -> FloatArray:
+            xc = np.clip(x, t[0], t[-1])
+            k = np.clip(np.searchsorted(t, xc, side='right') - 1, 0, t.size - 2)
+            d = xc - t[k]
+            slope = (y[k + 1] - y[k]) / (t[k + 1] - t[k])
+            inside = cum[k] + d * (y[k] + 0.5 * slope * d)
+            return inside + (x - xc) * np.where(x > t[-1], y[-1], y[0])
+
+        ta, tb = np.asarray(ta_s, dtype=float), np.asarray(tb_s, dtype=float)
+        span = tb - ta
+        point = np.interp(ta, t, y)
+        return np.where(span > 0.0, (integral(tb) - integral(ta)) / np.where(span > 0, span, 1.0),
+                        point)
+
+    def lagged(self, driver: str, tau_s: float) -> FloatArray:
+        """``L_tau`` of a driver on the grid (linear hold between grid points) [K]."""
+        return lowpass(self.t_s, self.drivers[driver], tau_s, 'linear')
+
+    def lagged_at(self, driver: str, tau_s: float, t_s: npt.ArrayLike) -> FloatArray:
+        """``L_tau`` of a driver at times t [K]."""
+        return np.interp(np.asarray(t_s, dtype=float), self.t_s, self.lagged(driver, tau_s))
+
+    def lagged_mean(self, driver: str, tau_s: float, ta_s: npt.ArrayLike,
+                    tb_s: npt.ArrayLike) -> FloatArray:
+        """Mean of ``L_tau`` of a driver over [ta, tb] [K]."""
+        return self._mean(self.lagged(driver, tau_s), ta_s, tb_s)
+
+
+
+
 def source_knots(params: Mapping[str, float]) -> tuple[FloatArray, FloatArray]:
     """Knots [m] and values [W/m] of an ``unexplained_source`` parameter set."""
     keys = sorted(k for k in params if k.startswith('q_'))
@@ -283,28 +493,47 @@ class LiveEffects:
     """
     The machine's effects on a model advanced update by update (the node).
 
-    Each update brings the trajectory since the last one; the warm-up
-    activities of ``motor_heat`` and ``structure_growth`` and the lagged
-    sensor readings of ``sensor_lag`` are carried from one update to the next
-    with the exact first-order steps of :class:`Activity` and :func:`lowpass`.
-    Build the :class:`ScrewModel` with :attr:`model_kwargs` and call
-    :meth:`advance` instead of ``model.advance``. The batch form
-    (:func:`model_kwargs`) is this with one update over the whole trajectory.
+    Each update brings the trajectory since the last one and the latest
+    readings of the drivers (ambient T0, motor, slide, beam); the warm-up
+    activities, the lagged drivers and the lagged sensor readings of
+    ``sensor_lag`` are carried from one update to the next with the exact
+    first-order steps of :class:`Activity` and :func:`lowpass` (a driver is
+    linear between updates). Build the :class:`ScrewModel` with
+    :attr:`model_kwargs` and call :meth:`advance` instead of
+    ``model.advance``. The batch form (:func:`model_kwargs`) is this with one
+    update over the whole trajectory and the drivers of a :class:`Measured`.
     """
 
-    def __init__(self, machine: MachineModel, faces_m: FloatArray) -> None:
+    def __init__(self, machine: MachineModel, faces_m: FloatArray,
+                 measured: Measured | None = None) -> None:
         eff = machine.effects
         check_effects(eff)
         self.machine = machine
+        self.measured = measured
+        self.forms = {name: form_name(name, p) for name, p in eff.items()}
         #: activity a of each warming part at the end of the last update
         self.activity = {name: 0.0 for name in ('motor_heat', 'structure_growth')
-                         if name in eff}
+                         if name in eff and self.forms[name] != 'driven'}
+        #: lagged driver per 'effect.channel' at the end of the last update: (t, u, lag)
+        self.lag_state: dict[str, tuple[float, float, float]] = {}
+        #: time of the cold start [s] and the structure's temperatures then [degC]
+        self.start_s: float | None = None
+        self.reference: dict[str, float] = {}
         self._act: dict[str, Activity] = {}
+        self._span: tuple[float, float, dict[str, tuple[float, float]]] = (0.0, 0.0, {})
         self._lag: dict[str, tuple[float, float]] = {}  # sensor -> (t_s, lagged rise)
         heat_terms: list[Callable[[float, float], FloatArray]] = []
         if 'motor_heat' in eff:
-            w = front_end_cells(faces_m) * eff['motor_heat']['power_w']
-            heat_terms.append(lambda ta, tb: w * float(self._act['motor_heat'].mean(ta, tb)))
+            p = eff['motor_heat']
+            cells = front_end_cells(faces_m)
+            if self.forms['motor_heat'] == 'driven':
+                heat_terms.append(lambda ta, tb: cells * p['gain_w_per_k'] * self._driven_mean(
+                    'motor_heat', ta, tb))
+            else:
+                idle = p.get('idle_power_w', 0.0)
+                heat_terms.append(lambda ta, tb: cells * (
+                    p['power_w'] * float(self._act['motor_heat'].mean(ta, tb))
+                    + idle * self._powered_mean(p['tau_s'], ta, tb)))
         if 'unexplained_source' in eff:
             knots, q = source_knots(eff['unexplained_source'])
             profile = q @ hat_basis(faces_m, knots)
@@ -318,33 +547,151 @@ class LiveEffects:
             self.model_kwargs['heat_scale'] = friction_factors(
                 machine, faces_m, eff['friction_temperature']['coeff_per_k'])
 
-    def state(self) -> dict[str, dict[str, Any]]:
-        """Return what is carried between updates: the activities and the lagged sensors."""
-        return {'activity': dict(self.activity),
-                'lag': {name: list(value) for name, value in self._lag.items()}}
+    def needs(self) -> tuple[str, ...]:
+        """Sensors (contract names) whose readings the effects are driven by."""
+        out: list[str] = []
+        for name, form in self.forms.items():
+            if form == 'driven':
+                out += REGISTRY[name].form('driven').drivers
+        return tuple(out)
 
-    def restore(self, state: Mapping[str, Mapping[str, Any]] | None = None) -> None:
+    def check_sensors(self, sensors: Sequence[str], where: str) -> None:
+        """Raise :class:`ParameterError` if a driven effect has none of its sensors."""
+        for name, form in self.forms.items():
+            drivers = REGISTRY[name].form(form).drivers
+            if drivers and not set(drivers) & set(sensors):
+                raise ParameterError(f'{where}: effects.{name} is driven by the measured '
+                                     f'{" or ".join(drivers)} temperature; add it')
+
+    def state(self) -> dict[str, Any]:
+        """Return what is carried between updates (activities, lagged drivers and sensors)."""
+        return {'activity': dict(self.activity),
+                'lag': {name: list(value) for name, value in self._lag.items()},
+                'driven': {name: list(value) for name, value in self.lag_state.items()},
+                'start_s': self.start_s, 'reference': dict(self.reference)}
+
+    def restore(self, state: Mapping[str, Any] | None = None) -> None:
         """Set the carried state from :meth:`state` (None: the cold one, nothing warmed up)."""
         self.activity = dict.fromkeys(self.activity, 0.0)
         self._lag = {}
+        self.lag_state = {}
+        self.start_s = None
+        self.reference = {}
         if state:
             self.activity.update({k: float(v) for k, v in state.get('activity', {}).items()
                                   if k in self.activity})
             self._lag = {k: (float(t), float(v)) for k, (t, v) in state.get('lag', {}).items()}
+            self.lag_state = {k: (float(t), float(u), float(y))
+                              for k, (t, u, y) in state.get('driven', {}).items()}
+            start = state.get('start_s')
+            self.start_s = None if start is None else float(start)
+            self.reference = {k: float(v) for k, v in state.get('reference', {}).items()}
 
     def bind(self, trajectory: Trajectory, *, from_rest: bool = False) -> None:
         """Make ``trajectory`` the motion of the next advance (``from_rest``: a(0) = 0)."""
         eff = self.machine.effects
+        if self.start_s is None or from_rest:
+            self.start_s = 0.0 if from_rest else float(trajectory.t_s[0])
         for name, a0 in self.activity.items():
             self._act[name] = Activity(trajectory, eff[name]['tau_s'],
                                        None if from_rest else a0)
         if 'unexplained_source' in eff:
             self._act['motion'] = Activity(trajectory, 1e-6, None if from_rest else 0.0)
 
+    # -- drivers ----------------------------------------------------------------------
+
+    def driver_values(self, readings: Mapping[str, float], ambient_c: float
+                      ) -> dict[str, float]:
+        """
+        Driver rises [K] from sensor readings [degC]: ``motor`` = T_motor - T0,
+        ``slide`` and ``beam`` their rise since the cold start.
+        """
+        out = {}
+        if 'motor' in readings:
+            out['motor'] = float(readings['motor']) - ambient_c
+        for k in STRUCTURE_SENSORS:
+            if k in readings:
+                self.reference.setdefault(k, float(readings[k]))
+                out[k] = float(readings[k]) - self.reference[k]
+        return out
+
+    @staticmethod
+    def channels(name: str) -> tuple[str, ...]:
+        """Measured channels that drive the driven form of effect ``name``."""
+        return REGISTRY[name].form('driven').drivers
+
+    def _driven_mean(self, name: str, ta: float, tb: float) -> float:
+        """Mean of the lagged driver of ``name`` (one channel) over [ta, tb] (this update)."""
+        channel = self.channels(name)[0]
+        p = self.machine.effects[name]
+        if self.measured is not None:
+            return float(self.measured.lagged_mean(channel, p['tau_s'], ta - self._t0(),
+                                                   tb - self._t0()))
+        key = f'{name}.{channel}'
+        t_a, t_b, ends = self._span
+        if key not in ends:
+            return 0.0
+        ya, yb = ends[key]
+        if t_b <= t_a:
+            return yb
+        w = min(max((0.5 * (ta + tb) - t_a) / (t_b - t_a), 0.0), 1.0)
+        return (1.0 - w) * ya + w * yb
+
+    def _t0(self) -> float:
+        return 0.0 if self.start_s is None else self.start_s
+
+    def _powered_mean(self, tau_s: float, ta: float, tb: float) -> float:
+        """Mean over [ta, tb] of ``1 - exp(-(t - start) / tau)`` (powered since the start)."""
+        a, b = ta - self._t0(), tb - self._t0()
+        if b <= a:
+            return float(-math.expm1(-max(a, 0.0) / tau_s))
+        return 1.0 - tau_s * (math.exp(-max(a, 0.0) / tau_s) - math.exp(-max(b, 0.0) / tau_s)
+                              ) / (b - a)
+
+    def drift_c(self, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
+        """Mean of the ``ambient_drift`` d(t) over [ta, tb] (0 without it) [K]."""
+        p = self.machine.effects.get('ambient_drift')
+        return drift_mean(p, np.asarray(ta_s, dtype=float) - self._t0(),
+                          np.asarray(tb_s, dtype=float) - self._t0())
+
     def advance(self, model: ScrewModel, trajectory: Trajectory, t_end_s: float,
-                ambient: Ambient | None = None) -> None:
-        """Advance ``model`` along ``trajectory`` to ``t_end_s`` and carry the states."""
+                ambient: Ambient | None = None,
+                readings: Mapping[str, float] | None = None) -> None:
+        """
+        Advance ``model`` along ``trajectory`` to ``t_end_s`` and carry the states.
+
+        ``ambient`` is the measured T0 (the drift is added here); ``readings``
+        the latest driver sensors [degC] (``motor``, ``slide``, ``beam``).
+        """
         self.bind(trajectory)
+        t_a = float(model.time_s)
+        ends = {}
+        if self.measured is None and readings is not None:
+            amb = float(ambient) if ambient is not None and not callable(ambient) \
+                else self.machine.ambient_c
+            values = self.driver_values(readings, amb)
+            for name, form in self.forms.items():
+                if form != 'driven':
+                    continue
+                tau = self.machine.effects[name]['tau_s']
+                for channel in self.channels(name):
+                    if channel not in values:
+                        continue
+                    key, u = f'{name}.{channel}', values[channel]
+                    last = self.lag_state.get(key)
+                    if last is None:
+                        y = u
+                    elif t_end_s > last[0]:
+                        y = float(lag_step(last[2], last[1], u, t_end_s - last[0], tau))
+                    else:
+                        y = last[2]
+                    ends[key] = (y if last is None else last[2], y)
+                    self.lag_state[key] = (float(t_end_s), u, y)
+        self._span = (t_a, float(t_end_s), ends)
+        if 'ambient_drift' in self.machine.effects and ambient is not None \
+                and not callable(ambient):
+            base = float(ambient)
+            ambient = lambda ta, tb: base + float(self.drift_c(ta, tb))  # noqa: E731
         model.advance(trajectory, t_end_s, ambient)
         for name in self.activity:
             self.activity[name] = float(self._act[name].value(t_end_s))
@@ -354,6 +701,7 @@ class LiveEffects:
         p = self.machine.effects.get('sensor_lag')
         if p is None:
             return shaft_c
+        ambient_c = ambient_c + float(self.drift_c(t_s, t_s))
         rise = shaft_c - ambient_c
         last = self._lag.get(name)
         if last is None or t_s <= last[0]:
@@ -364,51 +712,103 @@ class LiveEffects:
         self._lag[name] = (t_s, lagged)
         return ambient_c + p['gain'] * lagged
 
+    def _structure(self) -> dict[str, float]:
+        """Per channel: lagged rise [K] of the driven ``structure_growth`` (else the activity)."""
+        if self.forms.get('structure_growth') == 'driven':
+            return {c: self.lag_state.get(f'structure_growth.{c}', (0.0, 0.0, 0.0))[2]
+                    for c in STRUCTURE_SENSORS}
+        return {'': self.activity['structure_growth']}
+
     def deviation_slope(self) -> float:
         """Deviation the structure adds per metre of axis position x, now [m/m]."""
         p = self.machine.effects.get('structure_growth')
         if p is None:
             return 0.0
-        return 1e-6 * p['coeff_um_per_m'] * self.activity['structure_growth']
+        if 'coeff_um_per_m' in p:
+            return 1e-6 * p['coeff_um_per_m'] * self.activity['structure_growth']
+        return 1e-6 * sum(p[f'{c}_um_per_m_k'] * v for c, v in self._structure().items())
+
+    def deviation_intercept(self) -> float:
+        """Deviation the structure adds at x = 0, now (the levers of the driven form) [m]."""
+        p = self.machine.effects.get('structure_growth')
+        if p is None or 'coeff_um_per_m' in p:
+            return 0.0
+        return 1e-6 * sum(p[f'{c}_um_per_k'] * v for c, v in self._structure().items())
 
     def deviation_extra_m(self, x_m: npt.ArrayLike) -> FloatArray:
         """Deviation the structure adds at axis positions x, at the model's time [m]."""
-        return self.deviation_slope() * np.asarray(x_m, dtype=float)
+        return self.deviation_intercept() + self.deviation_slope() * np.asarray(x_m, dtype=float)
 
 
-def model_kwargs(machine: MachineModel, trajectory: Trajectory, faces_m: FloatArray
-                 ) -> dict[str, object]:
+def model_kwargs(machine: MachineModel, trajectory: Trajectory, faces_m: FloatArray,
+                 measured: Measured | None = None) -> dict[str, object]:
     """
     :class:`ScrewModel` keywords and the ``ambient`` of the machine's effects.
 
     Returns a mapping with ``extra_heat_fn``, ``heat_scale`` and ``ambient``
     (only the keys the effects need) for a run over the whole trajectory from
-    rest; output effects are applied by :func:`apply_outputs`.
+    rest, the ambient and drivers from ``measured``; output effects are
+    applied by :func:`apply_outputs`.
     """
-    live = LiveEffects(machine, faces_m)
+    live = LiveEffects(machine, faces_m, measured)
+    _need_drivers(live, measured)
     live.bind(trajectory, from_rest=True)
-    return {**live.model_kwargs, 'ambient': ambient_fn(machine)}
+    return {**live.model_kwargs, 'ambient': ambient_fn(machine, measured)}
 
 
-def ambient_fn(machine: MachineModel) -> Callable[[float, float], float] | float:
-    """Ambient of the model: constant, or the drift of ``ambient_drift``."""
+def _need_drivers(live: LiveEffects, measured: Measured | None) -> None:
+    for name, form in live.forms.items():
+        if form == 'driven':
+            have = set() if measured is None else set(measured.drivers)
+            if not have & set(live.channels(name)):
+                chans = ' or '.join(live.channels(name))
+                raise ParameterError(f'effects.{name}: the driven form needs the measured '
+                                     f'{chans} temperature, which the data lack')
+
+
+def drift_mean(params: Mapping[str, float] | None, ta_s: npt.ArrayLike,
+               tb_s: npt.ArrayLike) -> FloatArray:
+    """Mean of the ``ambient_drift`` d(t) over [ta, tb], t since the start (0 for None) [K]."""
+    ta, tb = np.asarray(ta_s, dtype=float), np.asarray(tb_s, dtype=float)
+    if params is None:
+        return np.zeros(np.broadcast(ta, tb).shape)
+    out = params['rate_c_per_h'] / 3600.0 * 0.5 * (ta + tb)
+    if 'amp_c' in params:
+        tau = params['tau_s']
+        span = tb - ta
+        ea, eb = np.exp(-np.maximum(ta, 0.0) / tau), np.exp(-np.maximum(tb, 0.0) / tau)
+        mean = np.where(span > 0.0, 1.0 - tau * (ea - eb) / np.where(span > 0, span, 1.0),
+                        1.0 - ea)
+        out = out + params['amp_c'] * mean
+    return out
+
+
+def ambient_fn(machine: MachineModel, measured: Measured | None = None
+               ) -> Callable[[float, float], float] | float:
+    """Ambient of the model: measured T0 (else ``ambient_c``) plus ``ambient_drift``."""
+    p = machine.effects.get('ambient_drift')
+    if measured is not None and measured.ambient_c is not None:
+        return lambda ta, tb: float(measured.ambient_mean(ta, tb) + drift_mean(p, ta, tb))
     t0 = machine.ambient_c
-    if 'ambient_drift' not in machine.effects:
+    if p is None:
         return t0
-    rate = machine.effects['ambient_drift']['rate_c_per_h'] / 3600.0
-    return lambda ta, tb: t0 + rate * 0.5 * (ta + tb)
+    return lambda ta, tb: t0 + float(drift_mean(p, ta, tb))
 
 
-def ambient_at(machine: MachineModel, t_s: npt.ArrayLike) -> FloatArray:
+def ambient_at(machine: MachineModel, t_s: npt.ArrayLike,
+               measured: Measured | None = None) -> FloatArray:
     """Ambient temperature at times t [degC]."""
     t = np.asarray(t_s, dtype=float)
-    fn = ambient_fn(machine)
-    return fn(t, t) if callable(fn) else np.full(t.shape, fn)
+    fn = ambient_fn(machine, measured)
+    if not callable(fn):
+        return np.full(t.shape, fn)
+    return np.array([fn(float(v), float(v)) for v in t.ravel()]).reshape(t.shape)
 
 
 def apply_outputs(machine: MachineModel, trajectory: Trajectory,
                   sensors: Mapping[str, tuple[FloatArray, FloatArray]],
-                  sweep_t_s: FloatArray, targets_m: FloatArray, deviation_um: FloatArray
+                  sweep_t_s: FloatArray, targets_m: FloatArray, deviation_um: FloatArray,
+                  measured: Measured | None = None
                   ) -> tuple[dict[str, FloatArray], FloatArray]:
     """
     Apply the output effects to raw model outputs.
@@ -421,14 +821,26 @@ def apply_outputs(machine: MachineModel, trajectory: Trajectory,
     for name, (t, temp) in sensors.items():
         if 'sensor_lag' in eff:
             p = eff['sensor_lag']
-            amb = ambient_at(machine, t)
+            amb = ambient_at(machine, t, measured)
             temp = amb + p['gain'] * lowpass(t, temp - amb, p['tau_s'])
         out[name] = temp
     dev = np.array(deviation_um, dtype=float)
     if 'structure_growth' in eff:
         p = eff['structure_growth']
-        act = Activity(trajectory, p['tau_s']).value(sweep_t_s)
-        dev = dev + p['coeff_um_per_m'] * act[:, None] * np.asarray(targets_m)[None, :]
+        x = np.asarray(targets_m)[None, :]
+        if form_name('structure_growth', p) == 'driven':
+            for c in STRUCTURE_SENSORS:
+                k, lever = p[f'{c}_um_per_m_k'], p[f'{c}_um_per_k']
+                if k == 0.0 and lever == 0.0:
+                    continue
+                if measured is None or c not in measured.drivers:
+                    raise ParameterError(f'effects.structure_growth: the driven form needs '
+                                         f'the measured {c} temperature, which the data lack')
+                rise = measured.lagged_at(c, p['tau_s'], sweep_t_s)[:, None]
+                dev = dev + (k * x + lever) * rise
+        else:
+            act = Activity(trajectory, p['tau_s']).value(sweep_t_s)
+            dev = dev + p['coeff_um_per_m'] * act[:, None] * x
     return out, dev
 
 
@@ -437,18 +849,19 @@ def simulate_effects(machine: MachineModel, trajectory: Trajectory,
                      targets_m: FloatArray, *, dx_m: float = 0.001, dt_s: float = 10.0,
                      theta: float = 0.5,
                      extra: Callable[[FloatArray], Callable[[float, float], FloatArray]]
-                     | None = None) -> tuple[dict[str, FloatArray], FloatArray]:
+                     | None = None, measured: Measured | None = None
+                     ) -> tuple[dict[str, FloatArray], FloatArray]:
     """
     Run the model with its effects; readings at arbitrary sensor and sweep times.
 
     The field is kept at every step end and interpolated linearly in time;
     the nut sensor reads the field under the nut where it is at each sample.
     ``extra(faces_m) -> f(ta, tb)`` adds heat the library does not know (the
-    plant's undeclared effects). Returns (sensor readings [degC], deviation
-    (sweeps, targets) [um]).
+    plant's undeclared effects); ``measured`` gives the measured ambient and
+    drivers. Returns (sensor readings [degC], deviation (sweeps, targets) [um]).
     """
     faces = Grid.from_dx(machine.screw.length_m, dx_m).faces_m
-    kw = dict(model_kwargs(machine, trajectory, faces))
+    kw = dict(model_kwargs(machine, trajectory, faces, measured))
     ambient = kw.pop('ambient')
     if extra is not None:
         more = extra(faces)
@@ -477,7 +890,7 @@ def simulate_effects(machine: MachineModel, trajectory: Trajectory,
         temp = _interp_field(edges, field, ts)
         faces = mdl.growth_faces_m(temp)
         dev[k] = 1e6 * np.interp(deviation_positions_m(machine, targets_m), mdl.faces_m, faces)
-    return apply_outputs(machine, trajectory, raw, sweeps, np.asarray(targets_m), dev)
+    return apply_outputs(machine, trajectory, raw, sweeps, np.asarray(targets_m), dev, measured)
 
 
 def _interp_field(edges: FloatArray, field: FloatArray, t_s: float) -> FloatArray:

@@ -291,6 +291,7 @@ class _StateView(NamedTuple):
     growth_faces_m: FloatArray      #: growth at the cell faces [m]
     state_error: str                #: why the state is unfit to publish ('' = fit)
     deviation_slope: float          #: deviation the effects add per metre of x [m/m]
+    deviation_intercept: float      #: deviation the effects add at x = 0 [m]
 
 
 @dataclass(frozen=True)
@@ -397,6 +398,7 @@ class Twin:
             faces = Grid.from_dx(self.machine.screw.length_m, params.dx_m).faces_m
             #: the machine file's effects, carried from update to update
             self.effects = LiveEffects(self.machine, faces)
+            self.effects.check_sensors(params.sensors, 'sensors')
             self.model = ScrewModel(self.machine, solver=params.solver, dx_m=params.dx_m,
                                     dt_s=params.dt_s, theta=params.theta,
                                     **self.effects.model_kwargs)  # type: ignore[arg-type]
@@ -608,7 +610,9 @@ class Twin:
 
     def _advance(self, trajectory: Trajectory, t_end_s: float) -> None:
         """Advance the model and its effects along ``trajectory`` to ``t_end_s``."""
-        self.effects.advance(self.model, trajectory, t_end_s, self.ambient_c())
+        readings = {s: self.inputs[s].last_value for s in self.effects.needs()
+                    if s in self.inputs and self.inputs[s].accepted}
+        self.effects.advance(self.model, trajectory, t_end_s, self.ambient_c(), readings)
 
     def _advance_resting(self, t_end_s: float) -> None:
         t0 = self.model.time_s
@@ -685,7 +689,8 @@ class Twin:
         if view is None or view.temperature_c is not temperature:
             view = self._view = _StateView(
                 temperature, self.model.growth_faces_m(),
-                self.guards['offset'].state_error(temperature), self.effects.deviation_slope())
+                self.guards['offset'].state_error(temperature), self.effects.deviation_slope(),
+                self.effects.deviation_intercept())
         return view
 
     def offset_m(self, x_m: float | None = None) -> float:
@@ -693,7 +698,7 @@ class Twin:
         x = self.x_m if x_m is None else x_m
         view = self.state_view()
         return float(np.interp(self._s_at_x0 + x, self.model.faces_m, view.growth_faces_m)
-                     + view.deviation_slope * x)
+                     + view.deviation_slope * x + view.deviation_intercept)
 
     def compensation(self) -> FloatArray:
         """Straight-line fit of the deviation over the travel: offset at ref, slope, ref."""

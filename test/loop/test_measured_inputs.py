@@ -1,0 +1,148 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Measured inputs: the ambient as boundary, the motor, slide and beam as drivers.
+
+The superposition of :mod:`~ballscrew_thermal.core.response` with the
+measured ambient and the driven forms is checked against a direct run of the
+solver with the same inputs (``simulate_effects``), the live updates of the
+node against the batch run, and the running mean and lag of
+:class:`~ballscrew_thermal.core.effects.Measured` against hand calculations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ballscrew_thermal.core import calibration as cal
+from ballscrew_thermal.core import effects
+from ballscrew_thermal.core.duty import Trajectory
+from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.params import load_conditions, load_machine
+from ballscrew_thermal.core.response import Responses
+from ballscrew_thermal.core.solver import ScrewModel
+
+#: Effects in the forms that take measured drivers, and the smooth ambient drift.
+DRIVEN = {'motor_heat': {'gain_w_per_k': 0.4, 'tau_s': 700.0},
+          'structure_growth': {'slide_um_per_m_k': 0.0, 'slide_um_per_k': 1.5,
+                               'beam_um_per_m_k': 4.0, 'beam_um_per_k': 0.5, 'tau_s': 300.0},
+          'ambient_drift': {'rate_c_per_h': 0.2, 'amp_c': 0.8, 'tau_s': 2400.0},
+          'sensor_lag': {'tau_s': 500.0, 'gain': 0.8}}
+
+
+def inputs(t_end_s: float, initial_c: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Sensor series of the inputs: a wavy ambient, a warming motor, slide and beam."""
+    t = np.arange(0.0, t_end_s + 1e-9, 1.0)
+    amb = initial_c + 0.6 * np.sin(t / 2500.0)
+    return {'ambient_1': (t, amb + 0.05), 'ambient_2': (t, amb - 0.05),
+            'motor': (t, amb + 12.0 * (1.0 - np.exp(-t / 1500.0))),
+            'slide': (t, initial_c + 1.5 * (1.0 - np.exp(-t / 3000.0))),
+            'beam': (t, initial_c + 0.9 * t / t_end_s)}
+
+
+def test_running_mean_and_ambient_mean_by_hand():
+    t = np.arange(0.0, 1000.0, 1.0)
+    v = 2.0 * t + np.where(t % 2 == 0, 0.5, -0.5)  # a line with alternating noise
+    # a centred mean of a line is the line; the noise averages out
+    mid = effects.smooth(t, v, 100.0)[100:-100]
+    assert np.max(np.abs(mid - 2.0 * t[100:-100])) < 0.01
+    meas = effects.Measured.from_series(999.0, {'ambient_1': (t, 20.0 + 0.01 * t)}, 20.0)
+    # the mean of a linear T0 over [ta, tb] is its value at the midpoint
+    assert meas.ambient_mean(100.0, 300.0) == pytest.approx(22.0, abs=1e-9)
+    assert meas.ambient_mean(250.0, 250.0) == pytest.approx(22.5, abs=1e-9)
+    # the lag of a step held on the grid against 1 - exp(-t / tau)
+    step = effects.Measured(np.linspace(0.0, 5000.0, 501), None,
+                            {'motor': np.ones(501)})
+    step.drivers['motor'][0] = 0.0
+    lag = step.lagged('motor', 600.0)
+    exact = 1.0 - np.exp(-(step.t_s - 5.0) / 600.0)  # linear rise over the first 10 s
+    assert np.max(np.abs(lag[10:] - exact[10:])) < 2e-3
+
+
+def test_superposition_with_measured_inputs_matches_the_solver(machine, make_responses):  # noqa: ANN001
+    r0 = make_responses({}, ('5',), seed=31)[0]
+    obs = dataclasses.replace(r0.obs, measured=effects.Measured.from_series(
+        r0.obs.t_end_s, inputs(r0.obs.t_end_s, r0.obs.initial_c), r0.obs.initial_c))
+    r = Responses(machine, obs)
+    fit = cal.Fit({'q_front_w_per_m2': 1788.6, 'q_rear_w_per_m2': 1027.3,
+                   'q_nut_w_per_m2': 605.7, 'h_forced_w_per_m2_k': 70.0}, DRIVEN)
+    rows = cal.predict_rows(r, fit)
+    m = dataclasses.replace(fit.machine(machine), ambient_c=obs.initial_c, initial_c=None)
+    sensors = {k: v[0] for k, v in obs.sensors.items()}
+    read, dev = effects.simulate_effects(m, obs.trajectory, sensors, obs.sweep_t_s,
+                                         obs.targets_m[0], dx_m=0.005, dt_s=30.0,
+                                         measured=obs.measured)
+    for ch in ('front_bearing', 'rear_bearing', 'nut'):
+        ref = read[ch] - obs.initial_c
+        assert np.max(np.abs(ref)) > 1.0
+        # 70 lies on an interpolation node of x4; the taus between nodes of log tau
+        assert np.max(np.abs(rows[r.full.slices[ch]] - ref)) < 5e-3, ch
+    assert np.max(np.abs(rows[r.full.slices['deviation']] - dev.ravel())) < 0.02
+    # each input does act: without the measured ambient the bearing rows move
+    bare = dataclasses.replace(obs, measured=effects.Measured(
+        obs.measured.t_s, None, obs.measured.drivers))
+    rows_bare = cal.predict_rows(Responses(machine, bare), fit)
+    sl = r.full.slices['front_bearing']
+    assert np.max(np.abs(rows_bare[sl] - rows[sl])) > 0.3
+
+
+def test_live_driven_effects_reproduce_the_batch_run():
+    machine = dataclasses.replace(load_machine(), effects={
+        k: DRIVEN[k] for k in ('motor_heat', 'structure_growth', 'ambient_drift')})
+    traj = Trajectory.from_condition(load_conditions()['5'])
+    end = 2400.0
+    series = inputs(end, 20.0)
+    meas = effects.Measured.from_series(end, series, 20.0, window_s=1e-6)
+    faces = ScrewModel(machine, dx_m=0.004).faces_m
+    kw = effects.model_kwargs(machine, traj, faces, meas)
+    ambient = kw.pop('ambient')
+    batch = ScrewModel(machine, dx_m=0.004, dt_s=60.0, **kw)
+    live = effects.LiveEffects(machine, faces)
+    model = ScrewModel(machine, dx_m=0.004, dt_s=60.0, **live.model_kwargs)
+    edges = np.arange(0.0, end + 1e-9, 5.0)
+    for ta, tb in zip(edges[:-1], edges[1:]):
+        batch.advance(traj, tb, ambient)
+        inner = (traj.t_s > ta) & (traj.t_s < tb)
+        t = np.concatenate(([ta], traj.t_s[inner], [tb]))
+        readings = {k: float(np.interp(tb, *series[k])) for k in ('motor', 'slide', 'beam')}
+        amb = 0.5 * (np.interp(tb, *series['ambient_1']) + np.interp(tb, *series['ambient_2']))
+        live.advance(model, Trajectory(t, traj.position_m(t)), tb, float(amb), readings)
+    rise = batch.temperature_c - 20.0
+    assert rise.max() > 3.0
+    # the node holds the inputs over an update (5 s) where the batch run averages them
+    assert np.abs(model.temperature_c - batch.temperature_c).max() < 1e-3 * rise.max()
+    # the structure's deviation: (k x + lever) times the lagged beam and slide rises (the
+    # node lags readings 5 s apart, the batch run the inputs on its 10-s grid)
+    x = np.array([0.0, 0.8])
+    p = DRIVEN['structure_growth']
+    want = sum((p[f'{c}_um_per_m_k'] * x + p[f'{c}_um_per_k']) * meas.lagged_at(c, 300.0, end)
+               for c in ('slide', 'beam'))
+    assert live.deviation_extra_m(x) * 1e6 == pytest.approx(want, rel=5e-3)
+    assert live.needs() == ('motor', 'slide', 'beam')
+
+
+def test_driven_effects_without_their_sensor_are_refused():
+    machine = dataclasses.replace(load_machine(), effects={'motor_heat': DRIVEN['motor_heat']})
+    faces = ScrewModel(machine, dx_m=0.01).faces_m
+    live = effects.LiveEffects(machine, faces)
+    with pytest.raises(ParameterError, match=r'sensors: effects\.motor_heat is driven by the '
+                                             r'measured motor temperature'):
+        live.check_sensors(('front_bearing', 'ambient_1'), 'sensors')
+    traj = Trajectory.from_condition(load_conditions()['5'])
+    with pytest.raises(ParameterError, match='needs the measured motor temperature'):
+        effects.model_kwargs(machine, traj, faces, None)

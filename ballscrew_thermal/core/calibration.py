@@ -20,8 +20,13 @@ rear bearing, nut, deviation) the mean squared error divided by the
 channel's noise variance, averaged over channels and summed over data sets;
 with unit weights and one sample per channel and moment it is Eq 36.
 
+The box of x1..x4 is the machine file's ``calibration_box`` (default: Eq 35,
+the paper's prior for the DK-1200); :func:`widened_box` gives physically
+plausible limits around the machine file's values for a fit that ends on
+the box. The measured ambient enters every fit as a known input.
+
 * :func:`rsm_calibrate`: paper Section 3.2. A face-centred central composite
-  design over Eq 35's box, the second-order surface of Eqs 33-34 fitted by
+  design over the box, the second-order surface of Eqs 33-34 fitted by
   least squares (R^2 reported), its minimum in the box, then the box shrunk
   around the minimum and the design repeated (Box-Wilson sequential RSM)
   until the minimum stops moving; the optimum is checked by a real
@@ -31,7 +36,7 @@ with unit weights and one sample per channel and moment it is Eq 36.
   squares (the model is linear in them, :mod:`~ballscrew_thermal.core.response`),
   x4 and the nonlinear effect parameters by Powell's method around it;
   :meth:`Fitter.cross_validate` refits all of them with one data set held
-  out.
+  out; :meth:`Fitter.standard_errors` gives every parameter's standard error.
 """
 
 from __future__ import annotations
@@ -48,7 +53,8 @@ import numpy.typing as npt
 from scipy import optimize
 
 from ballscrew_thermal.core.effects import (
-    Activity, lowpass, REGISTRY, simulate_effects, source_params)
+    Activity, form_name, lowpass, REGISTRY, simulate_effects, source_params,
+    STRUCTURE_SENSORS)
 from ballscrew_thermal.core.errors import CalibrationError
 from ballscrew_thermal.core.params import MachineModel
 from ballscrew_thermal.core.response import (
@@ -56,16 +62,54 @@ from ballscrew_thermal.core.response import (
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Nonlinear parameters of each effect, fitted by the outer search (log scale: True).
-NONLINEAR = {'sensor_lag': (('tau_s', True), ('gain', False)), 'motor_heat': (('tau_s', True),),
-             'structure_growth': (('tau_s', True),),
-             'friction_temperature': (('coeff_per_k', False),)}
-#: Linear amplitude of each effect.
-LINEAR = {'ambient_drift': 'rate_c_per_h', 'motor_heat': 'power_w',
-          'structure_growth': 'coeff_um_per_m'}
+#: Linear amplitudes of each effect form, in column order.
+LINEAR = {('ambient_drift', 'ramp'): ('rate_c_per_h',),
+          ('ambient_drift', 'smooth'): ('rate_c_per_h', 'amp_c'),
+          ('motor_heat', 'warm_up'): ('power_w',),
+          ('motor_heat', 'idle'): ('power_w', 'idle_power_w'),
+          ('motor_heat', 'driven'): ('gain_w_per_k',),
+          ('structure_growth', 'warm_up'): ('coeff_um_per_m',),
+          ('structure_growth', 'driven'): ('slide_um_per_m_k', 'slide_um_per_k',
+                                           'beam_um_per_m_k', 'beam_um_per_k')}
+#: Nonlinear parameters of each effect form, fitted by the outer search (log scale: True).
+NONLINEAR = {('sensor_lag', 'basic'): (('tau_s', True), ('gain', False)),
+             ('friction_temperature', 'basic'): (('coeff_per_k', False),),
+             ('ambient_drift', 'smooth'): (('tau_s', True),),
+             **{('motor_heat', f): (('tau_s', True),) for f in ('warm_up', 'idle', 'driven')},
+             **{('structure_growth', f): (('tau_s', True),) for f in ('warm_up', 'driven')}}
+#: Effects with linear amplitudes, in the order of their design columns.
+LINEAR_ORDER = ('ambient_drift', 'motor_heat', 'structure_growth')
 #: Knots of the unexplained source along the screw [m] and its smoothing.
 SOURCE_STEP_M = 0.05
 SOURCE_SMOOTHING = 3e-4
+#: How far the widened box reaches around the machine file's x1..x4 (factor below, above).
+WIDEN = (0.2, 5.0)
+
+Box = tuple[tuple[float, float], ...]
+
+
+def calibration_box(machine: MachineModel) -> Box:
+    """Bounds of x1..x4 the fit keeps to: the machine file's ``calibration_box``, else Eq 35."""
+    box = getattr(machine, 'calibration_box', None)
+    return EQ35_BOUNDS if box is None else box.bounds()
+
+
+def widened_box(machine: MachineModel) -> Box:
+    """The box widened to physically plausible limits: ``WIDEN`` times the machine's x1..x4."""
+    b = machine.boundary
+    out = []
+    for key, (lo, hi) in zip(BOUNDARY_KEYS, calibration_box(machine)):
+        v = float(getattr(b, key))
+        out.append((min(lo, WIDEN[0] * v), max(hi, WIDEN[1] * v)))
+    # the convection responses are marched at H_NODES: stay inside them
+    h_lo, h_hi = out[3]
+    out[3] = (max(h_lo, 10.0), min(h_hi, 400.0))
+    return tuple(out)
+
+
+def default_forms(effects: Sequence[str]) -> dict[str, str]:
+    """The basic form of each effect."""
+    return {name: REGISTRY[name].forms[0].name for name in effects}
 
 
 @dataclass(frozen=True)
@@ -76,6 +120,7 @@ class Fit:
     effects: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     objective: float = math.nan           #: weighted Eq 36 over the fitted data sets
     per_dataset: tuple[float, ...] = ()   #: its terms, one per data set
+    box: Box = EQ35_BOUNDS                #: bounds of x1..x4 it was fitted in
 
     def machine(self, base: MachineModel) -> MachineModel:
         """Return the machine with this fit's boundary and effects."""
@@ -83,10 +128,27 @@ class Fit:
                                    effects={k: dict(v) for k, v in self.effects.items()})
 
     @property
+    def forms(self) -> dict[str, str]:
+        """Form of each effect (told by its parameters)."""
+        return {k: form_name(k, v) for k, v in self.effects.items()}
+
+    @property
     def n_params(self) -> int:
         """Count the fitted parameters (x1..x4 and the effects')."""
         return 4 + sum(len(v) - (2 if k == 'unexplained_source' else 0)
                        for k, v in self.effects.items())
+
+    def at_bounds(self, tol: float = 1e-3) -> list[tuple[str, str, float]]:
+        """x1..x4 that end on the box: (key, 'lower' or 'upper', bound)."""
+        out = []
+        for key, (lo, hi) in zip(BOUNDARY_KEYS, self.box):
+            v = self.boundary[key]
+            span = hi - lo
+            if v <= lo + tol * span:
+                out.append((key, 'lower', lo))
+            elif v >= hi - tol * span:
+                out.append((key, 'upper', hi))
+        return out
 
 
 # ----------------------------------------------------------------- design matrices
@@ -118,40 +180,57 @@ def _knots(machine: MachineModel) -> tuple[float, ...]:
 class Design:
     """Columns of the linear part for one data set, at given nonlinear parameters."""
 
-    def __init__(self, resp: Responses, effects: Sequence[str], which: str = 'fit') -> None:
+    def __init__(self, resp: Responses, effects: Sequence[str], which: str = 'fit',
+                 forms: Mapping[str, str] | None = None) -> None:
         self.resp = resp
         self.effects = tuple(effects)
+        self.forms = {**default_forms(self.effects), **(forms or {})}
         self.which = which
         self.rows = resp.rowset(which)
         self.w, self.const = _weights(resp, which)
         self.y = self.rows.values
         self.fric_hist: FloatArray | None = None
 
-    def columns(self, h: float, nl: Mapping[str, Mapping[str, float]]) -> FloatArray:
-        """Design (rows, K) at forced convection h and nonlinear parameters nl."""
+    def columns(self, h: float, nl: Mapping[str, Mapping[str, float]]
+                ) -> tuple[FloatArray, FloatArray]:
+        """
+        Design (rows, K) at forced convection h and nonlinear parameters nl.
+
+        Returns the columns of the fitted amplitudes and the rows of the
+        measured ambient course (coefficient 1, not fitted).
+        """
         r, rs, which = self.resp, self.rows, self.which
+        zeros = np.zeros((rs.n_rows, 1))
         cols = [r.component('sources', h, which)]
         offsets = [np.zeros((rs.n_rows, 3))]
         if 'friction_temperature' in self.effects and self.fric_hist is not None:
             coeff = nl['friction_temperature']['coeff_per_k']
             cols[0] = cols[0] - coeff * self._fric(h)
-        if 'ambient_drift' in self.effects:
-            cols.append(r.component('ramp', h, which))
-            offsets.append(r.ramp_offset(which)[:, None])
-        if 'motor_heat' in self.effects:
-            cols.append(r.motor(h, nl['motor_heat']['tau_s'], which))
-            offsets.append(np.zeros((rs.n_rows, 1)))
-        if 'structure_growth' in self.effects:
-            col = np.zeros((rs.n_rows, 1))
-            if 'deviation' in rs.slices:
-                act = Activity(r.obs.trajectory, nl['structure_growth']['tau_s'])
-                col[rs.slices['deviation'], 0] = act.value(rs.times('deviation')) * rs.dev_x
-            cols.append(col)
-            offsets.append(np.zeros((rs.n_rows, 1)))
+        for name in LINEAR_ORDER:
+            if name not in self.effects:
+                continue
+            form = self.forms[name]
+            tau = nl.get(name, {}).get('tau_s', math.nan)
+            if name == 'ambient_drift':
+                cols.append(r.component('ramp', h, which))
+                offsets.append(r.ramp_offset(which)[:, None])
+                if form == 'smooth':
+                    cols.append(r.tau_component('saturating', h, tau, which))
+                    offsets.append(r.saturating_offset(tau, which)[:, None])
+            elif name == 'motor_heat':
+                for kind in {'warm_up': ('motor',), 'idle': ('motor', 'powered'),
+                             'driven': ('motor_driven',)}[form]:
+                    cols.append(r.tau_component(kind, h, tau, which))
+                    offsets.append(zeros)
+            else:
+                cols += self._structure(form, tau)
+                offsets += [zeros] * (len(cols) - len(offsets))
         if 'unexplained_source' in self.effects:
             b = r.component(('basis', _knots(r.machine)), h, which)
             cols.append(b)
             offsets.append(np.zeros(b.shape))
+        cols.append(r.component('ambient', h, which))
+        offsets.append(r.ambient_offset(which)[:, None])
         a = np.hstack(cols)
         if 'sensor_lag' in self.effects:
             p = nl['sensor_lag']
@@ -159,7 +238,33 @@ class Design:
             for ch, sl in rs.slices.items():
                 if ch != 'deviation':
                     a[sl] = _lagged(rs, sl, a[sl], off[sl], p['tau_s'], p['gain'])
-        return a
+        return a[:, :-1], a[:, -1]
+
+    def _structure(self, form: str, tau_s: float) -> list[FloatArray]:
+        """
+        Deviation columns of ``structure_growth``: x times the warm-up, or per
+        structure sensor x and 1 times its lagged rise (zero where not measured).
+        """
+        rs, r = self.rows, self.resp
+        drives = []
+        if 'deviation' in rs.slices:
+            t = rs.times('deviation')
+            if form == 'driven':
+                meas = r.obs.measured
+                drives = [meas.lagged_at(c, tau_s, t) if meas is not None and c in meas.drivers
+                          else np.zeros(t.size) for c in STRUCTURE_SENSORS]
+            else:
+                drives = [Activity(r.obs.trajectory, tau_s).value(t)]
+        n = len(STRUCTURE_SENSORS) if form == 'driven' else 1
+        cols = []
+        for k in range(n):
+            for lever in ((False, True) if form == 'driven' else (False,)):
+                col = np.zeros((rs.n_rows, 1))
+                if drives:
+                    sl = rs.slices['deviation']
+                    col[sl, 0] = drives[k] * (1.0 if lever else rs.dev_x)
+                cols.append(col)
+        return cols
 
     def _fric(self, h: float) -> FloatArray:
         """Response to the sources' heat times their rise (friction feedback), (rows, 3)."""
@@ -199,15 +304,29 @@ def _lagged(rs: RowSet, sl: slice, a: FloatArray, off: FloatArray, tau_s: float,
     return out
 
 
-def _linear_bounds(effects: Sequence[str], n_basis: int) -> tuple[FloatArray, FloatArray]:
-    lo = [b[0] for b in EQ35_BOUNDS[:3]]
-    hi = [b[1] for b in EQ35_BOUNDS[:3]]
-    for name in ('ambient_drift', 'motor_heat', 'structure_growth'):
+def _linear_names(effects: Sequence[str], forms: Mapping[str, str], n_basis: int
+                  ) -> list[tuple[str, str]]:
+    """(effect or 'boundary', parameter) of each linear parameter, in design order."""
+    out = [('boundary', k) for k in BOUNDARY_KEYS[:3]]
+    for name in LINEAR_ORDER:
         if name in effects:
-            spec = REGISTRY[name]
-            b = spec.bounds[spec.params.index(LINEAR[name])]
-            lo.append(b[0])
-            hi.append(b[1])
+            out += [(name, p) for p in LINEAR[(name, forms[name])]]
+    if 'unexplained_source' in effects:
+        out += [('unexplained_source', f'q_{i:02d}') for i in range(n_basis)]
+    return out
+
+
+def _linear_bounds(effects: Sequence[str], forms: Mapping[str, str], n_basis: int,
+                   box: Box) -> tuple[FloatArray, FloatArray]:
+    lo = [b[0] for b in box[:3]]
+    hi = [b[1] for b in box[:3]]
+    for name in LINEAR_ORDER:
+        if name in effects:
+            form = REGISTRY[name].form(forms[name])
+            for p in LINEAR[(name, forms[name])]:
+                b = form.bounds[form.params.index(p)]
+                lo.append(b[0])
+                hi.append(b[1])
     if 'unexplained_source' in effects:
         lo += [-np.inf] * n_basis
         hi += [np.inf] * n_basis
@@ -216,17 +335,17 @@ def _linear_bounds(effects: Sequence[str], n_basis: int) -> tuple[FloatArray, Fl
 
 @dataclass
 class Normal:
-    """Normal equations of one data set: G = A'WA, b = A'Wy, c = y'Wy."""
+    """Normal equations of one data set: G = A'WA, b = A'W(y - f), c = (y - f)'W(y - f)."""
 
     g: FloatArray
     b: FloatArray
     c: float
 
     @classmethod
-    def of(cls, design: Design, a: FloatArray) -> 'Normal':
-        """Build the normal equations of a design matrix."""
+    def of(cls, design: Design, a: FloatArray, fixed: FloatArray | None = None) -> 'Normal':
+        """Build the normal equations of a design matrix (``fixed``: rows not fitted)."""
         wa = a * design.w[:, None]
-        wy = design.y * design.w
+        wy = (design.y if fixed is None else design.y - fixed) * design.w
         return cls(wa.T @ wa, wa.T @ wy, float(wy @ wy) + design.const)
 
     def value(self, theta: FloatArray) -> float:
@@ -264,40 +383,49 @@ def _regulariser(effects: Sequence[str], n_lin: int, n_basis: int,
 
 # ----------------------------------------------------------------- fitting
 
-def _pack(effects: Sequence[str], h: float, nl: Mapping[str, Mapping[str, float]]
-          ) -> tuple[FloatArray, list[tuple[float, float]]]:
-    vec, bounds = [(h - 75.0) / 25.0], [(-1.0, 1.0)]
+def _nonlinear(effects: Sequence[str], forms: Mapping[str, str]
+               ) -> list[tuple[str, str, bool, tuple[float, float]]]:
+    """(effect, parameter, log scale, bounds) of each nonlinear parameter, in packed order."""
+    out = []
     for name in effects:
-        for key, log in NONLINEAR.get(name, ()):
-            spec = REGISTRY[name]
-            lo, hi = spec.bounds[spec.params.index(key)]
-            v = nl[name][key]
-            if log:
-                vec.append(math.log(v))
-                bounds.append((math.log(lo), math.log(hi)))
-            else:
-                vec.append(v)
-                bounds.append((lo, hi))
+        form = REGISTRY[name].form(forms[name])
+        for key, log in NONLINEAR.get((name, forms[name]), ()):
+            out.append((name, key, log, form.bounds[form.params.index(key)]))
+    return out
+
+
+def _pack(effects: Sequence[str], forms: Mapping[str, str], h: float,
+          nl: Mapping[str, Mapping[str, float]], box: Box
+          ) -> tuple[FloatArray, list[tuple[float, float]]]:
+    lo, hi = box[3]
+    mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    vec, bounds = [(min(max(h, lo), hi) - mid) / half], [(-1.0, 1.0)]
+    for name, key, log, (b_lo, b_hi) in _nonlinear(effects, forms):
+        v = min(max(nl[name][key], b_lo), b_hi)
+        if log:
+            vec.append(math.log(v))
+            bounds.append((math.log(b_lo), math.log(b_hi)))
+        else:
+            vec.append(v)
+            bounds.append((b_lo, b_hi))
     return np.array(vec), bounds
 
 
-def _unpack(effects: Sequence[str], vec: FloatArray
+def _unpack(effects: Sequence[str], forms: Mapping[str, str], vec: FloatArray, box: Box
             ) -> tuple[float, dict[str, dict[str, float]]]:
-    h = 75.0 + 25.0 * float(vec[0])
+    lo, hi = box[3]
+    h = 0.5 * (lo + hi) + 0.5 * (hi - lo) * float(vec[0])
     nl: dict[str, dict[str, float]] = {}
-    i = 1
-    for name in effects:
-        for key, log in NONLINEAR.get(name, ()):
-            nl.setdefault(name, {})[key] = float(math.exp(vec[i]) if log else vec[i])
-            i += 1
+    for i, (name, key, log, _) in enumerate(_nonlinear(effects, forms), start=1):
+        nl.setdefault(name, {})[key] = float(math.exp(vec[i]) if log else vec[i])
     return h, nl
 
 
-def _defaults(effects: Sequence[str]) -> dict[str, dict[str, float]]:
+def _defaults(effects: Sequence[str], forms: Mapping[str, str]) -> dict[str, dict[str, float]]:
     out = {}
     for name in effects:
-        spec = REGISTRY[name]
-        out[name] = dict(zip(spec.params, spec.default))
+        form = REGISTRY[name].form(forms[name])
+        out[name] = dict(zip(form.params, form.default))
     return out
 
 
@@ -305,15 +433,19 @@ class Fitter:
     """Fits x1..x4 and a set of effects to several data sets (see module notes)."""
 
     def __init__(self, responses: Sequence[Responses], effects: Sequence[str] = (),
-                 which: str = 'fit') -> None:
+                 which: str = 'fit', forms: Mapping[str, str] | None = None,
+                 box: Box | None = None) -> None:
         self.effects = tuple(effects)
-        self.designs = [Design(r, self.effects, which) for r in responses]
+        self.forms = {**default_forms(self.effects), **{k: v for k, v in (forms or {}).items()
+                                                        if k in self.effects}}
+        self.box = calibration_box(responses[0].machine) if box is None else tuple(box)
+        self.designs = [Design(r, self.effects, which, self.forms) for r in responses]
         self.n_basis = len(_knots(responses[0].machine)) if 'unexplained_source' in effects \
             else 0
 
     def normals(self, h: float, nl: Mapping[str, Mapping[str, float]]) -> list[Normal]:
         """Build the normal equations of every data set at (h, nl)."""
-        return [Normal.of(d, d.columns(h, nl)) for d in self.designs]
+        return [Normal.of(d, *d.columns(h, nl)) for d in self.designs]
 
     def linear(self, normals: Sequence[Normal], subset: Sequence[int] | None = None
                ) -> FloatArray:
@@ -322,12 +454,12 @@ class Fitter:
         if not use:
             raise CalibrationError('no data set to fit')
         n_lin = use[0].g.shape[0]
-        lo, hi = _linear_bounds(self.effects, self.n_basis)
+        lo, hi = _linear_bounds(self.effects, self.forms, self.n_basis, self.box)
         return solve(use, lo, hi, _regulariser(self.effects, n_lin, self.n_basis, use))
 
     def cost(self, vec: FloatArray) -> float:
         """Objective after the linear solve, at packed nonlinear parameters."""
-        h, nl = _unpack(self.effects, vec)
+        h, nl = _unpack(self.effects, self.forms, vec, self.box)
         normals = self.normals(h, nl)
         theta = self.linear(normals)
         return sum(n.value(theta) for n in normals)
@@ -350,7 +482,7 @@ class Fitter:
         ``rounds=0`` keeps the designs' current rise (a cross-validation
         fold of a fit that made it).
         """
-        nl0 = _defaults(self.effects)
+        nl0 = _defaults(self.effects, self.forms)
         h0 = 67.0 if start is None else start.boundary['h_forced_w_per_m2_k']
         if start is not None:
             for k, v in start.effects.items():
@@ -363,14 +495,14 @@ class Fitter:
         for i in range(max(rounds, 1) if fric else 1):
             if fric and rounds > 0:
                 self._friction_history(fit or self._bare(h0))
-            vec0, bounds = _pack(self.effects, h0, nl0)
+            vec0, bounds = _pack(self.effects, self.forms, h0, nl0, self.box)
             if scan and i == 0:
                 vec0 = self._scan(vec0, bounds)
             res = optimize.minimize(self.cost, vec0, method='Powell', bounds=bounds,
                                     options={'maxfev': maxfev, 'xtol': 1e-3, 'ftol': 1e-6})
             fit = self.result(res.x)
             h0 = fit.boundary['h_forced_w_per_m2_k']
-            nl0 = {k: dict(v) for k, v in fit.effects.items() if k in NONLINEAR}
+            nl0 = {k: {p: v[p] for p in nl0[k]} for k, v in fit.effects.items() if k in nl0}
         return fit
 
     def _bare(self, h: float) -> Fit:
@@ -378,38 +510,44 @@ class Fitter:
                     'h_forced_w_per_m2_k': h}, {'friction_temperature': {'coeff_per_k': 0.0}})
 
     def _scan(self, vec0: FloatArray, bounds: list[tuple[float, float]]) -> FloatArray:
-        """Coarse scan of the first nonlinear effect parameter (avoids local minima)."""
-        if vec0.size < 2:
-            return vec0
-        lo, hi = bounds[1]
+        """Coarse scan of each nonlinear effect parameter in turn (avoids local minima)."""
         best, best_cost = vec0, self.cost(vec0)
-        for v in np.linspace(lo, hi, 6)[1:-1]:
-            cand = vec0.copy()
-            cand[1] = v
-            c = self.cost(cand)
-            if c < best_cost:
-                best, best_cost = cand, c
+        for k in range(1, vec0.size):
+            lo, hi = bounds[k]
+            for v in np.linspace(lo, hi, 6)[1:-1]:
+                cand = best.copy()
+                cand[k] = v
+                c = self.cost(cand)
+                if c < best_cost:
+                    best, best_cost = cand, c
         return best
 
     def result(self, vec: FloatArray) -> Fit:
         """Fit object at packed nonlinear parameters."""
-        h, nl = _unpack(self.effects, vec)
+        h, nl = _unpack(self.effects, self.forms, vec, self.box)
         normals = self.normals(h, nl)
         theta = self.linear(normals)
+        return self._assemble(h, nl, theta, normals)
+
+    def _assemble(self, h: float, nl: Mapping[str, Mapping[str, float]], theta: FloatArray,
+                  normals: Sequence[Normal]) -> Fit:
         boundary = dict(zip(BOUNDARY_KEYS[:3], map(float, theta[:3])))
         boundary['h_forced_w_per_m2_k'] = h
         effects: dict[str, dict[str, float]] = {k: dict(v) for k, v in nl.items()}
-        i = 3
-        for name in ('ambient_drift', 'motor_heat', 'structure_growth'):
-            if name in self.effects:
-                effects.setdefault(name, {})[LINEAR[name]] = float(theta[i])
-                i += 1
+        names = _linear_names(self.effects, self.forms, self.n_basis)
+        for (name, key), value in zip(names[3:], theta[3:]):
+            if name != 'unexplained_source':
+                effects.setdefault(name, {})[key] = float(value)
         if 'unexplained_source' in self.effects:
             knots = np.array(_knots(self.designs[0].resp.machine))
-            effects['unexplained_source'] = source_params(knots, theta[i:])
+            effects['unexplained_source'] = source_params(knots, theta[-self.n_basis:])
+        for name in self.effects:  # order each effect's parameters as its form lists them
+            form = REGISTRY[name].form(self.forms[name])
+            if name != 'unexplained_source':
+                effects[name] = {p: effects[name][p] for p in form.params}
         per = tuple(n.value(theta) for n in normals)
         return Fit(boundary, {k: effects[k] for k in self.effects if k in effects},
-                   float(sum(per)), per)
+                   float(sum(per)), per, self.box)
 
     def subset(self, keep: Sequence[int]) -> Fitter:
         """Return the same fitter on some of its data sets (designs and caches shared)."""
@@ -434,9 +572,83 @@ class Fitter:
             fold = self.subset(others).run(fit, maxfev=maxfev, rounds=0, scan=False)
             held = self.subset([k])
             h = fold.boundary['h_forced_w_per_m2_k']
-            nl = {e: dict(v) for e, v in fold.effects.items() if e in NONLINEAR}
-            out.append(held.normals(h, nl)[0].value(_theta(fold)))
+            out.append(held.normals(h, _nl_of(fold))[0].value(_theta(fold)))
         return np.array(out)
+
+    def standard_errors(self, fit: Fit) -> dict[str, dict[str, float]]:
+        """
+        Standard error of every fitted parameter (Fisher information of the fit).
+
+        The information is ``J' W J`` of the model rows over every sample
+        (each row weighted by the samples behind it over the channel's noise
+        variance), ``J`` the derivatives of the rows in the linear parameters
+        (exact) and in x4 and the nonlinear ones (central differences), plus
+        the unexplained source's smoothing; its inverse is scaled by the
+        reduced chi-square where that exceeds 1 (misfit beyond the noise
+        widens the intervals). Parameters at a bound keep the interval of the
+        unconstrained problem. Returns ``{'boundary': {...}, effect: {...}}``.
+        """
+        h = fit.boundary['h_forced_w_per_m2_k']
+        nl = _nl_of(fit)
+        theta = _theta(fit)
+        names = _linear_names(self.effects, self.forms, self.n_basis)
+        steps = [('boundary', 'h_forced_w_per_m2_k', max(0.5, 0.01 * h))]
+        steps += [(name, key, 0.01 * abs(nl[name][key]) if log else 1e-3 * (b_hi - b_lo))
+                  for name, key, log, (b_lo, b_hi) in _nonlinear(self.effects, self.forms)]
+
+        def rows_at(d: Design, hh: float, nn: Mapping[str, Mapping[str, float]]) -> FloatArray:
+            a, fixed = d.columns(hh, nn)
+            return a @ theta + fixed
+
+        info, chi2, samples = 0.0, 0.0, 0
+        for d in self.designs:
+            rs = d.rows
+            wl = np.empty(rs.n_rows)
+            for ch, sl in rs.slices.items():
+                wl[sl] = np.sqrt(rs.weight[sl]) / d.resp.obs.sigma[ch]
+                samples += rs.samples[ch]
+                chi2 += rs.scatter[ch] / d.resp.obs.sigma[ch] ** 2
+            a, fixed = d.columns(h, nl)
+            cols = [a]
+            for name, key, step in steps:
+                up = {k: dict(v) for k, v in nl.items()}
+                dn = {k: dict(v) for k, v in nl.items()}
+                if name == 'boundary':
+                    cols.append(((rows_at(d, h + step, nl) - rows_at(d, h - step, nl))
+                                 / (2.0 * step))[:, None])
+                    continue
+                up[name][key] += step
+                dn[name][key] -= step
+                cols.append(((rows_at(d, h, up) - rows_at(d, h, dn)) / (2.0 * step))[:, None])
+            jw = np.hstack(cols) * wl[:, None]
+            info = info + jw.T @ jw
+            chi2 += float(np.sum((wl * (a @ theta + fixed - d.y)) ** 2))
+        n_par = info.shape[0]
+        if self.n_basis:
+            normals = self.normals(h, nl)
+            reg = _regulariser(self.effects, len(names), self.n_basis, normals)
+            g = sum(n.g for n in normals)
+            k0 = len(names) - self.n_basis
+            ratio = float(np.mean(np.diag(info)[k0:len(names)]) / np.mean(np.diag(g)[k0:]))
+            info[:len(names), :len(names)] += ratio * reg
+        scale = max(1.0, chi2 / max(samples - n_par, 1))
+        cov = np.linalg.pinv(info) * scale
+        err = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        out: dict[str, dict[str, float]] = {}
+        for (name, key), e in zip(names + [(n, k) for n, k, _ in steps], err):
+            out.setdefault(name, {})[key] = float(e)
+        self.covariance = (names + [(n, k) for n, k, _ in steps], cov)
+        return out
+
+
+def _nl_of(result: Fit) -> dict[str, dict[str, float]]:
+    """Nonlinear parameters of a fit, by effect."""
+    out: dict[str, dict[str, float]] = {}
+    for name, params in result.effects.items():
+        keys = NONLINEAR.get((name, form_name(name, params)), ())
+        if keys:
+            out[name] = {k: params[k] for k, _ in keys}
+    return out
 
 
 def _friction_scale_history(r: Responses, h: float, q: Sequence[float], coeff: float
@@ -466,28 +678,29 @@ def _friction_scale_history(r: Responses, h: float, q: Sequence[float], coeff: f
 
 
 def fit(responses: Sequence[Responses], effects: Sequence[str] = (),
-        start: Fit | None = None) -> Fit:
+        start: Fit | None = None, forms: Mapping[str, str] | None = None,
+        box: Box | None = None) -> Fit:
     """Direct least-squares fit of x1..x4 and the effects (see :class:`Fitter`)."""
-    return Fitter(responses, effects).run(start)
+    return Fitter(responses, effects, forms=forms, box=box).run(start)
 
 
 def predict_rows(resp: Responses, result: Fit, which: str = 'full') -> FloatArray:
     """Model rows (sensor rise and deviation) of a fit on one data set, every sample."""
-    fitter = Fitter([resp], tuple(result.effects), which)
+    fitter = Fitter([resp], tuple(result.effects), which, forms=result.forms, box=result.box)
     d = fitter.designs[0]
     if 'friction_temperature' in result.effects:
         fitter._friction_history(result)  # noqa: SLF001
-    h = result.boundary['h_forced_w_per_m2_k']
-    nl = {k: dict(v) for k, v in result.effects.items() if k in NONLINEAR}
-    return d.columns(h, nl) @ _theta(result)
+    a, fixed = d.columns(result.boundary['h_forced_w_per_m2_k'], _nl_of(result))
+    return a @ _theta(result) + fixed
 
 
 def _theta(result: Fit) -> FloatArray:
     """Linear parameters of a fit in design order (x1..x3, amplitudes, source)."""
     theta = [result.boundary[k] for k in BOUNDARY_KEYS[:3]]
-    for name in ('ambient_drift', 'motor_heat', 'structure_growth'):
+    forms = result.forms
+    for name in LINEAR_ORDER:
         if name in result.effects:
-            theta.append(result.effects[name][LINEAR[name]])
+            theta += [result.effects[name][p] for p in LINEAR[(name, forms[name])]]
     if 'unexplained_source' in result.effects:
         p = result.effects['unexplained_source']
         theta += [p[k] for k in sorted(p) if k.startswith('q_')]
@@ -547,7 +760,8 @@ def rsm_calibrate(responses: Sequence[Responses], iterations: int = 20,
                   shrink: float = 0.5) -> RsmResult:
     """Sequential RSM over Eq 35 (see module notes)."""
     fitter = Fitter(responses, ())
-    box = [list(b) for b in EQ35_BOUNDS]
+    region = fitter.box
+    box = [list(b) for b in region]
     cache: dict[float, list[Normal]] = {}
     r2s, boxes = [], []
     evaluations = 0
@@ -574,11 +788,17 @@ def rsm_calibrate(responses: Sequence[Responses], iterations: int = 20,
                                       bounds=[(-1.0, 1.0)] * 4) for s0 in starts),
                    key=lambda r: r.fun)
         x_new = centre + best.x * half
+        # a surface that misleads (a curved ridge): go on from the best point run instead
+        k_best = int(np.argmin(ys))
+        misled = objective_at(cache, fitter, x_new) > ys[k_best]
+        if misled:
+            x_new, best.x = xs[k_best], z[k_best]
+        evaluations += 1
         surf_val = float(best.fun)
         moved = np.inf if x_best is None else float(np.max(np.abs(x_new - x_best) / (
-            np.array([b[1] - b[0] for b in EQ35_BOUNDS]))))
+            np.array([b[1] - b[0] for b in region]))))
         x_best = x_new
-        if moved < 2e-4 and np.max(np.abs(best.x)) <= 0.99:
+        if moved < 2e-4 and np.max(np.abs(best.x)) <= 0.99 and not misled:
             break
         # the surface's minimum on the edge of the region: move the region along
         # (ridge following); inside: shrink around it
@@ -586,7 +806,7 @@ def rsm_calibrate(responses: Sequence[Responses], iterations: int = 20,
         for factor in ((1.0, shrink) if on_edge else (shrink,)):
             new_box = []
             for i in range(4):
-                a, b = EQ35_BOUNDS[i]
+                a, b = region[i]
                 hw = half[i] * factor
                 c = float(np.clip(x_new[i], a + hw, b - hw))
                 new_box.append([c - hw, c + hw])
@@ -596,7 +816,7 @@ def rsm_calibrate(responses: Sequence[Responses], iterations: int = 20,
     boundary = dict(zip(BOUNDARY_KEYS, map(float, x_best)))
     value = objective_at(cache, fitter, x_best)
     per = tuple(n.value(np.asarray(x_best[:3])) for n in cache[float(x_best[3])])
-    return RsmResult(Fit(boundary, {}, value, per), tuple(r2s), tuple(boxes), surf_val,
+    return RsmResult(Fit(boundary, {}, value, per, region), tuple(r2s), tuple(boxes), surf_val,
                      evaluations)
 
 
@@ -612,7 +832,7 @@ def simulated_objective(machine: MachineModel, result: Fit, obs: Observations, *
     sensors = {k: v[0] for k, v in obs.sensors.items()}
     targets = np.unique(np.concatenate(obs.targets_m)) if obs.targets_m else np.zeros(1)
     readings, dev = simulate_effects(m, obs.trajectory, sensors, obs.sweep_t_s, targets,
-                                     dx_m=dx_m, dt_s=dt_s)
+                                     dx_m=dx_m, dt_s=dt_s, measured=obs.measured)
     chans = obs.channels
     total = 0.0
     for ch in chans:

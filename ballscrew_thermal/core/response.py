@@ -17,18 +17,19 @@ Measured channels and unit responses of the model by superposition.
 
 For a fixed forced convection coefficient ``h`` (x4) the model of Eqs 18-32
 is linear in the temperature rise: the rise is the sum of the responses to
-each heat source (x1..x3, Eq 29), to an ambient offset and to any extra heat
-(effects). :class:`Responses` computes the per-step forcing of
-:class:`~ballscrew_thermal.core.solver.ScrewModel` once per data set (heat
-does not depend on ``h``; the conductance is affine in ``h``, which is
-checked), then marches many right-hand sides at once with the same theta
+each heat source (x1..x3, Eq 29), to the measured ambient course, to an
+ambient offset and to any extra heat (effects). :class:`Responses` computes
+the per-step heat of :class:`~ballscrew_thermal.core.solver.ScrewModel` once
+per data set (heat does not depend on ``h``) and the conductance at each
+``h`` it marches at, then marches many right-hand sides at once with the same theta
 step as the solver (one tridiagonal solve with several columns per step), and
 evaluates the measured channels as linear functionals: bearing and nut
 sensors at their sample times (the nut where it is at each sample) and the
 deviation at the sweep targets (growth at the nut mid-length), one sparse
 matrix over the field history (:class:`RowSet`). Responses at other ``h``
-are cubic Lagrange interpolants between marches on a 5 W/(m^2 K) grid over
-Eq 35's range; the ``motor_heat`` response likewise in log tau.
+are cubic Lagrange interpolants between marches on a 5 W/(m^2 K) grid
+(``H_NODES``, wide enough for a calibration box beyond Eq 35); the responses
+with a time constant likewise in log tau.
 
 Fits use a compressed row set (:meth:`RowSet.binned`: two rows per model step
 for each bearing sensor, exact; every 5th nut sample); reports use every
@@ -38,7 +39,6 @@ sample.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import functools
 import math
 from typing import Callable, Mapping, Sequence
 
@@ -48,7 +48,8 @@ from scipy import sparse
 from scipy.linalg import lapack
 
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
-from ballscrew_thermal.core.effects import Activity, front_end_cells, hat_basis
+from ballscrew_thermal.core.effects import (
+    Activity, front_end_cells, hat_basis, Measured)
 from ballscrew_thermal.core.errors import CalibrationError, DatasetError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.guard import GuardLimits
@@ -62,12 +63,15 @@ BOUNDARY_KEYS = ('q_front_w_per_m2', 'q_rear_w_per_m2', 'q_nut_w_per_m2',
                  'h_forced_w_per_m2_k')
 #: Bounds of x1..x4 (paper Eq 35).
 EQ35_BOUNDS = ((1500.0, 2500.0), (1000.0, 1800.0), (400.0, 1000.0), (50.0, 100.0))
-H_NODES = np.arange(50.0, 100.0 + 1e-9, 5.0)
+#: Forced convection coefficients the responses are marched at [W/(m^2 K)]; others interpolate.
+H_NODES = np.arange(5.0, 500.0 + 1e-9, 5.0)
 #: Nut samples per fitted nut row (:meth:`RowSet.binned`).
 NUT_STRIDE = 5
 #: Motor warm-up time constants of the ``motor_heat`` responses [s] (log grid, ratio 1.25).
 TAU_NODES = np.exp(np.arange(math.log(36.0), math.log(50000.0), math.log(1.25)))
 CHANNELS = ('front_bearing', 'rear_bearing', 'nut', 'deviation')
+#: Sensors of the data contract that drive effects (not predicted by the model).
+DRIVER_SENSORS = ('motor', 'slide', 'beam')
 #: Typical noise of the contract's sensors, used where the data do not tell.
 DEFAULT_SIGMA = {'temperature': 0.042, 'deviation': 0.5}
 #: Positions this far outside the travel pass (the default of the node's travel_margin_m) [m].
@@ -88,6 +92,8 @@ class Observations:
     targets_m: tuple[FloatArray, ...]      #: targets of each sweep
     deviation_um: tuple[FloatArray, ...]   #: deviation of each sweep
     sigma: Mapping[str, float] = field(default_factory=dict)  #: noise per channel
+    measured: Measured | None = None       #: measured ambient T0(t) and effect drivers
+    notes: tuple[str, ...] = ()            #: what the data lack and what stands in for it
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -116,8 +122,11 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
 
     The initial temperature is the mean of the ambient sensors over the first
     5 minutes (else of the model sensors over the first minute, else the
-    machine's ``ambient_c``). Temperature noise is estimated from second
-    differences of the bearing sensors (without them: the declared
+    machine's ``ambient_c``). The measured ambient T0(t) (mean of the ambient
+    sensors) is the model's boundary temperature and the motor, slide and
+    beam sensors drive the effects that have them (:class:`Measured`); what
+    is missing is said in ``notes``. Temperature noise is estimated from
+    second differences of the bearing sensors (without them: the declared
     variance of the sensors, else 0.042 degC); the deviation noise is
     ``deviation_sigma_um`` (default 0.5 um, the contract's interferometer).
     Positions and temperatures in other units are refused
@@ -126,7 +135,8 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     ds = dataset
     temps = ds.temperatures
     check_positions(ds, machine)
-    check_temperatures(ds, [k for k in temps if k in SENSORS or k.startswith('ambient')])
+    check_temperatures(ds, [k for k in temps if k in SENSORS or k in DRIVER_SENSORS
+                            or k.startswith('ambient')])
     starts = [float(ds.joint_stamp_s[0])] + [float(s.stamp_s[0]) for s in temps.values()
                                              if s.stamp_s.size]
     t0 = min(starts)
@@ -155,12 +165,22 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     sigma_t = max(sigma_t, 0.005)
     sig = {k: sigma_t for k in sensors}
     sig['deviation'] = deviation_sigma_um or DEFAULT_SIGMA['deviation']
+    inputs = {k: (temps[k].stamp_s - t0, temps[k].temperature_c) for k in temps
+              if (k.startswith('ambient') or k in DRIVER_SENSORS) and temps[k].stamp_s.size >= 2}
+    measured = Measured.from_series(t_end, inputs, initial)
+    notes = []
+    if measured.ambient_c is None:
+        notes.append(f'no ambient sensors: the ambient is constant at the initial '
+                     f'{initial:.2f} degC')
+    if not sweeps:
+        notes.append('no deviation.csv: the deviation was not measured; temperatures only')
     return Observations(
         name=str(getattr(ds, 'path', 'dataset')), t0_epoch_s=t0, trajectory=traj,
         initial_c=initial, t_end_s=t_end, sensors=sensors,
         sweep_t_s=np.array([s.stamp_s - t0 for s in sweeps]),
         targets_m=tuple(s.target_m for s in sweeps),
-        deviation_um=tuple(s.deviation_um for s in sweeps), sigma=sig)
+        deviation_um=tuple(s.deviation_um for s in sweeps), sigma=sig, measured=measured,
+        notes=tuple(notes))
 
 
 def check_positions(dataset: object, machine: MachineModel,
@@ -368,35 +388,32 @@ class Responses:
         self.theta = theta
         steps = max(1, int(math.ceil(obs.t_end_s / dt_s - 1e-9)))
         self.edges = obs.t_end_s * np.arange(steps + 1) / steps
+        self._grid = (dx_m, dt_s, theta)
         units = []
-        for k, h in zip(range(3), (EQ35_BOUNDS[3][0], EQ35_BOUNDS[3][1], 75.0)):
+        for k in range(3):
             q = [0.0, 0.0, 0.0]
             q[k] = 1.0
             units.append(ScrewModel(self.machine.with_boundary(
-                **dict(zip(BOUNDARY_KEYS, q + [h]))), dx_m=dx_m, dt_s=dt_s, theta=theta))
+                **dict(zip(BOUNDARY_KEYS, q + [75.0]))), dx_m=dx_m, dt_s=dt_s, theta=theta))
         mdl = units[0]
         self.model = mdl
         n = mdl.s_m.size
         self.heat = np.empty((3, steps, n))
-        cond = np.empty((3, steps, n))
         moving = np.empty(steps)
         speeds = np.abs(obs.trajectory.interval_speeds_m_per_s()) > 0.0
         for s, (ta, tb) in enumerate(zip(self.edges[:-1], self.edges[1:])):
             for k, u in enumerate(units):
-                f = u.forcing(obs.trajectory, float(ta), float(tb), 0.0)
-                self.heat[k, s] = f.heat_w
-                cond[k, s] = f.conductance_w_per_k
+                self.heat[k, s] = u.forcing(obs.trajectory, float(ta), float(tb), 0.0).heat_w
             pcs = obs.trajectory.pieces(float(ta), float(tb))
             moving[s] = float(pcs.duration_s @ speeds[pcs.interval + 1]) / (tb - ta)
         self.moving = moving
-        lo, hi = EQ35_BOUNDS[3]
-        self.cond0 = cond[0]
-        self.dcond = (cond[1] - cond[0]) / (hi - lo)
-        check = self.cond0 + (75.0 - lo) * self.dcond
-        if not np.allclose(check, cond[2], rtol=1e-9, atol=1e-12):
-            raise CalibrationError('the convection of this trajectory is not affine in x4 '
-                                   'over Eq 35 (free convection takes over at low speed)')
-        self.h_lo = lo
+        self._cond: dict[float, FloatArray] = {}
+        meas = obs.measured
+        mid = 0.5 * (self.edges[:-1] + self.edges[1:])
+        #: measured ambient T0 per step, relative to the initial temperature [K] (or None)
+        self.ambient_rise = None if meas is None or meas.ambient_c is None else \
+            meas.ambient_mean(self.edges[:-1], self.edges[1:]) - obs.initial_c
+        self._mid_h = mid / 3600.0
         self._functionals()
         self._cache: dict[tuple[object, float], FloatArray] = {}
 
@@ -470,8 +487,19 @@ class Responses:
 
     # ------------------------------------------------------------ marching
     def conductance(self, h: float) -> FloatArray:
-        """Convective conductance per step and cell at forced coefficient h [W/K]."""
-        return np.maximum(self.cond0 + (h - self.h_lo) * self.dcond, 0.0)
+        """Convective conductance per step and cell at forced coefficient h [W/K] (Eqs 11-17, 27)."""
+        hit = self._cond.get(h)
+        if hit is None:
+            dx, dt, theta = self._grid
+            unit = ScrewModel(self.machine.with_boundary(
+                **dict(zip(BOUNDARY_KEYS, (0.0, 0.0, 0.0, h)))), dx_m=dx, dt_s=dt, theta=theta)
+            hit = np.array([unit.forcing(self.obs.trajectory, float(ta), float(tb),
+                                         0.0).conductance_w_per_k
+                            for ta, tb in zip(self.edges[:-1], self.edges[1:])])
+            if len(self._cond) > 64:
+                self._cond.clear()
+            self._cond[h] = hit
+        return hit
 
     def march(self, h: float, heat: Callable[[int], FloatArray],
               ambient: FloatArray | None = None,
@@ -484,7 +512,7 @@ class Responses:
         given, replaces ``heat`` for nonlinear heat (friction feedback).
         """
         mdl, th = self.model, self.theta
-        cond = self.conductance(h)
+        cond = self.conductance(float(h))
         g = mdl.conductance_w_per_k
         k0 = heat(0) if scale is None else scale(0, None)
         ncol = k0.shape[1]
@@ -535,13 +563,37 @@ class Responses:
             out = out + lag[i] * (node if pick is None else pick(node))
         return out
 
-    def motor(self, h: float, tau_s: float, which: str = 'fit') -> FloatArray:
-        """Rows (rows, 1) of 1 W into the front end with warm-up ``tau_s`` (``motor_heat``)."""
+    def tau_component(self, kind: str, h: float, tau_s: float, which: str = 'fit'
+                      ) -> FloatArray:
+        """
+        Rows (rows, 1) of a component with a time constant, interpolated in log tau.
+
+        ``motor``: 1 W into the front end times the warm-up a(t); ``powered``:
+        1 W times ``1 - exp(-t / tau)``; ``motor_driven``: 1 W/K times the
+        lagged measured motor rise; ``saturating``: an ambient offset of
+        ``1 - exp(-t / tau)`` K (TAU_NODES marched at once).
+        """
         j, lag = lagrange(np.log(TAU_NODES), math.log(tau_s))
-        return self.interpolated(('motor', which), h,
-                                 lambda hh: self.rows_from_field(self._builder('motor')(hh),
+        return self.interpolated((kind, which), h,
+                                 lambda hh: self.rows_from_field(self._builder(kind)(hh),
                                                                  which),
                                  lambda node: node[:, j:j + lag.size] @ lag[:, None])
+
+    def motor(self, h: float, tau_s: float, which: str = 'fit') -> FloatArray:
+        """Rows (rows, 1) of 1 W into the front end with warm-up ``tau_s`` (``motor_heat``)."""
+        return self.tau_component('motor', h, tau_s, which)
+
+    def saturating_offset(self, tau_s: float, which: str = 'fit') -> FloatArray:
+        """Ambient offset ``1 - exp(-t / tau)`` at the sensor rows [K per K]."""
+        return self._sensor_offset(lambda t: -np.expm1(-t / tau_s), which)
+
+    def ambient_offset(self, which: str = 'fit') -> FloatArray:
+        """Measured ambient T0 - initial at the sensor rows [K] (0 without ambient sensors)."""
+        meas = self.obs.measured
+        if meas is None or meas.ambient_c is None:
+            return np.zeros(self.rowset(which).n_rows)
+        return self._sensor_offset(
+            lambda t: np.interp(t, meas.t_s, meas.ambient_c) - self.obs.initial_c, which)
 
     def _builder(self, key: object) -> Callable[[float], FloatArray]:
         """Field history (edges, cells, K) of a named component at h."""
@@ -552,28 +604,57 @@ class Responses:
         if kind == 'ramp':
             mid = 0.5 * (self.edges[:-1] + self.edges[1:]) / 3600.0
             return lambda h: self.march(h, lambda s: np.zeros((n, 1)), ambient=mid[:, None])
-        if kind == 'motor':
-            return lambda h: self.march(h, lambda s: self._motor_heat[s])
+        if kind in ('motor', 'powered', 'motor_driven'):
+            heat = self._tau_heat(kind)
+            return lambda h: self.march(h, lambda s: heat[s])
+        if kind == 'saturating':
+            amb = -np.expm1(-np.outer(0.5 * (self.edges[:-1] + self.edges[1:]),
+                                      1.0 / TAU_NODES))
+            return lambda h: self.march(h, lambda s: np.zeros((n, TAU_NODES.size)), ambient=amb)
+        if kind == 'ambient':
+            rise = np.zeros(self.edges.size - 1) if self.ambient_rise is None \
+                else self.ambient_rise
+            return lambda h: self.march(h, lambda s: np.zeros((n, 1)), ambient=rise[:, None])
         if kind == 'basis':
             basis = hat_basis(self.model.faces_m, np.asarray(key[1])).T  # (cells, K)
             return lambda h: self.march(h, lambda s: basis * self.moving[s])
         raise CalibrationError(f'unknown response component {key!r}')
 
-    @functools.cached_property
-    def _motor_heat(self) -> FloatArray:
-        """Heat of 1 W into the front end per step and TAU_NODES warm-up, (steps, cells, K)."""
-        means = np.array([Activity(self.obs.trajectory, tau).mean(
-            self.edges[:-1], self.edges[1:]) for tau in TAU_NODES]).T  # (steps, K)
-        return front_end_cells(self.model.faces_m)[None, :, None] * means[:, None, :]
+    def _tau_heat(self, kind: str) -> FloatArray:
+        """Heat of a TAU_NODES component into the front end per step, (steps, cells, K)."""
+        hit = self._cache.get(('tau_heat', kind))
+        if hit is not None:
+            return hit
+        ta, tb = self.edges[:-1], self.edges[1:]
+        if kind == 'motor':
+            means = np.array([Activity(self.obs.trajectory, tau).mean(ta, tb)
+                              for tau in TAU_NODES]).T  # (steps, K)
+        elif kind == 'powered':
+            span = (tb - ta)[:, None]
+            means = 1.0 - TAU_NODES[None, :] * (np.exp(-ta[:, None] / TAU_NODES)
+                                                - np.exp(-tb[:, None] / TAU_NODES)) / span
+        else:
+            meas = self.obs.measured
+            if meas is None or 'motor' not in meas.drivers:
+                raise CalibrationError(f'{self.obs.name}: no motor sensor for the driven '
+                                       'motor_heat')
+            means = np.array([meas.lagged_mean('motor', tau, ta, tb) for tau in TAU_NODES]).T
+        hit = front_end_cells(self.model.faces_m)[None, :, None] * means[:, None, :]
+        self._cache[('tau_heat', kind)] = hit
+        return hit
 
-    def ramp_offset(self, which: str = 'fit') -> FloatArray:
-        """Ambient offset of the unit ramp at the sensor rows [degC per degC/h]."""
+    def _sensor_offset(self, fn: Callable[[FloatArray], FloatArray], which: str) -> FloatArray:
+        """An ambient offset fn(t) [K] at the sensor rows of a row set."""
         full = self.full
         out = np.zeros(full.n_rows)
         for ch, sl in full.slices.items():
             if ch != 'deviation':
-                out[sl] = full.times_s[sl] / 3600.0
+                out[sl] = fn(full.times_s[sl])
         return self.rowset(which).aggregate(out)
+
+    def ramp_offset(self, which: str = 'fit') -> FloatArray:
+        """Ambient offset of the unit ramp at the sensor rows [degC per degC/h]."""
+        return self._sensor_offset(lambda t: t / 3600.0, which)
 
 
 def lagrange(nodes: FloatArray, x: float) -> tuple[int, FloatArray]:

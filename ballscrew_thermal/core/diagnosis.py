@@ -15,16 +15,26 @@
 """
 The closed loop: calibrate, find the residual, trace it to an effect, refit.
 
-1. Baseline: x1..x4 of the paper model fitted on the train sets (Eq 36).
-2. Evidence of a model: leave-one-data-set-out cross-validation of the
+1. Inputs: the measured ambient is the boundary temperature of every fit;
+   an effect with a measured driver (motor, slide, beam) takes its driven
+   form when every data set has that channel, else its parametric form
+   (:func:`choose_forms`, said in the report).
+2. Baseline: x1..x4 of the paper model fitted on the train sets (Eq 36) in
+   the machine's calibration box. A value that ends on the box is a finding:
+   the loop refits in the widened box and goes on from there.
+3. Evidence of a model: leave-one-data-set-out cross-validation of the
    objective (every parameter, x1..x4 and the effects', refitted on the
    other sets), times ``1 + PENALTY * extra parameters``.
-3. Greedy: each named effect is fitted with x1..x4; the best is kept if it
+4. Greedy: each named effect is fitted with x1..x4; the best is kept if it
    lowers the evidence by more than ``MIN_GAIN``; stop when the model is
    within noise (objective per data set below ``NOISE_CHI2``; 1 is the noise
    floor). If the named effects leave it above noise, ``unexplained_source``
-   is tried and its location reported. Last, an effect of a model of two or
-   more is dropped if the model without it is within ``MIN_GAIN`` of it.
+   is tried and its location reported; one that sits on a bearing seat or
+   the nut's range and is explained as well by that source's own flux in
+   the widened box is reported as that boundary value being off.
+5. Pruning: an effect whose amplitudes are within two standard errors of
+   zero (Wald test on :meth:`~ballscrew_thermal.core.calibration.Fitter.standard_errors`),
+   or without which the evidence is within ``MIN_GAIN``, is dropped.
 
 The candidates of a step are independent fits: they run in ``workers``
 forked processes.
@@ -35,21 +45,30 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing
 import os
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
+from scipy import stats
 
 from ballscrew_thermal.core import calibration as cal
-from ballscrew_thermal.core.effects import source_knots
+from ballscrew_thermal.core.effects import REGISTRY, source_knots
 from ballscrew_thermal.core.response import BOUNDARY_KEYS, Responses
 
 NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',
          'structure_growth')
+#: Forms the loop tries for each effect without its measured driver (or with none).
+PARAMETRIC = {'ambient_drift': ('ramp', 'smooth'), 'motor_heat': ('warm_up', 'idle'),
+              'structure_growth': ('warm_up',)}
 PENALTY = 0.02
 MIN_GAIN = 0.10
 NOISE_CHI2 = 1.5
+#: Two standard errors: the coverage of +-2 sigma of one normal parameter.
+TWO_SE = float(stats.norm.cdf(2.0) - stats.norm.cdf(-2.0))
 CHANNEL_KEYS = {'deviation': 'deviation_um', 'front_bearing': 'front_bearing_C',
                 'rear_bearing': 'rear_bearing_C', 'nut': 'nut_C'}
+#: What each boundary value heats (for a source that only offsets it).
+SOURCE_OF = {'q_front_w_per_m2': 'front bearing', 'q_rear_w_per_m2': 'rear bearing',
+             'q_nut_w_per_m2': 'nut'}
 
 
 @dataclasses.dataclass
@@ -61,21 +80,78 @@ class Candidate:
     cv: float                  #: mean held-out objective per data set
     score: float               #: cv with the parameter penalty
 
+    @property
+    def forms(self) -> dict[str, str]:
+        """Form of each of its effects."""
+        return self.fit.forms
+
+    @property
+    def label(self) -> str:
+        """Its effects with their forms, e.g. ``motor_heat(idle)+sensor_lag``."""
+        return '+'.join(f'{e}({self.forms[e]})' if len(REGISTRY[e].forms) > 1 else e
+                        for e in self.effects) or 'none'
+
+
+@dataclasses.dataclass(frozen=True)
+class Setup:
+    """What every fit of one loop shares: the forms each effect may take, the box of x1..x4."""
+
+    options: Mapping[str, tuple[str, ...]]
+    box: cal.Box
+
+    def forms(self, effects: Sequence[str], chosen: Mapping[str, str] | None = None
+              ) -> dict[str, str]:
+        """Forms of ``effects``: as ``chosen``, else the first option of each."""
+        chosen = chosen or {}
+        return {e: chosen.get(e, self.options.get(e, ('basic',))[0]) for e in effects}
+
+
+def choose_forms(sets: Sequence[Responses]) -> tuple[dict[str, tuple[str, ...]], list[str]]:
+    """
+    Forms the loop may give each named effect on these data sets, and notes.
+
+    An effect with a measured driver takes its driven form where every data
+    set has the driver's channel; otherwise, and for effects without one,
+    the loop tries each of its parametric forms (``PARAMETRIC``).
+    """
+    options, notes = {}, []
+    for name in NAMED:
+        spec = REGISTRY[name]
+        parametric = PARAMETRIC.get(name, (spec.forms[0].name,))
+        options[name] = parametric
+        for f in (f for f in spec.forms if f.drivers):
+            lacking = [r.obs.name for r in sets if r.obs.measured is None
+                       or not set(f.drivers) & set(r.obs.measured.drivers)]
+            if not lacking:
+                options[name] = (f.name,)
+            else:
+                notes.append(f'{name}: no {" or ".join(f.drivers)} sensor in '
+                             f'{", ".join(lacking)}: its {" or ".join(parametric)} form '
+                             f'stands in for the {f.name} one')
+    options['unexplained_source'] = ('basic',)
+    return options, notes
+
 
 def evaluate(train: Sequence[Responses], effects: Sequence[str],
-             start: cal.Fit | None) -> Candidate:
-    """Fit a set of effects on the train sets and score it by cross-validation."""
-    fitter = cal.Fitter(train, effects)
+             start: cal.Fit | None, setup: Setup | None = None,
+             forms: Mapping[str, str] | None = None) -> Candidate:
+    """Fit a set of effects (in ``forms``) on the train sets and score it by cross-validation."""
+    setup = setup or Setup(choose_forms(train)[0], cal.calibration_box(train[0].machine))
+    fitter = cal.Fitter(train, effects, forms=setup.forms(effects, forms), box=setup.box)
     result = fitter.run(start)
     cv = float(np.mean(fitter.cross_validate(result)))
     return Candidate(tuple(effects), result, cv, cv * (1.0 + PENALTY * (result.n_params - 4)))
 
 
-_SHARED: dict[str, Sequence[Responses]] = {}  # train sets of the forked workers
+_SHARED: dict[str, Any] = {}  # train sets and setup of the forked workers
 
 
-def _job(job: tuple[tuple[str, ...], cal.Fit | None]) -> Candidate:
-    return evaluate(_SHARED['train'], *job)
+Job = tuple[tuple[str, ...], 'cal.Fit | None', Mapping[str, str]]
+
+
+def _job(job: Job) -> Candidate:
+    effects, start, forms = job
+    return evaluate(_SHARED['train'], effects, start, _SHARED['setup'], forms)
 
 
 def default_workers() -> int:
@@ -94,12 +170,13 @@ def default_workers() -> int:
 
 
 def evaluate_all(train: Sequence[Responses],
-                 jobs: Sequence[tuple[tuple[str, ...], cal.Fit | None]],
-                 workers: int = 1) -> list[Candidate]:
-    """Evaluate candidates, in forked worker processes when ``workers`` > 1."""
+                 jobs: Sequence[Job], workers: int = 1, setup: Setup | None = None
+                 ) -> list[Candidate]:
+    """Evaluate candidates ``(effects, start, forms)``, in forked processes when ``workers`` > 1."""
     if workers <= 1 or len(jobs) < 2 or 'fork' not in multiprocessing.get_all_start_methods():
-        return [evaluate(train, *job) for job in jobs]
+        return [evaluate(train, e, s, setup, f) for e, s, f in jobs]
     _SHARED['train'] = train
+    _SHARED['setup'] = setup
     try:
         with multiprocessing.get_context('fork').Pool(min(workers, len(jobs))) as pool:
             return pool.map(_job, jobs, chunksize=1)
@@ -107,7 +184,7 @@ def evaluate_all(train: Sequence[Responses],
         _SHARED.clear()
 
 
-def source_location(params: dict[str, float]) -> list[float]:
+def source_location(params: Mapping[str, float]) -> list[float]:
     """Screw interval [s0, s1] where the estimated source is above half its peak."""
     knots, q = source_knots(params)
     fine = np.linspace(knots[0], knots[-1], 2001)
@@ -123,50 +200,182 @@ def source_location(params: dict[str, float]) -> list[float]:
     return [round(float(fine[lo]), 3), round(float(fine[hi]), 3)]
 
 
+def source_regions(machine: Any) -> dict[str, tuple[float, float]]:
+    """Screw interval [m] that each boundary value's source heats (bearing seats, nut range)."""
+    sc = machine.screw
+    return {'q_front_w_per_m2': (0.0, machine.front_bearing.width_m),
+            'q_rear_w_per_m2': (sc.length_m - machine.rear_bearing.width_m, sc.length_m),
+            'q_nut_w_per_m2': (sc.travel_start_m,
+                               sc.travel_start_m + sc.travel_m + machine.nut.length_m)}
+
+
+def insignificant(train: Sequence[Responses], cand: Candidate, setup: Setup
+                  ) -> dict[str, float]:
+    """
+    Effects whose linear amplitudes are within two standard errors of zero.
+
+    Wald statistic ``a' C^-1 a`` of each effect's amplitudes ``a`` (C their
+    covariance from the Fisher information) against the chi-square
+    quantile of two standard errors; returns effect -> statistic.
+    """
+    fitter = cal.Fitter(train, cand.effects, forms=cand.forms, box=setup.box)
+    fitter.standard_errors(cand.fit)
+    names, cov = fitter.covariance
+    out = {}
+    for name in cand.effects:
+        keys = cal.LINEAR.get((name, cand.forms[name]))
+        if not keys:
+            continue
+        idx = [names.index((name, k)) for k in keys]
+        a = np.array([cand.fit.effects[name][k] for k in keys])
+        stat = float(a @ np.linalg.pinv(cov[np.ix_(idx, idx)]) @ a)
+        if stat < stats.chi2.ppf(TWO_SE, len(idx)):
+            out[name] = stat
+    return out
+
+
 def trace(train: Sequence[Responses], max_effects: int = 2,
-          log: list[str] | None = None, workers: int | None = None
-          ) -> tuple[Candidate, Candidate, list[dict[str, Any]]]:
+          log: list[str] | None = None, workers: int | None = None,
+          setup: Setup | None = None, findings: list[dict[str, Any]] | None = None
+          ) -> tuple[Candidate, Candidate, list[dict[str, Any]], Setup]:
     """Baseline and chosen model with the evidence of every candidate tried."""
     log = [] if log is None else log
+    findings = [] if findings is None else findings
     workers = default_workers() if workers is None else workers
-    base = evaluate(train, (), None)
-    log.append(f'baseline: cv {base.cv:.3g}, train {base.fit.objective / len(train):.3g}')
-    current = base
+    machine = train[0].machine
+    setup = setup or Setup(choose_forms(train)[0], cal.calibration_box(machine))
     tried: list[dict[str, Any]] = []
 
     def record(cands: Sequence[Candidate]) -> None:
         for c in cands:
-            tried.append({'effects': list(c.effects), 'cv': c.cv, 'score': c.score})
-            log.append(f'{"+".join(c.effects) or "none"}: cv {c.cv:.3g}, score {c.score:.3g}')
+            tried.append({'effects': list(c.effects), 'forms': c.forms, 'cv': c.cv,
+                          'score': c.score})
+            log.append(f'{c.label}: cv {c.cv:.3g}, score {c.score:.3g}')
+
+    base = evaluate(train, (), None, setup)
+    log.append(f'baseline: cv {base.cv:.3g}, train {base.fit.objective / len(train):.3g}')
+    if base.fit.at_bounds():
+        wide = dataclasses.replace(setup, box=cal.widened_box(machine))
+        wider = evaluate(train, (), base.fit, wide)
+        findings += _bound_findings(train, base, wider, wide)
+        log.append(f'baseline on the box {base.fit.at_bounds()}: refit in the widened box, '
+                   f'cv {wider.cv:.3g}')
+        base, setup = wider, wide
+    current = base
+
+    def prune(cur: Candidate) -> Candidate:
+        weak = insignificant(train, cur, setup) if cur.effects else {}
+        for name, stat in weak.items():
+            log.append(f'dropped {name}: amplitude within two standard errors of zero '
+                       f'(Wald {stat:.2f})')
+        if weak:
+            keep = tuple(e for e in cur.effects if e not in weak)
+            cur = evaluate(train, keep, cur.fit, setup, cur.forms)
+            record([cur])
+        return cur
 
     for _ in range(max_effects):
         if current.fit.objective / len(train) < NOISE_CHI2:
             log.append('within noise: stop')
             break
         rest = [e for e in NAMED if e not in current.effects]
-        cands = evaluate_all(train, [(current.effects + (e,), current.fit) for e in rest],
-                             workers)
+        jobs = [(current.effects + (e,), current.fit, {**current.forms, e: form})
+                for e in rest for form in setup.options[e]]
+        cands = evaluate_all(train, jobs, workers, setup)
         record(cands)
         best = min(cands, key=lambda c: c.score)
         if best.score < current.score * (1.0 - MIN_GAIN):
-            current = best
+            current = prune(best) if len(best.effects) > 1 else best
         else:
             break
     if current.fit.objective / len(train) >= NOISE_CHI2:
-        cand = evaluate(train, current.effects + ('unexplained_source',), current.fit)
+        cand = evaluate(train, current.effects + ('unexplained_source',), current.fit, setup,
+                        current.forms)
         record([cand])
         if cand.score < current.score * (1.0 - MIN_GAIN):
             current = cand
-    if len(current.effects) > 1:
-        jobs = [(tuple(e for e in current.effects if e != drop), current.fit)
+            current, setup = _source_as_boundary(train, current, setup, log, findings,
+                                                 record)
+    current = prune(current)
+    if current.effects:
+        jobs = [(tuple(e for e in current.effects if e != drop), current.fit, current.forms)
                 for drop in current.effects]
-        cands = evaluate_all(train, jobs, workers)
+        cands = evaluate_all(train, jobs, workers, setup)
         record(cands)
         lighter = min(cands, key=lambda c: c.score)
         if lighter.score <= current.score * (1.0 + MIN_GAIN):
             log.append(f'dropped {set(current.effects) - set(lighter.effects)}: no gain')
             current = lighter
-    return base, current, tried
+    if current.fit.at_bounds() and setup.box != cal.widened_box(machine):
+        wide = dataclasses.replace(setup, box=cal.widened_box(machine))
+        wider = evaluate(train, current.effects, current.fit, wide, current.forms)
+        record([wider])
+        findings += _bound_findings(train, current, wider, wide)
+        if wider.score <= current.score:
+            current, setup = wider, wide
+    confirmed = []
+    for f in findings:  # a value the final model puts back inside the box was a symptom
+        if f['kind'] != 'at_bound':
+            confirmed.append(f)
+            continue
+        lo, hi = cal.calibration_box(machine)[BOUNDARY_KEYS.index(f['param'])]
+        value = current.fit.boundary[f['param']]
+        if not lo < value < hi:
+            err = cal.Fitter(train, current.effects, forms=current.forms,
+                             box=setup.box).standard_errors(current.fit)['boundary']
+            confirmed.append({**f, 'widened_value': value,
+                              'widened_stderr': err[f['param']]})
+        else:
+            log.append(f'{f["param"]} is inside the box with {"+".join(current.effects)}: '
+                       'it was on the bound for want of the effect')
+    findings[:] = confirmed
+    if setup.box != cal.calibration_box(machine) and not any(
+            f['kind'] == 'at_bound' for f in findings) and not any(
+            f['kind'] == 'boundary_off' for f in findings):
+        setup = dataclasses.replace(setup, box=cal.calibration_box(machine))
+        current = dataclasses.replace(current, fit=dataclasses.replace(current.fit,
+                                                                       box=setup.box))
+    return base, current, tried, setup
+
+
+def _bound_findings(train: Sequence[Responses], inside: Candidate, wider: Candidate,
+                    wide: Setup) -> list[dict[str, Any]]:
+    """An ``at_bound`` finding for each x1..x4 of ``inside`` on its box, with the widened fit."""
+    err = cal.Fitter(train, wider.effects, forms=wider.forms, box=wide.box).standard_errors(
+        wider.fit)['boundary']
+    return [{'kind': 'at_bound', 'param': key, 'side': side, 'bound': bound,
+             'value': inside.fit.boundary[key], 'widened_box': list(wide.box[
+                 BOUNDARY_KEYS.index(key)]),
+             'widened_value': wider.fit.boundary[key], 'widened_stderr': err[key]}
+            for key, side, bound in inside.fit.at_bounds()]
+
+
+def _source_as_boundary(train: Sequence[Responses], current: Candidate, setup: Setup,
+                        log: list[str], findings: list[dict[str, Any]], record: Any
+                        ) -> tuple[Candidate, Setup]:
+    """A source on a bearing seat or the nut's range that its own flux explains: a finding."""
+    machine = train[0].machine
+    lo, hi = source_location(current.fit.effects['unexplained_source'])
+    on = [k for k, (a, b) in source_regions(machine).items() if lo <= b and hi >= a]
+    if not on:
+        return current, setup
+    wide = dataclasses.replace(setup, box=cal.widened_box(machine))
+    rest = tuple(e for e in current.effects if e != 'unexplained_source')
+    alt = evaluate(train, rest, current.fit, wide, current.forms)
+    record([alt])
+    if alt.score > current.score * (1.0 + MIN_GAIN):
+        return current, setup
+    err = cal.Fitter(train, rest, forms=alt.forms, box=wide.box).standard_errors(
+        alt.fit)['boundary']
+    b = machine.boundary
+    for key in on:
+        findings.append({'kind': 'boundary_off', 'param': key,
+                         'source_location_m': [lo, hi],
+                         'configured': float(getattr(b, key)),
+                         'fitted': alt.fit.boundary[key], 'fitted_stderr': err[key]})
+    log.append(f'source at {lo}..{hi} m is the {", ".join(SOURCE_OF[k] for k in on)} '
+               f'flux off its value: cv {alt.cv:.3g} without it')
+    return alt, wide
 
 
 def _rmse_keys(values: dict[str, float]) -> dict[str, float]:
@@ -189,20 +398,51 @@ def test_metrics(test: Sequence[Responses], result: cal.Fit) -> dict[str, Any]:
     return {'rmse': _rmse_keys(out), 'peak_deviation_error_um': round(peak, 3)}
 
 
+def _rounded(values: Mapping[str, float]) -> dict[str, float]:
+    return {k: round(float(v), 6) for k, v in values.items()}
+
+
+def _param_findings(fit: cal.Fit, forms: Mapping[str, str]) -> list[dict[str, Any]]:
+    """An ``at_bound`` finding for each effect parameter that ends on its plausible range."""
+    out = []
+    for name, params in fit.effects.items():
+        if name == 'unexplained_source':
+            continue
+        form = REGISTRY[name].form(forms[name])
+        for key, (lo, hi) in zip(form.params, form.bounds):
+            v, span = params[key], hi - lo
+            side = 'lower' if v <= lo + 1e-3 * span else 'upper' if v >= hi - 1e-3 * span \
+                else None
+            if side:
+                out.append({'kind': 'at_bound', 'param': f'{name}.{key}', 'side': side,
+                            'bound': lo if side == 'lower' else hi, 'value': v})
+    return out
+
+
 def close_loop(train: Sequence[Responses], test: Sequence[Responses],
                max_effects: int = 2, workers: int | None = None
                ) -> tuple[dict[str, Any], cal.Fit, cal.Fit]:
-    """Run the loop; returns the report (issue 4 schema), baseline and final fits."""
+    """Run the loop; returns the report (schema in docs), baseline and final fits."""
     log: list[str] = []
-    base, final, tried = trace(train, max_effects, log, workers)
+    findings: list[dict[str, Any]] = []
+    options, form_notes = choose_forms(list(train) + list(test))
+    machine = train[0].machine
+    setup = Setup(options, cal.calibration_box(machine))
+    base, final, tried, setup = trace(train, max_effects, log, workers, setup, findings)
+    fitter = cal.Fitter(train, final.effects, forms=final.forms, box=setup.box)
+    err = fitter.standard_errors(final.fit)
+    findings += _param_findings(final.fit, final.forms)
     effects = []
     for name in final.effects:
+        form = final.forms[name]
         entry: dict[str, Any] = {
-            'name': name, 'params': {k: round(v, 6) for k, v in final.fit.effects[name].items()},
+            'name': name, 'form': form, 'params': _rounded(final.fit.effects[name]),
+            'stderr': _rounded(err.get(name, {})),
+            'driver': list(REGISTRY[name].form(form).drivers) or None,
             'evidence': (f'cross-validated objective {base.cv:.3g} -> {final.cv:.3g} '
                          f'(noise floor 1) with {final.fit.n_params} parameters')}
         if name == 'unexplained_source':
-            entry['location_m'] = source_location(dict(final.fit.effects[name]))
+            entry['location_m'] = source_location(final.fit.effects[name])
         effects.append(entry)
     if not final.effects:
         verdict = 'none'
@@ -211,16 +451,29 @@ def close_loop(train: Sequence[Responses], test: Sequence[Responses],
     else:
         verdict = 'explained'
     within = base.fit.objective / len(train) < NOISE_CHI2
-    b = train[0].machine.boundary
+    b = machine.boundary
     configured = cal.Fit({k: float(getattr(b, k)) for k in BOUNDARY_KEYS})
+    base_err = cal.Fitter(train, (), box=base.fit.box).standard_errors(
+        base.fit)['boundary']
+    notes = sorted({n for r in list(train) + list(test) for n in
+                    (f'{r.obs.name}: {x}' for x in r.obs.notes)}) + form_notes
     report = {
         'configured': {'params': dict(configured.boundary), **test_metrics(test, configured)},
-        'baseline': {'params': dict(base.fit.boundary), **test_metrics(test, base.fit)},
+        'baseline': {'params': dict(base.fit.boundary), 'stderr': _rounded(base_err),
+                     'box': [list(x) for x in base.fit.box], **test_metrics(test, base.fit)},
         'effects': effects,
-        'after': {'params': dict(final.fit.boundary), **test_metrics(test, final.fit)},
+        'after': {'params': dict(final.fit.boundary), 'stderr': _rounded(err['boundary']),
+                  'box': [list(x) for x in final.fit.box], **test_metrics(test, final.fit)},
+        'findings': findings,
         'verdict': verdict,
         'baseline_within_noise': bool(within),
         'after_within_noise': bool(final.fit.objective / len(train) < NOISE_CHI2),
+        'noise': {'deviation_um': float(np.median([r.obs.sigma.get('deviation', np.nan)
+                                                   for r in train])),
+                  'temperature_c': float(np.median([v for r in train for k, v in
+                                                    r.obs.sigma.items()
+                                                    if k != 'deviation']))},
+        'inputs': notes,
         'train': [r.obs.name for r in train], 'test': [r.obs.name for r in test],
         'candidates': tried, 'log': log,
     }

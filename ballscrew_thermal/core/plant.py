@@ -158,9 +158,9 @@ def run_plant(machine: MachineModel, condition: Condition,
     targets = np.array(settings.targets_m)
     readings, dev = simulate_effects(truth, traj, {k: t_s for k in names}, sweep_t, targets,
                                      dx_m=settings.dx_m, dt_s=settings.dt_s, extra=extra)
-    from ballscrew_thermal.core.effects import ambient_at
-    readings['ambient_1'] = ambient_at(truth, t_s)
-    readings['ambient_2'] = ambient_at(truth, t_s)
+    # the ambient sensors read the room; an ambient_drift is air they do not see
+    readings['ambient_1'] = np.full(t_s.size, ambient0)
+    readings['ambient_2'] = np.full(t_s.size, ambient0)
     temps = {}
     drop_name, drop_s = settings.dropout
     drop_at = float(rng.uniform(0.2, 0.7) * t_end)

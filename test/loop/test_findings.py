@@ -1,0 +1,123 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Honest bounds and uncertainties: a value off the box is a finding, every
+parameter has a standard error that resampling confirms, and an effect
+within two standard errors of zero is dropped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from ballscrew_thermal.core import calibration as cal
+from ballscrew_thermal.core import diagnosis, effects, plant
+from ballscrew_thermal.core.params import load_conditions
+from ballscrew_thermal.core.response import BOUNDARY_KEYS, observations_from_dataset, Responses
+
+
+def _sets(machine, truth, names, seed, plant_tools, effects_=None):  # noqa: ANN001, ANN202
+    settings, short = plant_tools
+    conds = load_conditions()
+    out = []
+    for i, n in enumerate(names):
+        data = plant.run_plant(truth, short(conds[n]), effects_ or {}, seed=seed + i,
+                               settings=settings)
+        out.append(Responses(machine, observations_from_dataset(
+            plant.as_dataset(data, f'cond{n}'), machine)))
+    return out
+
+
+def test_a_boundary_value_below_the_box_is_a_finding(machine, plant_tools):  # noqa: ANN001
+    truth = machine.with_boundary(q_rear_w_per_m2=700.0)  # Eq 35: 1000..1800
+    sets = _sets(machine, truth, ('1', '2', '4', '3'), 41, plant_tools)
+    report, base, final = diagnosis.close_loop(sets[:3], sets[3:], workers=1)
+    assert report['effects'] == [] and report['verdict'] == 'none'
+    (f,) = [f for f in report['findings'] if f['param'] == 'q_rear_w_per_m2']
+    assert (f['kind'], f['side'], f['bound']) == ('at_bound', 'lower', 1000.0)
+    assert f['value'] == pytest.approx(1000.0)
+    assert f['widened_value'] == pytest.approx(700.0, rel=0.02)
+    # the true value lies within three of its standard errors
+    assert abs(f['widened_value'] - 700.0) < 3.0 * f['widened_stderr'] + 2.0
+    assert report['after']['params']['q_rear_w_per_m2'] == pytest.approx(700.0, rel=0.02)
+    assert report['after']['rmse']['deviation_um'] < 1.0
+    assert not [g for g in report['findings'] if g['param'] != 'q_rear_w_per_m2']
+
+
+def test_standard_errors_agree_with_resampling(machine, plant_tools):  # noqa: ANN001
+    """Fisher standard errors of x1..x4 against refits on 40 noise draws of the same data."""
+    (r,) = _sets(machine, machine, ('2',), 51, plant_tools)
+    fitter = cal.Fitter([r])
+    fit0 = fitter.run()
+    se = fitter.standard_errors(fit0)['boundary']
+    truth_rows = cal.predict_rows(r, fit0, 'full')
+    rng = np.random.default_rng(7)
+    sigma = np.empty(r.full.n_rows)
+    for ch, sl in r.full.slices.items():
+        sigma[sl] = r.obs.sigma[ch]
+    d = fitter.designs[0]
+    got = []
+    for _ in range(40):
+        d.y = r.fit.aggregate(truth_rows + sigma * rng.standard_normal(sigma.size))
+        f = fitter.run(fit0, scan=False)
+        got.append([f.boundary[k] for k in BOUNDARY_KEYS])
+    spread = np.std(got, axis=0, ddof=1)
+    ratio = spread / np.array([se[k] for k in BOUNDARY_KEYS])
+    # 40 draws estimate a standard deviation within about +-25 % (2 sigma)
+    assert np.all((ratio > 0.7) & (ratio < 1.4)), ratio
+
+
+def test_a_near_zero_effect_is_pruned(machine, plant_tools):  # noqa: ANN001
+    clean = _sets(machine, machine, ('1', '2', '4'), 61, plant_tools)
+    setup = diagnosis.Setup(diagnosis.choose_forms(clean)[0], cal.calibration_box(machine))
+    forms = {'motor_heat': 'warm_up'}
+    cand = diagnosis.evaluate(clean, ('motor_heat',), None, setup, forms)
+    assert abs(cand.fit.effects['motor_heat']['power_w']) < 1.0
+    assert 'motor_heat' in diagnosis.insignificant(clean, cand, setup)
+    heated = _sets(machine, machine, ('1', '2', '4'), 61, plant_tools,
+                   plant.parse_effects('motor_heat'))
+    real = diagnosis.evaluate(heated, ('motor_heat',), None, setup, forms)
+    assert real.fit.effects['motor_heat']['power_w'] == pytest.approx(4.0, rel=0.15)
+    assert diagnosis.insignificant(heated, real, setup) == {}
+
+
+def test_forms_follow_the_channels_of_the_data(machine, make_responses):  # noqa: ANN001
+    (r,) = make_responses({}, ('5',), seed=71)
+    t = np.arange(0.0, r.obs.t_end_s, 1.0)
+    full = {'ambient_1': (t, 20.0 + 0 * t), 'motor': (t, 25.0 + 0 * t),
+            'slide': (t, 20.0 + 0 * t), 'beam': (t, 20.0 + 0 * t)}
+
+    def with_inputs(names):  # noqa: ANN001, ANN202
+        meas = effects.Measured.from_series(r.obs.t_end_s, {k: full[k] for k in names}, 20.0)
+        return dataclasses.replace(r, obs=dataclasses.replace(r.obs, measured=meas))
+
+    options, notes = diagnosis.choose_forms([with_inputs(full)])
+    assert options['motor_heat'] == ('driven',) and options['structure_growth'] == ('driven',)
+    assert notes == []
+    options, notes = diagnosis.choose_forms([with_inputs(full), with_inputs(['ambient_1'])])
+    assert options['motor_heat'] == ('warm_up', 'idle')
+    assert options['structure_growth'] == ('warm_up',)
+    assert any('motor_heat: no motor sensor' in n for n in notes)
+    assert any('structure_growth: no slide or beam sensor' in n for n in notes)
+    # a data set without ambient sensors says it keeps the ambient constant
+    data = plant.run_plant(machine, load_conditions()['5'], {}, seed=3)
+    data['temperatures'] = {k: v for k, v in data['temperatures'].items()
+                            if not k.startswith('ambient')}
+    obs = observations_from_dataset(plant.as_dataset(data), machine)
+    assert obs.measured.ambient_c is None
+    assert any('no ambient sensors' in n for n in obs.notes)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import sys
 from pathlib import Path
 import tempfile
 import time
@@ -37,6 +38,7 @@ import yaml
 from ballscrew_thermal.commands.argtypes import positive_float
 from ballscrew_thermal.core import calibration as cal
 from ballscrew_thermal.core import diagnosis, plant
+from ballscrew_thermal.core.effects import source_knots
 from ballscrew_thermal.core.errors import CalibrationError
 from ballscrew_thermal.core.params import (
     check_cell_size, load_conditions, load_machine, machine_to_mapping)
@@ -104,6 +106,11 @@ def register(subparsers: Any) -> None:
                    help='skip writing and reading the bags (loop only)')
     b.add_argument('--workers', type=int_at_least(1), default=None,
                    help='processes for the candidate fits (default: 2 if a core is idle)')
+    b.add_argument('--randomised', type=int_at_least(1), default=0, metavar='N',
+                   help='run N draws of the plant\'s effect families (forms and parameters '
+                   'drawn at random, not the library\'s) instead of the fixed cases')
+    b.add_argument('--json', action='store_true',
+                   help='with --randomised: print one JSON object (draws, right, cases)')
     b.set_defaults(func=run_bench)
 
 
@@ -198,12 +205,60 @@ def run_close_loop(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Units of parameters by the ending of their names, longest ending first.
+UNITS = (('_w_per_m2_k', 'W/(m^2 K)'), ('_w_per_m2', 'W/m^2'), ('_w_per_k', 'W/K'),
+         ('_um_per_m_k', 'um/(m K)'), ('_um_per_m', 'um/m'), ('_um_per_k', 'um/K'),
+         ('_c_per_h', 'K/h'), ('_per_k', '1/K'), ('_w', 'W'), ('_s', 's'), ('_c', 'K'),
+         ('_m', 'm'))
+#: Names of x1..x4 in words.
+BOUNDARY_WORDS = {'q_front_w_per_m2': 'x1, front bearing heat flux',
+                  'q_rear_w_per_m2': 'x2, rear bearing heat flux',
+                  'q_nut_w_per_m2': 'x3, nut heat flux',
+                  'h_forced_w_per_m2_k': 'x4, forced convection coefficient'}
+
+
+def unit_of(name: str) -> str:
+    """Unit of a parameter from the ending of its name ('1' where it has none)."""
+    for end, unit in UNITS:
+        if name.endswith(end):
+            return unit
+    return '1'
+
+
+def _pm(value: float, err: float | None) -> str:
+    if err is None or not np.isfinite(err):
+        return f'{value:.4g}'
+    return f'{value:.4g} +- {err:.2g}'
+
+
+def finding_text(f: dict[str, Any]) -> str:
+    """One finding in words."""
+    param = f['param']
+    unit = unit_of(param)
+    what = BOUNDARY_WORDS.get(param, param)
+    if f['kind'] == 'at_bound' and 'widened_value' in f:
+        lo, hi = f['widened_box']
+        return (f"{what} ended on the {f['side']} bound {f['bound']:g} {unit} of the "
+                f"calibration box; refitted in the widened box {lo:.4g}..{hi:.4g} {unit}: "
+                f"{_pm(f['widened_value'], f['widened_stderr'])} {unit}")
+    if f['kind'] == 'at_bound':
+        return (f"{what} ended on the {f['side']} bound {f['bound']:g} {unit} of its "
+                'plausible range: the data ask for more than the form allows')
+    if f['kind'] == 'boundary_off':
+        lo, hi = f['source_location_m']
+        return (f'the extra heat at s = {lo:g}..{hi:g} m is {what} off its value: '
+                f"{f['configured']:.5g} {unit} in the machine file, "
+                f"{_pm(f['fitted'], f['fitted_stderr'])} {unit} fitted")
+    return str(f)
+
+
 def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses],
                     base: cal.Fit, final: cal.Fit) -> None:
-    """Report with plots: residual over time and along the axis, measured vs model."""
+    """Report a person reads: findings, tables with uncertainties, residual plots."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    plt.rcParams.update({'legend.fontsize': 9, 'font.size': 10})
     chans = [c for c in ('front_bearing', 'rear_bearing', 'nut', 'deviation')
              if any(c in r.full.slices for r in resp)]
     fig, axes = plt.subplots(len(chans), 2, figsize=(12, 2.5 * len(chans) + 1), sharex=True,
@@ -218,35 +273,38 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
                     axes[k, col].plot(r.obs.times(ch) / 3600.0, rows[sl] - y[sl], '.',
                                       ms=1, label=Path(r.obs.name).name)
     for k, ch in enumerate(chans):
-        axes[k, 0].set_ylabel(f'{ch} residual [{"um" if ch == "deviation" else "degC"}]')
+        axes[k, 0].set_ylabel(f'{ch} residual [{"um" if ch == "deviation" else "K"}]')
     axes[0, 0].set_title('before (paper model, calibrated)')
     axes[0, 1].set_title('after (effects added)')
     axes[-1, 0].set_xlabel('time [h]')
     axes[-1, 1].set_xlabel('time [h]')
-    axes[0, 1].legend(fontsize=6, markerscale=6)
+    axes[0, 1].legend(markerscale=6)
     fig.tight_layout()
-    fig.savefig(out / 'residual_time.png', dpi=80)
+    fig.savefig(out / 'residual_time.png', dpi=150)
     plt.close(fig)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
-    for r in resp:
-        if 'deviation' not in r.full.slices:
-            continue
-        y = r.full.values
-        sl = r.full.slices['deviation']
-        last = r.obs.times('deviation') == r.obs.sweep_t_s[int(np.argmax(
-            [np.max(np.abs(d)) for d in r.obs.deviation_um]))]
-        for col, f in enumerate((base, final)):
-            res = (cal.predict_rows(r, f)[sl] - y[sl])[last]
-            axes[col].plot(r.full.dev_x[last], res, 'o-', label=Path(r.obs.name).name)
-    axes[0].set_title('deviation residual along the axis, largest sweep (before)')
-    axes[1].set_title('after')
-    for a in axes:
-        a.set_xlabel('axis x [m]')
-    axes[0].set_ylabel('model - measured [um]')
-    axes[1].legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(out / 'residual_axis.png', dpi=80)
-    plt.close(fig)
+    plots = ['![residual over time](residual_time.png)']
+    if any('deviation' in r.full.slices for r in resp):
+        fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
+        for r in resp:
+            if 'deviation' not in r.full.slices:
+                continue
+            y = r.full.values
+            sl = r.full.slices['deviation']
+            last = r.obs.times('deviation') == r.obs.sweep_t_s[int(np.argmax(
+                [np.max(np.abs(d)) for d in r.obs.deviation_um]))]
+            for col, f in enumerate((base, final)):
+                res = (cal.predict_rows(r, f)[sl] - y[sl])[last]
+                axes[col].plot(r.full.dev_x[last], res, 'o-', label=Path(r.obs.name).name)
+        axes[0].set_title('deviation residual along the axis, largest sweep (before)')
+        axes[1].set_title('after')
+        for a in axes:
+            a.set_xlabel('axis x [m]')
+        axes[0].set_ylabel('model - measured [um]')
+        axes[1].legend()
+        fig.tight_layout()
+        fig.savefig(out / 'residual_axis.png', dpi=150)
+        plt.close(fig)
+        plots.append('![residual along the axis](residual_axis.png)')
     fig, axes = plt.subplots(len(chans), 1, figsize=(10, 2.5 * len(chans) + 1), sharex=True,
                              squeeze=False)
     axes = axes[:, 0]
@@ -258,7 +316,7 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
                 sl = r.full.slices[ch]
                 t = r.obs.times(ch) / 3600.0
                 pick = np.ones(t.size, dtype=bool)
-                label = f'{ch} rise'
+                label = f'{ch} rise [K]'
                 if ch == 'deviation':  # one curve: the farthest target of each sweep
                     far = float(np.max(r.full.dev_x))
                     pick = np.isclose(r.full.dev_x, far)
@@ -267,43 +325,93 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
                 axes[k].plot(t[pick], rows[sl][pick], '-', lw=1, label=Path(r.obs.name).name)
                 axes[k].set_ylabel(label)
     axes[0].set_title('measured (grey) vs model after (lines), last data sets')
-    axes[0].legend(fontsize=6)
+    axes[0].legend()
     axes[-1].set_xlabel('time [h]')
     fig.tight_layout()
-    fig.savefig(out / 'measured_vs_model.png', dpi=80)
+    fig.savefig(out / 'measured_vs_model.png', dpi=150)
     plt.close(fig)
+    plots.append('![measured vs model](measured_vs_model.png)')
+    source = next((e for e in report['effects'] if e['name'] == 'unexplained_source'), None)
+    if source is not None:
+        _plot_source(out / 'unexplained_source.png', source, resp[0].machine)
+        plots.append('![unexplained source along the screw](unexplained_source.png)')
     within = 'within' if report['after_within_noise'] else 'NOT within'
     lines = ['# Closed-loop report', '', f"Verdict: **{report['verdict']}**; the final model "
-             f'is {within} the noise on the train sets', '']
+             f'is {within} the noise on the train sets.', '']
     if 'evidence_note' in report:
         lines += [f"Note: {report['evidence_note']}.", '']
-    for e in report['effects']:
-        loc = f", location {e['location_m']} m" if 'location_m' in e else ''
-        lines.append(f"- {e['name']}: {e['params']}{loc}; {e['evidence']}")
+    lines += ['## Findings', '']
+    lines += [f'- {finding_text(f)}' for f in report['findings']] or ['- none']
+    if report.get('inputs'):
+        lines += ['', '## Inputs', ''] + [f'- {n}' for n in report['inputs']]
+    lines += ['', '## Boundary values (x1..x4)', '',
+              '| value | machine file | before (calibrated) | after |', '|---|---|---|---|']
+    for key in report['after']['params']:
+        lines.append(f"| {BOUNDARY_WORDS[key]} [{unit_of(key)}] | "
+                     f"{report['configured']['params'][key]:.5g} | "
+                     f"{_pm(report['baseline']['params'][key], report['baseline']['stderr'].get(key))} | "
+                     f"{_pm(report['after']['params'][key], report['after']['stderr'].get(key))} |")
+    lines += ['', '## Effects', '']
+    if report['effects']:
+        lines += ['| effect | form | parameter | value +- standard error | unit |',
+                  '|---|---|---|---|---|']
+        for e in report['effects']:
+            if e['name'] == 'unexplained_source':
+                lo, hi = e['location_m']
+                lines.append(f"| unexplained_source | profile | location | {lo:g}..{hi:g} | m |")
+                continue
+            for key, value in e['params'].items():
+                lines.append(f"| {e['name']} | {e['form']} | {key} | "
+                             f"{_pm(value, e['stderr'].get(key))} | {unit_of(key)} |")
+        lines += [''] + [f"- {e['name']}: {e['evidence']}" for e in report['effects']]
+    else:
+        lines.append('none added: the paper model explains the data within their noise')
     conf = report['configured']
-    lines += ['', '| channel (test sets) | machine file as it is | before (calibrated) | after |',
-              '|---|---|---|---|']
+    noise = report.get('noise', {})
+    lines += ['', '## Error on the test sets', '',
+              '| RMSE | machine file as it is | before (calibrated) | after | noise |',
+              '|---|---|---|---|---|']
     for key, val in report['baseline']['rmse'].items():
-        lines.append(f"| RMSE {key} | {conf['rmse'][key]:.3f} | {val:.3f} | "
-                     f"{report['after']['rmse'][key]:.3f} |")
-    lines.append(f"| peak deviation error um | {conf['peak_deviation_error_um']} | "
-                 f"{report['baseline']['peak_deviation_error_um']} | "
-                 f"{report['after']['peak_deviation_error_um']} |")
-    lines += ['', '![residual over time](residual_time.png)', '',
-              '![residual along the axis](residual_axis.png)', '',
-              '![measured vs model](measured_vs_model.png)', '']
+        n = noise.get('deviation_um' if key == 'deviation_um' else 'temperature_c')
+        unit = 'um' if key == 'deviation_um' else 'K'
+        lines.append(f"| {key.rsplit('_', 1)[0]} [{unit}] | {conf['rmse'][key]:.3f} | "
+                     f"{val:.3f} | {report['after']['rmse'][key]:.3f} | "
+                     f"{'' if n is None else f'{n:.3f}'} |")
+    if 'deviation_um' in report['baseline']['rmse']:
+        lines.append(f"| peak deviation error [um] | {conf['peak_deviation_error_um']} | "
+                     f"{report['baseline']['peak_deviation_error_um']} | "
+                     f"{report['after']['peak_deviation_error_um']} | |")
+    lines += [''] + [p for plot in plots for p in (plot, '')]
     (out / 'report.md').write_text('\n'.join(lines), encoding='utf8')
+
+
+def _plot_source(path: Path, entry: dict[str, Any], machine: Any) -> None:
+    """The unexplained source as W/m along the screw, its interval and the heat sources marked."""
+    import matplotlib.pyplot as plt
+    knots, q = source_knots(entry['params'])
+    fig, ax = plt.subplots(figsize=(10, 3.5))
+    ax.plot(knots, q, 'o-', color='C3', label='estimated extra heat')
+    lo, hi = entry['location_m']
+    ax.axvspan(lo, hi, color='C3', alpha=0.15, label=f'above half its peak: {lo:g}..{hi:g} m')
+    for key, (a, b) in diagnosis.source_regions(machine).items():
+        ax.axvspan(a, b, color='0.5', alpha=0.12)
+        ax.text(0.5 * (a + b), 0.98, diagnosis.SOURCE_OF[key], transform=ax.get_xaxis_transform(),
+                ha='center', va='top', fontsize=8)
+    ax.axhline(0.0, color='k', lw=0.5)
+    ax.set_xlabel('screw coordinate s [m] (0 at the motor end)')
+    ax.set_ylabel('extra heat [W/m]')
+    ax.legend(loc='lower right')
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
 
 
 # ----------------------------------------------------------------- bench
 
-def bench_case(machine: Any, effects: dict[str, dict[str, float]], seed: int,
-               in_memory: bool, workers: int | None = None) -> tuple[dict[str, Any], float]:
-    """Plant data sets of conditions 1-5, loop trained on 1, 2, 4 and tested on 3, 5."""
+def loop_on_datas(machine: Any, datas: dict[str, dict[str, Any]], in_memory: bool,
+                  workers: int | None = None) -> tuple[dict[str, Any], float]:
+    """The loop on plant data sets of conditions 1, 2, 4 (train) and 3, 5 (test)."""
     from ballscrew_thermal.io.dataset import load_dataset, write_dataset
-    conditions = load_conditions()
-    datas = {n: plant.run_plant(machine, conditions[n], effects, seed=seed + i)
-             for i, n in enumerate(('1', '2', '4', '3', '5'))}
     with tempfile.TemporaryDirectory() as tmp:
         paths = {}
         if not in_memory:
@@ -320,8 +428,105 @@ def bench_case(machine: Any, effects: dict[str, dict[str, float]], seed: int,
         return report, time.perf_counter() - t0
 
 
+BENCH_CONDITIONS = ('1', '2', '4', '3', '5')
+
+
+def bench_case(machine: Any, effects: dict[str, dict[str, float]], seed: int,
+               in_memory: bool, workers: int | None = None) -> tuple[dict[str, Any], float]:
+    """Plant data sets of conditions 1-5 (library forms), loop trained on 1, 2, 4."""
+    conditions = load_conditions()
+    datas = {n: plant.run_plant(machine, conditions[n], effects, seed=seed + i)
+             for i, n in enumerate(BENCH_CONDITIONS)}
+    return loop_on_datas(machine, datas, in_memory, workers)
+
+
+def judge_draw(draw: Any, report: dict[str, Any]) -> dict[str, Any]:
+    """
+    One case of the randomised bench: what was injected and found, and the errors.
+
+    Right: the found effects are the expected ones (a local source located
+    within 0.1 m of where it was put), every expected finding of a boundary
+    value is there and no other boundary value is reported off.
+    """
+    found = [e['name'] for e in report['effects']]
+    boundary = {(f['param'], f.get('side')) for f in report['findings']
+                if f['param'] in BOUNDARY_WORDS}
+    expected = {(f['param'], f.get('side')) for f in draw.expected_findings}
+    right = sorted(found) == sorted(draw.expected)
+    right = right and {p for p, _ in boundary} == {p for p, _ in expected}
+    loc = next((e['location_m'] for e in report['effects']
+                if e['name'] == 'unexplained_source'), None)
+    if draw.source_s_m is not None and loc is not None:
+        a, b = draw.source_s_m
+        right = right and loc[0] - 0.1 <= b and a <= loc[1] + 0.1
+    after, noise = report['after']['rmse'], report['noise']
+    return {'injected': sorted(draw.effects), 'expected': sorted(draw.expected),
+            'expected_findings': [dict(f) for f in draw.expected_findings],
+            'found': found, 'found_forms': {e['name']: e['form'] for e in report['effects']},
+            'findings': report['findings'], 'location_m': loc,
+            'source_s_m': None if draw.source_s_m is None else list(draw.source_s_m),
+            'missing_channels': list(draw.missing_channels), 'right': bool(right),
+            'spurious': sorted(set(found) - set(draw.expected)),
+            'dev_rmse_before_um': report['baseline']['rmse'].get('deviation_um'),
+            'dev_rmse_after_um': after.get('deviation_um'),
+            'sens_rmse_before_c': max((v for k, v in report['baseline']['rmse'].items()
+                                       if k.endswith('_C')), default=None),
+            'sens_rmse_after_c': max((v for k, v in after.items() if k.endswith('_C')),
+                                     default=None),
+            'noise_dev_um': noise['deviation_um'], 'noise_sens_c': noise['temperature_c']}
+
+
+def randomised_bench(n: int, seed: int, in_memory: bool, workers: int | None = None,
+                     progress: bool = False) -> dict[str, Any]:
+    """The loop on ``n`` draws of the plant's effect families (``core.plant_families``)."""
+    from ballscrew_thermal.core import plant_families
+    machine = load_machine()
+    conditions = load_conditions()
+    rng = np.random.default_rng(seed)
+    cases = []
+    for k in _progress(range(n), progress, 'draws'):
+        draw = plant_families.draw(rng, machine)
+        datas = {c: plant_families.run_draw(machine, conditions[c], draw,
+                                            seed=plant_families.dataset_seed(draw, c))
+                 for c in BENCH_CONDITIONS}
+        report, seconds = loop_on_datas(machine, datas, in_memory, workers)
+        case = judge_draw(draw, report)
+        case['draw'] = k
+        case['seed'] = draw.seed
+        case['loop_s'] = round(seconds, 1)
+        case['within_2x_noise'] = bool(
+            (case['dev_rmse_after_um'] is None
+             or case['dev_rmse_after_um'] <= 2.0 * case['noise_dev_um'])
+            and (case['sens_rmse_after_c'] is None
+                 or case['sens_rmse_after_c'] <= 2.0 * case['noise_sens_c']))
+        cases.append(case)
+    clean = [c for c in cases if not c['expected'] and not c['expected_findings']]
+    return {'draws': n, 'seed': seed, 'right': sum(c['right'] for c in cases),
+            'within_2x_noise': sum(c['within_2x_noise'] for c in cases),
+            'with_spurious': sum(bool(c['spurious']) for c in cases),
+            'clean': len(clean), 'clean_none': sum(not c['found'] for c in clean),
+            'loop_s_max': max((c['loop_s'] for c in cases), default=0.0),
+            'cases': cases}
+
+
+def _progress(items: Any, on: bool, what: str) -> Any:
+    """A progress bar on a terminal (tqdm), the items themselves elsewhere."""
+    if not on:
+        return items
+    from tqdm import tqdm
+    return tqdm(items, unit=what, disable=not sys.stderr.isatty())
+
+
 def run_bench(args: argparse.Namespace) -> int:
-    """Print the target table of issue 4."""
+    """Print the target table (fixed library forms) or the randomised bench's figures."""
+    if args.randomised:
+        out = randomised_bench(args.randomised, args.seed, args.in_memory, args.workers,
+                               progress=True)
+        if args.json:
+            print(json.dumps(out))
+        else:
+            print(randomised_table(out))
+        return 0
     machine = load_machine()
     header = ('| injected | found | verdict | dev RMSE um before/after | sensor RMSE degC '
               'before/after (worst) | peak dev err um | loop s | ok |')
@@ -353,3 +558,26 @@ def run_bench(args: argparse.Namespace) -> int:
               f"{worst_a:.3f} | {report['after']['peak_deviation_error_um']:.2f} | "
               f"{seconds:.1f} | {'yes' if ok else 'NO'} |", flush=True)
     return 0 if failures == 0 else 1
+
+
+def randomised_table(out: dict[str, Any]) -> str:
+    """The randomised bench as a Markdown table and a summary line."""
+    rows = ['| draw | expected | found | findings | right | dev RMSE um (noise) | '
+            'sensor RMSE K (noise) | loop s |', '|' + '---|' * 8]
+    for c in out['cases']:
+        fnd = ', '.join(f"{f['kind']} {f['param']}" for f in c['findings']) or '-'
+        exp = ', '.join(c['expected'] + [f"{f['kind']} {f['param']}"
+                                         for f in c['expected_findings']]) or '-'
+        dev = c['dev_rmse_after_um']
+        sens = c['sens_rmse_after_c']
+        rows.append(f"| {c['draw']} | {exp} | {', '.join(c['found']) or '-'} | {fnd} | "
+                    f"{'yes' if c['right'] else 'NO'} | "
+                    f"{'-' if dev is None else f'{dev:.2f}'} ({c['noise_dev_um']:.2f}) | "
+                    f"{'-' if sens is None else f'{sens:.3f}'} ({c['noise_sens_c']:.3f}) | "
+                    f"{c['loop_s']} |")
+    rows.append('')
+    rows.append(f"right {out['right']} of {out['draws']}; within 2x noise "
+                f"{out['within_2x_noise']}; with a spurious effect {out['with_spurious']}; "
+                f"clean data with verdict none {out['clean_none']} of {out['clean']}; "
+                f"slowest loop {out['loop_s_max']} s")
+    return '\n'.join(rows)

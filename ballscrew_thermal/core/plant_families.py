@@ -365,6 +365,7 @@ class PlantRun:
     readings: Mapping[str, FloatArray]  #: noise-free sensor values at t_s [degC]
     shaft: Mapping[str, FloatArray]   #: shaft temperature under each housing at t_s [degC]
     air_c: FloatArray                 #: air round the screw (the shaft's T0) at t_s [degC]
+    motor_c: FloatArray               #: the motor (before its sensor's lag) at t_s [degC]
     sweep_t_s: FloatArray             #: sweep times [s]
     deviation_um: FloatArray          #: (sweeps, targets) noise-free deviation [um]
     structure_um: FloatArray          #: the structure's part of it [um]
@@ -373,7 +374,9 @@ class PlantRun:
     source_w: FloatArray              #: local source's heat of each step [W]
     energy: Mapping[str, float]       #: heat in, convected, stored [J]
     trajectory: Trajectory
-    initial_c: float
+    initial_c: float                  #: the cold start [degC]
+    s_m: FloatArray                   #: cell centres [m]
+    final_c: FloatArray               #: the field at the end [degC]
 
 
 def simulate_draw(machine: MachineModel, condition: Condition, d: Draw, *, seed: int,
@@ -524,12 +527,14 @@ def simulate_draw(machine: MachineModel, condition: Condition, d: Draw, *, seed:
                                   np.interp(sweep_t, t_f, beam - beam[0]),
                                   np.interp(sweep_t, t_f, slide - slide[0]))
     stored = model.stored_j()
-    run = PlantRun(t_s=t_f, readings=readings, shaft=shaft, air_c=air_f, sweep_t_s=sweep_t,
+    run = PlantRun(t_s=t_f, readings=readings, shaft=shaft, air_c=air_f, motor_c=motor_f,
+                   sweep_t_s=sweep_t,
                    deviation_um=dev + structure, structure_um=structure,
                    step_t_s=edges[1:], motor_w=motor_w, source_w=source_w,
                    energy={'heat_in_j': model.energy.heat_in_j,
                            'convected_j': model.energy.convected_j, 'stored_j': stored},
-                   trajectory=traj, initial_c=t_init)
+                   trajectory=traj, initial_c=t_init, s_m=model.s_m,
+                   final_c=model.temperature_c.copy())
     return run, rng
 
 

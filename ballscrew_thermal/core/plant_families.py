@@ -77,9 +77,11 @@ friction_temperature (each source's heat flux times f(dT_lub); Eqs 1-9 unchanged
 
 local_source (expected ``unexplained_source``)
     Power P (2-8 W) while the axis runs after ``t_on`` (0-60 min), spread
-    over ``[s_c - w / 2, s_c + w / 2]`` (w 20-150 mm, s_c 0.08-1.72 m, off
-    the bearing seats) as a ``box``, a truncated ``gaussian`` (sigma = w /
-    4) or a ``triangle``.
+    over ``[s_c - w / 2, s_c + w / 2]`` (w 20-150 mm) as a ``box``, a
+    truncated ``gaussian`` (sigma = w / 4) or a ``triangle``. The interval
+    lies where the data can tell it from a bearing's flux: from 0.15 m
+    behind the front seat to the end of the nut's travel (0.18-1.38 m on
+    the DK-1200); behind the travel only the rear sensor would see it.
 
 boundary (a finding, no effect)
     One of x1..x4 outside Eq 35's box (``1500 <= x1 <= 2500``, ``1000 <= x2
@@ -115,6 +117,13 @@ FAMILIES = {'ambient_drift': 'ambient_drift', 'sensor_lag': 'sensor_lag',
             'structure_growth': 'structure_growth', 'local_source': 'unexplained_source',
             'boundary': None}
 EFFECT_FAMILIES = tuple(k for k, v in FAMILIES.items() if v is not None)
+#: The forms of each effect family (module notes).
+FORMS = {'ambient_drift': ('saturating', 's_curve', 'running'),
+         'motor_heat': ('conductance', 'coupling_node', 'idle_run'),
+         'structure_growth': ('beam_linear', 'slide_bending', 'beam_and_slide'),
+         'sensor_lag': ('first_order', 'second_order', 'housing_node'),
+         'friction_temperature': ('exponential', 'viscous_share', 'lagged_lubricant'),
+         'local_source': ('box', 'gaussian', 'triangle')}
 #: Kinds that leave contract sensors out of every data set of a draw.
 MISSING = {'no_motor': ('motor',), 'no_structure': ('slide', 'beam'),
            'no_ambient': ('ambient_1', 'ambient_2')}
@@ -144,11 +153,18 @@ def _u(rng: np.random.Generator, lo: float, hi: float) -> float:
     return float(rng.uniform(lo, hi))
 
 
+def _form(rng: np.random.Generator, family: str, form: str | None) -> str:
+    """Draw a form of a family (the draw is taken even when ``form`` forces one)."""
+    drawn = str(rng.choice(FORMS[family]))
+    return drawn if form is None else form
+
+
 def _draw_effect(rng: np.random.Generator, family: str, machine: MachineModel,
-                 context: Mapping[str, Mapping[str, float]]) -> dict[str, Any]:
+                 context: Mapping[str, Mapping[str, float]], form: str | None = None
+                 ) -> dict[str, Any]:
     """Form and parameters of one effect family (see the module notes)."""
     if family == 'ambient_drift':
-        form = str(rng.choice(['saturating', 's_curve', 'running']))
+        form = _form(rng, 'ambient_drift', form)
         amp = _u(rng, 0.5, 2.0) * (1.0 if rng.random() < 0.8 else -1.0)
         if form == 'saturating':
             return {'form': form, 'amplitude_k': amp, 'tau_s': _u(rng, 1800.0, 7200.0)}
@@ -157,7 +173,7 @@ def _draw_effect(rng: np.random.Generator, family: str, machine: MachineModel,
                     'width_s': _u(rng, 900.0, 2400.0)}
         return {'form': form, 'amplitude_k': amp, 'tau_s': _u(rng, 1800.0, 5400.0)}
     if family == 'motor_heat':
-        form = str(rng.choice(['conductance', 'coupling_node', 'idle_run']))
+        form = _form(rng, 'motor_heat', form)
         out: dict[str, Any] = {'form': form, 'coupling_m': _u(rng, 0.01, 0.03)}
         if form == 'idle_run':
             out.update(p_idle_w=_u(rng, 0.3, 1.5), p_run_w=_u(rng, 2.0, 8.0),
@@ -172,7 +188,7 @@ def _draw_effect(rng: np.random.Generator, family: str, machine: MachineModel,
     if family == 'structure_growth':
         # gains set so that the deviation at x = 0.8 m is 2-6 um for the context's
         # structure rises after 3 h of running (bearing seats 5 K above the air)
-        form = str(rng.choice(['beam_linear', 'slide_bending', 'beam_and_slide']))
+        form = _form(rng, 'structure_growth', form)
         st, amp, share = context['structure'], _u(rng, 2.0, 6.0), _u(rng, 0.5, 0.8)
         lever = _u(rng, 0.05, 0.4)
         arm = 0.8 + lever
@@ -189,7 +205,7 @@ def _draw_effect(rng: np.random.Generator, family: str, machine: MachineModel,
                        c_slide_um_per_k=(1.0 - share) * amp / slide)
         return out
     if family == 'sensor_lag':
-        form = str(rng.choice(['first_order', 'second_order', 'housing_node']))
+        form = _form(rng, 'sensor_lag', form)
         out = {'form': form}
         for name in HOUSINGS:
             out[f'{name}_gain'] = _u(rng, 0.6, 0.95)
@@ -200,7 +216,7 @@ def _draw_effect(rng: np.random.Generator, family: str, machine: MachineModel,
                 out[f'{name}_tau_s'] = _u(rng, 300.0, 1800.0)
         return out
     if family == 'friction_temperature':
-        form = str(rng.choice(['exponential', 'viscous_share', 'lagged_lubricant']))
+        form = _form(rng, 'friction_temperature', form)
         if form == 'viscous_share':
             return {'form': form, 'share': _u(rng, 0.5, 0.9), 'b_per_k': _u(rng, 0.03, 0.06)}
         out = {'form': form, 'b_per_k': _u(rng, 0.015, 0.04)}
@@ -208,13 +224,15 @@ def _draw_effect(rng: np.random.Generator, family: str, machine: MachineModel,
             out['tau_s'] = _u(rng, 300.0, 1200.0)
         return out
     if family == 'local_source':
-        length = machine.screw.length_m
-        lo = machine.front_bearing.width_m + 0.03
-        hi = length - machine.rear_bearing.width_m - 0.03
+        # where the data can tell it from a bearing's flux: 0.15 m (1.5 fin lengths)
+        # off the front seat, and not behind the nut's travel, where only the
+        # rear sensor would see it
         width = _u(rng, 0.02, 0.15)
-        centre = _u(rng, max(0.08, lo + width / 2), min(length - 0.08, hi - width / 2))
-        return {'form': str(rng.choice(['box', 'gaussian', 'triangle'])),
-                'centre_m': centre, 'width_m': width, 'power_w': _u(rng, 2.0, 8.0),
+        lo = machine.front_bearing.width_m + 0.15 + width / 2
+        hi = min(machine.screw.travel_start_m + machine.screw.travel_m + machine.nut.length_m,
+                 machine.screw.length_m - machine.rear_bearing.width_m - 0.15) - width / 2
+        return {'form': _form(rng, 'local_source', form),
+                'centre_m': _u(rng, lo, hi), 'width_m': width, 'power_w': _u(rng, 2.0, 8.0),
                 't_on_s': _u(rng, 0.0, 3600.0)}
     raise ParameterError(f'plant family {family!r} is not one of {", ".join(FAMILIES)}')
 
@@ -251,16 +269,23 @@ def draw(rng: np.random.Generator, machine: MachineModel,
 
     ``kinds`` forces what is injected: plant families (``ambient_drift``,
     ``sensor_lag``, ``motor_heat``, ``friction_temperature``,
-    ``structure_growth``, ``local_source``, ``boundary``), ``clean``, and
-    ``no_motor``, ``no_structure``, ``no_ambient`` for missing channels;
-    None draws them at the bench's frequencies.
+    ``structure_growth``, ``local_source``, ``boundary``; ``family:form``
+    forces a form too), ``clean``, and ``no_motor``, ``no_structure``,
+    ``no_ambient`` for missing channels; None draws them at the bench's
+    frequencies.
     """
     seed = int(rng.integers(0, 2**31 - 1))
-    kinds = _draw_kinds(rng) if kinds is None else [str(k) for k in kinds]
+    asked = _draw_kinds(rng) if kinds is None else [str(k) for k in kinds]
+    forced = dict(k.split(':', 1) for k in asked if ':' in k)
+    kinds = [k.split(':', 1)[0] for k in asked]
     unknown = [k for k in kinds if k not in FAMILIES and k not in MISSING and k != 'clean']
     if unknown:
         raise ParameterError(f'kinds: unknown {unknown[0]!r} (known: clean, '
                              f'{", ".join(list(FAMILIES) + list(MISSING))})')
+    for family, form in forced.items():
+        if form not in FORMS.get(family, ()):
+            raise ParameterError(f'kinds: {family} has no form {form!r} (known: '
+                                 f'{", ".join(FORMS.get(family, ()))})')
     boundary = {}
     for key, (lo, hi) in EQ35_BOX.items():
         boundary[key] = _u(rng, lo + 0.15 * (hi - lo), hi - 0.15 * (hi - lo))
@@ -274,7 +299,7 @@ def draw(rng: np.random.Generator, machine: MachineModel,
         findings.append({'kind': 'at_bound', 'param': key, 'side': side,
                          'bound': lo if side == 'lower' else hi})
     context = _draw_context(rng)
-    effects = {k: _draw_effect(rng, k, machine, context) for k in FAMILIES
+    effects = {k: _draw_effect(rng, k, machine, context, forced.get(k)) for k in FAMILIES
                if k in kinds and FAMILIES[k] is not None}
     src = effects.get('local_source')
     interval = None if src is None else (src['centre_m'] - 0.5 * src['width_m'],
@@ -516,10 +541,11 @@ def simulate_draw(machine: MachineModel, condition: Condition, d: Draw, *, seed:
 
     sweep_t = np.arange(0.0, t_end + 1e-9, settings.sweep_every_s)
     targets = np.array(settings.targets_m)
-    rows = np.searchsorted(edges, sweep_t - 1e-6)
+    ks = np.clip(np.searchsorted(edges, sweep_t, side='right') - 1, 0, n_steps - 1)
     dev = np.empty((sweep_t.size, targets.size))
-    for j, row in enumerate(rows):
-        temp = np.diff(cum_faces[row]) / dx
+    for j, (k, t) in enumerate(zip(ks, sweep_t)):
+        r = (t - edges[k]) / (edges[k + 1] - edges[k])  # linear in time between steps
+        temp = np.diff((1.0 - r) * cum_faces[k] + r * cum_faces[k + 1]) / dx
         dev[j] = 1e6 * _deviation_m(model, temp, targets)
     structure = np.zeros_like(dev)
     if 'structure_growth' in eff:

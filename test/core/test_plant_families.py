@@ -76,8 +76,7 @@ def test_kinds_set_expected_names_and_missing_channels():
     lo, hi = d.source_s_m
     src = d.effects['local_source']
     assert hi - lo == pytest.approx(src['width_m'])
-    assert MACHINE.front_bearing.width_m < lo < hi < (
-        MACHINE.screw.length_m - MACHINE.rear_bearing.width_m)
+    assert MACHINE.front_bearing.width_m + 0.15 <= lo < hi <= 0.46 + 0.8 + 0.12
     assert _draw(['clean']).expected == () and _draw([]).effects == {}
     with pytest.raises(ValueError, match="kinds: unknown 'hot_spot'"):
         _draw(['hot_spot'])
@@ -268,3 +267,23 @@ def test_written_data_sets_hold_no_truth(tmp_path):  # noqa: ANN001
         words |= {repr(float(v))[:8] for v in params.values() if isinstance(v, float)}
     for word in words:
         assert word.lower().encode() not in blob, word
+
+
+COARSE = dataclasses.replace(plant.PlantSettings(), sensor_rate_hz=0.1, dx_m=0.005, dt_s=30.0)
+
+
+@pytest.mark.parametrize('kind', [f'{family}:{form}' for family, forms in pf.FORMS.items()
+                                  for form in forms])
+def test_every_form_runs_and_moves_its_channels(kind):  # noqa: ANN001
+    d = _draw([kind])
+    assert d.effects[kind.split(':')[0]]['form'] == kind.split(':')[1]
+    run = pf.simulate_draw(MACHINE, CONDITIONS['4'], d, seed=1, settings=COARSE)[0]
+    ref = pf.simulate_draw(MACHINE, CONDITIONS['4'], dataclasses.replace(d, effects={}),
+                           seed=1, settings=COARSE)[0]
+    sens = max(float(np.max(np.abs(run.readings[k] - ref.readings[k]))) for k in pf.HOUSINGS)
+    dev = float(np.max(np.abs(run.deviation_um - ref.deviation_um)))
+    assert np.all(np.isfinite(run.deviation_um))
+    assert sens > 0.2 or dev > 1.0  # well above the noise (0.04 degC, 0.5 um)
+    assert sens < 15.0 and dev < 40.0  # and still a plausible machine
+    with pytest.raises(ValueError, match="has no form 'linear'"):
+        _draw([kind.split(':')[0] + ':linear'])

@@ -29,7 +29,9 @@ from the cold start ``T_i``.
 Context (every draw, not an effect)
     Ambient: ``T_a = T_i + c(t)``, ``c`` a sum of three slow sinusoids
     (periods 1.5-10 h) with ``c(0) = 0`` scaled to a peak of 0.3-2 K;
-    ``ambient_1, 2 = T_a +- delta / 2``, ``|delta| <= 0.1 K``. Motor:
+    ``ambient_1, 2 = T_a +- delta / 2``, ``|delta| <= 0.1 K``; a draw
+    without ambient sensors runs in a hall held at the machine's
+    ``ambient_c`` (what a loop must then assume). Motor:
     ``T_m = T_a + lp_tau_m[R_idle + (R_run - R_idle) on]`` (R_idle 1-4 K,
     R_run 12-25 K, tau_m 20-60 min), read by ``motor`` through
     ``lp_tau_ms`` (1-5 min). Structure: beam ``T_b = lp_tau_ba[T_a] +
@@ -411,8 +413,6 @@ def simulate_draw(machine: MachineModel, condition: Condition, d: Draw, *, seed:
     """Run the plant of one data set noise-free; returns the run and the data set's rng."""
     rng = np.random.default_rng(seed)
     ambient0 = machine.ambient_c + float(rng.uniform(-2.0, 2.0))
-    truth = replace(condition.apply(machine.with_boundary(**d.boundary)),
-                    effects={}, ambient_c=ambient0, initial_c=None)
     base = Trajectory.from_condition(condition)
     t_end = base.end_s + settings.rest_s
     traj = Trajectory(np.r_[base.t_s, t_end], np.r_[base.x_m, base.x_m[-1]])
@@ -420,6 +420,13 @@ def simulate_draw(machine: MachineModel, condition: Condition, d: Draw, *, seed:
     t_f = np.arange(0.0, t_end + 1e-9, dt_f)
     on_f = (np.abs(traj.speed_m_per_s(t_f + 0.5 * dt_f)) > 0.0).astype(float)
     ambient_f = ambient0 + course(rng, t_f)
+    if {'ambient_1', 'ambient_2'} <= set(d.missing_channels):
+        # no ambient sensor: a climatised hall at the machine's ambient_c, the one
+        # assumption a loop can fall back on (the draws above keep the rng's stream)
+        ambient0 = machine.ambient_c
+        ambient_f = np.full(t_f.size, ambient0)
+    truth = replace(condition.apply(machine.with_boundary(**d.boundary)),
+                    effects={}, ambient_c=ambient0, initial_c=None)
     eff, ctx = d.effects, d.context
     air_f = ambient_f + (drift(eff['ambient_drift'], t_f, on_f, dt_f)
                          if 'ambient_drift' in eff else 0.0)
@@ -460,8 +467,7 @@ def simulate_draw(machine: MachineModel, condition: Condition, d: Draw, *, seed:
     src = eff.get('local_source')
     if src is not None:
         share = source_profile(src, faces)
-        on_src = on_f * (t_f >= src['t_on_s'])
-        src_int = np.concatenate(([0.0], np.cumsum(on_src[:-1] * dt_f)))
+        speeds = traj.interval_speeds_m_per_s()
 
     n_steps = int(math.ceil(t_end / settings.dt_s - 1e-9))
     edges = np.minimum(np.arange(n_steps + 1) * settings.dt_s, t_end)
@@ -508,7 +514,11 @@ def simulate_draw(machine: MachineModel, condition: Condition, d: Draw, *, seed:
             motor_w[k] = power
             extra += power * w_coupling
         if src is not None:
-            source_w[k] = src['power_w'] * mean_of(src_int, ta, tb)
+            t_on = max(ta, src['t_on_s'])
+            if t_on < tb:  # exact: the moving time of the step after t_on
+                pcs = traj.pieces(t_on, tb)
+                moving = float(pcs.duration_s @ (speeds[pcs.interval + 1] != 0.0))
+                source_w[k] = src['power_w'] * moving / (tb - ta)
             extra += source_w[k] * share
         model.advance(traj, tb, lambda a, b: mean_of(air_int, a, b))
         record(k + 1)

@@ -30,6 +30,8 @@ from ballscrew_thermal.core.params import load_conditions, load_machine
 
 MACHINE = load_machine()
 CONDITIONS = load_conditions()
+#: 5 mm / 30 s and sensors at 0.1 Hz: for checks that do not need the plant's grid
+COARSE = dataclasses.replace(plant.PlantSettings(), sensor_rate_hz=0.1, dx_m=0.005, dt_s=30.0)
 
 
 def _flat(t_s):  # noqa: ANN001, ANN202 - a constant hall, for comparisons
@@ -40,8 +42,10 @@ def _draw(kinds, seed=11):  # noqa: ANN001, ANN202
     return pf.draw(np.random.default_rng(seed), MACHINE, kinds)
 
 
-def _run(d, condition='2', seed=2, course=lambda rng, t: _flat(t)):  # noqa: ANN001, ANN202
-    return pf.simulate_draw(MACHINE, CONDITIONS[condition], d, seed=seed, course=course)[0]
+def _run(d, condition='2', seed=2, course=lambda rng, t: _flat(t),  # noqa: ANN001, ANN202
+         settings=plant.PlantSettings()):
+    return pf.simulate_draw(MACHINE, CONDITIONS[condition], d, seed=seed, course=course,
+                            settings=settings)[0]
 
 
 def test_module_imports_none_of_the_library_it_tests():
@@ -57,9 +61,9 @@ def test_draws_and_data_sets_are_deterministic_per_seed():
     a, b = _draw(None, 5), _draw(None, 5)
     assert a == b
     d = _draw(['motor_heat', 'ambient_drift'])
-    one = pf.run_draw(MACHINE, CONDITIONS['4'], d, seed=3)
-    two = pf.run_draw(MACHINE, CONDITIONS['4'], d, seed=3)
-    other = pf.run_draw(MACHINE, CONDITIONS['4'], d, seed=4)
+    one = pf.run_draw(MACHINE, CONDITIONS['4'], d, seed=3, settings=COARSE)
+    two = pf.run_draw(MACHINE, CONDITIONS['4'], d, seed=3, settings=COARSE)
+    other = pf.run_draw(MACHINE, CONDITIONS['4'], d, seed=4, settings=COARSE)
     for name, (t, v, _) in one['temperatures'].items():
         np.testing.assert_array_equal(v, two['temperatures'][name][1])
     np.testing.assert_array_equal(one['sweeps'][2], two['sweeps'][2])
@@ -122,11 +126,11 @@ def test_clean_draw_equals_todays_plant_within_noise():
 def test_local_source_energy_against_the_heat_balance():
     d = _draw(['local_source'])
     src = dict(d.effects['local_source'], power_w=5.0, t_on_s=1234.0)
-    with_src = _run(dataclasses.replace(d, effects={'local_source': src}))
-    without = _run(dataclasses.replace(d, effects={}))
+    with_src = _run(dataclasses.replace(d, effects={'local_source': src}), settings=COARSE)
+    without = _run(dataclasses.replace(d, effects={}), settings=COARSE)
     # hand: 5 W while the axis runs after t_on; condition 2 runs 0..10800 s
     energy = 5.0 * (10800.0 - 1234.0)
-    assert float(np.sum(with_src.source_w) * 10.0) == pytest.approx(energy, rel=1e-9)
+    assert float(np.sum(with_src.source_w) * 30.0) == pytest.approx(energy, rel=1e-9)
     # the field: stored + convected grows by exactly the source's energy
     gain = sum(with_src.energy[k] - without.energy[k] for k in ('stored_j', 'convected_j'))
     assert gain == pytest.approx(energy, rel=2e-3)
@@ -209,28 +213,28 @@ def test_ambient_drift_is_the_air_the_ambient_sensors_miss(form, check):  # noqa
     d = _draw(['ambient_drift'])
     base = {'amplitude_k': 1.5, 'tau_s': 3600.0, 't_half_s': 5400.0, 'width_s': 1200.0}
     run = _run(dataclasses.replace(d, effects={'ambient_drift': dict(base, form=form)}),
-               condition='4')
+               condition='4', settings=COARSE)
     amb = 0.5 * (run.readings['ambient_1'] + run.readings['ambient_2'])
-    d_t = run.air_c - amb
+    d_t = run.air_c - amb  # at 0.1 Hz: sample i is 10 i seconds
     assert d_t[0] == pytest.approx(0.0, abs=1e-12)
     if check is not None:
-        assert d_t[3600] == pytest.approx(check(base, 3600.0), rel=1e-9)
+        assert d_t[360] == pytest.approx(check(base, 3600.0), rel=1e-9)
     if form == 's_curve':
-        assert d_t[5400] == pytest.approx(0.75, rel=0.2)  # half way
+        assert d_t[540] == pytest.approx(0.75, rel=0.2)  # half way
     if form == 'running':  # warms while running, cools in the 30 min rest
-        assert d_t[10800] > 1.0 and d_t[-1] < d_t[10800]
+        assert d_t[1080] > 1.0 and d_t[-1] < d_t[1080]
 
 
 def test_friction_falls_with_the_lubricant_temperature():
     d = _draw(['friction_temperature'])
     fr = {'form': 'exponential', 'b_per_k': 0.03}
-    run = _run(dataclasses.replace(d, effects={'friction_temperature': fr}))
-    ref = _run(dataclasses.replace(d, effects={}))
+    run = _run(dataclasses.replace(d, effects={'friction_temperature': fr}), settings=COARSE)
+    ref = _run(dataclasses.replace(d, effects={}), settings=COARSE)
     ratio = run.energy['heat_in_j'] / ref.energy['heat_in_j']
     # hand: the front seat (most of the heat) rises ~8 K, so its heat falls ~20 % at
     # the end and ~10 % on average; the nut's range barely warms
     assert 0.8 < ratio < 0.97
-    drop = ref.shaft['front_bearing'][10800] - run.shaft['front_bearing'][10800]
+    drop = ref.shaft['front_bearing'][1080] - run.shaft['front_bearing'][1080]
     assert drop > 0.5
     assert pf._friction_factor({'form': 'viscous_share', 'share': 0.6, 'b_per_k': 0.05},
                                np.array([10.0]))[0] == pytest.approx(0.4 + 0.6 * math.exp(-0.5))
@@ -238,7 +242,7 @@ def test_friction_falls_with_the_lubricant_temperature():
 
 def test_structure_growth_follows_the_lagged_structure_temperatures():
     d = _draw(['structure_growth'], seed=4)
-    run = _run(d)
+    run = _run(d, settings=COARSE)
     sg = d.effects['structure_growth']
     beam = np.interp(run.sweep_t_s, run.t_s, run.readings['beam'] - run.readings['beam'][0])
     slide = np.interp(run.sweep_t_s, run.t_s, run.readings['slide'] - run.readings['slide'][0])
@@ -269,9 +273,6 @@ def test_written_data_sets_hold_no_truth(tmp_path):  # noqa: ANN001
         assert word.lower().encode() not in blob, word
 
 
-COARSE = dataclasses.replace(plant.PlantSettings(), sensor_rate_hz=0.1, dx_m=0.005, dt_s=30.0)
-
-
 @pytest.mark.parametrize('kind', [f'{family}:{form}' for family, forms in pf.FORMS.items()
                                   for form in forms])
 def test_every_form_runs_and_moves_its_channels(kind):  # noqa: ANN001
@@ -287,3 +288,35 @@ def test_every_form_runs_and_moves_its_channels(kind):  # noqa: ANN001
     assert sens < 15.0 and dev < 40.0  # and still a plausible machine
     with pytest.raises(ValueError, match="has no form 'linear'"):
         _draw([kind.split(':')[0] + ':linear'])
+
+
+def test_the_model_under_test_reproduces_a_clean_draw_on_its_coarse_grid():
+    """5 mm / 30 s with the measured ambient: the plant's own discretisation is no residual."""
+    from ballscrew_thermal.core.solver import simulate
+    d = _draw(['clean'], seed=3)
+    run = pf.simulate_draw(MACHINE, CONDITIONS['5'], d, seed=5)[0]  # with an ambient course
+    truth = dataclasses.replace(CONDITIONS['5'].apply(MACHINE.with_boundary(**d.boundary)),
+                                ambient_c=run.initial_c)
+    amb = 0.5 * (run.readings['ambient_1'] + run.readings['ambient_2'])
+    cum = np.concatenate(([0.0], np.cumsum(0.5 * (amb[1:] + amb[:-1]))))
+
+    def ambient(ta, tb):  # noqa: ANN001, ANN202
+        return float((np.interp(tb, run.t_s, cum) - np.interp(ta, run.t_s, cum)) / (tb - ta))
+
+    times = np.arange(30.0, run.t_s[-1] + 1e-9, 30.0)
+    res = simulate(truth, run.trajectory, times, dx_m=0.005, dt_s=30.0, ambient=ambient)
+    for name in pf.HOUSINGS:
+        ref = np.interp(times, run.t_s, run.readings[name])
+        assert float(np.sqrt(np.mean((res.sensors_c[name] - ref) ** 2))) < 0.01
+    dev = res.deviation_um(np.array(plant.PlantSettings().targets_m))
+    rows = np.searchsorted(times, run.sweep_t_s[1:])
+    assert float(np.max(np.abs(dev[rows] - run.deviation_um[1:]))) < 0.05
+
+
+def test_without_ambient_sensors_the_hall_is_the_machines_ambient():
+    d = _draw(['no_ambient'])
+    run = pf.simulate_draw(MACHINE, CONDITIONS['4'], d, seed=1, settings=COARSE)[0]
+    assert run.initial_c == MACHINE.ambient_c
+    np.testing.assert_array_equal(run.air_c, MACHINE.ambient_c)
+    data = pf.run_draw(MACHINE, CONDITIONS['4'], d, seed=1, settings=COARSE)
+    assert 'ambient_1' not in data['temperatures'] and 'motor' in data['temperatures']

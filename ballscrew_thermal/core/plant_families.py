@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-r"""
+"""
 Randomised plant: each effect drawn from a family of forms, independent of the library.
 
 The shaft is the paper's model (Eqs 18-32) on the plant grid, stepped here
@@ -20,8 +20,15 @@ one step at a time so that heat may depend on the current field; every
 effect below is this module's own code, in forms other than those the loop
 fits, so that a bench cannot pass by construction. A :class:`Draw` is one
 machine: its boundary values x1..x4 and its effects, the same for all
-conditions; a data set (:func:`run_draw`) adds what differs from run to
-run: the ambient course, the cold start temperature, noise and a dropout.
+conditions; a data set (:func:`run_draw`, seeded by :func:`dataset_seed`)
+adds what differs from run to run: the ambient course, the cold start
+temperature, noise and a dropout::
+
+    d = draw(np.random.default_rng(seed), machine)
+    for name in '12345':
+        data = run_draw(machine, conditions[name], d, seed=dataset_seed(d, name))
+        write_dataset(out / name, **data)       # io.dataset; d holds the truth
+
 ``on(t)`` is 1 while the axis moves, ``T_a(t)`` the hall's air (the ambient
 sensors), ``lp_tau[u]`` the first-order lag ``tau dy/dt = u - y``, rises are
 from the cold start ``T_i``.
@@ -311,6 +318,11 @@ def draw(rng: np.random.Generator, machine: MachineModel,
                 expected=tuple(sorted(str(FAMILIES[k]) for k in effects)),
                 expected_findings=tuple(findings), source_s_m=interval,
                 missing_channels=missing, context=context)
+
+
+def dataset_seed(d: Draw, condition: str) -> int:
+    """Seed of the data set of one condition of a draw (ambient course, noise, dropout)."""
+    return int(np.random.default_rng([d.seed, *map(ord, condition)]).integers(0, 2**31 - 1))
 
 
 # ----------------------------------------------------------------- building blocks

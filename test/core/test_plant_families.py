@@ -60,6 +60,8 @@ def test_module_imports_none_of_the_library_it_tests():
 def test_draws_and_data_sets_are_deterministic_per_seed():
     a, b = _draw(None, 5), _draw(None, 5)
     assert a == b
+    seeds = {pf.dataset_seed(a, c) for c in '12345'}
+    assert len(seeds) == 5 and pf.dataset_seed(b, '3') == pf.dataset_seed(a, '3')
     d = _draw(['motor_heat', 'ambient_drift'])
     one = pf.run_draw(MACHINE, CONDITIONS['4'], d, seed=3, settings=COARSE)
     two = pf.run_draw(MACHINE, CONDITIONS['4'], d, seed=3, settings=COARSE)

@@ -78,11 +78,13 @@ sensor_lag (housing sensors; per housing i its own tau_i and gain g_i)
     (a housing losing heat to the air). Without it they read the shaft.
 
 friction_temperature (each source's heat flux times f(dT_lub); Eqs 1-9 unchanged)
-    ``exponential``: ``f = exp(-b dT)`` (b 0.015-0.04 /K); ``viscous_share``:
-    ``f = 1 - phi + phi exp(-b dT)`` (phi 0.5-0.9, b 0.03-0.06 /K);
+    ``exponential``: ``f = exp(-b dT)`` (b 0.025-0.05 /K); ``viscous_share``:
+    ``f = 1 - phi + phi exp(-b dT)`` (phi 0.6-0.9, b 0.04-0.07 /K);
     ``lagged_lubricant``: ``f = exp(-b lp_tau[dT])`` (tau 5-20 min). dT is
     the rise of the shaft under the bearing seat, and over the nut's swept
-    range of the step for the nut; f is clipped to 0.2..1.2.
+    range of the step for the nut; f is clipped to 0.2..1.2. From b = 0.025
+    /K on, the best x1 alone leaves 0.08 degC RMS on the front sensor (2x
+    its noise, conditions 1, 2, 4); weaker, the data cannot tell it from x1.
 
 local_source (expected ``unexplained_source``)
     Power P (2-8 W) while the axis runs after ``t_on`` (0-60 min), spread
@@ -226,9 +228,10 @@ def _draw_effect(rng: np.random.Generator, family: str, machine: MachineModel,
         return out
     if family == 'friction_temperature':
         form = _form(rng, 'friction_temperature', form)
+        # b from 0.025 /K: weaker, the effect is a rescaled x1 within the noise
         if form == 'viscous_share':
-            return {'form': form, 'share': _u(rng, 0.5, 0.9), 'b_per_k': _u(rng, 0.03, 0.06)}
-        out = {'form': form, 'b_per_k': _u(rng, 0.015, 0.04)}
+            return {'form': form, 'share': _u(rng, 0.6, 0.9), 'b_per_k': _u(rng, 0.04, 0.07)}
+        out = {'form': form, 'b_per_k': _u(rng, 0.025, 0.05)}
         if form == 'lagged_lubricant':
             out['tau_s'] = _u(rng, 300.0, 1200.0)
         return out

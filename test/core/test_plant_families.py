@@ -322,3 +322,22 @@ def test_without_ambient_sensors_the_hall_is_the_machines_ambient():
     np.testing.assert_array_equal(run.air_c, MACHINE.ambient_c)
     data = pf.run_draw(MACHINE, CONDITIONS['4'], d, seed=1, settings=COARSE)
     assert 'ambient_1' not in data['temperatures'] and 'motor' in data['temperatures']
+
+
+def test_the_weakest_friction_is_not_a_rescaled_front_flux():
+    """b = 0.025 /K: the best x1 alone leaves more than the sensor noise (0.042 degC)."""
+    from scipy.optimize import minimize_scalar
+    d = _draw(['friction_temperature'])
+    weak = dataclasses.replace(d, effects={'friction_temperature': {
+        'form': 'exponential', 'b_per_k': 0.025}})
+    front = _run(weak, settings=COARSE).readings['front_bearing']
+
+    def misfit(scale):  # noqa: ANN001, ANN202
+        b = dict(d.boundary, q_front_w_per_m2=scale * d.boundary['q_front_w_per_m2'])
+        ref = _run(dataclasses.replace(d, effects={}, boundary=b), settings=COARSE)
+        return float(np.sqrt(np.mean((front - ref.readings['front_bearing']) ** 2)))
+
+    best = minimize_scalar(misfit, bounds=(0.7, 1.0), method='bounded',
+                           options={'xatol': 2e-3})
+    assert 0.8 < best.x < 0.9
+    assert misfit(best.x) > 1.5 * 0.042

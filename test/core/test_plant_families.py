@@ -325,7 +325,7 @@ def test_without_ambient_sensors_the_hall_is_the_machines_ambient():
 
 
 def test_the_weakest_friction_is_not_a_rescaled_front_flux():
-    """b = 0.025 /K: the best x1 alone leaves more than the sensor noise (0.042 degC)."""
+    """At b = 0.025 /K the best x1 alone leaves more than the sensor noise (0.042 degC)."""
     from scipy.optimize import minimize_scalar
     d = _draw(['friction_temperature'])
     weak = dataclasses.replace(d, effects={'friction_temperature': {

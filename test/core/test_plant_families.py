@@ -23,7 +23,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from ballscrew_thermal.core import plant, plant_families as pf
 from ballscrew_thermal.core.params import load_conditions, load_machine
@@ -180,7 +179,7 @@ def test_lag_is_the_exact_first_order_step_response():
     np.testing.assert_allclose(y, -np.expm1(-t / 400.0), atol=1e-12)
 
 
-def test_sensor_lag_per_housing_against_an_ode_solution():
+def test_sensor_lag_per_housing_against_the_trapezoidal_rule():
     d = _draw(['sensor_lag'])
     params = {'form': 'first_order'}
     taus = {'front_bearing': 300.0, 'rear_bearing': 900.0, 'nut': 1500.0}
@@ -189,19 +188,16 @@ def test_sensor_lag_per_housing_against_an_ode_solution():
         params[f'{name}_tau_s'], params[f'{name}_gain'] = taus[name], gains[name]
     run = _run(dataclasses.replace(d, effects={'sensor_lag': params}),
                course=lambda rng, t: 0.5 * np.sin(t / 3000.0))
-    amb = run.readings['ambient_1'] + run.readings['ambient_2']
-    amb = 0.5 * amb
-    t = run.t_s
+    amb = 0.5 * (run.readings['ambient_1'] + run.readings['ambient_2'])
     for name in pf.HOUSINGS:
-        shaft = run.shaft[name]
-
-        def rhs(tt, y, shaft=shaft, name=name):  # noqa: ANN001, ANN202
-            return [(np.interp(tt, t, shaft - amb) - y[0]) / taus[name]]
-
-        sol = solve_ivp(rhs, (0.0, t[-1]), [0.0], t_eval=t[::60], max_step=5.0, rtol=1e-8)
-        expect = amb[::60] + gains[name] * sol.y[0]
-        assert np.max(np.abs(run.readings[name][::60] - expect)) < 0.02
-    # different couplings: the 5 min housing is nearer its shaft than the 25 min one
+        # independent: the trapezoidal rule (input linear between samples), not the
+        # exact hold of pf.lag; the two differ by half a sample of delay
+        u, k = run.shaft[name] - amb, 0.5 / taus[name]
+        y = np.zeros_like(u)
+        for n in range(1, u.size):
+            y[n] = (y[n - 1] * (1.0 - k) + k * (u[n] + u[n - 1])) / (1.0 + k)
+        assert np.max(np.abs(run.readings[name] - (amb + gains[name] * y))) < 0.01
+    # different couplings: the 5 min housing follows its shaft closer than the 15 min one
     late = 3600
     ratio = {n: (run.readings[n][late] - amb[late]) / (run.shaft[n][late] - amb[late])
              for n in ('front_bearing', 'rear_bearing')}
@@ -280,9 +276,10 @@ def test_written_data_sets_hold_no_truth(tmp_path):  # noqa: ANN001
 def test_every_form_runs_and_moves_its_channels(kind):  # noqa: ANN001
     d = _draw([kind])
     assert d.effects[kind.split(':')[0]]['form'] == kind.split(':')[1]
-    run = pf.simulate_draw(MACHINE, CONDITIONS['4'], d, seed=1, settings=COARSE)[0]
+    quick = dataclasses.replace(COARSE, sensor_rate_hz=1.0 / 60.0, dt_s=60.0)
+    run = pf.simulate_draw(MACHINE, CONDITIONS['4'], d, seed=1, settings=quick)[0]
     ref = pf.simulate_draw(MACHINE, CONDITIONS['4'], dataclasses.replace(d, effects={}),
-                           seed=1, settings=COARSE)[0]
+                           seed=1, settings=quick)[0]
     sens = max(float(np.max(np.abs(run.readings[k] - ref.readings[k]))) for k in pf.HOUSINGS)
     dev = float(np.max(np.abs(run.deviation_um - ref.deviation_um)))
     assert np.all(np.isfinite(run.deviation_um))
@@ -322,6 +319,8 @@ def test_without_ambient_sensors_the_hall_is_the_machines_ambient():
     np.testing.assert_array_equal(run.air_c, MACHINE.ambient_c)
     data = pf.run_draw(MACHINE, CONDITIONS['4'], d, seed=1, settings=COARSE)
     assert 'ambient_1' not in data['temperatures'] and 'motor' in data['temperatures']
+    assert sorted(plant.as_dataset(data).temperatures) == [
+        'beam', 'front_bearing', 'motor', 'nut', 'rear_bearing', 'slide']
 
 
 def test_the_weakest_friction_is_not_a_rescaled_front_flux():

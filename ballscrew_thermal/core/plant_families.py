@@ -31,7 +31,7 @@ temperature, noise and a dropout::
 
 ``on(t)`` is 1 while the axis moves, ``T_a(t)`` the hall's air (the ambient
 sensors), ``lp_tau[u]`` the first-order lag ``tau dy/dt = u - y``, rises are
-from the cold start ``T_i``.
+from the cold start ``T_i`` (the machine's ``ambient_c`` +- 2 K, per data set).
 
 Context (every draw, not an effect)
     Ambient: ``T_a = T_i + c(t)``, ``c`` a sum of three slow sinusoids

@@ -69,3 +69,12 @@ installation:               # paper Fig. 6: fixed at the front, supported at the
   prestretch_m: 0.0
 
 ambient_c: 20.0             # T0
+
+# Bounds of x1..x4 that calibration keeps to (paper Eq 35, the prior for this
+# machine). A fit that ends on a bound is reported as a finding and refitted in
+# a box widened to 0.2x..5x of the boundary values above.
+calibration_box:
+  q_front_w_per_m2: [1500.0, 2500.0]
+  q_rear_w_per_m2: [1000.0, 1800.0]
+  q_nut_w_per_m2: [400.0, 1000.0]
+  h_forced_w_per_m2_k: [50.0, 100.0]

@@ -140,6 +140,41 @@ class Boundary:
 
 
 @dataclass(frozen=True)
+class CalibrationBox:
+    """
+    Bounds ``[low, high]`` of x1..x4 that calibration keeps to.
+
+    The default is paper Eq 35, the prior for the DK-1200; another machine
+    may sit outside it, and a fit that ends on a bound is reported and
+    refitted in a widened box (:mod:`~ballscrew_thermal.core.calibration`).
+    """
+
+    q_front_w_per_m2: tuple[float, float] = option('x1 range [W/m^2]', (1500.0, 2500.0))
+    q_rear_w_per_m2: tuple[float, float] = option('x2 range [W/m^2]', (1000.0, 1800.0))
+    q_nut_w_per_m2: tuple[float, float] = option('x3 range [W/m^2]', (400.0, 1000.0))
+    h_forced_w_per_m2_k: tuple[float, float] = option('x4 range [W/(m^2 K)]', (50.0, 100.0))
+
+    def __post_init__(self) -> None:
+        """Check that each range is two finite numbers, 0 <= low < high (x4 within 5..500)."""
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            ok = isinstance(value, (list, tuple)) and len(value) == 2 and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                for v in value)
+            if not ok or not 0.0 <= value[0] < value[1]:
+                raise ParameterError(f'{f.name}: expected [low, high] with 0 <= low < high, '
+                                     f'got {value!r}')
+            if f.name == 'h_forced_w_per_m2_k' and not 5.0 <= value[0] < value[1] <= 500.0:
+                raise ParameterError(f'{f.name}: {value!r} must lie within 5..500 W/(m^2 K) '
+                                     '(the convection responses are marched there)')
+            object.__setattr__(self, f.name, (float(value[0]), float(value[1])))
+
+    def bounds(self) -> tuple[tuple[float, float], ...]:
+        """The four ranges in the order x1..x4."""
+        return tuple(getattr(self, f.name) for f in dataclasses.fields(self))
+
+
+@dataclass(frozen=True)
 class Installation:
     """How the screw is held (paper Fig. 6)."""
 
@@ -174,6 +209,8 @@ class MachineModel:
     name: str = option('free-text name of the axis', '')
     effects: Mapping[str, Mapping[str, float]] = option(
         'effects added to the paper model: name -> parameters', None)
+    calibration_box: CalibrationBox | None = option(
+        'bounds of x1..x4 for calibration (default: paper Eq 35)', None)
 
     def __post_init__(self) -> None:
         """Check the geometric consistency of screw, nut and bearings."""
@@ -444,6 +481,8 @@ def machine_to_mapping(machine: MachineModel) -> dict[str, Any]:
     """Turn a machine model back into the mapping :func:`load_machine` reads."""
     out = dataclasses.asdict(machine)
     out['effects'] = {k: dict(v) for k, v in machine.effects.items()}
+    if machine.calibration_box is not None:
+        out['calibration_box'] = {k: list(v) for k, v in out['calibration_box'].items()}
     return {k: v for k, v in out.items() if v is not None}
 
 

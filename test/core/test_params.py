@@ -89,6 +89,11 @@ def _machine_file(tmp_path: Path, edit) -> Path:
     (lambda d: d['installation'].update(method='glued'), r"installation.*'glued'"),
     (lambda d: d['boundary'].update(q_nut_w_per_m2=float('nan')), r'q_nut_w_per_m2.*finite'),
     (lambda d: d.pop('boundary'), r'boundary: missing key'),
+    (lambda d: d['calibration_box'].update(q_rear_w_per_m2=[1800.0, 1000.0]),
+     r'calibration_box\.q_rear_w_per_m2: expected \[low, high\] with 0 <= low < high'),
+    (lambda d: d['calibration_box'].update(h_forced_w_per_m2_k=[1.0, 100.0]),
+     r'calibration_box\.h_forced_w_per_m2_k: .*within 5\.\.500'),
+    (lambda d: d['calibration_box'].update(x9=[0.0, 1.0]), r"calibration_box: unknown key 'x9'"),
 ])
 def test_bad_machine_file_is_refused_naming_file_and_key(tmp_path, edit, match):
     path = _machine_file(tmp_path, edit)
@@ -207,6 +212,23 @@ def test_overrides_replace_boundary_values():
             b.h_forced_w_per_m2_k) == (1332.5, 1200.0, 865.2, 70.0)
     with pytest.raises(ParameterError, match='negative'):
         m.with_boundary(q_nut_w_per_m2=-5.0)
+
+
+def test_the_calibration_box_comes_from_the_machine_file(tmp_path):
+    from ballscrew_thermal.core import calibration as cal
+    m = load_machine()
+    assert cal.calibration_box(m) == ((1500.0, 2500.0), (1000.0, 1800.0), (400.0, 1000.0),
+                                      (50.0, 100.0))
+    data = yaml.safe_load(default_config('dk1200_x_axis.yaml').read_text())
+    data['calibration_box'] = {'q_rear_w_per_m2': [500.0, 1800.0]}
+    path = tmp_path / 'wide.yaml'
+    path.write_text(yaml.safe_dump(data))
+    box = cal.calibration_box(load_machine(path))
+    assert box[1] == (500.0, 1800.0) and box[0] == (1500.0, 2500.0)
+    # widened: 0.2x..5x of the machine file's values, and never narrower than the box
+    wide = cal.widened_box(m)
+    assert wide[1] == pytest.approx((0.2 * 1027.3, 5.0 * 1027.3))
+    assert wide[3] == pytest.approx((max(10.0, 0.2 * 67.2), min(400.0, 5.0 * 67.2)))
 
 
 @pytest.mark.parametrize('effects, message', [

@@ -53,8 +53,8 @@ import numpy.typing as npt
 from scipy import optimize
 
 from ballscrew_thermal.core.effects import (
-    Activity, form_name, lowpass, REGISTRY, simulate_effects, source_params,
-    STRUCTURE_SENSORS)
+    Activity, form_name, HOUSINGS, lag_of, lowpass, REGISTRY, simulate_effects,
+    source_params, STRUCTURE_SENSORS)
 from ballscrew_thermal.core.errors import CalibrationError
 from ballscrew_thermal.core.params import MachineModel
 from ballscrew_thermal.core.response import (
@@ -73,6 +73,9 @@ LINEAR = {('ambient_drift', 'ramp'): ('rate_c_per_h',),
                                            'beam_um_per_m_k', 'beam_um_per_k')}
 #: Nonlinear parameters of each effect form, fitted by the outer search (log scale: True).
 NONLINEAR = {('sensor_lag', 'basic'): (('tau_s', True), ('gain', False)),
+             ('sensor_lag', 'housing'): tuple((f'{h}_{p}', p == 'tau_s')
+                                              for h in HOUSINGS.values()
+                                              for p in ('tau_s', 'gain')),
              ('friction_temperature', 'basic'): (('coeff_per_k', False),),
              ('ambient_drift', 'smooth'): (('tau_s', True),),
              **{('motor_heat', f): (('tau_s', True),) for f in ('warm_up', 'idle', 'driven')},
@@ -237,7 +240,7 @@ class Design:
             off = np.hstack(offsets)
             for ch, sl in rs.slices.items():
                 if ch != 'deviation':
-                    a[sl] = _lagged(rs, sl, a[sl], off[sl], p['tau_s'], p['gain'])
+                    a[sl] = _lagged(rs, sl, a[sl], off[sl], *lag_of(p, ch))
         return a[:, :-1], a[:, -1]
 
     def _structure(self, form: str, tau_s: float) -> list[FloatArray]:

@@ -30,9 +30,11 @@ sensors), else the machine's ``ambient_c``.
     (T0 of Eqs 27, 29 becomes ``T0 + d(t)``). ``ramp`` {rate_c_per_h}:
     ``d = rate t``; ``smooth`` {rate_c_per_h, amp_c, tau_s}:
     ``d = rate t + amp (1 - exp(-t / tau))``.
-``sensor_lag`` {tau_s, gain}
+``sensor_lag``
     The sensors sit on the housings (Section 5): each housing sensor reads
-    ``T0 + gain * L_tau[T_shaft - T0]``.
+    ``T0 + gain * L_tau[T_shaft - T0]``; ``basic`` {tau_s, gain} for all,
+    ``housing`` {front_tau_s, front_gain, rear_tau_s, rear_gain, nut_tau_s,
+    nut_gain} each housing its own coupling.
 ``motor_heat``
     Heat through the coupling into the front end face (none in the paper,
     Section 2.1). ``warm_up`` {power_w, tau_s}: ``P = power a(t)``;
@@ -136,6 +138,18 @@ class EffectSpec:
         raise ParameterError(f'{missing[0]}: missing parameter (forms: {_forms_text(self)})')
 
 
+#: Housing sensors and the prefix of their own lag in the ``housing`` form of ``sensor_lag``.
+HOUSINGS = {'front_bearing': 'front', 'rear_bearing': 'rear', 'nut': 'nut'}
+
+
+def lag_of(params: Mapping[str, float], sensor: str) -> tuple[float, float]:
+    """(tau_s, gain) of ``sensor_lag`` for one housing sensor (either form)."""
+    if 'tau_s' in params:
+        return params['tau_s'], params['gain']
+    prefix = HOUSINGS[sensor]
+    return params[f'{prefix}_tau_s'], params[f'{prefix}_gain']
+
+
 def _forms_text(spec: EffectSpec) -> str:
     return '; '.join(f'{f.name} {{{", ".join(f.params)}}}' for f in spec.forms)
 
@@ -147,7 +161,10 @@ REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
                      ((-5.0, 5.0), (-10.0, 10.0), (300.0, 10800.0)), (0.0, 1.0, 3600.0)),),
                'ramp'),
     EffectSpec('sensor_lag', ('tau_s', 'gain'), ((10.0, 7200.0), (0.2, 1.2)), (900.0, 0.7),
-               'output', 'housing sensors lag and attenuate the shaft temperature'),
+               'output', 'housing sensors lag and attenuate the shaft temperature',
+               (Form('housing', tuple(f'{h}_{p}' for h in HOUSINGS.values()
+                                      for p in ('tau_s', 'gain')),
+                     ((10.0, 7200.0), (0.2, 1.2)) * 3, (900.0, 0.7) * 3),)),
     EffectSpec('motor_heat', ('power_w', 'tau_s'), ((-50.0, 50.0), (60.0, 30000.0)),
                (4.0, 1800.0), 'heat', 'heat from the motor through the coupling',
                (Form('idle', ('power_w', 'idle_power_w', 'tau_s'),
@@ -702,15 +719,16 @@ class LiveEffects:
         if p is None:
             return shaft_c
         ambient_c = ambient_c + float(self.drift_c(t_s, t_s))
+        tau, gain = lag_of(p, name)
         rise = shaft_c - ambient_c
         last = self._lag.get(name)
         if last is None or t_s <= last[0]:
             lagged = rise if last is None else last[1]
         else:
             lagged = float(lowpass(np.array([last[0], t_s]), np.array([last[1], rise]),
-                                   p['tau_s'])[-1])
+                                   tau)[-1])
         self._lag[name] = (t_s, lagged)
-        return ambient_c + p['gain'] * lagged
+        return ambient_c + gain * lagged
 
     def _structure(self) -> dict[str, float]:
         """Per channel: lagged rise [K] of the driven ``structure_growth`` (else the activity)."""
@@ -820,9 +838,9 @@ def apply_outputs(machine: MachineModel, trajectory: Trajectory,
     out = {}
     for name, (t, temp) in sensors.items():
         if 'sensor_lag' in eff:
-            p = eff['sensor_lag']
+            tau, gain = lag_of(eff['sensor_lag'], name)
             amb = ambient_at(machine, t, measured)
-            temp = amb + p['gain'] * lowpass(t, temp - amb, p['tau_s'])
+            temp = amb + gain * lowpass(t, temp - amb, tau)
         out[name] = temp
     dev = np.array(deviation_um, dtype=float)
     if 'structure_growth' in eff:

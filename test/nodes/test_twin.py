@@ -393,3 +393,40 @@ def test_effect_states_are_checkpointed_and_reset_cold(tmp_path):
     assert second.offset_m(x) == pytest.approx(first.offset_m(x), abs=0.05e-6)
     second.on_joint_sample(T0, 0.3, T0)  # 600 s back: a clock jump, no checkpoint fits
     assert second.resets == 1 and second.effects.activity == {'structure_growth': 0.0}
+
+
+def test_the_twin_drives_effects_by_the_measured_motor_and_structure(tmp_path):
+    """A model.yaml with driven forms: the node's inputs drive motor heat and structure growth."""
+    import yaml
+
+    from ballscrew_thermal.core.params import machine_to_mapping
+    machine = dataclasses.replace(load_machine(), effects={
+        'motor_heat': {'gain_w_per_k': 0.5, 'tau_s': 300.0},
+        'structure_growth': {'slide_um_per_m_k': 0.0, 'slide_um_per_k': 0.0,
+                             'beam_um_per_m_k': 5.0, 'beam_um_per_k': 1.0, 'tau_s': 60.0}})
+    model_file = tmp_path / 'model.yaml'
+    model_file.write_text(yaml.safe_dump(machine_to_mapping(machine)))
+    traj = Trajectory.from_condition(load_conditions()['2'], start_s=T0)
+    driven, _ = make_twin(dx_m=0.004, machine_file=str(model_file))
+    plain, _ = make_twin(dx_m=0.004)
+    for twin in (driven, plain):
+        for k, t in enumerate(np.arange(T0, T0 + 1800.0, 0.1)):
+            twin.on_joint_sample(float(t), float(traj.position_m(t)), float(t))
+            if k % 10 == 0:  # 1 Hz: the motor 15 K above the air, the beam 2 K warmer later
+                for name, value in (('ambient_1', 20.0), ('motor', 35.0), ('beam', 20.0 + (
+                        2.0 if t > T0 + 60.0 else 0.0))):
+                    twin.on_temperature(name, name, float(t), value, float(t))
+                twin.update()
+    # the coupling heat (0.5 W/K x 15 K = 7.5 W at the front end) warms the front seat
+    assert driven.model.temperature_c[0] > plain.model.temperature_c[0] + 1.0
+    # the beam's 2 K rise since the cold start, lagged 60 s and long settled, adds
+    # (5 um/m/K x + 1 um/K) 2 K
+    x = driven.x_m
+    extra = driven.offset_m(x) - driven.model.deviation_m([x])[0]
+    assert extra == pytest.approx(1e-6 * (5.0 * x + 1.0) * 2.0, rel=1e-3)
+    # a driven machine file with no motor topic is refused, naming the parameter
+    with pytest.raises(ParameterError, match=r'sensors: effects\.motor_heat is driven by the '
+                                             r'measured motor'):
+        make_twin(dx_m=0.004, machine_file=str(model_file),
+                  sensors=('front_bearing', 'rear_bearing', 'nut', 'ambient_1', 'ambient_2',
+                           'beam'))

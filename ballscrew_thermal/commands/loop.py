@@ -207,7 +207,8 @@ def run_close_loop(args: argparse.Namespace) -> int:
 
 #: Units of parameters by the ending of their names, longest ending first.
 UNITS = (('_w_per_m2_k', 'W/(m^2 K)'), ('_w_per_m2', 'W/m^2'), ('_w_per_k', 'W/K'),
-         ('_um_per_m_k', 'um/(m K)'), ('_um_per_m', 'um/m'), ('_um_per_k', 'um/K'),
+         ('_um_per_m2_k', 'um/(m^2 K)'), ('_um_per_m_k', 'um/(m K)'), ('_um_per_m', 'um/m'),
+         ('_um_per_k', 'um/K'),
          ('_c_per_h', 'K/h'), ('_per_k', '1/K'), ('_w', 'W'), ('_s', 's'), ('_c', 'K'),
          ('_m', 'm'))
 #: Names of x1..x4 in words.

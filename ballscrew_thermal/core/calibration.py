@@ -35,8 +35,8 @@ the box. The measured ambient enters every fit as a known input.
   effects: x1..x3 and the linear effect amplitudes by bounded linear least
   squares (the model is linear in them, :mod:`~ballscrew_thermal.core.response`),
   x4 and the nonlinear effect parameters by Powell's method around it;
-  :meth:`Fitter.cross_validate` refits all of them with one data set held
-  out; :meth:`Fitter.standard_errors` gives every parameter's standard error.
+  :meth:`Fitter.cross_validate` refits the linear ones with one data set
+  held out; :meth:`Fitter.standard_errors` gives every parameter's standard error.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ from scipy import optimize
 
 from ballscrew_thermal.core.effects import (
     Activity, form_name, HOUSINGS, lag_of, lowpass, REGISTRY, simulate_effects,
-    source_params, STRUCTURE_SENSORS)
+    source_params, STRUCTURE_SENSORS, STRUCTURE_TERMS)
 from ballscrew_thermal.core.errors import CalibrationError
 from ballscrew_thermal.core.params import MachineModel
 from ballscrew_thermal.core.response import (
@@ -69,8 +69,8 @@ LINEAR = {('ambient_drift', 'ramp'): ('rate_c_per_h',),
           ('motor_heat', 'idle'): ('power_w', 'idle_power_w'),
           ('motor_heat', 'driven'): ('gain_w_per_k',),
           ('structure_growth', 'warm_up'): ('coeff_um_per_m',),
-          ('structure_growth', 'driven'): ('slide_um_per_m_k', 'slide_um_per_k',
-                                           'beam_um_per_m_k', 'beam_um_per_k')}
+          ('structure_growth', 'driven'): tuple(f'{c}_{u}' for c in STRUCTURE_SENSORS
+                                                for u in STRUCTURE_TERMS)}
 #: Nonlinear parameters of each effect form, fitted by the outer search (log scale: True).
 NONLINEAR = {('sensor_lag', 'basic'): (('tau_s', True), ('gain', False)),
              ('sensor_lag', 'housing'): tuple((f'{h}_{p}', p == 'tau_s')
@@ -259,13 +259,15 @@ class Design:
             else:
                 drives = [Activity(r.obs.trajectory, tau_s).value(t)]
         n = len(STRUCTURE_SENSORS) if form == 'driven' else 1
+        x = rs.dev_x
+        # per sensor: x, 1 and x^2 times its lagged rise (STRUCTURE_TERMS); warm-up: x a(t)
+        shapes = (x, np.ones_like(x), x * x) if form == 'driven' else (x,)
         cols = []
         for k in range(n):
-            for lever in ((False, True) if form == 'driven' else (False,)):
+            for shape in shapes:
                 col = np.zeros((rs.n_rows, 1))
                 if drives:
-                    sl = rs.slices['deviation']
-                    col[sl, 0] = drives[k] * (1.0 if lever else rs.dev_x)
+                    col[rs.slices['deviation'], 0] = drives[k] * shape
                 cols.append(col)
         return cols
 
@@ -558,24 +560,25 @@ class Fitter:
         out.designs = [self.designs[i] for i in keep]
         return out
 
-    def cross_validate(self, fit: Fit, maxfev: int = 60) -> FloatArray:
+    def cross_validate(self, fit: Fit) -> FloatArray:
         """
-        Held-out objective of each data set, every parameter refitted on the others.
+        Held-out objective of each data set, the linear parameters refitted on the others.
 
-        Each fold starts from ``fit`` (x1..x4, the effects' amplitudes and
-        nonlinear parameters all refitted); the friction feedback keeps the
-        lubricant rise of ``fit``. With one data set nothing can be held out:
-        its objective under ``fit`` itself (in-sample) is returned.
+        x1..x3 and the effects' amplitudes (the bulk of the parameters, and
+        all of the unexplained source's) are refitted without the held-out
+        set; x4 and the nonlinear parameters stay at ``fit``'s, which all
+        sets determine together (refitting them too costs a full fit per
+        fold). With one data set
+        nothing can be held out: its objective under ``fit`` itself
+        (in-sample) is returned.
         """
         if len(self.designs) < 2:
             return np.array(fit.per_dataset)
+        normals = self.normals(fit.boundary['h_forced_w_per_m2_k'], _nl_of(fit))
         out = []
         for k in range(len(self.designs)):
             others = [i for i in range(len(self.designs)) if i != k]
-            fold = self.subset(others).run(fit, maxfev=maxfev, rounds=0, scan=False)
-            held = self.subset([k])
-            h = fold.boundary['h_forced_w_per_m2_k']
-            out.append(held.normals(h, _nl_of(fold))[0].value(_theta(fold)))
+            out.append(normals[k].value(self.linear(normals, others)))
         return np.array(out)
 
     def standard_errors(self, fit: Fit) -> dict[str, dict[str, float]]:

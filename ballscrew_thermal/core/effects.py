@@ -51,10 +51,10 @@ sensors), else the machine's ``ambient_c``.
     The bed and slide grow too (Section 5: measured curves are near-linear
     in position). ``warm_up`` {coeff_um_per_m, tau_s}: a deviation
     ``coeff x a(t)``; ``driven`` {slide_um_per_m_k, slide_um_per_k,
-    beam_um_per_m_k, beam_um_per_k, tau_s}: ``sum over c of (k_c x + l_c)
-    L_tau[T_c - T_c(0)]``, c the measured slide and beam temperatures
-    (gain per metre of x and lever of each; a channel not measured has
-    zero gains).
+    slide_um_per_m2_k, beam_..., tau_s}: ``sum over c of (k_c x + l_c +
+    b_c x^2) L_tau[T_c - T_c(0)]``, c the measured slide and beam
+    temperatures (gain per metre of x, lever and bending of each; a channel
+    not measured has zero gains).
 ``unexplained_source`` {start_m, step_m, q_00, q_01, ...}
     A non-parametric extra heat per length [W/m] along the screw, piecewise
     linear on knots ``start_m + i * step_m``, active while the axis runs;
@@ -138,6 +138,10 @@ class EffectSpec:
         raise ParameterError(f'{missing[0]}: missing parameter (forms: {_forms_text(self)})')
 
 
+#: Sensors of the structure (slide, bed) that drive ``structure_growth``.
+STRUCTURE_SENSORS = ('slide', 'beam')
+#: Terms of the driven ``structure_growth`` per sensor: per metre of x, lever, per m^2 of x.
+STRUCTURE_TERMS = ('um_per_m_k', 'um_per_k', 'um_per_m2_k')
 #: Housing sensors and the prefix of their own lag in the ``housing`` form of ``sensor_lag``.
 HOUSINGS = {'front_bearing': 'front', 'rear_bearing': 'rear', 'nut': 'nut'}
 
@@ -177,10 +181,10 @@ REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
     EffectSpec('structure_growth', ('coeff_um_per_m', 'tau_s'),
                ((-100.0, 100.0), (60.0, 30000.0)), (15.0, 3600.0), 'output',
                'bed and slide growth, a deviation linear in position',
-               (Form('driven', ('slide_um_per_m_k', 'slide_um_per_k', 'beam_um_per_m_k',
-                                'beam_um_per_k', 'tau_s'),
-                     ((-50.0, 50.0), (-20.0, 20.0), (-50.0, 50.0), (-20.0, 20.0),
-                      (60.0, 30000.0)), (0.0, 0.0, 5.0, 1.0, 600.0), ('slide', 'beam')),),
+               (Form('driven', tuple(f'{c}_{u}' for c in STRUCTURE_SENSORS
+                                     for u in STRUCTURE_TERMS) + ('tau_s',),
+                     ((-50.0, 50.0), (-20.0, 20.0), (-50.0, 50.0)) * 2 + ((1.0, 30000.0),),
+                     (0.0, 0.0, 0.0, 5.0, 1.0, 0.0, 600.0), STRUCTURE_SENSORS),),
                'warm_up'),
     EffectSpec('unexplained_source', ('start_m', 'step_m'), ((0.0, 20.0), (0.01, 2.0)),
                (0.0, 0.1), 'heat',
@@ -354,8 +358,6 @@ def smooth(t_s: FloatArray, values: FloatArray, window_s: float) -> FloatArray:
     return np.where(ok, (sy * m2 - my * m1) / np.where(ok, det, 1.0), sy / n)
 
 
-#: Sensors of the structure (slide, bed) that drive ``structure_growth``.
-STRUCTURE_SENSORS = ('slide', 'beam')
 #: Spacing of the grid that measured inputs are held on [s].
 MEASURED_STEP_S = 10.0
 #: Window of the running mean that filters measured inputs to their noise [s].
@@ -737,25 +739,26 @@ class LiveEffects:
                     for c in STRUCTURE_SENSORS}
         return {'': self.activity['structure_growth']}
 
-    def deviation_slope(self) -> float:
-        """Deviation the structure adds per metre of axis position x, now [m/m]."""
+    def deviation_terms(self) -> tuple[float, float, float]:
+        """
+        Deviation the structure adds now: at x = 0 [m], per metre of x [m/m] and per
+        m^2 of x [m/m^2].
+        """
         p = self.machine.effects.get('structure_growth')
         if p is None:
-            return 0.0
+            return 0.0, 0.0, 0.0
         if 'coeff_um_per_m' in p:
-            return 1e-6 * p['coeff_um_per_m'] * self.activity['structure_growth']
-        return 1e-6 * sum(p[f'{c}_um_per_m_k'] * v for c, v in self._structure().items())
-
-    def deviation_intercept(self) -> float:
-        """Deviation the structure adds at x = 0, now (the levers of the driven form) [m]."""
-        p = self.machine.effects.get('structure_growth')
-        if p is None or 'coeff_um_per_m' in p:
-            return 0.0
-        return 1e-6 * sum(p[f'{c}_um_per_k'] * v for c, v in self._structure().items())
+            return 0.0, 1e-6 * p['coeff_um_per_m'] * self.activity['structure_growth'], 0.0
+        rise = self._structure()
+        slope, lever, bend = (1e-6 * sum(p[f'{c}_{u}'] * v for c, v in rise.items())
+                              for u in STRUCTURE_TERMS)
+        return lever, slope, bend
 
     def deviation_extra_m(self, x_m: npt.ArrayLike) -> FloatArray:
         """Deviation the structure adds at axis positions x, at the model's time [m]."""
-        return self.deviation_intercept() + self.deviation_slope() * np.asarray(x_m, dtype=float)
+        lever, slope, bend = self.deviation_terms()
+        x = np.asarray(x_m, dtype=float)
+        return lever + slope * x + bend * x * x
 
 
 def model_kwargs(machine: MachineModel, trajectory: Trajectory, faces_m: FloatArray,
@@ -848,14 +851,14 @@ def apply_outputs(machine: MachineModel, trajectory: Trajectory,
         x = np.asarray(targets_m)[None, :]
         if form_name('structure_growth', p) == 'driven':
             for c in STRUCTURE_SENSORS:
-                k, lever = p[f'{c}_um_per_m_k'], p[f'{c}_um_per_k']
-                if k == 0.0 and lever == 0.0:
+                k, lever, bend = (p[f'{c}_{u}'] for u in STRUCTURE_TERMS)
+                if k == 0.0 and lever == 0.0 and bend == 0.0:
                     continue
                 if measured is None or c not in measured.drivers:
                     raise ParameterError(f'effects.structure_growth: the driven form needs '
                                          f'the measured {c} temperature, which the data lack')
                 rise = measured.lagged_at(c, p['tau_s'], sweep_t_s)[:, None]
-                dev = dev + (k * x + lever) * rise
+                dev = dev + (k * x + lever + bend * x * x) * rise
         else:
             act = Activity(trajectory, p['tau_s']).value(sweep_t_s)
             dev = dev + p['coeff_um_per_m'] * act[:, None] * x

@@ -251,10 +251,21 @@ def trajectory_from_joint(t_s: FloatArray, x_m: FloatArray, v_m_per_s: FloatArra
 
 
 def _noise(values: FloatArray) -> float:
-    """Noise of a slowly varying series from its second differences (robust)."""
+    """
+    Noise of a slowly varying series from its second differences.
+
+    The standard deviation of the second differences over sqrt(6), with
+    outliers beyond 5 of it clipped away (twice); a median-based estimate
+    would be quantised with the readings (a 0.1 K quantum gives 0 or 0.06 K).
+    """
     d2 = values[2:] - 2.0 * values[1:-1] + values[:-2]
-    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0)) or float(
-        np.std(d2) / math.sqrt(6.0))
+    d2 = d2[np.isfinite(d2)]
+    for _ in range(2):
+        s = float(np.std(d2))
+        if s == 0.0:
+            break
+        d2 = d2[np.abs(d2 - np.mean(d2)) <= 5.0 * s]
+    return float(np.std(d2) / math.sqrt(6.0))
 
 
 @dataclass(frozen=True)

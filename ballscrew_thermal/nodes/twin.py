@@ -290,8 +290,7 @@ class _StateView(NamedTuple):
     temperature_c: FloatArray       #: the state it belongs to (the model's own array)
     growth_faces_m: FloatArray      #: growth at the cell faces [m]
     state_error: str                #: why the state is unfit to publish ('' = fit)
-    deviation_slope: float          #: deviation the effects add per metre of x [m/m]
-    deviation_intercept: float      #: deviation the effects add at x = 0 [m]
+    deviation_terms: tuple[float, float, float]  #: the effects' deviation: at x = 0, per x, per x^2
 
 
 @dataclass(frozen=True)
@@ -689,16 +688,16 @@ class Twin:
         if view is None or view.temperature_c is not temperature:
             view = self._view = _StateView(
                 temperature, self.model.growth_faces_m(),
-                self.guards['offset'].state_error(temperature), self.effects.deviation_slope(),
-                self.effects.deviation_intercept())
+                self.guards['offset'].state_error(temperature), self.effects.deviation_terms())
         return view
 
     def offset_m(self, x_m: float | None = None) -> float:
         """Positioning offset at axis position x (default: the latest) [m]."""
         x = self.x_m if x_m is None else x_m
         view = self.state_view()
+        lever, slope, bend = view.deviation_terms
         return float(np.interp(self._s_at_x0 + x, self.model.faces_m, view.growth_faces_m)
-                     + view.deviation_slope * x + view.deviation_intercept)
+                     + lever + (slope + bend * x) * x)
 
     def compensation(self) -> FloatArray:
         """Straight-line fit of the deviation over the travel: offset at ref, slope, ref."""

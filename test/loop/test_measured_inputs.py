@@ -40,7 +40,8 @@ from ballscrew_thermal.core.solver import ScrewModel
 #: Effects in the forms that take measured drivers, and the smooth ambient drift.
 DRIVEN = {'motor_heat': {'gain_w_per_k': 0.4, 'tau_s': 700.0},
           'structure_growth': {'slide_um_per_m_k': 0.0, 'slide_um_per_k': 1.5,
-                               'beam_um_per_m_k': 4.0, 'beam_um_per_k': 0.5, 'tau_s': 300.0},
+                               'slide_um_per_m2_k': 2.0, 'beam_um_per_m_k': 4.0,
+                               'beam_um_per_k': 0.5, 'beam_um_per_m2_k': 0.0, 'tau_s': 300.0},
           'ambient_drift': {'rate_c_per_h': 0.2, 'amp_c': 0.8, 'tau_s': 2400.0},
           'sensor_lag': {'tau_s': 500.0, 'gain': 0.8}}
 
@@ -130,8 +131,8 @@ def test_live_driven_effects_reproduce_the_batch_run():
     # node lags readings 5 s apart, the batch run the inputs on its 10-s grid)
     x = np.array([0.0, 0.8])
     p = DRIVEN['structure_growth']
-    want = sum((p[f'{c}_um_per_m_k'] * x + p[f'{c}_um_per_k']) * meas.lagged_at(c, 300.0, end)
-               for c in ('slide', 'beam'))
+    want = sum((p[f'{c}_um_per_m_k'] * x + p[f'{c}_um_per_k'] + p[f'{c}_um_per_m2_k'] * x * x)
+               * meas.lagged_at(c, 300.0, end) for c in ('slide', 'beam'))
     assert live.deviation_extra_m(x) * 1e6 == pytest.approx(want, rel=5e-3)
     assert live.needs() == ('motor', 'slide', 'beam')
 

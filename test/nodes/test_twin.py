@@ -403,7 +403,8 @@ def test_the_twin_drives_effects_by_the_measured_motor_and_structure(tmp_path):
     machine = dataclasses.replace(load_machine(), effects={
         'motor_heat': {'gain_w_per_k': 0.5, 'tau_s': 300.0},
         'structure_growth': {'slide_um_per_m_k': 0.0, 'slide_um_per_k': 0.0,
-                             'beam_um_per_m_k': 5.0, 'beam_um_per_k': 1.0, 'tau_s': 60.0}})
+                             'slide_um_per_m2_k': 0.0, 'beam_um_per_m_k': 5.0,
+                             'beam_um_per_k': 1.0, 'beam_um_per_m2_k': 0.0, 'tau_s': 60.0}})
     model_file = tmp_path / 'model.yaml'
     model_file.write_text(yaml.safe_dump(machine_to_mapping(machine)))
     traj = Trajectory.from_condition(load_conditions()['2'], start_s=T0)

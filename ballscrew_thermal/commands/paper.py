@@ -19,7 +19,7 @@ Reproduction of the paper's figures with Tables 1-3 taken literally.
 For each condition of Tables 4-5 the model is run as configured (after
 optimisation) and compared with what the paper reports (Section 3.3 and
 Fig. 9). Where they differ, the single parameter change that would reproduce
-the paper's figure is found by root finding on the model, so the README can
+the paper's figure is found by root finding on the model, so the docs can
 say what would explain the difference rather than guess.
 """
 

@@ -140,7 +140,7 @@ def run_condition(machine: MachineModel, cond: Condition, out_times: list[float]
 
 def summary_dict(run: ConditionRun, cond: Condition, args: argparse.Namespace
                  ) -> dict[str, Any]:
-    """Build the ``summary.json`` content (keys documented in the README)."""
+    """Build the ``summary.json`` content (keys documented in ``docs/model.md``)."""
     res, pick = run.result, run.pick
     return {
         'condition': cond.name,
@@ -227,7 +227,7 @@ def _errors(res: SimulationResult, ref: SimulationResult) -> tuple[float, float]
 
 
 def bench_figures(quick: bool = False) -> dict[str, Any]:
-    """Measure the figures of ``bench`` (see the README)."""
+    """Measure the figures of ``bench`` (see ``docs/performance.md``)."""
     machine = load_machine()
     cond = load_conditions()['1']
     machine = cond.apply(machine)

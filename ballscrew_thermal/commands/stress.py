@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-The ``stress`` subcommand: the reliability figures of the README, measured.
+The ``stress`` subcommand: the reliability figures of ``docs/reliability.md``, measured.
 
 ``ballscrew-thermal stress --bad-input-table`` prints the table of every
 malformed input tried and what it got (:mod:`ballscrew_thermal.nodes.badinput`);

@@ -15,8 +15,10 @@
 """
 Every malformed input the package is promised to survive, tried, and what it got.
 
-:func:`run_bad_inputs` builds each malformed input of issue 5's list (and of
-issue 3's "What bad input gets") in a scratch directory, hands it to the
+:func:`run_bad_inputs` builds each malformed input the twin, the bag reader,
+the data-set reader and the parameter readers are required to survive (NaN,
+out-of-range and misaddressed messages, damaged bags, broken data sets and
+parameter files) in a scratch directory, hands it to the
 part of the package that reads it (the :class:`~ballscrew_thermal.nodes.twin.Twin`
 message handlers, the bag reader, the data-set reader, the parameter
 readers) and records what came back: the error message, or the rejection
@@ -25,7 +27,7 @@ already recorded was lost: the files it read are unchanged byte for byte,
 or the twin's state and counters of good input are as before and the next
 good message is accepted.
 
-The README table is :func:`markdown_table` of these rows
+The table in ``docs/reliability.md`` is :func:`markdown_table` of these rows
 (``ballscrew-thermal stress --bad-input-table``), so it cannot drift from
 the code; ``test/reliability/test_bad_input.py`` asserts every row.
 No rclpy: runs anywhere.
@@ -351,7 +353,7 @@ def run_bad_inputs(workdir: str | Path | None = None) -> list[BadInputRow]:
 
 
 def markdown_table(rows: list[BadInputRow]) -> str:
-    """Return the README table of the rows."""
+    """Return the table of the rows, as ``docs/reliability.md`` shows it."""
     lines = ['| input | read by | outcome | what it got | nothing lost |',
              '|---|---|---|---|---|']
     for row in rows:

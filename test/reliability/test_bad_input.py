@@ -13,10 +13,10 @@
 # limitations under the License.
 
 """
-The bad-input table: every malformed input of issue 5 gets a clear answer, nothing is lost.
+The bad-input table: every malformed input required gets a clear answer, nothing is lost.
 
 The rows come from :func:`ballscrew_thermal.nodes.badinput.run_bad_inputs`,
-the same function that prints the README table
+the same function that prints the table of ``docs/reliability.md``
 (``ballscrew-thermal stress --bad-input-table``).
 """
 
@@ -29,8 +29,8 @@ import pytest
 from ballscrew_thermal.cli import main as cli_main
 from ballscrew_thermal.nodes.badinput import markdown_table, run_bad_inputs
 
-#: What issue 5's "Bad input" list names, each a prefix of at least one row.
-ISSUE_LIST = [
+#: The malformed inputs the twin is required to survive, each a prefix of at least one row.
+REQUIRED_INPUTS = [
     'temperature NaN', 'temperature +inf', 'temperature -300 degC', 'temperature 5000 degC',
     'JointState with empty arrays', "JointState name ['x'], position []",
     'JointState of unknown joint', 'temperature with unknown frame_id',
@@ -51,7 +51,7 @@ def rows(tmp_path_factory):
 
 def test_every_listed_input_is_tried(rows):
     tried = [row.what for row in rows]
-    missing = [item for item in ISSUE_LIST if not any(t.startswith(item) for t in tried)]
+    missing = [item for item in REQUIRED_INPUTS if not any(t.startswith(item) for t in tried)]
     assert not missing
 
 
@@ -80,18 +80,19 @@ def test_message_rejections_are_counted_in_diagnostics(rows):
     assert 'clock jump back' in jump.got and 'resets=1' in jump.got
 
 
-def test_the_readme_table_is_printed_from_the_same_rows(rows, capsys):
+def test_the_docs_table_is_printed_from_the_same_rows(rows, capsys):
     assert cli_main(['stress', '--bad-input-table']) == 0
     out = capsys.readouterr().out
     assert out.strip() == markdown_table(run_bad_inputs()).strip()
     assert out.count('\n| ') == len(rows)  # one line per row after the header
 
 
-def test_the_readme_table_is_what_the_code_gives(rows):
-    """Check the README table is the output of ``stress --bad-input-table``, not a copy."""
+def test_the_docs_table_is_what_the_code_gives(rows):
+    """Check the table of docs/reliability.md is the output of ``stress --bad-input-table``."""
     from pathlib import Path
-    readme = (Path(__file__).resolve().parents[2] / 'README.md').read_text(encoding='utf-8')
+    page = (Path(__file__).resolve().parents[2] / 'docs' / 'reliability.md').read_text(
+        encoding='utf-8')
     generated = [line for line in markdown_table(rows).splitlines() if line.startswith('|')]
-    assert generated[0] in readme
-    start = readme.splitlines().index(generated[0])
-    assert readme.splitlines()[start:start + len(generated)] == generated
+    assert generated[0] in page
+    start = page.splitlines().index(generated[0])
+    assert page.splitlines()[start:start + len(generated)] == generated

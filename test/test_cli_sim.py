@@ -39,7 +39,7 @@ def test_simulate_writes_summary_and_plots(tmp_path, capsys):
     assert summary['targets_m'] == pytest.approx(np.arange(0, 0.801, 0.05).tolist())
     dev = np.array(summary['deviation_um'])
     assert dev.shape == (2, 17)
-    # deviation = growth at the nut mid-length s = 0.46 + x + 0.06 (DATA_CONTRACT)
+    # deviation = growth at the nut mid-length s = 0.46 + x + 0.06 (docs/data_contract.md)
     s = np.array(summary['s_m'])
     e = np.array(summary['E_um'][-1])
     assert dev[-1, -1] == pytest.approx(np.interp(1.32, s, e), abs=0.05)

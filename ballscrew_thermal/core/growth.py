@@ -71,6 +71,6 @@ def growth_at_m(faces_growth_m: FloatArray, faces_s_m: FloatArray,
 
 
 def deviation_positions_m(machine: MachineModel, targets_x_m: npt.ArrayLike) -> FloatArray:
-    """Screw coordinate of the nut's mid-length at axis targets x (DATA_CONTRACT)."""
+    """Screw coordinate of the nut's mid-length at axis targets x (docs/data_contract.md)."""
     x = np.asarray(targets_x_m, dtype=float)
     return machine.screw.travel_start_m + x + 0.5 * machine.nut.length_m

@@ -23,7 +23,7 @@ They are read from YAML once, by :func:`load_machine` and
 unknown, wrong type, negative, or of the wrong order of magnitude, which is
 how a value given in mm instead of m shows up).
 
-Coordinates (see ``DATA_CONTRACT.md``): the screw coordinate ``s`` runs from
+Coordinates (see ``docs/data_contract.md``): the screw coordinate ``s`` runs from
 0 at the fixed front (motor) end to ``length_m`` at the rear; the axis
 coordinate ``x`` runs over the travel, and the nut covers
 ``[travel_start_m + x, travel_start_m + x + nut.length_m]``.

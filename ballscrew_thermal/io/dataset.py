@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Reader and writer of measured data sets (/work/shared/DATA_CONTRACT.md).
+Reader and writer of measured data sets (``docs/data_contract.md``).
 
 A data set is a directory holding ``bag/`` (rosbag2, Jazzy, CDR),
 ``deviation.csv`` (interferometer sweeps) and optionally ``dataset.yaml``

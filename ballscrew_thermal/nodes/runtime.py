@@ -66,7 +66,7 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
         return 1
     node = None
     code = 0
-    executor = SingleThreadedExecutor()  # see ROS_WHEELS.md; EventsExecutor spins idle
+    executor = SingleThreadedExecutor()  # see docs/development.md; EventsExecutor spins idle
     try:
         node = factory()
         executor.add_node(node)

@@ -17,7 +17,7 @@ The thermal twin of the axis without ROS: what the ``thermal_model`` node does.
 
 :class:`Twin` takes the raw CDR bytes of the input topics
 (``sensor_msgs/JointState`` of the axis, ``sensor_msgs/Temperature`` per
-sensor; see ``DATA_CONTRACT.md``), checks every message, buffers the axis
+sensor; see ``docs/data_contract.md``), checks every message, buffers the axis
 positions and advances a :class:`~ballscrew_thermal.core.solver.ScrewModel`
 on the message stamps along the piecewise linear path through them. It
 computes the outputs (temperature and growth profiles, the offset at the

@@ -52,7 +52,7 @@ TAU_S = 3600.0
 AMBIENT_C = 20.0
 EPOCH_S = 1767254400.0
 TARGETS_M = np.array([0.0, 0.2, 0.4, 0.6, 0.8])
-S0_M = 0.46 + 0.06  #: screw coordinate of the nut mid-length at x = 0 (DATA_CONTRACT)
+S0_M = 0.46 + 0.06  #: screw coordinate of the nut mid-length at x = 0 (docs/data_contract.md)
 
 
 def shape(t_s: np.ndarray, end_s: float) -> np.ndarray:

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Tests of ballscrew_thermal.io.dataset against DATA_CONTRACT.md."""
+"""Tests of ballscrew_thermal.io.dataset against docs/data_contract.md."""
 
 from __future__ import annotations
 

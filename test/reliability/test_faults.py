@@ -13,9 +13,11 @@
 # limitations under the License.
 
 """
-Faults of the live nodes (issue 5's "Faults" list), thermal_model in its own process.
+Faults the live nodes must survive, thermal_model in its own process.
 
-The fast tier shortens what the issue gives in real time: the 5-min silent
+The faults: silent sensors, a lost JointState, clock jumps, a SIGKILLed node
+and recorder, a full disk and a read-only file system (docs/reliability.md).
+The fast tier shortens what is specified in real time: the 5-min silent
 sensor runs on sim time at 60x (``/clock`` from the test, 300 sim seconds in
 5 wall seconds). Kills are real SIGKILLs. The full disk is a 1 MB tmpfs
 (needs root; skipped otherwise, but not under CI), the read-only case a read-only remount of

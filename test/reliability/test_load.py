@@ -17,7 +17,7 @@ Load: thermal_model under JointState at 1 kHz and 8 temperatures at 10 Hz.
 
 Counts and bounds only (the machine is shared): every message sent is
 either accepted by the node or counted as lost in its ``/diagnostics``;
-memory does not grow. The fast tier runs 5 s; the ``slow`` one the issue's
+memory does not grow. The fast tier runs 5 s; the ``slow`` one the specified
 60 s (``ballscrew-thermal stress --load 60`` prints the same figures).
 Timings (CPU share, latency) are printed, not asserted.
 """

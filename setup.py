@@ -1,3 +1,17 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """Setup of ballscrew_thermal: an ament_python package that also installs with plain pip."""
 
 import os
@@ -28,6 +42,7 @@ ROS_WHEELS = [
     'ros-diagnostic-msgs==5.3.6',
     'ros-rosgraph-msgs==2.0.3',
     'ros-builtin-interfaces==2.0.3',
+    'ros-rcl-interfaces==2.0.3',
 ]
 
 setup(
@@ -46,7 +61,7 @@ setup(
         'numpy>=1.24',
         'scipy>=1.10',
         'pyyaml>=6',
-        'matplotlib>=3.7',
+        'matplotlib>=3.7',  # the main job draws plots (docs/development.md)
         'tqdm>=4.60',
         'rosbags>=0.11,<0.12',
     ],
@@ -66,9 +81,13 @@ setup(
             'pydocstyle>=6.3',
             'ros-ament-flake8==0.17.3',
             'ros-ament-pep257==0.17.3',
+            'mypy>=1.10',
+            'types-PyYAML',
+            'types-tqdm',
+            'catkin_pkg>=1.0',
         ],
     },
-    zip_safe=True,
+    zip_safe=False,  # reads config files and floor_responder.c beside the modules
     maintainer='ballscrew_thermal maintainers',
     maintainer_email='maintainers@ballscrew-thermal.invalid',
     description='Live thermal twin of a machine-tool ball-screw axis (ROS 2 Jazzy).',

@@ -23,8 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.mark.flake8
 @pytest.mark.linter
-def test_flake8():
-    main_with_errors = pytest.importorskip('ament_flake8.main').main_with_errors
+def test_flake8(required_module):
+    main_with_errors = required_module('ament_flake8.main').main_with_errors
     rc, errors = main_with_errors(argv=[
         '--config', str(ROOT / 'test' / 'flake8.ini'),
         str(ROOT / 'ballscrew_thermal'), str(ROOT / 'test'), str(ROOT / 'config'),

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.mark.linter
 @pytest.mark.pep257
-def test_pep257():
-    main = pytest.importorskip('ament_pep257.main').main
+def test_pep257(required_module):
+    main = required_module('ament_pep257.main').main
     rc = main(argv=[str(ROOT / 'ballscrew_thermal'), str(ROOT / 'test'), str(ROOT / 'config')])
     assert rc == 0, 'Found code style errors / warnings'

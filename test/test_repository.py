@@ -44,7 +44,7 @@ WRITTEN_MARKDOWN = {'report.md'}
 
 
 def repository_files() -> list[Path]:
-    """Tracked files (git), or every file of the tree outside build folders."""
+    """Return the tracked files (git), or every file of the tree outside build folders."""
     try:
         out = subprocess.run(['git', 'ls-files', '-z'], cwd=ROOT, capture_output=True,
                              check=True, timeout=30).stdout.decode()
@@ -59,7 +59,7 @@ def repository_files() -> list[Path]:
 
 
 def text_of(path: Path) -> str | None:
-    """The file's text, or None for a binary file."""
+    """Return the file's text, or None for a binary file."""
     try:
         return path.read_text(encoding='utf-8')
     except UnicodeDecodeError:
@@ -67,7 +67,7 @@ def text_of(path: Path) -> str | None:
 
 
 def outside_docs() -> list[tuple[str, str]]:
-    """(relative path, text) of every text file outside docs/, this test excepted."""
+    """Return (relative path, text) of each text file outside docs/, this test excepted."""
     here = Path(__file__).resolve()
     out = []
     for path in repository_files():

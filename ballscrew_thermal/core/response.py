@@ -120,9 +120,9 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     """
     Put a loaded data set (``io.dataset.Dataset``) on the model's clock.
 
-    The initial temperature is the mean of the ambient sensors over the first
-    5 minutes (else of the model sensors over the first minute, else the
-    machine's ``ambient_c``). The measured ambient T0(t) (mean of the ambient
+    The initial temperature is the measured ambient at the start (the filter's
+    local regression at t = 0; without ambient sensors the mean of the model
+    sensors over the first minute, else the machine's ``ambient_c``). The measured ambient T0(t) (mean of the ambient
     sensors) is the model's boundary temperature and the motor, slide and
     beam sensors drive the effects that have them (:class:`Measured`); what
     is missing is said in ``notes``. Temperature noise is estimated from
@@ -168,6 +168,11 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     inputs = {k: (temps[k].stamp_s - t0, temps[k].temperature_c) for k in temps
               if (k.startswith('ambient') or k in DRIVER_SENSORS) and temps[k].stamp_s.size >= 2}
     measured = Measured.from_series(t_end, inputs, initial)
+    if measured.ambient_c is not None:
+        # the cold start is the ambient at t = 0: the local regression of the filter gives
+        # it without the lag of a mean over the first minutes (0.18 K on a falling ambient)
+        initial = float(measured.ambient_c[0])
+        measured = Measured.from_series(t_end, inputs, initial)
     notes = []
     if measured.ambient_c is None:
         notes.append(f'no ambient sensors: the ambient is constant at the initial '

@@ -13,12 +13,14 @@
 # limitations under the License.
 
 """
-Subcommands of the closed loop (issue 4).
+Subcommands of the closed loop.
 
 ``plant`` writes a synthetic data set, ``calibrate`` runs the RSM of Section
 3.2 and the direct fit, ``close-loop`` calibrates, traces the residual to an
 effect and reports before and after, ``close-loop-bench`` runs the loop over
-plant data sets with each effect injected and prints the target table.
+plant data sets: with each library effect injected in the library's form
+(the fixed cases), or ``--randomised N`` draws of the independent plant of
+:mod:`~ballscrew_thermal.core.plant_families`.
 """
 
 from __future__ import annotations
@@ -167,6 +169,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
                                for k in direct.boundary},
         'table3_after': {'q_front_w_per_m2': 1788.6, 'q_rear_w_per_m2': 1027.3,
                          'q_nut_w_per_m2': 605.7, 'h_forced_w_per_m2_k': 67.2},
+        'inputs': sorted({f'{r.obs.name}: {n}' for r in resp for n in r.obs.notes}),
         'seconds': time.perf_counter() - t0,
     }
     args.out.mkdir(parents=True, exist_ok=True)
@@ -184,7 +187,7 @@ def _write_model(path: Path, machine: Any) -> None:
 
 
 def run_close_loop(args: argparse.Namespace) -> int:
-    """Run the loop of issue 4 item 5; write report.json, report.md, model.yaml."""
+    """Run the loop; write report.json, report.md and model.yaml (the final model)."""
     machine = load_machine(args.machine)
     train = _responses(args.train, machine, args.deviation_sigma_um)
     test = _responses(args.test, machine, args.deviation_sigma_um)
@@ -202,6 +205,8 @@ def run_close_loop(args: argparse.Namespace) -> int:
     write_report_md(args.out, report, train + test, base, final)
     print(f"verdict: {report['verdict']}; effects: "
           f"{', '.join(e['name'] for e in report['effects']) or 'none'}")
+    for f in report['findings']:
+        print(f'finding: {finding_text(f)}')
     return 0
 
 

@@ -413,6 +413,8 @@ def _param_findings(fit: cal.Fit, forms: Mapping[str, str]) -> list[dict[str, An
             v, span = params[key], hi - lo
             side = 'lower' if v <= lo + 1e-3 * span else 'upper' if v >= hi - 1e-3 * span \
                 else None
+            if side == 'lower' and key.endswith('tau_s'):
+                continue  # a lag at its shortest: the data show no lag, nothing beyond a bound
             if side:
                 out.append({'kind': 'at_bound', 'param': f'{name}.{key}', 'side': side,
                             'bound': lo if side == 'lower' else hi, 'value': v})

@@ -524,9 +524,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
     dataset = load_dataset(args.dataset, joint=params.joint_name)
     machine = None
     if not params.machine_file and dataset.machine_file:
+        # beside the data set, else a file of the package's config/ by its name
         candidate = Path(args.dataset) / dataset.machine_file
         machine = load_machine(candidate if candidate.is_file()
-                               else default_config(dataset.machine_file))
+                               else default_config(Path(dataset.machine_file).name))
     summary = replay_dataset(dataset, params, args.out, machine=machine,
                              period_s=args.period, profile_period_s=args.profile_period,
                              storage=args.storage)

@@ -71,3 +71,12 @@ def test_most_axis_samples_rejected_fails(tmp_path):  # noqa: ANN001
     assert not (tmp_path / 'out').exists()
     counts = replay_dataset(ds, TwinParams(), tmp_path / 'good')
     assert counts['/axis/thermal/offset'] > 0
+
+
+def test_a_bundled_data_set_replays_with_the_machine_file_it_names(tmp_path, capsys):
+    """dataset.yaml's ``machine_file: config/dk1200_x_axis.yaml`` is the package's file."""
+    from ballscrew_thermal.core.params import default_config
+    src = default_config('paper_measured') / 'cond5'
+    assert load_dataset(src).machine_file == 'config/dk1200_x_axis.yaml'
+    assert main(['replay', str(src), '--out', str(tmp_path / 'out')]) == 0
+    assert 'wrote' in capsys.readouterr().out

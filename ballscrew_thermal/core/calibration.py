@@ -68,6 +68,7 @@ LINEAR = {('ambient_drift', 'ramp'): ('rate_c_per_h',),
           ('motor_heat', 'warm_up'): ('power_w',),
           ('motor_heat', 'idle'): ('power_w', 'idle_power_w'),
           ('motor_heat', 'driven'): ('gain_w_per_k',),
+          ('motor_heat', 'coupled'): ('conductance_w_per_k',),
           ('structure_growth', 'warm_up'): ('coeff_um_per_m',),
           ('structure_growth', 'driven'): tuple(f'{c}_{u}' for c in STRUCTURE_SENSORS
                                                 for u in STRUCTURE_TERMS)}
@@ -78,7 +79,8 @@ NONLINEAR = {('sensor_lag', 'basic'): (('tau_s', True), ('gain', False)),
                                               for p in ('tau_s', 'gain')),
              ('friction_temperature', 'basic'): (('coeff_per_k', False),),
              ('ambient_drift', 'smooth'): (('tau_s', True),),
-             **{('motor_heat', f): (('tau_s', True),) for f in ('warm_up', 'idle', 'driven')},
+             **{('motor_heat', f): (('tau_s', True),)
+                for f in ('warm_up', 'idle', 'driven', 'coupled')},
              **{('structure_growth', f): (('tau_s', True),) for f in ('warm_up', 'driven')}}
 #: Effects with linear amplitudes, in the order of their design columns.
 LINEAR_ORDER = ('ambient_drift', 'motor_heat', 'structure_growth')
@@ -222,7 +224,7 @@ class Design:
                     offsets.append(r.saturating_offset(tau, which)[:, None])
             elif name == 'motor_heat':
                 for kind in {'warm_up': ('motor',), 'idle': ('motor', 'powered'),
-                             'driven': ('motor_driven',)}[form]:
+                             'driven': ('motor_driven',), 'coupled': ('motor_coupled',)}[form]:
                     cols.append(r.tau_component(kind, h, tau, which))
                     offsets.append(zeros)
             else:

@@ -118,16 +118,18 @@ def choose_forms(sets: Sequence[Responses]) -> tuple[dict[str, tuple[str, ...]],
     for name in NAMED:
         spec = REGISTRY[name]
         parametric = PARAMETRIC.get(name, (spec.forms[0].name,))
-        options[name] = parametric
-        for f in (f for f in spec.forms if f.drivers):
+        measured = []
+        for f in (f for f in spec.forms if f.inputs):
             lacking = [r.obs.name for r in sets if r.obs.measured is None
-                       or not set(f.drivers) & set(r.obs.measured.drivers)]
+                       or not set(f.inputs) & set(r.obs.measured.drivers)]
             if not lacking:
-                options[name] = (f.name,)
+                measured.append(f.name)
             else:
-                notes.append(f'{name}: no {" or ".join(f.drivers)} sensor in '
-                             f'{", ".join(lacking)}: its {" or ".join(parametric)} form '
-                             f'stands in for the {f.name} one')
+                notes.append(f'{name}: no {f.sensor_words} sensor in {", ".join(lacking)}: '
+                             f'the {f.name} form is not tried')
+        options[name] = tuple(measured) or parametric
+        if not measured and notes and notes[-1].startswith(name):
+            notes.append(f'{name}: its {" or ".join(parametric)} form stands in')
     options['unexplained_source'] = ('basic',)
     return options, notes
 

@@ -41,7 +41,10 @@ sensors), else the machine's ``ambient_c``.
     ``idle`` {power_w, idle_power_w, tau_s}: ``P = power a(t) + idle_power
     (1 - exp(-t / tau))`` (a servo is warm while the axis rests);
     ``driven`` {gain_w_per_k, tau_s}: ``P = gain L_tau[T_motor - T0]``, from
-    the measured motor temperature.
+    the measured motor temperature; ``coupled`` {conductance_w_per_k, tau_s}:
+    ``P = G L_tau[T_motor - T_front]``, a conductance across the coupling from
+    the motor to the shaft's end, whose temperature the front bearing sensor
+    reads.
 ``friction_temperature`` {coeff_per_k}
     Friction heat falls as the lubricant warms: each source (Eqs 1-9) is
     scaled by ``max(0, 1 - coeff (T_source - T_init))``; T_source is the mean
@@ -93,7 +96,13 @@ class Form:
     params: tuple[str, ...]           #: parameters, in the order of ``bounds``
     bounds: tuple[tuple[float, float], ...]  #: plausible range of each (the loop's box)
     default: tuple[float, ...]        #: a typical value (plant default)
-    drivers: tuple[str, ...] = ()     #: measured channels it needs (any one of them)
+    drivers: tuple[str, ...] = ()     #: contract sensors behind its inputs
+    inputs: tuple[str, ...] = ()      #: :class:`Measured` drivers it uses (any one of them)
+
+    @property
+    def sensor_words(self) -> str:
+        """The sensors it needs in words: all of them for one input, else any."""
+        return (' and ' if len(self.inputs) == 1 else ' or ').join(self.drivers)
 
 
 @dataclass(frozen=True)
@@ -174,7 +183,10 @@ REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
                (Form('idle', ('power_w', 'idle_power_w', 'tau_s'),
                      ((-50.0, 50.0), (-50.0, 50.0), (60.0, 30000.0)), (4.0, 1.0, 1800.0)),
                 Form('driven', ('gain_w_per_k', 'tau_s'), ((-5.0, 5.0), (60.0, 30000.0)),
-                     (0.3, 600.0), ('motor',))),
+                     (0.3, 600.0), ('motor',), ('motor',)),
+                Form('coupled', ('conductance_w_per_k', 'tau_s'),
+                     ((-5.0, 5.0), (60.0, 30000.0)), (0.5, 600.0), ('motor', 'front_bearing'),
+                     ('motor_gap',))),
                'warm_up'),
     EffectSpec('friction_temperature', ('coeff_per_k',), ((-0.05, 0.2),), (0.03,), 'scale',
                'friction heat falls as the lubricant warms'),
@@ -184,7 +196,8 @@ REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
                (Form('driven', tuple(f'{c}_{u}' for c in STRUCTURE_SENSORS
                                      for u in STRUCTURE_TERMS) + ('tau_s',),
                      ((-50.0, 50.0), (-20.0, 20.0), (-50.0, 50.0)) * 2 + ((1.0, 30000.0),),
-                     (0.0, 0.0, 0.0, 5.0, 1.0, 0.0, 600.0), STRUCTURE_SENSORS),),
+                     (0.0, 0.0, 0.0, 5.0, 1.0, 0.0, 600.0), STRUCTURE_SENSORS,
+                     STRUCTURE_SENSORS),),
                'warm_up'),
     EffectSpec('unexplained_source', ('start_m', 'step_m'), ((0.0, 20.0), (0.01, 2.0)),
                (0.0, 0.1), 'heat',
@@ -371,8 +384,8 @@ class Measured:
 
     ``ambient_c`` is T0(t), the mean of the ambient sensors (None: the
     machine's ``ambient_c``). ``drivers`` are the rises that drive effects
-    [K]: ``motor`` = T_motor - T0, ``slide`` and ``beam`` their rise since
-    the start. Between grid points the
+    [K]: ``motor`` = T_motor - T0, ``motor_gap`` = T_motor - T_front_bearing,
+    ``slide`` and ``beam`` their rise since the start. Between grid points the
     inputs are linear; before and after the samples they are held.
     """
 
@@ -387,7 +400,7 @@ class Measured:
         """
         Build from raw sensor series (t [s], degC) of the contract's names.
 
-        Each series is filtered by a running mean over ``window_s`` and
+        Each series is filtered by :func:`smooth` over ``window_s`` and
         interpolated on the grid; the ambient is the mean of ``ambient_*``.
         """
         n = max(2, int(math.ceil(t_end_s / MEASURED_STEP_S)) + 1)
@@ -401,17 +414,14 @@ class Measured:
         usable = {k: v for k, v in series.items() if np.asarray(v[0]).size >= 2}
         amb_names = sorted(k for k in usable if k.startswith('ambient'))
         ambient = on_grid(amb_names)
-        drivers: dict[str, FloatArray] = {}
-        sources: dict[str, tuple[str, ...]] = {'ambient': tuple(amb_names)}
-        if 'motor' in usable:
-            base = ambient if ambient is not None else np.full(grid.size, initial_c)
-            drivers['motor'] = on_grid(['motor']) - base  # type: ignore[operator]
-            sources['motor'] = ('motor',)
-        for k in STRUCTURE_SENSORS:
-            if k in usable:
-                row = on_grid([k])
-                drivers[k] = row - row[0]  # type: ignore[index]
-                sources[k] = (k,)
+        base = ambient if ambient is not None else np.full(grid.size, initial_c)
+        readings = {k: on_grid([k]) for k in ('motor', 'front_bearing') + STRUCTURE_SENSORS
+                    if k in usable}
+        drivers = driver_rises(readings, base, {k: v[0] for k, v in readings.items()})
+        sources = {'ambient': tuple(amb_names), 'motor': ('motor',),
+                   'motor_gap': ('motor', 'front_bearing'),
+                   **{k: (k,) for k in STRUCTURE_SENSORS}}
+        sources = {k: v for k, v in sources.items() if k in drivers or k == 'ambient'}
         return cls(grid, ambient, drivers, sources)
 
     def ambient_mean(self, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
@@ -532,7 +542,7 @@ class LiveEffects:
         self.forms = {name: form_name(name, p) for name, p in eff.items()}
         #: activity a of each warming part at the end of the last update
         self.activity = {name: 0.0 for name in ('motor_heat', 'structure_growth')
-                         if name in eff and self.forms[name] != 'driven'}
+                         if name in eff and not REGISTRY[name].form(self.forms[name]).inputs}
         #: lagged driver per 'effect.channel' at the end of the last update: (t, u, lag)
         self.lag_state: dict[str, tuple[float, float, float]] = {}
         #: time of the cold start [s] and the structure's temperatures then [degC]
@@ -545,8 +555,9 @@ class LiveEffects:
         if 'motor_heat' in eff:
             p = eff['motor_heat']
             cells = front_end_cells(faces_m)
-            if self.forms['motor_heat'] == 'driven':
-                heat_terms.append(lambda ta, tb: cells * p['gain_w_per_k'] * self._driven_mean(
+            if self.forms['motor_heat'] in ('driven', 'coupled'):
+                gain = p.get('gain_w_per_k', p.get('conductance_w_per_k'))
+                heat_terms.append(lambda ta, tb: cells * gain * self._driven_mean(
                     'motor_heat', ta, tb))
             else:
                 idle = p.get('idle_power_w', 0.0)
@@ -570,17 +581,17 @@ class LiveEffects:
         """Sensors (contract names) whose readings the effects are driven by."""
         out: list[str] = []
         for name, form in self.forms.items():
-            if form == 'driven':
-                out += REGISTRY[name].form('driven').drivers
+            out += [s for s in REGISTRY[name].form(form).drivers if s not in out]
         return tuple(out)
 
     def check_sensors(self, sensors: Sequence[str], where: str) -> None:
-        """Raise :class:`ParameterError` if a driven effect has none of its sensors."""
+        """Raise :class:`ParameterError` if a driven effect lacks the sensors it needs."""
+        have = set(inputs_from(sensors))
         for name, form in self.forms.items():
-            drivers = REGISTRY[name].form(form).drivers
-            if drivers and not set(drivers) & set(sensors):
+            f = REGISTRY[name].form(form)
+            if f.inputs and not have & set(f.inputs):
                 raise ParameterError(f'{where}: effects.{name} is driven by the measured '
-                                     f'{" or ".join(drivers)} temperature; add it')
+                                     f'{f.sensor_words} temperature; add it')
 
     def state(self) -> dict[str, Any]:
         """Return what is carried between updates (activities, lagged drivers and sensors)."""
@@ -621,23 +632,15 @@ class LiveEffects:
 
     def driver_values(self, readings: Mapping[str, float], ambient_c: float
                       ) -> dict[str, float]:
-        """
-        Driver rises [K] from sensor readings [degC]: ``motor`` = T_motor - T0,
-        ``slide`` and ``beam`` their rise since the cold start.
-        """
-        out = {}
-        if 'motor' in readings:
-            out['motor'] = float(readings['motor']) - ambient_c
+        """Driver rises [K] from sensor readings [degC], as :class:`Measured` defines them."""
         for k in STRUCTURE_SENSORS:
             if k in readings:
                 self.reference.setdefault(k, float(readings[k]))
-                out[k] = float(readings[k]) - self.reference[k]
-        return out
+        return {k: float(v) for k, v in driver_rises(readings, ambient_c, self.reference).items()}
 
-    @staticmethod
-    def channels(name: str) -> tuple[str, ...]:
-        """Measured channels that drive the driven form of effect ``name``."""
-        return REGISTRY[name].form('driven').drivers
+    def channels(self, name: str) -> tuple[str, ...]:
+        """:class:`Measured` drivers of effect ``name`` in its form."""
+        return REGISTRY[name].form(self.forms[name]).inputs
 
     def _driven_mean(self, name: str, ta: float, tb: float) -> float:
         """Mean of the lagged driver of ``name`` (one channel) over [ta, tb] (this update)."""
@@ -690,7 +693,7 @@ class LiveEffects:
                 else self.machine.ambient_c
             values = self.driver_values(readings, amb)
             for name, form in self.forms.items():
-                if form != 'driven':
+                if not REGISTRY[name].form(form).inputs:
                     continue
                 tau = self.machine.effects[name]['tau_s']
                 for channel in self.channels(name):
@@ -777,12 +780,38 @@ def model_kwargs(machine: MachineModel, trajectory: Trajectory, faces_m: FloatAr
     return {**live.model_kwargs, 'ambient': ambient_fn(machine, measured)}
 
 
+def inputs_from(sensors: Sequence[str]) -> tuple[str, ...]:
+    """:class:`Measured` drivers that readings of these sensors give."""
+    out = [k for k in ('motor',) + STRUCTURE_SENSORS if k in sensors]
+    if 'motor' in sensors and 'front_bearing' in sensors:
+        out.append('motor_gap')
+    return tuple(out)
+
+
+def driver_rises(readings: Mapping[str, Any], ambient_c: Any,
+                 reference: Mapping[str, Any]) -> dict[str, Any]:
+    """
+    Driver rises [K] from readings [degC] (numbers or arrays): ``motor`` =
+    T_motor - T0, ``motor_gap`` = T_motor - T_front_bearing, ``slide`` and
+    ``beam`` less their ``reference`` (the cold start).
+    """
+    out = {}
+    if 'motor' in readings:
+        out['motor'] = readings['motor'] - ambient_c
+        if 'front_bearing' in readings:
+            out['motor_gap'] = readings['motor'] - readings['front_bearing']
+    for k in STRUCTURE_SENSORS:
+        if k in readings:
+            out[k] = readings[k] - reference[k]
+    return out
+
+
 def _need_drivers(live: LiveEffects, measured: Measured | None) -> None:
     for name, form in live.forms.items():
-        if form == 'driven':
+        if REGISTRY[name].form(form).inputs:
             have = set() if measured is None else set(measured.drivers)
             if not have & set(live.channels(name)):
-                chans = ' or '.join(live.channels(name))
+                chans = REGISTRY[name].form(form).sensor_words
                 raise ParameterError(f'effects.{name}: the driven form needs the measured '
                                      f'{chans} temperature, which the data lack')
 

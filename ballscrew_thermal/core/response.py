@@ -166,7 +166,8 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     sig = {k: sigma_t for k in sensors}
     sig['deviation'] = deviation_sigma_um or DEFAULT_SIGMA['deviation']
     inputs = {k: (temps[k].stamp_s - t0, temps[k].temperature_c) for k in temps
-              if (k.startswith('ambient') or k in DRIVER_SENSORS) and temps[k].stamp_s.size >= 2}
+              if (k.startswith('ambient') or k in DRIVER_SENSORS + ('front_bearing',))
+              and temps[k].stamp_s.size >= 2}
     measured = Measured.from_series(t_end, inputs, initial)
     if measured.ambient_c is not None:
         # the cold start is the ambient at t = 0: the local regression of the filter gives
@@ -586,7 +587,8 @@ class Responses:
 
         ``motor``: 1 W into the front end times the warm-up a(t); ``powered``:
         1 W times ``1 - exp(-t / tau)``; ``motor_driven``: 1 W/K times the
-        lagged measured motor rise; ``saturating``: an ambient offset of
+        lagged measured motor rise; ``motor_coupled``: 1 W/K times the lagged
+        motor-to-front-bearing difference; ``saturating``: an ambient offset of
         ``1 - exp(-t / tau)`` K (TAU_NODES marched at once).
         """
         j, lag = lagrange(np.log(TAU_NODES), math.log(tau_s))
@@ -620,7 +622,7 @@ class Responses:
         if kind == 'ramp':
             mid = 0.5 * (self.edges[:-1] + self.edges[1:]) / 3600.0
             return lambda h: self.march(h, lambda s: np.zeros((n, 1)), ambient=mid[:, None])
-        if kind in ('motor', 'powered', 'motor_driven'):
+        if kind in ('motor', 'powered', 'motor_driven', 'motor_coupled'):
             heat = self._tau_heat(kind)
             return lambda h: self.march(h, lambda s: heat[s])
         if kind == 'saturating':
@@ -650,11 +652,12 @@ class Responses:
             means = 1.0 - TAU_NODES[None, :] * (np.exp(-ta[:, None] / TAU_NODES)
                                                 - np.exp(-tb[:, None] / TAU_NODES)) / span
         else:
+            driver = 'motor' if kind == 'motor_driven' else 'motor_gap'
             meas = self.obs.measured
-            if meas is None or 'motor' not in meas.drivers:
-                raise CalibrationError(f'{self.obs.name}: no motor sensor for the driven '
-                                       'motor_heat')
-            means = np.array([meas.lagged_mean('motor', tau, ta, tb) for tau in TAU_NODES]).T
+            if meas is None or driver not in meas.drivers:
+                raise CalibrationError(f'{self.obs.name}: no motor (and front bearing) sensor '
+                                       'for the driven motor_heat')
+            means = np.array([meas.lagged_mean(driver, tau, ta, tb) for tau in TAU_NODES]).T
         hit = front_end_cells(self.model.faces_m)[None, :, None] * means[:, None, :]
         self._cache[('tau_heat', kind)] = hit
         return hit

@@ -52,6 +52,7 @@ def inputs(t_end_s: float, initial_c: float) -> dict[str, tuple[np.ndarray, np.n
     amb = initial_c + 0.6 * np.sin(t / 2500.0)
     return {'ambient_1': (t, amb + 0.05), 'ambient_2': (t, amb - 0.05),
             'motor': (t, amb + 12.0 * (1.0 - np.exp(-t / 1500.0))),
+            'front_bearing': (t, initial_c + 3.0 * (1.0 - np.exp(-t / 2000.0))),
             'slide': (t, initial_c + 1.5 * (1.0 - np.exp(-t / 3000.0))),
             'beam': (t, initial_c + 0.9 * t / t_end_s)}
 
@@ -75,13 +76,17 @@ def test_running_mean_and_ambient_mean_by_hand():
     assert np.max(np.abs(lag[10:] - exact[10:])) < 2e-3
 
 
-def test_superposition_with_measured_inputs_matches_the_solver(machine, make_responses):  # noqa: ANN001
+@pytest.mark.parametrize('motor', [{'gain_w_per_k': 0.4, 'tau_s': 700.0},
+                                   {'conductance_w_per_k': 0.6, 'tau_s': 400.0}])
+def test_superposition_with_measured_inputs_matches_the_solver(machine, make_responses,  # noqa: ANN001
+                                                               motor):
     r0 = make_responses({}, ('5',), seed=31)[0]
     obs = dataclasses.replace(r0.obs, measured=effects.Measured.from_series(
         r0.obs.t_end_s, inputs(r0.obs.t_end_s, r0.obs.initial_c), r0.obs.initial_c))
     r = Responses(machine, obs)
     fit = cal.Fit({'q_front_w_per_m2': 1788.6, 'q_rear_w_per_m2': 1027.3,
-                   'q_nut_w_per_m2': 605.7, 'h_forced_w_per_m2_k': 70.0}, DRIVEN)
+                   'q_nut_w_per_m2': 605.7, 'h_forced_w_per_m2_k': 70.0},
+                  {**DRIVEN, 'motor_heat': motor})
     rows = cal.predict_rows(r, fit)
     m = dataclasses.replace(fit.machine(machine), ambient_c=obs.initial_c, initial_c=None)
     sensors = {k: v[0] for k, v in obs.sensors.items()}

@@ -479,10 +479,13 @@ class Fitter:
             hist = _friction_scale_history(r, fit.boundary['h_forced_w_per_m2_k'], q, coeff)
             d.fric_hist = hist
 
-    def run(self, start: Fit | None = None, maxfev: int = 120, rounds: int = 2,
+    def run(self, start: Fit | None = None, maxfev: int | None = None, rounds: int = 2,
             scan: bool = True) -> Fit:
         """
         Fit; ``start`` gives x4 and effect values to start from.
+
+        Powell's search gets ``maxfev`` evaluations (default 120, and 60 more
+        for each packed nonlinear parameter beyond x4 and one).
 
         With ``friction_temperature`` the feedback is linearised about the
         lubricant rise of the previous round (the first from ``start``);
@@ -506,7 +509,8 @@ class Fitter:
             if scan and i == 0:
                 vec0 = self._scan(vec0, bounds)
             res = optimize.minimize(self.cost, vec0, method='Powell', bounds=bounds,
-                                    options={'maxfev': maxfev, 'xtol': 1e-3, 'ftol': 1e-6})
+                                    options={'maxfev': maxfev or 120 + 60 * max(0, vec0.size - 2),
+                                             'xtol': 1e-3, 'ftol': 1e-6})
             fit = self.result(res.x)
             h0 = fit.boundary['h_forced_w_per_m2_k']
             nl0 = {k: {p: v[p] for p in nl0[k]} for k, v in fit.effects.items() if k in nl0}

@@ -65,6 +65,7 @@ FloatArray = npt.NDArray[np.float64]
 #: Linear amplitudes of each effect form, in column order.
 LINEAR = {('ambient_drift', 'ramp'): ('rate_c_per_h',),
           ('ambient_drift', 'smooth'): ('rate_c_per_h', 'amp_c'),
+          ('ambient_drift', 'running'): ('amp_c',),
           ('motor_heat', 'warm_up'): ('power_w',),
           ('motor_heat', 'idle'): ('power_w', 'idle_power_w'),
           ('motor_heat', 'driven'): ('gain_w_per_k',),
@@ -79,6 +80,7 @@ NONLINEAR = {('sensor_lag', 'basic'): (('tau_s', True), ('gain', False)),
                                               for p in ('tau_s', 'gain')),
              ('friction_temperature', 'basic'): (('coeff_per_k', False),),
              ('ambient_drift', 'smooth'): (('tau_s', True),),
+             ('ambient_drift', 'running'): (('tau_s', True),),
              **{('motor_heat', f): (('tau_s', True),)
                 for f in ('warm_up', 'idle', 'driven', 'coupled')},
              **{('structure_growth', f): (('tau_s', True),) for f in ('warm_up', 'driven')}}
@@ -216,7 +218,10 @@ class Design:
                 continue
             form = self.forms[name]
             tau = nl.get(name, {}).get('tau_s', math.nan)
-            if name == 'ambient_drift':
+            if name == 'ambient_drift' and form == 'running':
+                cols.append(r.tau_component('running', h, tau, which))
+                offsets.append(r.running_offset(tau, which)[:, None])
+            elif name == 'ambient_drift':
                 cols.append(r.component('ramp', h, which))
                 offsets.append(r.ramp_offset(which)[:, None])
                 if form == 'smooth':

@@ -57,7 +57,7 @@ from ballscrew_thermal.core.response import BOUNDARY_KEYS, Responses
 NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',
          'structure_growth')
 #: Forms the loop tries for each effect without its measured driver (or with none).
-PARAMETRIC = {'ambient_drift': ('ramp', 'smooth'), 'motor_heat': ('warm_up', 'idle'),
+PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'), 'motor_heat': ('warm_up', 'idle'),
               'structure_growth': ('warm_up',), 'sensor_lag': ('basic', 'housing')}
 PENALTY = 0.02
 MIN_GAIN = 0.10

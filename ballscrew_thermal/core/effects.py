@@ -29,7 +29,8 @@ sensors), else the machine's ``ambient_c``.
     The air around the screw differs from what the ambient sensors read
     (T0 of Eqs 27, 29 becomes ``T0 + d(t)``). ``ramp`` {rate_c_per_h}:
     ``d = rate t``; ``smooth`` {rate_c_per_h, amp_c, tau_s}:
-    ``d = rate t + amp (1 - exp(-t / tau))``.
+    ``d = rate t + amp (1 - exp(-t / tau))``; ``running`` {amp_c, tau_s}:
+    ``d = amp a(t)``, air that warms while the axis runs and cools at rest.
 ``sensor_lag``
     The sensors sit on the housings (Section 5): each housing sensor reads
     ``T0 + gain * L_tau[T_shaft - T0]``; ``basic`` {tau_s, gain} for all,
@@ -171,7 +172,9 @@ REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
     EffectSpec('ambient_drift', ('rate_c_per_h',), ((-5.0, 5.0),), (0.6,), 'ambient',
                'the air around the screw drifts from what the ambient sensors read',
                (Form('smooth', ('rate_c_per_h', 'amp_c', 'tau_s'),
-                     ((-5.0, 5.0), (-10.0, 10.0), (300.0, 10800.0)), (0.0, 1.0, 3600.0)),),
+                     ((-5.0, 5.0), (-10.0, 10.0), (300.0, 10800.0)), (0.0, 1.0, 3600.0)),
+                Form('running', ('amp_c', 'tau_s'), ((-10.0, 10.0), (300.0, 30000.0)),
+                     (1.0, 3600.0))),
                'ramp'),
     EffectSpec('sensor_lag', ('tau_s', 'gain'), ((10.0, 7200.0), (0.2, 1.2)), (900.0, 0.7),
                'output', 'housing sensors lag and attenuate the shaft temperature',
@@ -543,6 +546,8 @@ class LiveEffects:
         #: activity a of each warming part at the end of the last update
         self.activity = {name: 0.0 for name in ('motor_heat', 'structure_growth')
                          if name in eff and not REGISTRY[name].form(self.forms[name]).inputs}
+        if self.forms.get('ambient_drift') == 'running':
+            self.activity['ambient_drift'] = 0.0
         #: lagged driver per 'effect.channel' at the end of the last update: (t, u, lag)
         self.lag_state: dict[str, tuple[float, float, float]] = {}
         #: time of the cold start [s] and the structure's temperatures then [degC]
@@ -673,6 +678,8 @@ class LiveEffects:
     def drift_c(self, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
         """Mean of the ``ambient_drift`` d(t) over [ta, tb] (0 without it) [K]."""
         p = self.machine.effects.get('ambient_drift')
+        if p is not None and 'rate_c_per_h' not in p:  # running: the air's own warm-up
+            return p['amp_c'] * self._act['ambient_drift'].mean(ta_s, tb_s)
         return drift_mean(p, np.asarray(ta_s, dtype=float) - self._t0(),
                           np.asarray(tb_s, dtype=float) - self._t0())
 
@@ -777,7 +784,7 @@ def model_kwargs(machine: MachineModel, trajectory: Trajectory, faces_m: FloatAr
     live = LiveEffects(machine, faces_m, measured)
     _need_drivers(live, measured)
     live.bind(trajectory, from_rest=True)
-    return {**live.model_kwargs, 'ambient': ambient_fn(machine, measured)}
+    return {**live.model_kwargs, 'ambient': ambient_fn(machine, measured, trajectory)}
 
 
 def inputs_from(sensors: Sequence[str]) -> tuple[str, ...]:
@@ -833,23 +840,38 @@ def drift_mean(params: Mapping[str, float] | None, ta_s: npt.ArrayLike,
     return out
 
 
-def ambient_fn(machine: MachineModel, measured: Measured | None = None
+def ambient_fn(machine: MachineModel, measured: Measured | None = None,
+               trajectory: Trajectory | None = None
                ) -> Callable[[float, float], float] | float:
-    """Ambient of the model: measured T0 (else ``ambient_c``) plus ``ambient_drift``."""
+    """
+    Ambient of the model: measured T0 (else ``ambient_c``) plus ``ambient_drift``
+    (its ``running`` form follows the motion of ``trajectory``).
+    """
     p = machine.effects.get('ambient_drift')
+    if p is not None and 'rate_c_per_h' not in p:
+        if trajectory is None:
+            raise ParameterError('effects.ambient_drift: the running form needs the motion')
+        act = Activity(trajectory, p['tau_s'])
+
+        def drift(ta: float, tb: float) -> float:
+            return p['amp_c'] * float(act.mean(ta, tb))
+    else:
+        def drift(ta: float, tb: float) -> float:
+            return float(drift_mean(p, ta, tb))
     if measured is not None and measured.ambient_c is not None:
-        return lambda ta, tb: float(measured.ambient_mean(ta, tb) + drift_mean(p, ta, tb))
+        return lambda ta, tb: float(measured.ambient_mean(ta, tb)) + drift(ta, tb)
     t0 = machine.ambient_c
     if p is None:
         return t0
-    return lambda ta, tb: t0 + float(drift_mean(p, ta, tb))
+    return lambda ta, tb: t0 + drift(ta, tb)
 
 
 def ambient_at(machine: MachineModel, t_s: npt.ArrayLike,
-               measured: Measured | None = None) -> FloatArray:
+               measured: Measured | None = None,
+               trajectory: Trajectory | None = None) -> FloatArray:
     """Ambient temperature at times t [degC]."""
     t = np.asarray(t_s, dtype=float)
-    fn = ambient_fn(machine, measured)
+    fn = ambient_fn(machine, measured, trajectory)
     if not callable(fn):
         return np.full(t.shape, fn)
     return np.array([fn(float(v), float(v)) for v in t.ravel()]).reshape(t.shape)
@@ -871,7 +893,7 @@ def apply_outputs(machine: MachineModel, trajectory: Trajectory,
     for name, (t, temp) in sensors.items():
         if 'sensor_lag' in eff:
             tau, gain = lag_of(eff['sensor_lag'], name)
-            amb = ambient_at(machine, t, measured)
+            amb = ambient_at(machine, t, measured, trajectory)
             temp = amb + gain * lowpass(t, temp - amb, tau)
         out[name] = temp
     dev = np.array(deviation_um, dtype=float)

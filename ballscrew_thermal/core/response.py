@@ -589,7 +589,8 @@ class Responses:
         1 W times ``1 - exp(-t / tau)``; ``motor_driven``: 1 W/K times the
         lagged measured motor rise; ``motor_coupled``: 1 W/K times the lagged
         motor-to-front-bearing difference; ``saturating``: an ambient offset of
-        ``1 - exp(-t / tau)`` K (TAU_NODES marched at once).
+        ``1 - exp(-t / tau)`` K; ``running``: an ambient offset of the warm-up
+        a(t) K (TAU_NODES marched at once).
         """
         j, lag = lagrange(np.log(TAU_NODES), math.log(tau_s))
         return self.interpolated((kind, which), h,
@@ -604,6 +605,11 @@ class Responses:
     def saturating_offset(self, tau_s: float, which: str = 'fit') -> FloatArray:
         """Ambient offset ``1 - exp(-t / tau)`` at the sensor rows [K per K]."""
         return self._sensor_offset(lambda t: -np.expm1(-t / tau_s), which)
+
+    def running_offset(self, tau_s: float, which: str = 'fit') -> FloatArray:
+        """Ambient offset a(t), the warm-up while the axis runs, at the sensor rows [K per K]."""
+        act = Activity(self.obs.trajectory, tau_s)
+        return self._sensor_offset(act.value, which)
 
     def ambient_offset(self, which: str = 'fit') -> FloatArray:
         """Measured ambient T0 - initial at the sensor rows [K] (0 without ambient sensors)."""
@@ -625,9 +631,13 @@ class Responses:
         if kind in ('motor', 'powered', 'motor_driven', 'motor_coupled'):
             heat = self._tau_heat(kind)
             return lambda h: self.march(h, lambda s: heat[s])
-        if kind == 'saturating':
-            amb = -np.expm1(-np.outer(0.5 * (self.edges[:-1] + self.edges[1:]),
-                                      1.0 / TAU_NODES))
+        if kind in ('saturating', 'running'):
+            if kind == 'saturating':
+                amb = -np.expm1(-np.outer(0.5 * (self.edges[:-1] + self.edges[1:]),
+                                          1.0 / TAU_NODES))
+            else:
+                amb = np.array([Activity(self.obs.trajectory, tau).mean(
+                    self.edges[:-1], self.edges[1:]) for tau in TAU_NODES]).T
             return lambda h: self.march(h, lambda s: np.zeros((n, TAU_NODES.size)), ambient=amb)
         if kind == 'ambient':
             rise = np.zeros(self.edges.size - 1) if self.ambient_rise is None \

@@ -76,17 +76,18 @@ def test_running_mean_and_ambient_mean_by_hand():
     assert np.max(np.abs(lag[10:] - exact[10:])) < 2e-3
 
 
-@pytest.mark.parametrize('motor', [{'gain_w_per_k': 0.4, 'tau_s': 700.0},
-                                   {'conductance_w_per_k': 0.6, 'tau_s': 400.0}])
+@pytest.mark.parametrize('motor, drift', [
+    ({'gain_w_per_k': 0.4, 'tau_s': 700.0}, DRIVEN['ambient_drift']),
+    ({'conductance_w_per_k': 0.6, 'tau_s': 400.0}, {'amp_c': 1.2, 'tau_s': 1500.0})])
 def test_superposition_with_measured_inputs_matches_the_solver(machine, make_responses,  # noqa: ANN001
-                                                               motor):
+                                                               motor, drift):
     r0 = make_responses({}, ('5',), seed=31)[0]
     obs = dataclasses.replace(r0.obs, measured=effects.Measured.from_series(
         r0.obs.t_end_s, inputs(r0.obs.t_end_s, r0.obs.initial_c), r0.obs.initial_c))
     r = Responses(machine, obs)
     fit = cal.Fit({'q_front_w_per_m2': 1788.6, 'q_rear_w_per_m2': 1027.3,
                    'q_nut_w_per_m2': 605.7, 'h_forced_w_per_m2_k': 70.0},
-                  {**DRIVEN, 'motor_heat': motor})
+                  {**DRIVEN, 'motor_heat': motor, 'ambient_drift': drift})
     rows = cal.predict_rows(r, fit)
     m = dataclasses.replace(fit.machine(machine), ambient_c=obs.initial_c, initial_c=None)
     sensors = {k: v[0] for k, v in obs.sensors.items()}
@@ -107,9 +108,10 @@ def test_superposition_with_measured_inputs_matches_the_solver(machine, make_res
     assert np.max(np.abs(rows_bare[sl] - rows[sl])) > 0.3
 
 
-def test_live_driven_effects_reproduce_the_batch_run():
+@pytest.mark.parametrize('drift', [DRIVEN['ambient_drift'], {'amp_c': 1.2, 'tau_s': 900.0}])
+def test_live_driven_effects_reproduce_the_batch_run(drift):  # noqa: ANN001
     machine = dataclasses.replace(load_machine(), effects={
-        k: DRIVEN[k] for k in ('motor_heat', 'structure_growth', 'ambient_drift')})
+        **{k: DRIVEN[k] for k in ('motor_heat', 'structure_growth')}, 'ambient_drift': drift})
     traj = Trajectory.from_condition(load_conditions()['5'])
     end = 2400.0
     series = inputs(end, 20.0)

@@ -79,6 +79,7 @@ NONLINEAR = {('sensor_lag', 'basic'): (('tau_s', True), ('gain', False)),
                                               for h in HOUSINGS.values()
                                               for p in ('tau_s', 'gain')),
              ('friction_temperature', 'basic'): (('coeff_per_k', False),),
+             ('unexplained_source', 'switched'): (('on_s', False),),
              ('ambient_drift', 'smooth'): (('tau_s', True),),
              ('ambient_drift', 'running'): (('tau_s', True),),
              **{('motor_heat', f): (('tau_s', True),)
@@ -89,6 +90,8 @@ LINEAR_ORDER = ('ambient_drift', 'motor_heat', 'structure_growth')
 #: Knots of the unexplained source along the screw [m] and its smoothing.
 SOURCE_STEP_M = 0.05
 SOURCE_SMOOTHING = 3e-4
+#: Factor around a start's x4 that a fit from it searches first.
+H_WINDOW = 1.6
 #: How far the widened box reaches around the machine file's x1..x4 (factor below, above).
 WIDEN = (0.2, 5.0)
 
@@ -236,7 +239,8 @@ class Design:
                 cols += self._structure(form, tau)
                 offsets += [zeros] * (len(cols) - len(offsets))
         if 'unexplained_source' in self.effects:
-            b = r.component(('basis', _knots(r.machine)), h, which)
+            on = nl.get('unexplained_source', {}).get('on_s', 0.0)
+            b = r.source(_knots(r.machine), h, on, which)
             cols.append(b)
             offsets.append(np.zeros(b.shape))
         cols.append(r.component('ambient', h, which))
@@ -451,6 +455,7 @@ class Fitter:
         self.forms = {**default_forms(self.effects), **{k: v for k, v in (forms or {}).items()
                                                         if k in self.effects}}
         self.box = calibration_box(responses[0].machine) if box is None else tuple(box)
+        self._search = self.box  #: the box the search is in (x4 narrowed, see run)
         self.designs = [Design(r, self.effects, which, self.forms) for r in responses]
         self.n_basis = len(_knots(responses[0].machine)) if 'unexplained_source' in effects \
             else 0
@@ -471,7 +476,7 @@ class Fitter:
 
     def cost(self, vec: FloatArray) -> float:
         """Objective after the linear solve, at packed nonlinear parameters."""
-        h, nl = _unpack(self.effects, self.forms, vec, self.box)
+        h, nl = _unpack(self.effects, self.forms, vec, self._search)
         normals = self.normals(h, nl)
         theta = self.linear(normals)
         return sum(n.value(theta) for n in normals)
@@ -507,18 +512,29 @@ class Fitter:
         if fric and start is not None and 'friction_temperature' in start.effects:
             rounds = min(rounds, 1)  # start made its rise: one round re-linearises about it
         fit = start
+        lo, hi = self.box[3]
+        # from a fit, x4 is searched within a factor H_WINDOW of it (the responses are
+        # marched at every x4 node the search visits); the whole box if it ends on the window
+        window = (lo, hi) if start is None else (max(lo, h0 / H_WINDOW), min(hi, h0 * H_WINDOW))
         for i in range(max(rounds, 1) if fric else 1):
             if fric and rounds > 0:
                 self._friction_history(fit or self._bare(h0))
-            vec0, bounds = _pack(self.effects, self.forms, h0, nl0, self.box)
-            if scan and i == 0:
-                vec0 = self._scan(vec0, bounds)
-            res = optimize.minimize(self.cost, vec0, method='Powell', bounds=bounds,
-                                    options={'maxfev': maxfev or 120 + 60 * max(0, vec0.size - 2),
-                                             'xtol': 1e-3, 'ftol': 1e-6})
-            fit = self.result(res.x)
-            h0 = fit.boundary['h_forced_w_per_m2_k']
+            while True:
+                self._search = self.box[:3] + (window,)
+                vec0, bounds = _pack(self.effects, self.forms, h0, nl0, self._search)
+                if scan and i == 0:
+                    vec0 = self._scan(vec0, bounds)
+                res = optimize.minimize(self.cost, vec0, method='Powell', bounds=bounds,
+                                        options={'maxfev': maxfev or 120 + 60 * max(
+                                            0, vec0.size - 2), 'xtol': 1e-3, 'ftol': 1e-6})
+                fit = self.result(res.x)
+                h0 = fit.boundary['h_forced_w_per_m2_k']
+                span = 1e-3 * (window[1] - window[0])
+                if window == (lo, hi) or (window[0] + span < h0 < window[1] - span):
+                    break
+                window = (lo, hi)
             nl0 = {k: {p: v[p] for p in nl0[k]} for k, v in fit.effects.items() if k in nl0}
+        self._search = self.box
         return fit
 
     def _bare(self, h: float) -> Fit:
@@ -540,7 +556,7 @@ class Fitter:
 
     def result(self, vec: FloatArray) -> Fit:
         """Fit object at packed nonlinear parameters."""
-        h, nl = _unpack(self.effects, self.forms, vec, self.box)
+        h, nl = _unpack(self.effects, self.forms, vec, self._search)
         normals = self.normals(h, nl)
         theta = self.linear(normals)
         return self._assemble(h, nl, theta, normals)
@@ -556,7 +572,8 @@ class Fitter:
                 effects.setdefault(name, {})[key] = float(value)
         if 'unexplained_source' in self.effects:
             knots = np.array(_knots(self.designs[0].resp.machine))
-            effects['unexplained_source'] = source_params(knots, theta[-self.n_basis:])
+            effects['unexplained_source'] = {**source_params(knots, theta[-self.n_basis:]),
+                                             **nl.get('unexplained_source', {})}
         for name in self.effects:  # order each effect's parameters as its form lists them
             form = REGISTRY[name].form(self.forms[name])
             if name != 'unexplained_source':

@@ -130,7 +130,7 @@ def choose_forms(sets: Sequence[Responses]) -> tuple[dict[str, tuple[str, ...]],
         options[name] = tuple(measured) or parametric
         if not measured and notes and notes[-1].startswith(name):
             notes.append(f'{name}: its {" or ".join(parametric)} form stands in')
-    options['unexplained_source'] = ('basic',)
+    options['unexplained_source'] = ('switched',)
     return options, notes
 
 

@@ -62,7 +62,9 @@ sensors), else the machine's ``ambient_c``.
 ``unexplained_source`` {start_m, step_m, q_00, q_01, ...}
     A non-parametric extra heat per length [W/m] along the screw, piecewise
     linear on knots ``start_m + i * step_m``, active while the axis runs;
-    estimated by a regularised inverse from the residual.
+    estimated by a regularised inverse from the residual. ``switched``
+    {..., on_s}: active only from ``on_s`` after the start (a source that
+    switches on during the run).
 
 :func:`model_kwargs` turns the effects into :class:`ScrewModel` keywords and
 :func:`simulate_effects` runs the model with them and applies the output
@@ -148,6 +150,8 @@ class EffectSpec:
         raise ParameterError(f'{missing[0]}: missing parameter (forms: {_forms_text(self)})')
 
 
+#: Latest switch-on of the ``switched`` unexplained source [s].
+SOURCE_ON_MAX_S = 7200.0
 #: Sensors of the structure (slide, bed) that drive ``structure_growth``.
 STRUCTURE_SENSORS = ('slide', 'beam')
 #: Terms of the driven ``structure_growth`` per sensor: per metre of x, lever, per m^2 of x.
@@ -204,7 +208,9 @@ REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
                'warm_up'),
     EffectSpec('unexplained_source', ('start_m', 'step_m'), ((0.0, 20.0), (0.01, 2.0)),
                (0.0, 0.1), 'heat',
-               'non-parametric extra heat along the screw, from the residual'),
+               'non-parametric extra heat along the screw, from the residual',
+               (Form('switched', ('start_m', 'step_m', 'on_s'),
+                     ((0.0, 20.0), (0.01, 2.0), (0.0, SOURCE_ON_MAX_S)), (0.0, 0.1, 0.0)),)),
 )}
 
 
@@ -572,7 +578,8 @@ class LiveEffects:
         if 'unexplained_source' in eff:
             knots, q = source_knots(eff['unexplained_source'])
             profile = q @ hat_basis(faces_m, knots)
-            heat_terms.append(lambda ta, tb: profile * float(self._act['motion'].mean(ta, tb)))
+            on = eff['unexplained_source'].get('on_s', 0.0)
+            heat_terms.append(lambda ta, tb: profile * self._moving_after(on, ta, tb))
         #: keywords of the :class:`ScrewModel` that carries these effects
         self.model_kwargs: dict[str, object] = {}
         if heat_terms:
@@ -663,6 +670,14 @@ class LiveEffects:
             return yb
         w = min(max((0.5 * (ta + tb) - t_a) / (t_b - t_a), 0.0), 1.0)
         return (1.0 - w) * ya + w * yb
+
+    def _moving_after(self, on_s: float, ta: float, tb: float) -> float:
+        """Share of [ta, tb] that the axis moves and is ``on_s`` or more past the start."""
+        lo = max(ta, self._t0() + on_s)
+        if lo >= tb:
+            return 0.0 if tb > ta or tb < self._t0() + on_s else float(
+                self._act['motion'].value(tb))
+        return float(self._act['motion'].mean(lo, tb)) * (tb - lo) / (tb - ta)
 
     def _t0(self) -> float:
         return 0.0 if self.start_s is None else self.start_s

@@ -39,6 +39,7 @@ sample.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import functools
 import math
 from typing import Callable, Mapping, Sequence
 
@@ -47,9 +48,11 @@ import numpy.typing as npt
 from scipy import sparse
 from scipy.linalg import lapack
 
+from ballscrew_thermal.core import heat
+from ballscrew_thermal.core.convection import forced_speed_scale
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
 from ballscrew_thermal.core.effects import (
-    Activity, front_end_cells, hat_basis, Measured)
+    Activity, front_end_cells, hat_basis, Measured, SOURCE_ON_MAX_S)
 from ballscrew_thermal.core.errors import CalibrationError, DatasetError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.guard import GuardLimits
@@ -65,6 +68,8 @@ BOUNDARY_KEYS = ('q_front_w_per_m2', 'q_rear_w_per_m2', 'q_nut_w_per_m2',
 EQ35_BOUNDS = ((1500.0, 2500.0), (1000.0, 1800.0), (400.0, 1000.0), (50.0, 100.0))
 #: Forced convection coefficients the responses are marched at [W/(m^2 K)]; others interpolate.
 H_NODES = np.arange(5.0, 500.0 + 1e-9, 5.0)
+#: Switch-on times of the unexplained source's responses [s]; others interpolate linearly.
+ON_NODES = np.arange(0.0, SOURCE_ON_MAX_S + 1e-9, 300.0)
 #: Nut samples per fitted nut row (:meth:`RowSet.binned`).
 NUT_STRIDE = 5
 #: Motor warm-up time constants of the ``motor_heat`` responses [s] (log grid, ratio 1.25).
@@ -425,6 +430,7 @@ class Responses:
             moving[s] = float(pcs.duration_s @ speeds[pcs.interval + 1]) / (tb - ta)
         self.moving = moving
         self._cond: dict[float, FloatArray] = {}
+        self._cond_exact: dict[float, FloatArray] = {}
         meas = obs.measured
         mid = 0.5 * (self.edges[:-1] + self.edges[1:])
         #: measured ambient T0 per step, relative to the initial temperature [K] (or None)
@@ -504,8 +510,42 @@ class Responses:
 
     # ------------------------------------------------------------ marching
     def conductance(self, h: float) -> FloatArray:
-        """Convective conductance per step and cell at forced coefficient h [W/K] (Eqs 11-17, 27)."""
+        """
+        Convective conductance per step and cell at forced coefficient h [W/K] (Eqs 11-17, 27).
+
+        Affine in h where forced convection exceeds free convection on every
+        moving piece of the trajectory (interpolated between two exact
+        anchors there), exact below that.
+        """
         hit = self._cond.get(h)
+        if hit is not None:
+            return hit
+        a, b = self._affine_anchors
+        if h >= a:
+            ca, cb = self._exact_conductance(a), self._exact_conductance(b)
+            hit = np.maximum(ca + (h - a) / (b - a) * (cb - ca), 0.0)
+        else:
+            hit = self._exact_conductance(h)
+        if len(self._cond) > 64:
+            self._cond.clear()
+        self._cond[h] = hit
+        return hit
+
+    @functools.cached_property
+    def _affine_anchors(self) -> tuple[float, float]:
+        """Two x4 values above which every moving piece is forced (cond affine in x4)."""
+        m = self.machine
+        speed = np.abs(self.obs.trajectory.interval_speeds_m_per_s())
+        moving = speed[speed > 0.0]
+        if moving.size == 0:
+            return 1e9, 2e9
+        rpm_ref = heat.screw_speed_rpm(m.boundary.reference_feed_m_per_min, m.screw.lead_m)
+        scale = forced_speed_scale(moving.min() * 60.0 / m.screw.lead_m, rpm_ref)
+        low = m.boundary.h_free_w_per_m2_k / max(float(scale), 1e-12)
+        return max(low, 5.0), max(low, 5.0) + 100.0
+
+    def _exact_conductance(self, h: float) -> FloatArray:
+        hit = self._cond_exact.get(h)
         if hit is None:
             dx, dt, theta = self._grid
             unit = ScrewModel(self.machine.with_boundary(
@@ -513,9 +553,9 @@ class Responses:
             hit = np.array([unit.forcing(self.obs.trajectory, float(ta), float(tb),
                                          0.0).conductance_w_per_k
                             for ta, tb in zip(self.edges[:-1], self.edges[1:])])
-            if len(self._cond) > 64:
-                self._cond.clear()
-            self._cond[h] = hit
+            if len(self._cond_exact) > 16:
+                self._cond_exact.clear()
+            self._cond_exact[h] = hit
         return hit
 
     def march(self, h: float, heat: Callable[[int], FloatArray],
@@ -598,6 +638,16 @@ class Responses:
                                                                  which),
                                  lambda node: node[:, j:j + lag.size] @ lag[:, None])
 
+    def source(self, knots: tuple[float, ...], h: float, on_s: float = 0.0,
+               which: str = 'fit') -> FloatArray:
+        """Rows of the unexplained source's hats switched on at ``on_s``, linear between ON_NODES."""
+        j = int(np.clip(np.searchsorted(ON_NODES, on_s, side='right') - 1, 0, ON_NODES.size - 2))
+        w = float(np.clip((on_s - ON_NODES[j]) / (ON_NODES[j + 1] - ON_NODES[j]), 0.0, 1.0))
+        out = (1.0 - w) * self.component(('basis', knots, float(ON_NODES[j])), h, which)
+        if w > 0.0:
+            out = out + w * self.component(('basis', knots, float(ON_NODES[j + 1])), h, which)
+        return out
+
     def motor(self, h: float, tau_s: float, which: str = 'fit') -> FloatArray:
         """Rows (rows, 1) of 1 W into the front end with warm-up ``tau_s`` (``motor_heat``)."""
         return self.tau_component('motor', h, tau_s, which)
@@ -645,7 +695,11 @@ class Responses:
             return lambda h: self.march(h, lambda s: np.zeros((n, 1)), ambient=rise[:, None])
         if kind == 'basis':
             basis = hat_basis(self.model.faces_m, np.asarray(key[1])).T  # (cells, K)
-            return lambda h: self.march(h, lambda s: basis * self.moving[s])
+            # the share of each step the axis moves, from the switch-on key[2] on
+            on = key[2] if len(key) > 2 else 0.0
+            ta, tb = self.edges[:-1], self.edges[1:]
+            after = np.clip((tb - np.maximum(ta, on)) / (tb - ta), 0.0, 1.0) * self.moving
+            return lambda h: self.march(h, lambda s: basis * after[s])
         raise CalibrationError(f'unknown response component {key!r}')
 
     def _tau_heat(self, kind: str) -> FloatArray:

@@ -68,7 +68,7 @@ def test_report_md_has_the_table_and_its_plots(loop_dir):  # noqa: ANN001
     md = (loop_dir / 'loop' / 'report.md').read_text()
     assert 'Verdict: **explained**; the final model is within the noise' in md
     assert 'structure_growth' in md
-    row = re.search(r'\| RMSE deviation_um \| ([0-9.]+) \| ([0-9.]+) \|', md)
+    row = re.search(r'\| deviation \[um\] \| ([0-9.]+) \| ([0-9.]+) \|', md)
     assert row and float(row.group(2)) < float(row.group(1))
     for name in re.findall(r'\]\(([^)]+\.png)\)', md):
         assert (loop_dir / 'loop' / name).stat().st_size > 10000, name

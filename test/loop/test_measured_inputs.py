@@ -154,3 +154,40 @@ def test_driven_effects_without_their_sensor_are_refused():
     traj = Trajectory.from_condition(load_conditions()['5'])
     with pytest.raises(ParameterError, match='needs the measured motor temperature'):
         effects.model_kwargs(machine, traj, faces, None)
+
+
+@pytest.mark.parametrize('on', [1500.0, 1350.0])
+def test_a_source_switched_on_mid_run_matches_the_solver(machine, make_responses, on):  # noqa: ANN001
+    """The unexplained source's switch-on (nodes every 300 s, linear between) against a run."""
+    r = make_responses({}, ('5',), seed=33)[0]
+    q = {f'q_{i:02d}': 0.0 for i in range(37)}
+    q.update(q_20=30.0, q_21=60.0, q_22=30.0)  # about 3 W at s = 1.0..1.1 m
+    fit = cal.Fit({'q_front_w_per_m2': 1788.6, 'q_rear_w_per_m2': 1027.3,
+                   'q_nut_w_per_m2': 605.7, 'h_forced_w_per_m2_k': 70.0},
+                  {'unexplained_source': {'start_m': 0.0, 'step_m': 0.05, **q, 'on_s': on}})
+    rows = cal.predict_rows(r, fit)
+    m = dataclasses.replace(fit.machine(machine), ambient_c=r.obs.initial_c, initial_c=None)
+    sensors = {k: v[0] for k, v in r.obs.sensors.items()}
+
+    def run(machine_):  # noqa: ANN001, ANN202
+        return effects.simulate_effects(machine_, r.obs.trajectory, sensors, r.obs.sweep_t_s,
+                                        r.obs.targets_m[0], dx_m=0.005, dt_s=30.0,
+                                        measured=r.obs.measured)
+
+    read, dev = run(m)
+    bare = run(dataclasses.replace(m, effects={}))[1]
+    sl = r.full.slices['deviation']
+    source = np.abs(dev - bare).max()
+    assert source > 3.0  # the source shows
+    # before the switch-on it adds nothing
+    early = r.obs.sweep_t_s < on
+    assert early.sum() >= 2 and np.allclose(dev[early], bare[early], atol=1e-9)
+    err = np.abs(rows[sl] - dev.ravel())
+    if on % 300.0 == 0.0:  # on a node: the superposition is exact
+        assert np.max(err) < 0.02
+        for ch in ('front_bearing', 'nut'):
+            e = rows[r.full.slices[ch]] - (read[ch] - r.obs.initial_c)
+            assert np.max(np.abs(e)) < 0.01
+    else:  # between: linear in the switch-on, 1 % of the source's effect 15 min after it
+        late = np.repeat(r.obs.sweep_t_s >= on + 900.0, r.obs.targets_m[0].size)
+        assert np.max(err[late]) < 0.01 * source and np.max(err) < 0.1 * source

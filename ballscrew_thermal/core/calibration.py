@@ -59,6 +59,7 @@ from ballscrew_thermal.core.errors import CalibrationError
 from ballscrew_thermal.core.params import MachineModel
 from ballscrew_thermal.core.response import (
     BOUNDARY_KEYS, EQ35_BOUNDS, Observations, Responses, RowSet)
+from ballscrew_thermal.core.solver import SENSORS
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -611,15 +612,19 @@ class Fitter:
 
     def standard_errors(self, fit: Fit) -> dict[str, dict[str, float]]:
         """
-        Standard error of every fitted parameter (Fisher information of the fit).
+        Standard error of every fitted parameter (sandwich covariance of the fit).
 
-        The information is ``J' W J`` of the model rows over every sample
-        (each row weighted by the samples behind it over the channel's noise
-        variance), ``J`` the derivatives of the rows in the linear parameters
-        (exact) and in x4 and the nonlinear ones (central differences), plus
-        the unexplained source's smoothing; its inverse is scaled by the
-        reduced chi-square where that exceeds 1 (misfit beyond the noise
-        widens the intervals). Parameters at a bound keep the interval of the
+        The fit is a weighted least-squares estimator (each channel's mean
+        squared error over its variance, averaged; every 5th nut sample), not
+        the maximum-likelihood one, so its covariance is ``A^-1 B A^-1`` with
+        ``A = J' W J`` (plus the unexplained source's smoothing) and
+        ``B = J' W S W J``: ``J`` the derivatives of the fitted rows in the
+        linear parameters (exact) and in x4 and the nonlinear ones (central
+        differences), ``W`` the fit's row weights and ``S`` the variance of
+        each row's measured value (white noise of the channel's variance over
+        the samples behind a bin mean or slope). It is scaled by the reduced
+        chi-square where that exceeds 1 (misfit beyond the noise widens the
+        intervals). Parameters at a bound keep the interval of the
         unconstrained problem. Returns ``{'boundary': {...}, effect: {...}}``.
         """
         h = fit.boundary['h_forced_w_per_m2_k']
@@ -634,14 +639,17 @@ class Fitter:
             a, fixed = d.columns(hh, nn)
             return a @ theta + fixed
 
-        info, chi2, samples = 0.0, 0.0, 0
+        hess, meat, chi2, samples = 0.0, 0.0, 0.0, 0
         for d in self.designs:
             rs = d.rows
-            wl = np.empty(rs.n_rows)
+            var = np.empty(rs.n_rows)  # variance of each row's measured value
             for ch, sl in rs.slices.items():
-                wl[sl] = np.sqrt(rs.weight[sl]) / d.resp.obs.sigma[ch]
+                sigma2 = d.resp.obs.sigma[ch] ** 2
+                # a bin mean or slope averages samples; a kept nut or sweep row is one
+                behind = rs.weight[sl] if ch in SENSORS and ch != 'nut' else 1.0
+                var[sl] = sigma2 / behind
                 samples += rs.samples[ch]
-                chi2 += rs.scatter[ch] / d.resp.obs.sigma[ch] ** 2
+                chi2 += rs.scatter[ch] / sigma2
             a, fixed = d.columns(h, nl)
             cols = [a]
             for name, key, step in steps:
@@ -654,19 +662,22 @@ class Fitter:
                 up[name][key] += step
                 dn[name][key] -= step
                 cols.append(((rows_at(d, h, up) - rows_at(d, h, dn)) / (2.0 * step))[:, None])
-            jw = np.hstack(cols) * wl[:, None]
-            info = info + jw.T @ jw
-            chi2 += float(np.sum((wl * (a @ theta + fixed - d.y)) ** 2))
-        n_par = info.shape[0]
+            jac = np.hstack(cols)
+            wj = jac * (d.w ** 2)[:, None]
+            hess = hess + jac.T @ wj
+            meat = meat + wj.T @ (wj * var[:, None])
+            res = a @ theta + fixed - d.y
+            for ch, sl in rs.slices.items():
+                weight = rs.weight[sl] if ch in SENSORS and ch != 'nut' else 1.0
+                chi2 += float(np.sum(weight * res[sl] ** 2)) / d.resp.obs.sigma[ch] ** 2
+        n_par = hess.shape[0]
         if self.n_basis:
             normals = self.normals(h, nl)
             reg = _regulariser(self.effects, len(names), self.n_basis, normals)
-            g = sum(n.g for n in normals)
-            k0 = len(names) - self.n_basis
-            ratio = float(np.mean(np.diag(info)[k0:len(names)]) / np.mean(np.diag(g)[k0:]))
-            info[:len(names), :len(names)] += ratio * reg
+            hess[:len(names), :len(names)] += reg
         scale = max(1.0, chi2 / max(samples - n_par, 1))
-        cov = np.linalg.pinv(info) * scale
+        inv = np.linalg.pinv(hess)
+        cov = inv @ meat @ inv * scale
         err = np.sqrt(np.maximum(np.diag(cov), 0.0))
         out: dict[str, dict[str, float]] = {}
         for (name, key), e in zip(names + [(n, k) for n, k, _ in steps], err):

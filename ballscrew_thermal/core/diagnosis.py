@@ -34,7 +34,8 @@ The closed loop: calibrate, find the residual, trace it to an effect, refit.
    the widened box is reported as that boundary value being off.
 5. Pruning: an effect whose amplitudes are within two standard errors of
    zero (Wald test on :meth:`~ballscrew_thermal.core.calibration.Fitter.standard_errors`),
-   or without which the evidence is within ``MIN_GAIN``, is dropped.
+   that moves no channel by half its noise, or without which the evidence
+   is within ``MIN_GAIN``, is dropped.
 
 The candidates of a step are independent fits: they run in ``workers``
 forked processes.
@@ -62,6 +63,8 @@ PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'), 'motor_heat': ('wa
 PENALTY = 0.02
 MIN_GAIN = 0.10
 NOISE_CHI2 = 1.5
+#: What an effect must move some channel by, in its noise (RMS), to be kept.
+BELOW_NOISE = 0.5
 #: Two standard errors: the coverage of +-2 sigma of one normal parameter.
 TWO_SE = float(stats.norm.cdf(2.0) - stats.norm.cdf(-2.0))
 CHANNEL_KEYS = {'deviation': 'deviation_um', 'front_bearing': 'front_bearing_C',
@@ -212,17 +215,24 @@ def source_regions(machine: Any) -> dict[str, tuple[float, float]]:
 
 
 def insignificant(train: Sequence[Responses], cand: Candidate, setup: Setup
-                  ) -> dict[str, float]:
+                  ) -> dict[str, str]:
     """
-    Effects whose linear amplitudes are within two standard errors of zero.
+    Effects that change nothing beyond the noise: effect -> why.
 
-    Wald statistic ``a' C^-1 a`` of each effect's amplitudes ``a`` (C their
-    covariance from the Fisher information) against the chi-square
-    quantile of two standard errors; returns effect -> statistic.
+    An effect is dropped when its linear amplitudes ``a`` are within two
+    standard errors of zero (Wald statistic ``a' C^-1 a``, C their sandwich
+    covariance, below the chi-square quantile of two standard errors), or
+    when what they add moves no channel of any data set by more than
+    ``BELOW_NOISE`` of its noise (RMS over the samples): a 0.01-W motor heat
+    can be significant on long data and still change nothing.
     """
     fitter = cal.Fitter(train, cand.effects, forms=cand.forms, box=setup.box)
     fitter.standard_errors(cand.fit)
     names, cov = fitter.covariance
+    h = cand.fit.boundary['h_forced_w_per_m2_k']
+    nl = {k: dict(v) for k, v in cand.fit.effects.items()}
+    theta = cal._theta(cand.fit)  # noqa: SLF001
+    columns = [d.columns(h, nl)[0] for d in fitter.designs]
     out = {}
     for name in cand.effects:
         keys = cal.LINEAR.get((name, cand.forms[name]))
@@ -232,7 +242,17 @@ def insignificant(train: Sequence[Responses], cand: Candidate, setup: Setup
         a = np.array([cand.fit.effects[name][k] for k in keys])
         stat = float(a @ np.linalg.pinv(cov[np.ix_(idx, idx)]) @ a)
         if stat < stats.chi2.ppf(TWO_SE, len(idx)):
-            out[name] = stat
+            out[name] = f'amplitude within two standard errors of zero (Wald {stat:.2f})'
+            continue
+        moved = 0.0
+        for d, cols in zip(fitter.designs, columns):
+            added = cols[:, idx] @ theta[idx]
+            for ch, sl in d.rows.slices.items():
+                value = d.rows.slope_of[sl] < 0
+                rms = float(np.sqrt(np.mean(added[sl][value] ** 2)))
+                moved = max(moved, rms / d.resp.obs.sigma[ch])
+        if moved < BELOW_NOISE:
+            out[name] = f'changes no channel by more than {moved:.2f} of its noise'
     return out
 
 
@@ -267,9 +287,8 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
 
     def prune(cur: Candidate) -> Candidate:
         weak = insignificant(train, cur, setup) if cur.effects else {}
-        for name, stat in weak.items():
-            log.append(f'dropped {name}: amplitude within two standard errors of zero '
-                       f'(Wald {stat:.2f})')
+        for name, why in weak.items():
+            log.append(f'dropped {name}: {why}')
         if weak:
             keep = tuple(e for e in cur.effects if e not in weak)
             cur = evaluate(train, keep, cur.fit, setup, cur.forms)

@@ -92,7 +92,7 @@ LINEAR_ORDER = ('ambient_drift', 'motor_heat', 'structure_growth')
 SOURCE_STEP_M = 0.05
 SOURCE_SMOOTHING = 3e-4
 #: Factor around a start's x4 that a fit from it searches first.
-H_WINDOW = 1.6
+H_WINDOW = 1.3
 #: How far the widened box reaches around the machine file's x1..x4 (factor below, above).
 WIDEN = (0.2, 5.0)
 
@@ -515,7 +515,7 @@ class Fitter:
         fit = start
         lo, hi = self.box[3]
         # from a fit, x4 is searched within a factor H_WINDOW of it (the responses are
-        # marched at every x4 node the search visits); the whole box if it ends on the window
+        # marched at every x4 node the search visits), the window moved on if it ends there
         window = (lo, hi) if start is None else (max(lo, h0 / H_WINDOW), min(hi, h0 * H_WINDOW))
         for i in range(max(rounds, 1) if fric else 1):
             if fric and rounds > 0:
@@ -533,7 +533,10 @@ class Fitter:
                 span = 1e-3 * (window[1] - window[0])
                 if window == (lo, hi) or (window[0] + span < h0 < window[1] - span):
                     break
-                window = (lo, hi)
+                # on the window's edge: move it there and widen it (a walk, not a jump to
+                # the whole box, whose every x4 node the search would march)
+                factor = window[1] / window[0] * H_WINDOW  # grows each move: it ends
+                window = (max(lo, h0 / factor), min(hi, h0 * factor))
             nl0 = {k: {p: v[p] for p in nl0[k]} for k, v in fit.effects.items() if k in nl0}
         self._search = self.box
         return fit

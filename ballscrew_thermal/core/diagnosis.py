@@ -25,7 +25,9 @@ The closed loop: calibrate, find the residual, trace it to an effect, refit.
 3. Evidence of a model: leave-one-data-set-out cross-validation of the
    objective (every parameter, x1..x4 and the effects', refitted on the
    other sets), times ``1 + PENALTY * extra parameters``.
-4. Greedy: each named effect is fitted with x1..x4; the best is kept if it
+4. Greedy: each named effect (in each form the channels allow) is fitted
+   with x1..x4, first in a short screening search, the best ``SCREEN_KEEP``
+   then in full; the best is kept if it
    lowers the evidence by more than ``MIN_GAIN``; stop when the model is
    within noise (objective per data set below ``NOISE_CHI2``; 1 is the noise
    floor). If the named effects leave it above noise, ``unexplained_source``
@@ -61,6 +63,9 @@ NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',
 PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'), 'motor_heat': ('warm_up', 'idle'),
               'structure_growth': ('warm_up',), 'sensor_lag': ('basic', 'housing')}
 PENALTY = 0.02
+#: Search evaluations of a screening fit, and how many screened candidates get a full fit.
+SCREEN_MAXFEV = 40
+SCREEN_KEEP = 3
 MIN_GAIN = 0.10
 NOISE_CHI2 = 1.5
 #: What an effect must move some channel by, in its noise (RMS), to be kept.
@@ -139,11 +144,15 @@ def choose_forms(sets: Sequence[Responses]) -> tuple[dict[str, tuple[str, ...]],
 
 def evaluate(train: Sequence[Responses], effects: Sequence[str],
              start: cal.Fit | None, setup: Setup | None = None,
-             forms: Mapping[str, str] | None = None) -> Candidate:
-    """Fit a set of effects (in ``forms``) on the train sets and score it by cross-validation."""
+             forms: Mapping[str, str] | None = None, quick: bool = False) -> Candidate:
+    """
+    Fit a set of effects (in ``forms``) on the train sets and score it by cross-validation.
+
+    ``quick``: a screening fit (``SCREEN_MAXFEV`` evaluations of the search).
+    """
     setup = setup or Setup(choose_forms(train)[0], cal.calibration_box(train[0].machine))
     fitter = cal.Fitter(train, effects, forms=setup.forms(effects, forms), box=setup.box)
-    result = fitter.run(start)
+    result = fitter.run(start, maxfev=SCREEN_MAXFEV if quick else None)
     cv = float(np.mean(fitter.cross_validate(result)))
     return Candidate(tuple(effects), result, cv, cv * (1.0 + PENALTY * (result.n_params - 4)))
 
@@ -156,7 +165,8 @@ Job = tuple[tuple[str, ...], 'cal.Fit | None', Mapping[str, str]]
 
 def _job(job: Job) -> Candidate:
     effects, start, forms = job
-    return evaluate(_SHARED['train'], effects, start, _SHARED['setup'], forms)
+    return evaluate(_SHARED['train'], effects, start, _SHARED['setup'], forms,
+                    _SHARED['quick'])
 
 
 def default_workers() -> int:
@@ -175,13 +185,14 @@ def default_workers() -> int:
 
 
 def evaluate_all(train: Sequence[Responses],
-                 jobs: Sequence[Job], workers: int = 1, setup: Setup | None = None
-                 ) -> list[Candidate]:
+                 jobs: Sequence[Job], workers: int = 1, setup: Setup | None = None,
+                 quick: bool = False) -> list[Candidate]:
     """Evaluate candidates ``(effects, start, forms)``, in forked processes when ``workers`` > 1."""
     if workers <= 1 or len(jobs) < 2 or 'fork' not in multiprocessing.get_all_start_methods():
-        return [evaluate(train, e, s, setup, f) for e, s, f in jobs]
+        return [evaluate(train, e, s, setup, f, quick) for e, s, f in jobs]
     _SHARED['train'] = train
     _SHARED['setup'] = setup
+    _SHARED['quick'] = quick
     try:
         with multiprocessing.get_context('fork').Pool(min(workers, len(jobs))) as pool:
             return pool.map(_job, jobs, chunksize=1)
@@ -302,7 +313,12 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
         rest = [e for e in NAMED if e not in current.effects]
         jobs = [(current.effects + (e,), current.fit, {**current.forms, e: form})
                 for e in rest for form in setup.options[e]]
-        cands = evaluate_all(train, jobs, workers, setup)
+        # screen every effect-form pair with a short search, then fit the best few fully
+        screened = sorted(evaluate_all(train, jobs, workers, setup, quick=True),
+                          key=lambda c: c.score)
+        log.append('screened: ' + ', '.join(f'{c.label} {c.score:.3g}' for c in screened))
+        cands = evaluate_all(train, [(c.effects, current.fit, c.forms)
+                                     for c in screened[:SCREEN_KEEP]], workers, setup)
         record(cands)
         best = min(cands, key=lambda c: c.score)
         if best.score < current.score * (1.0 - MIN_GAIN):

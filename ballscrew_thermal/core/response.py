@@ -72,8 +72,8 @@ H_NODES = np.arange(5.0, 500.0 + 1e-9, 5.0)
 ON_NODES = np.arange(0.0, SOURCE_ON_MAX_S + 1e-9, 300.0)
 #: Nut samples per fitted nut row (:meth:`RowSet.binned`).
 NUT_STRIDE = 5
-#: Motor warm-up time constants of the ``motor_heat`` responses [s] (log grid, ratio 1.25).
-TAU_NODES = np.exp(np.arange(math.log(36.0), math.log(50000.0), math.log(1.25)))
+#: Time constants the responses with one are marched at [s] (log grid, ratio 1.35).
+TAU_NODES = np.exp(np.arange(math.log(36.0), math.log(50000.0), math.log(1.35)))
 CHANNELS = ('front_bearing', 'rear_bearing', 'nut', 'deviation')
 #: Sensors of the data contract that drive effects (not predicted by the model).
 DRIVER_SENSORS = ('motor', 'slide', 'beam')

@@ -58,7 +58,7 @@ def test_lowpass_linear_hold_on_coarse_samples():
 
 def _run(make_responses, effects, seed):  # noqa: ANN001, ANN202
     resp = make_responses(effects, ('1', '2', '4', '3'), seed=seed)
-    return diagnosis.close_loop(resp[:3], resp[3:], workers=1)[0]
+    return diagnosis.close_loop(resp[:3], resp[3:])[0]
 
 
 def _sensor_after(report):  # noqa: ANN001, ANN202

@@ -28,8 +28,8 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import sys
 from pathlib import Path
+import sys
 import tempfile
 import time
 from typing import Any, Callable, Sequence
@@ -109,8 +109,8 @@ def register(subparsers: Any) -> None:
     b.add_argument('--workers', type=int_at_least(1), default=None,
                    help='processes for the candidate fits (default: 2 if a core is idle)')
     b.add_argument('--randomised', type=int_at_least(1), default=0, metavar='N',
-                   help='run N draws of the plant\'s effect families (forms and parameters '
-                   'drawn at random, not the library\'s) instead of the fixed cases')
+                   help="run N draws of the plant's effect families (forms and parameters "
+                   "drawn at random, not the library's) instead of the fixed cases")
     b.add_argument('--json', action='store_true',
                    help='with --randomised: print one JSON object (draws, right, cases)')
     b.set_defaults(func=run_bench)
@@ -224,7 +224,7 @@ BOUNDARY_WORDS = {'q_front_w_per_m2': 'x1, front bearing heat flux',
 
 
 def unit_of(name: str) -> str:
-    """Unit of a parameter from the ending of its name ('1' where it has none)."""
+    """Return the unit of a parameter from the ending of its name ('1' where it has none)."""
     for end, unit in UNITS:
         if name.endswith(end):
             return unit
@@ -245,7 +245,7 @@ def finding_text(f: dict[str, Any]) -> str:
     if f['kind'] == 'at_bound' and 'widened_value' in f:
         lo, hi = f['widened_box']
         return (f"{what} ended on the {f['side']} bound {f['bound']:g} {unit} of the "
-                f"calibration box; refitted in the widened box {lo:.4g}..{hi:.4g} {unit}: "
+                f'calibration box; refitted in the widened box {lo:.4g}..{hi:.4g} {unit}: '
                 f"{_pm(f['widened_value'], f['widened_stderr'])} {unit}")
     if f['kind'] == 'at_bound':
         return (f"{what} ended on the {f['side']} bound {f['bound']:g} {unit} of its "
@@ -353,10 +353,11 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
     lines += ['', '## Boundary values (x1..x4)', '',
               '| value | machine file | before (calibrated) | after |', '|---|---|---|---|']
     for key in report['after']['params']:
-        lines.append(f"| {BOUNDARY_WORDS[key]} [{unit_of(key)}] | "
+        before, after = report['baseline'], report['after']
+        lines.append(f'| {BOUNDARY_WORDS[key]} [{unit_of(key)}] | '
                      f"{report['configured']['params'][key]:.5g} | "
-                     f"{_pm(report['baseline']['params'][key], report['baseline']['stderr'].get(key))} | "
-                     f"{_pm(report['after']['params'][key], report['after']['stderr'].get(key))} |")
+                     f"{_pm(before['params'][key], before['stderr'].get(key))} | "
+                     f"{_pm(after['params'][key], after['stderr'].get(key))} |")
     lines += ['', '## Effects', '']
     if report['effects']:
         lines += ['| effect | form | parameter | value +- standard error | unit |',
@@ -364,7 +365,7 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
         for e in report['effects']:
             if e['name'] == 'unexplained_source':
                 lo, hi = e['location_m']
-                lines.append(f"| unexplained_source | profile | location | {lo:g}..{hi:g} | m |")
+                lines.append(f'| unexplained_source | profile | location | {lo:g}..{hi:g} | m |')
                 continue
             for key, value in e['params'].items():
                 lines.append(f"| {e['name']} | {e['form']} | {key} | "
@@ -392,7 +393,7 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
 
 
 def _plot_source(path: Path, entry: dict[str, Any], machine: Any) -> None:
-    """The unexplained source as W/m along the screw, its interval and the heat sources marked."""
+    """Plot the unexplained source as W/m along the screw, its interval and the sources."""
     import matplotlib.pyplot as plt
     knots, q = source_knots(entry['params'])
     fig, ax = plt.subplots(figsize=(10, 3.5))
@@ -416,7 +417,7 @@ def _plot_source(path: Path, entry: dict[str, Any], machine: Any) -> None:
 
 def loop_on_datas(machine: Any, datas: dict[str, dict[str, Any]], in_memory: bool,
                   workers: int | None = None) -> tuple[dict[str, Any], float]:
-    """The loop on plant data sets of conditions 1, 2, 4 (train) and 3, 5 (test)."""
+    """Run the loop on plant data sets of conditions 1, 2, 4 (train) and 3, 5 (test)."""
     from ballscrew_thermal.io.dataset import load_dataset, write_dataset
     with tempfile.TemporaryDirectory() as tmp:
         paths = {}
@@ -484,7 +485,7 @@ def judge_draw(draw: Any, report: dict[str, Any]) -> dict[str, Any]:
 
 def randomised_bench(n: int, seed: int, in_memory: bool, workers: int | None = None,
                      progress: bool = False) -> dict[str, Any]:
-    """The loop on ``n`` draws of the plant's effect families (``core.plant_families``)."""
+    """Run the loop on ``n`` draws of the plant's effect families (``core.plant_families``)."""
     from ballscrew_thermal.core import plant_families
     machine = load_machine()
     conditions = load_conditions()
@@ -516,7 +517,7 @@ def randomised_bench(n: int, seed: int, in_memory: bool, workers: int | None = N
 
 
 def _progress(items: Any, on: bool, what: str) -> Any:
-    """A progress bar on a terminal (tqdm), the items themselves elsewhere."""
+    """Wrap items in a progress bar on a terminal (tqdm); elsewhere return them as they are."""
     if not on:
         return items
     from tqdm import tqdm
@@ -567,7 +568,7 @@ def run_bench(args: argparse.Namespace) -> int:
 
 
 def randomised_table(out: dict[str, Any]) -> str:
-    """The randomised bench as a Markdown table and a summary line."""
+    """Format the randomised bench as a Markdown table and a summary line."""
     rows = ['| draw | expected | found | findings | right | dev RMSE um (noise) | '
             'sensor RMSE K (noise) | loop s |', '|' + '---|' * 8]
     for c in out['cases']:

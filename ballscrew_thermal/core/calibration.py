@@ -106,7 +106,7 @@ def calibration_box(machine: MachineModel) -> Box:
 
 
 def widened_box(machine: MachineModel) -> Box:
-    """The box widened to physically plausible limits: ``WIDEN`` times the machine's x1..x4."""
+    """Return the box widened to plausible limits: ``WIDEN`` times the machine's x1..x4."""
     b = machine.boundary
     out = []
     for key, (lo, hi) in zip(BOUNDARY_KEYS, calibration_box(machine)):
@@ -119,7 +119,7 @@ def widened_box(machine: MachineModel) -> Box:
 
 
 def default_forms(effects: Sequence[str]) -> dict[str, str]:
-    """The basic form of each effect."""
+    """Return the basic form of each effect."""
     return {name: REGISTRY[name].forms[0].name for name in effects}
 
 
@@ -257,8 +257,10 @@ class Design:
 
     def _structure(self, form: str, tau_s: float) -> list[FloatArray]:
         """
-        Deviation columns of ``structure_growth``: x times the warm-up, or per
-        structure sensor x and 1 times its lagged rise (zero where not measured).
+        Deviation columns of ``structure_growth``.
+
+        x times the warm-up, or per structure sensor x, 1 and x^2 times its
+        lagged rise (zero where not measured).
         """
         rs, r = self.rows, self.resp
         drives = []
@@ -615,7 +617,7 @@ class Fitter:
 
     def standard_errors(self, fit: Fit) -> dict[str, dict[str, float]]:
         """
-        Standard error of every fitted parameter (sandwich covariance of the fit).
+        Return the standard error of every fitted parameter (sandwich covariance).
 
         The fit is a weighted least-squares estimator (each channel's mean
         squared error over its variance, averaged; every 5th nut sample), not

@@ -187,7 +187,7 @@ def default_workers() -> int:
 def evaluate_all(train: Sequence[Responses],
                  jobs: Sequence[Job], workers: int = 1, setup: Setup | None = None,
                  quick: bool = False) -> list[Candidate]:
-    """Evaluate candidates ``(effects, start, forms)``, in forked processes when ``workers`` > 1."""
+    """Evaluate candidates ``(effects, start, forms)``, forked when ``workers`` > 1."""
     if workers <= 1 or len(jobs) < 2 or 'fork' not in multiprocessing.get_all_start_methods():
         return [evaluate(train, e, s, setup, f, quick) for e, s, f in jobs]
     _SHARED['train'] = train
@@ -377,7 +377,7 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
 
 def _bound_findings(train: Sequence[Responses], inside: Candidate, wider: Candidate,
                     wide: Setup) -> list[dict[str, Any]]:
-    """An ``at_bound`` finding for each x1..x4 of ``inside`` on its box, with the widened fit."""
+    """Return an ``at_bound`` finding for each x1..x4 of ``inside`` on its box, widened fit."""
     err = cal.Fitter(train, wider.effects, forms=wider.forms, box=wide.box).standard_errors(
         wider.fit)['boundary']
     return [{'kind': 'at_bound', 'param': key, 'side': side, 'bound': bound,
@@ -390,7 +390,7 @@ def _bound_findings(train: Sequence[Responses], inside: Candidate, wider: Candid
 def _source_as_boundary(train: Sequence[Responses], current: Candidate, setup: Setup,
                         log: list[str], findings: list[dict[str, Any]], record: Any
                         ) -> tuple[Candidate, Setup]:
-    """A source on a bearing seat or the nut's range that its own flux explains: a finding."""
+    """Report a source on a seat or the nut's range that its own flux explains as a finding."""
     machine = train[0].machine
     lo, hi = source_location(current.fit.effects['unexplained_source'])
     on = [k for k, (a, b) in source_regions(machine).items() if lo <= b and hi >= a]
@@ -440,7 +440,7 @@ def _rounded(values: Mapping[str, float]) -> dict[str, float]:
 
 
 def _param_findings(fit: cal.Fit, forms: Mapping[str, str]) -> list[dict[str, Any]]:
-    """An ``at_bound`` finding for each effect parameter that ends on its plausible range."""
+    """Return an ``at_bound`` finding for each effect parameter on its plausible range."""
     out = []
     for name, params in fit.effects.items():
         if name == 'unexplained_source':

@@ -104,7 +104,7 @@ class Form:
 
     @property
     def sensor_words(self) -> str:
-        """The sensors it needs in words: all of them for one input, else any."""
+        """Name the sensors it needs in words: all of them for one input, else any one."""
         return (' and ' if len(self.inputs) == 1 else ' or ').join(self.drivers)
 
 
@@ -221,7 +221,7 @@ def form_name(name: str, params: Mapping[str, float]) -> str:
 
 def check_effects(effects: Mapping[str, Mapping[str, float]], where: str = 'effects'
                   ) -> None:
-    """Raise :class:`ParameterError` for an unknown effect, form or parameter, or one off its bounds."""
+    """Raise :class:`ParameterError` for an unknown effect, form or parameter, or off bounds."""
     for name, params in effects.items():
         spec = REGISTRY.get(name)
         if spec is None:
@@ -468,8 +468,6 @@ class Measured:
                     tb_s: npt.ArrayLike) -> FloatArray:
         """Mean of ``L_tau`` of a driver over [ta, tb] [K]."""
         return self._mean(self.lagged(driver, tau_s), ta_s, tb_s)
-
-
 
 
 def source_knots(params: Mapping[str, float]) -> tuple[FloatArray, FloatArray]:
@@ -766,8 +764,9 @@ class LiveEffects:
 
     def deviation_terms(self) -> tuple[float, float, float]:
         """
-        Deviation the structure adds now: at x = 0 [m], per metre of x [m/m] and per
-        m^2 of x [m/m^2].
+        Return the deviation the structure adds now.
+
+        At x = 0 [m], per metre of x [m/m] and per m^2 of x [m/m^2].
         """
         p = self.machine.effects.get('structure_growth')
         if p is None:
@@ -813,8 +812,9 @@ def inputs_from(sensors: Sequence[str]) -> tuple[str, ...]:
 def driver_rises(readings: Mapping[str, Any], ambient_c: Any,
                  reference: Mapping[str, Any]) -> dict[str, Any]:
     """
-    Driver rises [K] from readings [degC] (numbers or arrays): ``motor`` =
-    T_motor - T0, ``motor_gap`` = T_motor - T_front_bearing, ``slide`` and
+    Return the driver rises [K] from readings [degC] (numbers or arrays).
+
+    ``motor`` = T_motor - T0, ``motor_gap`` = T_motor - T_front_bearing, ``slide`` and
     ``beam`` less their ``reference`` (the cold start).
     """
     out = {}
@@ -859,8 +859,9 @@ def ambient_fn(machine: MachineModel, measured: Measured | None = None,
                trajectory: Trajectory | None = None
                ) -> Callable[[float, float], float] | float:
     """
-    Ambient of the model: measured T0 (else ``ambient_c``) plus ``ambient_drift``
-    (its ``running`` form follows the motion of ``trajectory``).
+    Return the ambient of the model: measured T0 (else ``ambient_c``) plus the drift.
+
+    ``ambient_drift``'s ``running`` form follows the motion of ``trajectory``.
     """
     p = machine.effects.get('ambient_drift')
     if p is not None and 'rate_c_per_h' not in p:

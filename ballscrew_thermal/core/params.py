@@ -170,7 +170,7 @@ class CalibrationBox:
             object.__setattr__(self, f.name, (float(value[0]), float(value[1])))
 
     def bounds(self) -> tuple[tuple[float, float], ...]:
-        """The four ranges in the order x1..x4."""
+        """Return the four ranges in the order x1..x4."""
         return tuple(getattr(self, f.name) for f in dataclasses.fields(self))
 
 

@@ -127,8 +127,9 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
 
     The initial temperature is the measured ambient at the start (the filter's
     local regression at t = 0; without ambient sensors the mean of the model
-    sensors over the first minute, else the machine's ``ambient_c``). The measured ambient T0(t) (mean of the ambient
-    sensors) is the model's boundary temperature and the motor, slide and
+    sensors over the first minute, else the machine's ``ambient_c``). The
+    measured ambient T0(t) (mean of the ambient sensors) is the model's
+    boundary temperature and the motor, slide and
     beam sensors drive the effects that have them (:class:`Measured`); what
     is missing is said in ``notes``. Temperature noise is estimated from
     second differences of the bearing sensors (without them: the declared
@@ -640,7 +641,7 @@ class Responses:
 
     def source(self, knots: tuple[float, ...], h: float, on_s: float = 0.0,
                which: str = 'fit') -> FloatArray:
-        """Rows of the unexplained source's hats switched on at ``on_s``, linear between ON_NODES."""
+        """Rows of the unexplained source's hats switched on at ``on_s`` (linear in ON_NODES)."""
         j = int(np.clip(np.searchsorted(ON_NODES, on_s, side='right') - 1, 0, ON_NODES.size - 2))
         w = float(np.clip((on_s - ON_NODES[j]) / (ON_NODES[j + 1] - ON_NODES[j]), 0.0, 1.0))
         out = (1.0 - w) * self.component(('basis', knots, float(ON_NODES[j])), h, which)
@@ -727,7 +728,7 @@ class Responses:
         return hit
 
     def _sensor_offset(self, fn: Callable[[FloatArray], FloatArray], which: str) -> FloatArray:
-        """An ambient offset fn(t) [K] at the sensor rows of a row set."""
+        """Return an ambient offset fn(t) [K] at the sensor rows of a row set."""
         full = self.full
         out = np.zeros(full.n_rows)
         for ch, sl in full.slices.items():

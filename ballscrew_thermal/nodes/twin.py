@@ -290,7 +290,8 @@ class _StateView(NamedTuple):
     temperature_c: FloatArray       #: the state it belongs to (the model's own array)
     growth_faces_m: FloatArray      #: growth at the cell faces [m]
     state_error: str                #: why the state is unfit to publish ('' = fit)
-    deviation_terms: tuple[float, float, float]  #: the effects' deviation: at x = 0, per x, per x^2
+    #: the deviation the effects add: at x = 0 [m], per x [m/m], per x^2 [m/m^2]
+    deviation_terms: tuple[float, float, float]
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,11 @@
 # limitations under the License.
 
 """
-Honest bounds and uncertainties: a value off the box is a finding, every
-parameter has a standard error that resampling confirms, and an effect
-within two standard errors of zero is dropped.
+Honest bounds and uncertainties.
+
+A value off the box is a finding, every parameter has a standard error that
+resampling confirms, and an effect within two standard errors of zero is
+dropped.
 """
 
 from __future__ import annotations

@@ -79,8 +79,8 @@ def test_running_mean_and_ambient_mean_by_hand():
 @pytest.mark.parametrize('motor, drift', [
     ({'gain_w_per_k': 0.4, 'tau_s': 700.0}, DRIVEN['ambient_drift']),
     ({'conductance_w_per_k': 0.6, 'tau_s': 400.0}, {'amp_c': 1.2, 'tau_s': 1500.0})])
-def test_superposition_with_measured_inputs_matches_the_solver(machine, make_responses,  # noqa: ANN001
-                                                               motor, drift):
+def test_superposition_with_measured_inputs_matches_the_solver(  # noqa: ANN001
+        machine, make_responses, motor, drift):
     r0 = make_responses({}, ('5',), seed=31)[0]
     obs = dataclasses.replace(r0.obs, measured=effects.Measured.from_series(
         r0.obs.t_end_s, inputs(r0.obs.t_end_s, r0.obs.initial_c), r0.obs.initial_c))
@@ -157,7 +157,8 @@ def test_driven_effects_without_their_sensor_are_refused():
 
 
 @pytest.mark.parametrize('on', [1500.0, 1350.0])
-def test_a_source_switched_on_mid_run_matches_the_solver(machine, make_responses, on):  # noqa: ANN001
+def test_a_source_switched_on_mid_run_matches_the_solver(  # noqa: ANN001
+        machine, make_responses, on):
     """The unexplained source's switch-on (nodes every 300 s, linear between) against a run."""
     r = make_responses({}, ('5',), seed=33)[0]
     q = {f'q_{i:02d}': 0.0 for i in range(37)}

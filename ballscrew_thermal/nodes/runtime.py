@@ -15,6 +15,14 @@
 """
 How every node of the package runs: the Jazzy ``main()`` pattern, once.
 
+Signals: rclpy's own handlers shut the context down from a thread of their
+own the moment SIGINT or SIGTERM arrives (a publish in progress then fails
+with "publisher's context is invalid", the last log lines with "Failed to
+publish log message to rosout"), and SIGINT raises ``KeyboardInterrupt``
+between any two statements. :class:`StopSignals` replaces them: a signal
+only asks the spin loop to stop between two callbacks; the node then shuts
+down on a valid context, at any moment of a run, with exit code 0.
+
 :func:`spin_lean` is a lighter spin loop for a node with a fixed set of
 entities (``thermal_model``): rclpy's ``SingleThreadedExecutor`` rebuilds its
 wait set in Python and wraps every callback in a ``Task`` on each wake-up,
@@ -27,7 +35,9 @@ the rest (see :func:`spin_lean`).
 from __future__ import annotations
 
 import inspect
+import signal
 import sys
+import threading
 import time
 from typing import Any, Callable, Collection, NamedTuple, Sequence
 
@@ -35,7 +45,7 @@ import rclpy
 from rclpy.clock import ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.signals import SignalHandlerGuardCondition
+from rclpy.signals import SignalHandlerGuardCondition, SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.waitable import NumberOfEntities
 
@@ -45,6 +55,61 @@ from ballscrew_thermal.core.errors import ThermalModelError
 COLD_PERIOD_NS = 100_000_000
 #: QoS events (an incompatible publisher, ...) only every this many polls (1 s).
 EVENT_POLLS = 10
+#: Longest wait of a spin loop between two looks at the stop request [s].
+STOP_POLL_S = 0.1
+
+
+class StopSignals:
+    """
+    SIGINT and SIGTERM as a request to stop, for the loop to check (a context manager).
+
+    Installs Python handlers that only set :attr:`event` (and note the
+    signal in :attr:`received`); leaving the ``with`` block restores the
+    previous handlers. Outside the main thread it installs nothing (Python
+    allows signal handlers only there) and only :meth:`request` stops.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.received: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            self._old = {sig: signal.signal(sig, self._handle) for sig in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+        self._old = {}
+
+    def _handle(self, signum: int, _frame: Any) -> None:
+        self.received = signum
+        self.event.set()
+
+    def request(self) -> None:
+        """Ask the loop to stop (as a signal does)."""
+        self.event.set()
+
+    def __call__(self) -> bool:
+        """Return whether a stop was asked for."""
+        return self.event.is_set()
+
+
+def init_ros(args: Sequence[str] | None = None, **kwargs: Any) -> None:
+    """``rclpy.init`` without rclpy's signal handlers (see :class:`StopSignals`)."""
+    rclpy.init(args=list(args) if args is not None else None,
+               signal_handler_options=SignalHandlerOptions.NO, **kwargs)
+
+
+def spin_until_stopped(executor: Any, stopped: Callable[[], bool], done: Any = None) -> None:
+    """Spin ``executor`` until ``stopped()``, the context ends or ``done`` completes."""
+    context = executor.context
+    while context.ok() and not stopped() and not (done is not None and done.done()):
+        executor.spin_once(timeout_sec=STOP_POLL_S)
 
 
 def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
@@ -57,40 +122,40 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
     (:class:`ThermalModelError`) prints ``ERROR: ...`` and returns 1. A node
     without ``done`` whose class sets ``LEAN_SPIN = True`` is spun by
     :func:`spin_lean` (with the node's ``URGENT_TOPICS``, if it has them)
-    instead of ``SingleThreadedExecutor.spin``.
+    instead of ``SingleThreadedExecutor``. SIGINT and SIGTERM stop the spin
+    between callbacks (:class:`StopSignals`): exit code 0, no error lines.
     """
-    try:
-        rclpy.init(args=list(args) if args is not None else None)
-    except Exception as err:  # rcl reports a bad --ros-args or params file this way
-        print(f'ERROR: cannot start ROS: {err}', file=sys.stderr)
-        return 1
-    node = None
-    code = 0
-    executor = SingleThreadedExecutor()  # see ROS_WHEELS.md; EventsExecutor spins idle
-    try:
-        node = factory()
-        executor.add_node(node)
-        done = getattr(node, 'done', None)
-        if done is None and getattr(node, 'LEAN_SPIN', False):
-            spin_lean(node, getattr(node, 'URGENT_TOPICS', None))
-        elif done is None:
-            executor.spin()
-        else:
-            executor.spin_until_future_complete(done)
-            code = done.result() if done.done() else 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ThermalModelError as err:
-        print(f'ERROR: {err}', file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            close = getattr(node, 'close', None)
-            if close is not None:
-                close()
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
+    with StopSignals() as stop:
+        try:
+            init_ros(args)
+        except Exception as err:  # rcl reports a bad --ros-args or params file this way
+            print(f'ERROR: cannot start ROS: {err}', file=sys.stderr)
+            return 1
+        node = None
+        code = 0
+        executor = SingleThreadedExecutor()  # see ROS_WHEELS.md; EventsExecutor spins idle
+        try:
+            node = factory()
+            executor.add_node(node)
+            done = getattr(node, 'done', None)
+            if done is None and getattr(node, 'LEAN_SPIN', False):
+                spin_lean(node, getattr(node, 'URGENT_TOPICS', None), stopped=stop)
+            else:
+                spin_until_stopped(executor, stop, done)
+                code = done.result() if done is not None and done.done() else 0
+        except ExternalShutdownException:
+            pass
+        except ThermalModelError as err:
+            print(f'ERROR: {err}', file=sys.stderr)
+            code = 1
+        finally:
+            if node is not None:
+                close = getattr(node, 'close', None)
+                if close is not None:
+                    close()
+                node.destroy_node()
+            executor.shutdown()
+            rclpy.try_shutdown()
     return int(code or 0)
 
 
@@ -105,7 +170,8 @@ def _run(result: Any) -> None:
         raise RuntimeError('spin_lean cannot run a callback that awaits')
 
 
-def spin_lean(node: Any, urgent_topics: Collection[str] | None = None) -> None:
+def spin_lean(node: Any, urgent_topics: Collection[str] | None = None,
+              stopped: Callable[[], bool] | None = None) -> None:
     """
     Spin one node until its context shuts down, waiting on as little as possible.
 
@@ -120,18 +186,21 @@ def spin_lean(node: Any, urgent_topics: Collection[str] | None = None) -> None:
     Every ready subscription is drained (all its queued messages). The
     entity set is re-read when the node's counts change. Callbacks run in
     this thread, one at a time (callback groups are moot). Not supported:
-    clients, guard conditions, coroutine callbacks that await. Raises
-    ``ExternalShutdownException`` when the context is shut down (SIGTERM),
-    ``KeyboardInterrupt`` on SIGINT, like ``executor.spin()``.
+    clients, guard conditions, coroutine callbacks that await. Returns when
+    ``stopped()`` turns true (looked at least every ``COLD_PERIOD_NS``);
+    raises ``ExternalShutdownException`` when the context is shut down, like
+    ``executor.spin()``.
     """
     context = node.context
+    stopped = stopped if stopped is not None else (lambda: False)
     sigint = SignalHandlerGuardCondition(context)
     try:
-        while context.ok():
-            _spin_entities(node, context, sigint, urgent_topics)
+        while context.ok() and not stopped():
+            _spin_entities(node, context, sigint, urgent_topics, stopped)
     finally:
         sigint.destroy()
-    raise ExternalShutdownException()
+    if not stopped():
+        raise ExternalShutdownException()
 
 
 def _counts(node: Any) -> tuple[int, ...]:
@@ -205,7 +274,7 @@ def _fire(timers: list[tuple[Any, Any, Callable[[], Any]]]) -> None:
 
 
 def _spin_entities(node: Any, context: Any, sigint: Any,
-                   urgent_topics: Collection[str] | None) -> None:
+                   urgent_topics: Collection[str] | None, stopped: Callable[[], bool]) -> None:
     """Spin until the node's entity counts change (then the caller starts over)."""
     counts = _counts(node)
     if counts[4] or counts[5]:
@@ -232,7 +301,7 @@ def _spin_entities(node: Any, context: Any, sigint: Any,
         hot_set, cold_set = hot.wait_set(context, guards=1), cold.wait_set(context)
         event_set = events.wait_set(context)
         next_cold = polls = 0
-        while context.ok():
+        while context.ok() and not stopped():
             hot.add_to(hot_set)
             hot_set.add_guard_condition(sigint.handle)
             timeout = next_cold - time.monotonic_ns()
@@ -241,7 +310,7 @@ def _spin_entities(node: Any, context: Any, sigint: Any,
                 if due is not None and due < timeout:
                     timeout = due
             hot_set.wait(max(timeout, 0))
-            if not context.ok():
+            if not context.ok() or stopped():
                 return
             hot.dispatch(hot_set)
             _fire(steady)

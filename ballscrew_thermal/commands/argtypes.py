@@ -32,6 +32,17 @@ def positive_float(text: str) -> float:
     return value
 
 
+def positive_int(text: str) -> int:
+    """Argparse type: a positive integer."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f'{text!r} must be positive')
+    return value
+
+
 def time_list(text: str) -> list[float]:
     """Argparse type: comma separated output times in seconds."""
     try:

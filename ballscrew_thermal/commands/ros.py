@@ -26,6 +26,7 @@ rclpy is imported only by the subcommands that need it.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 import signal
@@ -37,9 +38,10 @@ from typing import Any, Callable, Sequence
 
 import yaml
 
-from ballscrew_thermal.commands.argtypes import positive_float
+from ballscrew_thermal.commands.argtypes import positive_float, positive_int
 from ballscrew_thermal.core.errors import BagError, ParameterError
 from ballscrew_thermal.core.params import default_config, load_machine
+from ballscrew_thermal.io.bag import RECORD_DEPTH
 
 #: Nodes of ``bringup`` in start order (the recorder, if any, starts first).
 NODE_MODULES = {
@@ -47,6 +49,10 @@ NODE_MODULES = {
     'duty_cycle_sim': 'ballscrew_thermal.nodes.duty_cycle_sim',
 }
 STOP_TIMEOUT_S = 10.0
+#: The recorder merges its splits into one file when it stops: it gets longer.
+RECORDER_STOP_TIMEOUT_S = 120.0
+#: bringup sizes the recorder's queues to hold this many seconds of JointState.
+RECORD_QUEUE_S = 10.0
 
 
 def register(subparsers: Any) -> None:
@@ -71,6 +77,9 @@ def register(subparsers: Any) -> None:
     p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     p.add_argument('--split', type=positive_float, default=1.0, metavar='S',
                    help='seconds per split: at most this is lost on a kill (default 1)')
+    p.add_argument('--queue-depth', type=positive_int, default=RECORD_DEPTH, metavar='N',
+                   help='messages each subscription holds while the recorder waits for a '
+                   f'core (default {RECORD_DEPTH}: 8 s at 1200 Hz)')
     p.set_defaults(func=cmd_record)
 
     p = subparsers.add_parser('recover', help='make a bag whose writer died readable')
@@ -86,8 +95,9 @@ def register(subparsers: Any) -> None:
     p.add_argument('--discovery-wait', type=positive_float, default=0.5, metavar='S',
                    help='seconds between creating the publishers and the first message, for '
                    'subscribers to discover them (default 0.5)')
-    p.add_argument('--wait-for-subscribers', action='store_true',
-                   help='before that, wait until every topic played has a subscriber')
+    p.add_argument('--wait-for-subscribers', nargs='*', metavar='TOPIC',
+                   help='before that, wait until each TOPIC has a subscriber (no TOPIC: until '
+                   'any topic played has one)')
     p.set_defaults(func=cmd_play)
 
     p = subparsers.add_parser('replay', help='run the model over a data set into a new bag')
@@ -149,9 +159,11 @@ def child_env() -> dict[str, str]:
 class Child:
     """One node process with a log prefix."""
 
-    def __init__(self, name: str, argv: Sequence[str], out: Any = None) -> None:
+    def __init__(self, name: str, argv: Sequence[str], out: Any = None, *,
+                 stop_timeout_s: float = STOP_TIMEOUT_S) -> None:
         self.name = name
         self.argv = list(argv)
+        self.stop_timeout_s = stop_timeout_s
         self._out = out if out is not None else sys.stdout
         self.proc = subprocess.Popen(
             self.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=child_env(),
@@ -176,12 +188,12 @@ class Child:
             except ProcessLookupError:
                 pass
 
-    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> int:
-        """SIGINT, then SIGTERM, then SIGKILL; return the exit code."""
+    def stop(self) -> int:
+        """SIGINT, then SIGTERM, then SIGKILL, ``stop_timeout_s`` apart; return the exit code."""
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             self.signal(sig)
             try:
-                self.proc.wait(timeout_s)
+                self.proc.wait(self.stop_timeout_s)
                 break
             except subprocess.TimeoutExpired:
                 continue
@@ -200,6 +212,14 @@ def node_argv(module: str, params: Sequence[str | Path], overrides: dict[str, st
     for remap in remaps:
         argv += ['-r', remap]
     return argv
+
+
+def record_depth(sim_params: Sequence[str | Path], time_scale: float) -> int:
+    """Return a recorder queue depth holding RECORD_QUEUE_S of the simulator's JointState."""
+    rate_hz = 10.0
+    for path in sim_params:
+        rate_hz = float(read_params_file(path, 'duty_cycle_sim').get('joint_rate_hz', rate_hz))
+    return max(RECORD_DEPTH, math.ceil(RECORD_QUEUE_S * rate_hz * time_scale))
 
 
 def _check_files(paths: Sequence[str | Path], what: str) -> None:
@@ -239,8 +259,11 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     old = {sig: signal.signal(sig, forward) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         if args.record:
+            depth = record_depth(specs[1][1], args.time_scale)
             rec = Child('recorder', [sys.executable, '-m', 'ballscrew_thermal.cli', 'record',
-                                     '-o', args.record, '--storage', args.storage])
+                                     '-o', args.record, '--storage', args.storage,
+                                     '--queue-depth', str(depth)],
+                        stop_timeout_s=RECORDER_STOP_TIMEOUT_S)
             children.append(rec)
             rec.ready.wait(20.0)
         for name, params, overrides in specs:
@@ -282,8 +305,6 @@ def _supervise(children: list[Child], stopping: threading.Event, grace_s: float)
         print('bringup: failed: ' + ', '.join(f'{n} (exit {c})' for n, c in failed),
               file=sys.stderr)
         return 1
-    if first is None:  # stopped by a signal
-        return 130
     return 0
 
 
@@ -293,37 +314,45 @@ def _supervise(children: list[Child], stopping: threading.Event, grace_s: float)
 def cmd_record(args: argparse.Namespace) -> int:
     """Record until SIGINT/SIGTERM; the bag is complete up to the last split."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
     from ballscrew_thermal.io.bag import BagWriter
     from ballscrew_thermal.nodes.recorder import Recorder
+    from ballscrew_thermal.nodes.runtime import init_ros, spin_lean, StopSignals
 
     writer = BagWriter(args.output, storage=args.storage, split_s=args.split)
     try:
         writer.start()
     except OSError as err:  # a read-only or full file system, no permission
         raise BagError(f'cannot create bag {args.output}: {err}') from None
-    rclpy.init()
     node = None
-    counts: dict[str, int] = {}
-    executor = SingleThreadedExecutor()
-    try:
-        node = Recorder(writer, args.topics or None)
-        executor.add_node(node)
-        print(f'recording to {args.output} ({args.storage}, splits of {args.split:g} s)',
-              flush=True)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            counts = dict(node.counts)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
-        writer.close()
-    print(f'recorded {sum(counts.values())} messages on {len(counts)} topics to '
-          f'{args.output}', flush=True)
+    with StopSignals() as stop:
+        init_ros()
+        try:
+            node = Recorder(writer, args.topics or None, depth=args.queue_depth)
+            print(f'recording to {args.output} ({args.storage}, splits of {args.split:g} s, '
+                  f'{args.queue_depth} messages queued per topic)', flush=True)
+            try:
+                spin_lean(node, stopped=stop)
+            except ExternalShutdownException:
+                pass
+        finally:
+            if node is not None:
+                for key, value in node.custom_data().items():
+                    writer.set_custom_data(key, value)
+                node.destroy_node()
+            rclpy.try_shutdown()
+            writer.close()
+    tallies = node.report()
+    lost = sum(t.lost or 0 for t in tallies)
+    recorded = sum(t.recorded for t in tallies)
+    print(f'recorded {recorded} messages on {len(tallies)} topics to {args.output}, '
+          + (f'{lost} lost:' if lost else 'none lost'), flush=True)
+    for t in tallies:
+        if t.lost or t.lost is None:
+            print(f'  {t.topic}: {t.recorded} recorded, '
+                  + (f'{t.lost} lost' if t.lost is not None
+                     else f'losses not counted ({t.publishers} publishers)'), flush=True)
     return 0
 
 
@@ -345,6 +374,7 @@ def cmd_play(args: argparse.Namespace) -> int:
     from ballscrew_thermal.io.bag import BagReader, playback_qos
     from ballscrew_thermal.nodes import messages
     from ballscrew_thermal.nodes.recorder import rclpy_qos
+    from ballscrew_thermal.nodes.runtime import init_ros, StopSignals
 
     reader = BagReader(args.bag)
     topics = reader.topics if not args.topics else {
@@ -352,6 +382,8 @@ def cmd_play(args: argparse.Namespace) -> int:
     missing = sorted(set(args.topics or ()) - set(topics))
     if missing:
         raise BagError(f'{args.bag}: no topic {missing[0]} (topics: {", ".join(reader.topics)})')
+    if args.clock:  # one /clock: the one made from the bag time
+        topics.pop('/clock', None)
     offers = {t: playback_qos(t, reader.offered_qos(t)) for t in topics}
     classes = {}
     for topic, msgtype in topics.items():
@@ -360,45 +392,83 @@ def cmd_play(args: argparse.Namespace) -> int:
         except (ImportError, AttributeError, ValueError) as err:
             raise BagError(f'{args.bag}: topic {topic}: message type {msgtype} is not '
                            f'available to rclpy ({err})') from None
-    rclpy.init()
-    context = rclpy.get_default_context()
-    node = rclpy.create_node('player')
-    count = [0]  # messages published, counted as they go (a signal may end a pass)
-    try:
-        pubs = {}
-        for topic, cls in classes.items():
-            try:
-                pubs[topic] = node.create_publisher(cls, topic, rclpy_qos(offers[topic]))
-            except Exception as err:  # rclpy raises assorted errors on a QoS it refuses
-                raise BagError(f'{Path(args.bag) / "metadata.yaml"}: topic {topic}: cannot '
-                               f'offer its recorded QoS: {err}') from None
-        clock_pub = node.create_publisher(messages.rclpy_type(messages.CLOCK), '/clock', 10) \
-            if args.clock else None
-        kit = messages.rclpy_kit()
-        # rclpy's SIGINT/SIGTERM handler shuts the context down: poll context.ok()
-        waited = [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]
-        if args.wait_for_subscribers and any(p.get_subscription_count() == 0 for p in waited):
-            print('waiting for a subscriber on ' + ', '.join(
-                p.topic_name for p in waited if p.get_subscription_count() == 0), flush=True)
-            while context.ok() and any(p.get_subscription_count() == 0 for p in waited):
-                time.sleep(0.01)
-        _sleep_while(context.ok, args.discovery_wait)  # subscribers discover the publishers
-        while context.ok():
-            passed = _play_once(reader, topics, pubs, clock_pub, kit, args.rate, count,
-                                context.ok)
-            if not args.loop or not passed:  # an empty bag is not looped over
-                break
-        # DDS sends asynchronously: a writer destroyed right after its last message can
-        # lose it (waiting for the acknowledgements would take a heartbeat period, ~3 s)
-        _sleep_while(context.ok, 0.3)
-        print(f'played {count[0]} messages from {args.bag}'
-              + ('' if context.ok() else ' (stopped)'), flush=True)
-    except KeyboardInterrupt:
-        print(f'played {count[0]} messages from {args.bag} (stopped)', flush=True)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    waited_for = args.wait_for_subscribers
+    unknown = sorted(set(waited_for or ()) - set(topics) - ({'/clock'} if args.clock else set()))
+    if unknown:
+        raise BagError(f'--wait-for-subscribers: {args.bag} plays no topic {unknown[0]} '
+                       f'(it plays: {", ".join(topics)})')
+    with StopSignals() as stop:
+        init_ros()
+        context = rclpy.get_default_context()
+
+        def ok() -> bool:
+            return context.ok() and not stop()
+
+        node = rclpy.create_node('player')
+        count = [0]  # messages published, counted as they go (a signal may end a pass)
+        try:
+            pubs = {}
+            for topic, cls in classes.items():
+                try:
+                    pubs[topic] = node.create_publisher(cls, topic, rclpy_qos(offers[topic]))
+                except Exception as err:  # rclpy raises assorted errors on a QoS it refuses
+                    raise BagError(f'{Path(args.bag) / "metadata.yaml"}: topic {topic}: '
+                                   f'cannot offer its recorded QoS: {err}') from None
+            clock_pub = node.create_publisher(
+                messages.rclpy_type(messages.CLOCK), '/clock', 10) if args.clock else None
+            every = {**pubs, **({'/clock': clock_pub} if clock_pub is not None else {})}
+            if waited_for is not None:
+                _wait_for_subscribers(every, waited_for, ok)
+            _sleep_while(ok, args.discovery_wait)  # subscribers discover the publishers
+            kit = messages.rclpy_kit()
+            while ok():
+                passed = _play_once(reader, topics, pubs, clock_pub, kit, args.rate, count, ok)
+                if not args.loop or not passed:  # an empty bag is not looped over
+                    break
+            _delivered(every.values())
+            print(f'played {count[0]} messages from {args.bag}'
+                  + ('' if not stop() else ' (stopped)'), flush=True)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
+
+
+def _wait_for_subscribers(pubs: dict[str, Any], names: Sequence[str],
+                          ok: Callable[[], bool]) -> None:
+    """Wait until each topic of ``names`` has a subscriber (none named: any one topic)."""
+    chosen = [pubs[n] for n in dict.fromkeys(names)] if names else list(pubs.values())
+    need = all if names else any
+
+    def met() -> bool:
+        return need(p.get_subscription_count() > 0 for p in chosen)
+
+    if met():
+        return
+    what = ', '.join(p.topic_name for p in chosen if p.get_subscription_count() == 0)
+    print(f'waiting for a subscriber on {what}' if names or len(chosen) == 1
+          else f'waiting for a subscriber on any of {what}', flush=True)
+    while ok() and not met():
+        time.sleep(0.01)
+
+
+#: Longest wait for subscribers to acknowledge the last messages of ``play`` [s].
+ACK_TIMEOUT_S = 5.0
+
+
+def _delivered(pubs: Any) -> None:
+    """
+    Wait until the subscribers acknowledged every message published (at most ACK_TIMEOUT_S).
+
+    DDS sends asynchronously: a writer destroyed right after its last
+    message can lose it. Best-effort publishers return at once.
+    """
+    from rclpy.duration import Duration
+
+    end = time.monotonic() + ACK_TIMEOUT_S
+    for pub in pubs:
+        left = max(0.0, end - time.monotonic())
+        pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 
 
 def _sleep_while(ok: Callable[[], bool], seconds: float, poll_s: float = 0.05) -> None:
@@ -409,51 +479,39 @@ def _sleep_while(ok: Callable[[], bool], seconds: float, poll_s: float = 0.05) -
 
 
 def _play_once(reader: Any, topics: dict[str, str], pubs: dict[str, Any], clock_pub: Any,
-               kit: Any, rate: float, tally: list[int], ok: Any = None) -> int:
+               kit: Any, rate: float, tally: list[int], ok: Callable[[], bool]) -> int:
     """
     Publish the bag once, paced by its receive stamps over ``rate``.
 
     ``/clock`` (when ``clock_pub``) carries the bag time: the first and the
     last message's stamp exactly and, in between, 100 times per wall second
     the time interpolated between messages, never going back. Adds each
-    message published to ``tally[0]`` as it goes (a signal may end the pass)
-    and returns how many this pass published; returns early when ``ok()``
-    turns false.
+    message published to ``tally[0]`` as it goes and returns how many this
+    pass published; returns early, between two messages, when ``ok()``
+    turns false (a stop asked for).
     """
     from ballscrew_thermal.nodes import messages
 
     clock_period_s = 0.01  # wall seconds between /clock messages
     poll_s = 0.05          # longest sleep between two checks of ok()
-    ok = ok if ok is not None else (lambda: True)
     start_wall = time.monotonic()
     first_ns = None
     last_ns = None
     clock = {'ns': -1, 'next': 0.0}  # last /clock published, wall time of the next one
     before = tally[0]
 
-    def publish(pub: Any, data: Any) -> bool:
-        try:
-            pub.publish(data)
-        except Exception:  # publishing on a context that a signal shut down
-            if ok():
-                raise
-            return False
-        return True
-
-    def publish_clock(stamp_ns: int, now: float) -> bool:
+    def publish_clock(stamp_ns: int, now: float) -> None:
         clock['next'] = now + clock_period_s
-        if stamp_ns <= clock['ns']:
-            return True
-        clock['ns'] = stamp_ns
-        return publish(clock_pub, messages.clock_ns(kit, stamp_ns))
+        if stamp_ns > clock['ns']:
+            clock['ns'] = stamp_ns
+            clock_pub.publish(messages.clock_ns(kit, stamp_ns))
 
     def wait_until(wall: float, stamp_ns: int) -> bool:
         while ok():
             now = time.monotonic()
             if clock_pub is not None and first_ns is not None and now >= clock['next']:
                 bag_ns = first_ns + int((now - start_wall) * rate * 1e9)
-                if not publish_clock(min(bag_ns, stamp_ns), now):
-                    return False
+                publish_clock(min(bag_ns, stamp_ns), now)
             remaining = wall - now
             if remaining <= 0.0:
                 return True
@@ -470,10 +528,8 @@ def _play_once(reader: Any, topics: dict[str, str], pubs: dict[str, Any], clock_
         if not wait_until(start_wall + (msg.stamp_ns - first_ns) * 1e-9 / rate, msg.stamp_ns):
             break
         if clock_pub is not None and (last_ns is None or time.monotonic() >= clock['next']):
-            if not publish_clock(msg.stamp_ns, time.monotonic()):
-                break
-        if not publish(pubs[msg.topic], bytes(msg.data)):
-            break
+            publish_clock(msg.stamp_ns, time.monotonic())
+        pubs[msg.topic].publish(bytes(msg.data))
         tally[0] += 1
         last_ns = msg.stamp_ns
     else:

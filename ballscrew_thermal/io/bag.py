@@ -108,6 +108,9 @@ _METADATA = 'metadata.yaml'
 #: Queue depth of the publishers of ``play`` (DDS discovery does not report
 #: history and depth, so a bag never holds them).
 PLAY_DEPTH = 1000
+#: Queue depth of the recorder's subscriptions: what each holds while the
+#: recorder waits for a core (8 s of JointState at the 1200 Hz of a 120x bringup).
+RECORD_DEPTH = 10000
 #: The offer of ``play`` for a topic whose bag holds no usable QoS.
 DEFAULT_PLAY_QOS = Qos(QosHistory.KEEP_LAST, PLAY_DEPTH, QosReliability.RELIABLE,
                        QosDurability.VOLATILE, QosTime(0, 0), QosTime(0, 0),
@@ -186,7 +189,8 @@ def _file_fsync(path: Path) -> None:
 
 
 def _metadata_dict(
-    storage: str, files: Sequence[_FileInfo], topics: Iterable[_TopicMeta]
+    storage: str, files: Sequence[_FileInfo], topics: Iterable[_TopicMeta],
+    custom_data: dict[str, str] | None = None,
 ) -> dict[str, Any]:
     """Build metadata.yaml (rosbag2 version 9) for storage files in time order."""
     counts: dict[str, int] = {}
@@ -232,7 +236,7 @@ def _metadata_dict(
                 }
                 for f in files
             ],
-            'custom_data': None,
+            'custom_data': dict(custom_data) if custom_data else None,
             'ros_distro': 'rosbags',
         },
     }
@@ -330,7 +334,9 @@ class BagWriter:
         self.typestore = typestore if typestore is not None else jazzy_typestore()
         self._topics: dict[str, _TopicMeta] = {}
         self._indexed: dict[str, _TopicMeta] = {}  # topics of the last metadata.yaml
+        self._indexed_custom: dict[str, str] = {}  # and its custom_data
         self._msgdefs: dict[str, str] = {}
+        self._custom: dict[str, str] = {}
         self._files: list[_FileInfo] = []
         self._index = 0
         self._pending: list[tuple[str, int, bytes]] = []
@@ -387,8 +393,8 @@ class BagWriter:
             self._pending = []
         if self.consolidate and len(self._files) > 1:
             self._consolidate()
-        elif self._indexed != self._topics:  # QoS offered after the last split
-            self._write_index(dict(self._topics))
+        elif self._indexed != self._topics or self._custom != self._indexed_custom:
+            self._write_index(dict(self._topics))  # QoS or custom data since the last split
         with contextlib.suppress(OSError):
             (self.path / WRITING_DIR).rmdir()
 
@@ -473,6 +479,18 @@ class BagWriter:
         with self._cond:
             self._topics[topic] = dataclasses.replace(self._registered(topic),
                                                       qos=tuple(offered_qos))
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """
+        Set an entry of the bag's ``custom_data`` (metadata.yaml, rosbag2 version 9).
+
+        Written with the next split and at :meth:`close`; both must be strings.
+        """
+        if not isinstance(key, str) or not isinstance(value, str):
+            msg = f'custom_data entries are strings, got {key!r}: {value!r}.'
+            raise TypeError(msg)
+        with self._cond:
+            self._custom[key] = value
 
     def write(self, topic: str, stamp_ns: int, message: Any) -> None:
         """
@@ -589,9 +607,12 @@ class BagWriter:
 
     def _write_index(self, topics: dict[str, _TopicMeta]) -> None:
         """Rewrite metadata.yaml for the files now in the bag (atomically)."""
-        metadata = _metadata_dict(self.storage, self._files, topics.values())
+        with self._cond:
+            custom = dict(self._custom)
+        metadata = _metadata_dict(self.storage, self._files, topics.values(), custom)
         _write_metadata(self.path, metadata, fsync=self.fsync)
         self._indexed = topics
+        self._indexed_custom = custom
 
     def _compact(self, topics: dict[str, _TopicMeta]) -> None:
         """Merge the trailing run of files of one level once it is merge_every long."""

@@ -19,7 +19,18 @@ Subscribes with ``raw=True`` to the topics asked for (all topics when none
 are given) as soon as they have a publisher in the graph, and writes the
 exact wire bytes with :class:`~ballscrew_thermal.io.bag.BagWriter` (splits
 of ``split_s`` seconds, so a SIGKILL loses at most that much). The receive
-time is the wall clock, as ``ros2 bag record`` does.
+time is the middleware's reception time of each message.
+
+Keeping up: the node is spun by
+:func:`~ballscrew_thermal.nodes.runtime.spin_lean`, which drains every
+ready subscription on each wake-up (rclpy's executor takes one message per
+wait); each subscription holds ``depth`` messages (at 1200 Hz, 10000 are
+8 s) while the process waits for a core; storage I/O happens in the
+writer's own thread. What is lost anyway is counted per topic from the
+publishers' sequence numbers (a topic with one publisher; with several the
+numbers interleave and the topic's loss is reported as not counted), in
+:meth:`Recorder.report`, on ``/diagnostics`` once a second, and in the
+bag's ``custom_data`` (:meth:`Recorder.custom_data`).
 
 QoS, as ``ros2 bag record`` on Jazzy: the subscription adapts to the
 publishers found (best effort if any of them is, ``transient_local`` if all
@@ -34,7 +45,7 @@ from __future__ import annotations
 
 import functools
 import time
-from typing import Any, Iterable
+from typing import Any, Iterable, NamedTuple
 
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -46,16 +57,18 @@ from rosbags.interfaces import (
     Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
 
 from ballscrew_thermal.core.errors import BagError
-from ballscrew_thermal.io.bag import BagWriter, qos_time_ns
+from ballscrew_thermal.io.bag import BagWriter, qos_time_ns, RECORD_DEPTH
+from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.messages import rclpy_type
+from ballscrew_thermal.nodes.twin import DiagStatus, missed, OK, WARN
 
-DEPTH = 1000
 DISCOVERY_PERIOD_S = 0.2
+DIAGNOSTICS_PERIOD_S = 1.0
 #: Graph topics never recorded unless named.
 SKIPPED = ('/rosout', '/parameter_events')
 
 
-def subscription_qos(infos: Iterable[Any]) -> QoSProfile:
+def subscription_qos(infos: Iterable[Any], depth: int = RECORD_DEPTH) -> QoSProfile:
     """Return a QoS matching every publisher: best effort if any is, latched if all are."""
     infos = list(infos)
     best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
@@ -63,7 +76,7 @@ def subscription_qos(infos: Iterable[Any]) -> QoSProfile:
     latched = bool(infos) and all(
         i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
     return QoSProfile(
-        depth=DEPTH,
+        depth=depth,
         reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
@@ -136,20 +149,45 @@ def rclpy_qos(qos: Qos) -> QoSProfile:
         raise ValueError(msg) from None
 
 
+class TopicTally(NamedTuple):
+    """What the recorder did with one topic."""
+
+    topic: str
+    recorded: int
+    lost: int | None       #: None: not counted (several publishers)
+    publishers: int        #: most publishers the topic had at a time
+
+
 class Recorder(Node):
-    """Records topics raw into a :class:`BagWriter` that the caller opened."""
+    """
+    Records topics raw into a :class:`BagWriter` that the caller opened.
+
+    Spin it with :func:`~ballscrew_thermal.nodes.runtime.spin_lean`
+    (``LEAN_SPIN``); ``depth`` is each subscription's queue depth.
+    """
+
+    LEAN_SPIN = True
 
     def __init__(self, writer: BagWriter, topics: Iterable[str] | None = None,
-                 node_name: str = 'recorder', **kwargs: Any) -> None:
+                 node_name: str = 'recorder', *, depth: int = RECORD_DEPTH,
+                 **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self.writer = writer
         self.wanted = None if topics is None else set(topics)
+        self.depth = int(depth)
         self.counts: dict[str, int] = {}
+        self.lost: dict[str, int] = {}
+        self._last_sequence: dict[str, int | None] = {}
         self._subscription_qos: dict[str, QoSProfile] = {}
         self._publisher_gids: dict[str, set[bytes]] = {}
+        self._most: dict[str, int] = {}  # most publishers a topic had at a time
         self._refused: set[str] = set()
-        self.create_timer(DISCOVERY_PERIOD_S, self.discover,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._kit = messages.rclpy_kit()
+        self._diagnostics = self.create_publisher(
+            rclpy_type(messages.DIAGNOSTIC_ARRAY), '/diagnostics', 10)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(DISCOVERY_PERIOD_S, self.discover, clock=steady)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self.publish_diagnostics, clock=steady)
         self.discover()
 
     def discover(self) -> None:
@@ -177,10 +215,12 @@ class Recorder(Node):
                 self._refused.add(topic)
                 self.get_logger().warning(f'not recording {topic} ({msgtype}): {err}')
                 continue
-            qos = subscription_qos(infos)
+            qos = subscription_qos(infos, self.depth)
             self.counts[topic] = 0
+            self.lost[topic] = 0
+            self._last_sequence[topic] = None
             self._subscription_qos[topic] = qos
-            self._publisher_gids[topic] = {bytes(i.endpoint_gid) for i in infos}
+            self._note_publishers(topic, {bytes(i.endpoint_gid) for i in infos})
             self.create_subscription(cls, topic, functools.partial(self._on_message, topic),
                                      qos, raw=True)
             self.get_logger().info(
@@ -192,7 +232,7 @@ class Recorder(Node):
         infos = self.get_publishers_info_by_topic(topic)
         current = {bytes(i.endpoint_gid): i for i in infos}
         new = [info for gid, info in current.items() if gid not in self._publisher_gids[topic]]
-        self._publisher_gids[topic] = set(current)
+        self._note_publishers(topic, set(current))
         known = self.writer.offered_qos(topic)
         offered = list(known)
         subscribed = self._subscription_qos[topic]
@@ -210,6 +250,50 @@ class Recorder(Node):
         if len(offered) > len(known):
             self.writer.set_offered_qos(topic, offered)
 
-    def _on_message(self, topic: str, data: bytes) -> None:
-        self.writer.write(topic, time.time_ns(), data)
+    def _note_publishers(self, topic: str, gids: set[bytes]) -> None:
+        self._publisher_gids[topic] = gids
+        self._most[topic] = max(len(gids), self._most.get(topic, 0))
+
+    def _on_message(self, topic: str, data: bytes, info: dict[str, Any]) -> None:
+        self.writer.write(topic, info.get('received_timestamp') or time.time_ns(), data)
         self.counts[topic] += 1
+        sequence = info.get('publication_sequence_number')
+        self.lost[topic] += missed(self._last_sequence[topic], sequence)
+        self._last_sequence[topic] = sequence
+
+    def report(self) -> list[TopicTally]:
+        """Per topic: recorded, lost on the way (None: not counted), most publishers at once."""
+        return [TopicTally(topic, count, None if self._most[topic] > 1 else self.lost[topic],
+                           self._most[topic])
+                for topic, count in sorted(self.counts.items())]
+
+    def custom_data(self) -> dict[str, str]:
+        """Return the bag's ``custom_data`` entries: totals and per-topic losses."""
+        tallies = self.report()
+        lost = {t.topic: t.lost for t in tallies if t.lost}
+        return {
+            'recorder.recorded': str(sum(t.recorded for t in tallies)),
+            'recorder.lost': str(sum(lost.values())),
+            'recorder.lost_by_topic': ', '.join(f'{k}: {v}' for k, v in lost.items()),
+            'recorder.not_counted': ', '.join(t.topic for t in tallies if t.lost is None),
+        }
+
+    def statuses(self) -> list[DiagStatus]:
+        """Return the ``/diagnostics`` status: WARN once any message was lost."""
+        tallies = self.report()
+        lost = sum(t.lost or 0 for t in tallies)
+        recorded = sum(t.recorded for t in tallies)
+        level, text = (WARN, f'{lost} messages lost of {recorded + lost}') if lost else \
+            (OK, f'{recorded} messages recorded, none lost')
+        values = [('bag', str(self.writer.path)), ('recorded', str(recorded)),
+                  ('lost', str(lost))]
+        for t in tallies:
+            values.append((f'{t.topic} recorded', str(t.recorded)))
+            values.append((f'{t.topic} lost', 'not counted' if t.lost is None else str(t.lost)))
+        return [DiagStatus(level, f'{self.get_name()}: recording', text, tuple(values))]
+
+    def publish_diagnostics(self) -> None:
+        """Publish :meth:`statuses` on ``/diagnostics``."""
+        now = self.get_clock().now().nanoseconds * 1e-9
+        self._diagnostics.publish(messages.diagnostic_array(self._kit, now, self.statuses(),
+                                                            hardware_id='recorder'))

@@ -86,7 +86,10 @@ class ThermalModel(Node):
         self.kit = messages.rclpy_kit()
         self._pubs: dict[str, Any] = {}
         for topic, typename in messages.output_topics(p, predicted_sensors()).items():
-            qos = LATCHED if topic == p.topic('cell_positions') else 10
+            # the offset goes out with every JointState: as deep a history as the input's,
+            # so that a reliable subscriber (a recorder) that missed some gets them again
+            qos = LATCHED if topic == p.topic('cell_positions') else \
+                INPUT_DEPTH if topic == p.topic('offset') else 10
             self._pubs[topic] = self.create_publisher(
                 messages.rclpy_type(typename), topic, qos, event_callbacks=QUIET_PUB)
         self._offset_pub = self._pubs[p.topic('offset')]

@@ -257,6 +257,19 @@ class DiagStatus(NamedTuple):
     values: tuple[tuple[str, str], ...]
 
 
+def missed(last: int | None, sequence: int | None) -> int:
+    """
+    Messages missing between two publication sequence numbers of one publisher.
+
+    0 when either is unknown (None, or 0: the middleware does not number) or
+    when ``sequence`` is not after ``last`` (a restarted publisher): the
+    count restarts rather than guesses.
+    """
+    if last is None or sequence is None or last <= 0 or sequence <= last:
+        return 0
+    return sequence - last - 1
+
+
 @dataclass
 class OutputHealth:
     """What the guard did to one controller-facing output (offset or compensation)."""
@@ -592,9 +605,10 @@ class Twin:
             return
         health = self.inputs[name]
         last = health.last_sequence
-        if last is not None and sequence > last + 1:
-            health.lost += sequence - last - 1
-            self._log('warn', f'{name}/lost', f'{name}: {sequence - last - 1} messages lost '
+        gap = missed(last, sequence)
+        if gap:
+            health.lost += gap
+            self._log('warn', f'{name}/lost', f'{name}: {gap} messages lost '
                       f'(sequence {last} -> {sequence}); {health.lost} in all')
         health.last_sequence = sequence
 

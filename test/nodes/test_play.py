@@ -240,13 +240,14 @@ def test_loop_plays_again_until_stopped(tmp_path, listener, sig):
         proc.send_signal(sig)
     code, out, err = finish(proc, 10.0)
     assert code == 0, err
-    assert 'Traceback' not in err
+    assert err == ''
     assert '(stopped)' in out
+    count = played(out)  # exact: a signal ends play between two messages
+    assert listener.wait(lambda: len(listener.received(DATA)) >= count, 5.0)
     got = [m.data for _, m in listener.received(DATA)]
-    print(f'received {len(got)}, play reports {played(out)}')
-    assert len(got) >= 2 * 5
-    assert got[:15] == [0.0, 1.0, 2.0, 3.0, 4.0] * 3
-    assert played(out) >= len(got)  # the last ones may die with the publisher
+    print(f'received {len(got)}, play reports {count}')
+    assert count >= 15
+    assert got == ([0.0, 1.0, 2.0, 3.0, 4.0] * (count // 5 + 1))[:count]
 
 
 @pytest.mark.parametrize('recorded', [True, False], ids=['latched_qos', 'no_qos'])

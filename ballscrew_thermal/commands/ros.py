@@ -336,6 +336,7 @@ def cmd_record(args: argparse.Namespace) -> int:
                 spin_lean(node, stopped=stop)
             except ExternalShutdownException:
                 pass
+            node.drain()  # what arrived before the stop is recorded too
         finally:
             if node is not None:
                 for key, value in node.custom_data().items():
@@ -374,7 +375,7 @@ def cmd_play(args: argparse.Namespace) -> int:
     from ballscrew_thermal.io.bag import BagReader, playback_qos
     from ballscrew_thermal.nodes import messages
     from ballscrew_thermal.nodes.recorder import rclpy_qos
-    from ballscrew_thermal.nodes.runtime import init_ros, StopSignals
+    from ballscrew_thermal.nodes.runtime import init_ros, StopSignals, wait_for_acks
 
     reader = BagReader(args.bag)
     topics = reader.topics if not args.topics else {
@@ -425,7 +426,7 @@ def cmd_play(args: argparse.Namespace) -> int:
                 passed = _play_once(reader, topics, pubs, clock_pub, kit, args.rate, count, ok)
                 if not args.loop or not passed:  # an empty bag is not looped over
                     break
-            _delivered(every.values())
+            wait_for_acks(every.values())
             print(f'played {count[0]} messages from {args.bag}'
                   + ('' if not stop() else ' (stopped)'), flush=True)
         finally:
@@ -450,25 +451,6 @@ def _wait_for_subscribers(pubs: dict[str, Any], names: Sequence[str],
           else f'waiting for a subscriber on any of {what}', flush=True)
     while ok() and not met():
         time.sleep(0.01)
-
-
-#: Longest wait for subscribers to acknowledge the last messages of ``play`` [s].
-ACK_TIMEOUT_S = 5.0
-
-
-def _delivered(pubs: Any) -> None:
-    """
-    Wait until the subscribers acknowledged every message published (at most ACK_TIMEOUT_S).
-
-    DDS sends asynchronously: a writer destroyed right after its last
-    message can lose it. Best-effort publishers return at once.
-    """
-    from rclpy.duration import Duration
-
-    end = time.monotonic() + ACK_TIMEOUT_S
-    for pub in pubs:
-        left = max(0.0, end - time.monotonic())
-        pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 
 
 def _sleep_while(ok: Callable[[], bool], seconds: float, poll_s: float = 0.05) -> None:

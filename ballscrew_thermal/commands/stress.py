@@ -18,7 +18,9 @@ The ``stress`` subcommand: the reliability figures of the README, measured.
 ``ballscrew-thermal stress --bad-input-table`` prints the table of every
 malformed input tried and what it got (:mod:`ballscrew_thermal.nodes.badinput`);
 ``--load`` runs thermal_model under JointState at 1 kHz and 8 temperatures
-at 10 Hz (:func:`ballscrew_thermal.nodes.bench.run_bench`); ``--faults``
+at 10 Hz (:func:`ballscrew_thermal.nodes.bench.run_bench`); ``--record-load``
+runs ``bringup --record`` beside busy-loop processes
+(:func:`ballscrew_thermal.nodes.faults.run_recorder_load`); ``--faults``
 runs the fault scenarios of :mod:`ballscrew_thermal.nodes.faults` at their
 real durations. Each prints its figures as ``key: value`` lines.
 """
@@ -44,6 +46,14 @@ def register(subparsers: Any) -> None:
     p.add_argument('--joint-rate', type=positive_float, default=1000.0, help='Hz (1000)')
     p.add_argument('--temperature-rate', type=positive_float, default=10.0,
                    help='Hz per sensor, 8 sensors (10)')
+    p.add_argument('--record-load', type=positive_float, metavar='S',
+                   help='simulated seconds of condition 2 through bringup --record at '
+                        '--record-time-scale while --hogs processes keep cores busy; '
+                        'e.g. 10800 (the whole condition, 90 s at 120x)')
+    p.add_argument('--record-time-scale', type=positive_float, default=120.0,
+                   help='simulated seconds per wall second of --record-load (120)')
+    p.add_argument('--hogs', type=int, default=2, metavar='N',
+                   help='busy-loop processes running beside --record-load (2: both cores)')
     p.add_argument('--faults', action='store_true',
                    help='run the fault scenarios (silent sensor, kills, full disk)')
     p.add_argument('--silence', type=positive_float, default=300.0, metavar='S',
@@ -61,7 +71,7 @@ def _print(title: str, figures: dict[str, Any]) -> None:
 
 def cmd_stress(args: argparse.Namespace) -> int:
     """Run what was asked; print the figures; 1 if a scenario's checks failed."""
-    if not (args.bad_input_table or args.load or args.faults):
+    if not (args.bad_input_table or args.load or args.faults or args.record_load):
         args.bad_input_table = True
     ok = True
     if args.bad_input_table:
@@ -70,7 +80,7 @@ def cmd_stress(args: argparse.Namespace) -> int:
         rows = run_bad_inputs()
         print(markdown_table(rows))
         ok &= all(row.clear and row.kept and row.outcome != 'crashed' for row in rows)
-    if args.load or args.faults:
+    if args.load or args.faults or args.record_load:
         ok &= _run_nodes(args)
     return 0 if ok else 1
 
@@ -88,6 +98,14 @@ def _run_nodes(args: argparse.Namespace) -> bool:
         _print(f'load: JointState {args.joint_rate:g} Hz, 8 temperatures '
                f'{args.temperature_rate:g} Hz, {args.load:g} s',
                run_bench(args.load, args.joint_rate, args.temperature_rate))
+    if args.record_load:
+        with tempfile.TemporaryDirectory(prefix='stress-') as workdir:
+            figures = faults.run_recorder_load(Path(workdir), duration_s=args.record_load,
+                                               time_scale=args.record_time_scale,
+                                               hogs=args.hogs)
+        _print(f'recorder: bringup --record, {args.record_load:g} s of condition 2 at '
+               f'{args.record_time_scale:g}x, {args.hogs} CPU hogs', figures)
+        ok &= not figures['failed']
     if args.faults:
         scenarios = [
             (f'inputs: sensor silent {args.silence:g} s, all sensors gone, JointState gone '

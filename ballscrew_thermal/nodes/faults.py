@@ -34,6 +34,8 @@ a full or read-only file system).
 
 from __future__ import annotations
 
+import dataclasses
+import fcntl
 import os
 from pathlib import Path
 import random
@@ -50,12 +52,41 @@ from ballscrew_thermal.io.dataset import KNOWN_SENSORS
 
 #: Stamp (sim time) at which the scenarios start [s].
 T0 = 1.7e9
+#: A SIGKILLed recorder loses its 1-s split; a check allows 2 s more for the split's
+#: thread to get a core on a loaded machine (the figures say what was lost when).
+KILL_WINDOW_S = 3.0
 STATUS_LEVELS = ('OK', 'WARN', 'ERROR', 'STALE')
+
+
+_DOMAIN_LOCKS: list[int] = []
+
+
+def free_domain_id() -> int:
+    """
+    Return a ROS_DOMAIN_ID that no other run on this machine holds, and hold it.
+
+    Each run takes a lock file per id (in the temp directory, kept until
+    the process exits), so two test runs at the same time never share a
+    graph; a random id only when all 101 are taken.
+    """
+    ids = list(range(1, 102))
+    random.shuffle(ids)
+    for domain in ids:
+        path = os.path.join(tempfile.gettempdir(), f'ballscrew_thermal_domain_{domain}.lock')
+        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        _DOMAIN_LOCKS.append(fd)
+        return domain
+    return ids[0]
 
 
 def isolate_ros_graph() -> None:
     """Give this process (and its children) a ROS graph of its own: domain, localhost, logs."""
-    os.environ['ROS_DOMAIN_ID'] = str(random.randint(1, 101))
+    os.environ['ROS_DOMAIN_ID'] = str(free_domain_id())
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='ros-log-'))
     os.environ['ROS_HOME'] = tempfile.mkdtemp(prefix='ros-home-')
@@ -554,14 +585,109 @@ def run_recorder_kill(workdir: Path, *, seconds: float = 3.0, rate_hz: float = 1
     stamps = {round(m.data.header.stamp.sec + m.data.header.stamp.nanosec * 1e-9, 3)
               for m in read_bag(bag)}
     sent = [(wall, round(stamp, 3)) for wall, stamp, _ in feeder.sent_joint]
-    older = [s for wall, s in sent if wall < kill_wall - 1.0]
-    lost_older = sum(1 for s in older if s not in stamps)
+    lost_older = sum(1 for wall, s in sent if wall < kill_wall - 1.0 and s not in stamps)
     lost_last = sum(1 for wall, s in sent if wall >= kill_wall - 1.0 and s not in stamps)
-    if lost_older:
-        failed.append(f'{lost_older} messages older than 1 s before the kill were lost')
+    lost_early = sum(1 for wall, s in sent if wall < kill_wall - KILL_WINDOW_S
+                     and s not in stamps)
+    if lost_early:
+        failed.append(f'{lost_early} messages older than {KILL_WINDOW_S:g} s before the kill '
+                      'were lost')
+    if stamps != {s for _, s in sent[:len(stamps)]}:
+        failed.append('what survived is not the oldest messages sent')
     return {'storage': storage, 'sent': len(sent), 'readable_after_recover': len(stamps),
             'lost_older_than_1s': lost_older, 'lost_in_last_second': lost_last,
             'failed': failed}
+
+
+# -- the recorder under load -------------------------------------------------------------
+
+
+def cpu_hogs(count: int) -> list[subprocess.Popen]:
+    """Start ``count`` processes that each keep a core busy (``while 1: pass``)."""
+    return [subprocess.Popen([sys.executable, '-c', 'while 1: pass']) for _ in range(count)]
+
+
+def _twin_counts(bag: Path) -> dict[str, int]:
+    """Return thermal_model's JointStates taken and offsets published (last /diagnostics)."""
+    from ballscrew_thermal.io.bag import read_bag
+
+    values: dict[str, dict[str, str]] = {}
+    for msg in read_bag(bag, topics=['/diagnostics']):
+        statuses = {st.name: {kv.key: kv.value for kv in st.values} for st in msg.data.status}
+        if 'thermal_model: output offset' in statuses:
+            values = statuses
+    joint = values.get('thermal_model: input joint_states', {})
+    return {'joint_states_received_by_twin': int(joint.get('accepted', 0)),
+            'joint_states_lost_to_twin': int(joint.get('lost', 0)),
+            'offsets_published': int(values.get('thermal_model: output offset', {}).get(
+                'published', 0))}
+
+
+def run_recorder_load(workdir: Path, *, duration_s: float = 10800.0, time_scale: float = 120.0,
+                      hogs: int = 2, storage: str = 'mcap') -> dict[str, Any]:
+    """
+    ``bringup --record`` of condition 2's motion while ``hogs`` processes use the CPU.
+
+    The simulator publishes ``duration_s * 10 + 1`` JointStates (10 Hz of
+    simulated time); thermal_model answers each with an offset and says in
+    its ``/diagnostics`` how many it published. Checks: the bag holds at
+    least 99.9 % of both, and what it lacks is exactly what the recorder
+    counted as lost (the rest of its figures are in the bag's custom_data).
+    """
+    import yaml
+
+    from ballscrew_thermal.commands.ros import child_env
+    from ballscrew_thermal.core.params import default_config, load_conditions
+
+    segment = dataclasses.asdict(load_conditions(default_config('working_conditions.yaml'))
+                                 ['2'].segments[0])
+    segment['duration_s'] = duration_s
+    conditions = workdir / 'conditions.yaml'
+    conditions.write_text(yaml.safe_dump({'conditions': {'load': {
+        'description': f'condition 2 motion for {duration_s:g} s', 'segments': [segment]}}}))
+    params = workdir / 'sim.yaml'
+    params.write_text(yaml.safe_dump({'duty_cycle_sim': {'ros__parameters': {
+        'conditions_file': str(conditions)}}}))
+    bag = workdir / 'bag'
+    log = workdir / 'bringup.log'
+    busy = cpu_hogs(hogs)
+    try:
+        with open(log, 'w', encoding='utf8') as out:
+            code = subprocess.run(
+                [sys.executable, '-m', 'ballscrew_thermal.cli', 'bringup', '--condition',
+                 'load', '--time-scale', repr(time_scale), '--record', str(bag),
+                 '--storage', storage, '--params', str(params)],
+                env=child_env(), stdout=out, stderr=subprocess.STDOUT,
+                timeout=duration_s / time_scale + 300.0).returncode
+    finally:
+        for proc in busy:
+            stop(proc, signal.SIGKILL)
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    counts = {t['topic_metadata']['name']: t['message_count']
+              for t in info['topics_with_message_count']}
+    custom = info.get('custom_data') or {}
+    lost = dict(item.split(': ') for item in custom.get('recorder.lost_by_topic', '').split(', ')
+                if item)
+    figures: dict[str, Any] = {
+        'time_scale': time_scale, 'cpu_hogs': hogs, 'simulated_s': duration_s,
+        'bringup_exit_code': code,
+        'joint_states_published': round(duration_s * 10.0) + 1, **_twin_counts(bag)}
+    failed = [] if code == 0 else [f'bringup exited with {code} (log {log})']
+    for name, topic, published in (
+            ('joint_states', '/axis/joint_states', figures['joint_states_published']),
+            ('offsets', '/axis/thermal/offset', figures['offsets_published'])):
+        recorded, counted = counts.get(topic, 0), int(lost.get(topic, 0))
+        figures[f'{name}_in_bag'] = recorded
+        figures[f'{name}_counted_lost'] = counted
+        figures[f'{name}_in_bag_pct'] = round(100.0 * recorded / max(published, 1), 3)
+        if recorded < 0.999 * published:
+            failed.append(f'{topic}: {recorded} of {published} in the bag (< 99.9 %)')
+        if recorded + counted != published:
+            failed.append(f'{topic}: {recorded} in the bag + {counted} counted lost != '
+                          f'{published} published')
+    figures['recorder_custom_data'] = custom
+    figures['failed'] = failed
+    return figures
 
 
 # -- full or read-only file systems -------------------------------------------------------

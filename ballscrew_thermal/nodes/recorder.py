@@ -261,6 +261,16 @@ class Recorder(Node):
         self.lost[topic] += missed(self._last_sequence[topic], sequence)
         self._last_sequence[topic] = sequence
 
+    def drain(self) -> int:
+        """Record every message already queued (when stopping); return how many."""
+        count = 0
+        for sub in self.subscriptions:
+            with sub.handle:
+                while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                    sub.callback(*taken)
+                    count += 1
+        return count
+
     def report(self) -> list[TopicTally]:
         """Per topic: recorded, lost on the way (None: not counted), most publishers at once."""
         return [TopicTally(topic, count, None if self._most[topic] > 1 else self.lost[topic],

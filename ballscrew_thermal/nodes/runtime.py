@@ -39,10 +39,11 @@ import signal
 import sys
 import threading
 import time
-from typing import Any, Callable, Collection, NamedTuple, Sequence
+from typing import Any, Callable, Collection, Iterable, NamedTuple, Sequence
 
 import rclpy
 from rclpy.clock import ClockType
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerGuardCondition, SignalHandlerOptions
@@ -99,6 +100,23 @@ class StopSignals:
         return self.event.is_set()
 
 
+#: Longest wait at shutdown for subscribers to acknowledge the last messages [s].
+ACK_TIMEOUT_S = 5.0
+
+
+def wait_for_acks(publishers: Iterable[Any], timeout_s: float = ACK_TIMEOUT_S) -> None:
+    """
+    Wait until reliable subscribers acknowledged every message (at most ``timeout_s`` in all).
+
+    DDS sends asynchronously: a writer destroyed right after its last
+    message can lose it. Best-effort publishers return at once.
+    """
+    end = time.monotonic() + timeout_s
+    for pub in publishers:
+        left = max(0.0, end - time.monotonic())
+        pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+
+
 def init_ros(args: Sequence[str] | None = None, **kwargs: Any) -> None:
     """``rclpy.init`` without rclpy's signal handlers (see :class:`StopSignals`)."""
     rclpy.init(args=list(args) if args is not None else None,
@@ -153,6 +171,7 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
                 close = getattr(node, 'close', None)
                 if close is not None:
                     close()
+                wait_for_acks(node.publishers)
                 node.destroy_node()
             executor.shutdown()
             rclpy.try_shutdown()

@@ -193,7 +193,8 @@ class ThermalModel(Node):
             self.get_logger().debug(f'checkpoint of stamp {ckpt.time_s:.3f} s written')
 
     def close(self) -> None:
-        """Save the final checkpoint (called before destroy_node)."""
+        """Save the final checkpoint, publish the final counts (called before destroy_node)."""
+        self.publish_diagnostics()
         self.save_checkpoint()
         if self.twin.started and not self.twin.checkpoint_error:
             self.get_logger().info(f'checkpoint written to {self.twin.checkpoint_path}')

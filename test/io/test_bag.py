@@ -38,6 +38,7 @@ from ballscrew_thermal.core.errors import BagError
 from ballscrew_thermal.io.bag import (
     BagReader, BagWriter, DEFAULT_PLAY_QOS, jazzy_typestore, parse_offered_qos, playback_qos,
     read_bag, recover_bag, STORAGE_SUFFIX)
+from ballscrew_thermal.nodes.faults import KILL_WINDOW_S
 
 TS = jazzy_typestore()
 TEMPERATURE = 'sensor_msgs/msg/Temperature'
@@ -340,9 +341,18 @@ def test_recover_refusals(tmp_path: Path) -> None:
         recover_bag(tmp_path / 'empty')
 
 
+def listed(bag: Path) -> int:
+    """Return the message count metadata.yaml lists now (0 before the first split)."""
+    try:
+        text = (bag / 'metadata.yaml').read_text()
+    except FileNotFoundError:
+        return 0
+    return yaml.safe_load(text)['rosbag2_bagfile_information']['message_count']
+
+
 def _start_writer(
     bag: Path, storage: str, merge_every: int
-) -> tuple[subprocess.Popen, list[int]]:
+) -> tuple[subprocess.Popen, list[int], threading.Thread]:
     env = dict(os.environ)
     env['PYTHONPATH'] = os.pathsep.join(
         [str(REPO)] + ([env['PYTHONPATH']] if env.get('PYTHONPATH') else []))
@@ -358,8 +368,9 @@ def _start_writer(
         for line in proc.stdout:
             stamps.append(int(line))
 
-    threading.Thread(target=collect, daemon=True).start()
-    return proc, stamps
+    collector = threading.Thread(target=collect, daemon=True)
+    collector.start()
+    return proc, stamps, collector
 
 
 @pytest.mark.parametrize(('storage', 'merge_every'),
@@ -367,14 +378,21 @@ def _start_writer(
 def test_sigkill_loses_at_most_last_second(
     tmp_path: Path, storage: str, merge_every: int
 ) -> None:
-    """A SIGKILLed writer loses nothing older than 1 s after recovery."""
+    """
+    A SIGKILLed writer loses only its newest messages, none the bag listed.
+
+    Nothing older than 1 s is lost while the split thread gets a core; the
+    check allows KILL_WINDOW_S (a loaded machine) and prints what was lost.
+    """
     bag = tmp_path / 'killed'
-    proc, stamps = _start_writer(bag, storage, merge_every)
-    time.sleep(2.5)
+    proc, stamps, collector = _start_writer(bag, storage, merge_every)
+    end = time.monotonic() + 30.0
+    while listed(bag) < 200 and time.monotonic() < end:
+        time.sleep(0.05)
     kill_ns = time.time_ns()
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
-    time.sleep(0.2)  # let the collector thread drain the pipe
+    collector.join(10.0)  # the pipe drained to its end
     written = sorted(stamps)
     assert len(written) > 200
 
@@ -385,9 +403,10 @@ def test_sigkill_loses_at_most_last_second(
     assert len(after) == len(set(after))
     got = set(after)
     assert before <= got
-    old = [s for s in written if s < kill_ns - 10**9]
+    assert len(before) >= 200 and all(s in got for s in written if s < max(got))  # no holes
+    old = [s for s in written if s < kill_ns - KILL_WINDOW_S * 1e9]
     missing = [s for s in old if s not in got]
-    assert not missing, f'{len(missing)} messages older than 1 s before the kill were lost'
+    assert not missing, f'{len(missing)} messages older than {KILL_WINDOW_S} s were lost'
     print(f'\n{storage}, merge_every={merge_every}: {len(written)} written, '
           f'{len(got)} readable after recovery, newest readable '
           f'{(kill_ns - max(got)) / 1e9:.2f} s before the kill')

@@ -16,11 +16,6 @@
 
 from __future__ import annotations
 
-import os
-import random
-import tempfile
+from ballscrew_thermal.nodes.faults import isolate_ros_graph
 
-os.environ['ROS_DOMAIN_ID'] = str(random.randint(1, 101))
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='ros-log-'))
-os.environ['ROS_HOME'] = tempfile.mkdtemp(prefix='ros-home-')
+isolate_ros_graph()

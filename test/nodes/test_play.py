@@ -22,7 +22,9 @@ timestamps what arrives. Each test run has its own ROS_DOMAIN_ID
 (conftest.py). Tolerances are wide enough for a loaded 2-core machine and
 still tell the measured behaviour from the broken one (``--rate`` ignored,
 ``/clock`` only at messages, a traceback on SIGINT, a volatile re-offer of a
-latched topic).
+latched topic). Pacing is judged on the publisher's own send times (the
+DDS source timestamp): play never sends early, whatever the load; a late
+send only delays, so the upper bounds sit halfway to the broken behaviour.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from typing import Any
 
 import pytest
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosbags.interfaces import (
@@ -101,6 +104,7 @@ class Listener:
         self.executor.add_node(self.node)
         self.lock = threading.RLock()  # callbacks run under it
         self.got: dict[str, list[tuple[float, Any]]] = {}
+        self.sent: dict[str, list[int]] = {}  # source timestamps [ns]
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -109,10 +113,12 @@ class Listener:
         """Collect ``(monotonic arrival, message)`` of a topic under ``key`` (the topic)."""
         key = key or topic
         self.got.setdefault(key, [])
+        self.sent.setdefault(key, [])
 
-        def callback(msg: Any) -> None:
+        def callback(msg: Any, info: dict[str, Any]) -> None:
             with self.lock:
                 self.got[key].append((time.monotonic(), msg))
+                self.sent[key].append(info['source_timestamp'])
 
         with self.lock:
             self.node.create_subscription(cls, topic, callback, qos)
@@ -196,14 +202,12 @@ def test_rate_scales_the_timing(tmp_path, listener):
     assert listener.wait(lambda: len(listener.received(DATA)) >= 21, 5.0)
     got = listener.received(DATA)
     assert [m.data for _, m in got] == [float(k) for k in range(21)]
-    arrivals = [t for t, _ in got]
-    gaps = [b - a for a, b in zip(arrivals, arrivals[1:])]
-    median_gap = statistics.median(gaps)
-    total = arrivals[-1] - arrivals[0]
-    print(f'median gap {median_gap * 1e3:.1f} ms (expected 50), total {total:.3f} s '
-          '(expected 1.000)')
-    assert median_gap == pytest.approx(0.05, rel=0.4)
-    assert total == pytest.approx(1.0, abs=0.25)
+    sent = [(ns - listener.sent[DATA][0]) * 1e-9 for ns in listener.sent[DATA]]
+    gaps = [b - a for a, b in zip(sent, sent[1:])]
+    print(f'median gap {statistics.median(gaps) * 1e3:.1f} ms (expected 50), total '
+          f'{sent[-1]:.3f} s (expected 1.000)')
+    assert all(t >= 0.05 * k - 0.002 for k, t in enumerate(sent)), 'sent early'
+    assert sent[-1] < 1.5  # --rate ignored: 2.0 s
 
 
 def test_clock_carries_the_bag_time(tmp_path, listener):
@@ -212,18 +216,20 @@ def test_clock_carries_the_bag_time(tmp_path, listener):
     stamps = write_bag(bag, 11, 0.1)
     listener.subscribe('/clock', Clock, 100)
     listener.subscribe(DATA, Float64)
-    code, out, err = finish(start_play(bag, '--clock'))
+    code, out, err = finish(start_play(bag, '--clock'))  # after the acknowledgements
     assert code == 0, err
-    assert listener.wait(lambda: len(listener.received(DATA)) >= 11, 5.0)
-    time.sleep(0.2)
+    assert len(listener.received(DATA)) == 11
     clocks = [m.clock.sec * 10**9 + m.clock.nanosec for _, m in listener.received('/clock')]
     print(f'{len(clocks)} /clock messages, first {(clocks[0] - stamps[0]) * 1e-6:+.3f} ms, '
           f'last {(clocks[-1] - stamps[-1]) * 1e-6:+.3f} ms from the bag stamps')
     assert all(b > a for a, b in zip(clocks, clocks[1:])), 'the clock went back or stood'
     assert abs(clocks[0] - stamps[0]) <= 10**7
     assert abs(clocks[-1] - stamps[-1]) <= 10**7
-    # 1 s of bag at 100 Hz: far more than the 11 message stamps, fewer than 2 per 10 ms
-    assert 40 <= len(clocks) <= 200
+    # 1 s of bag at 100 Hz: between the message stamps too, never more than one per 10 ms
+    between = [c for c in clocks if c not in stamps]
+    sent = listener.sent['/clock']
+    assert len(between) >= 20
+    assert len(clocks) <= (sent[-1] - sent[0]) / 10**7 + 12
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
@@ -263,10 +269,9 @@ def test_latched_topic_reaches_a_late_subscriber(tmp_path, listener, recorded):
         assert listener.wait(lambda: len(listener.received(DATA)) >= 10, 15.0)
         listener.subscribe(LATCHED, Float64, QoSProfile(
             depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        listener.wait(lambda: listener.received(LATCHED), 1.5)
-        late = [m.data for _, m in listener.received(LATCHED)]
     finally:
-        code, out, err = finish(proc)
+        code, out, err = finish(proc)  # play ends once its subscribers acknowledged
+    late = [m.data for _, m in listener.received(LATCHED)]
     assert code == 0, err
     print(f'late transient_local subscriber got {late}')
     assert [m.data for _, m in listener.received('early')] == [LATCHED_VALUE]
@@ -293,11 +298,10 @@ def test_record_stores_the_publishers_qos(tmp_path):
         try:
             assert src.wait(lambda: latched.get_subscription_count() > 0
                             and data.get_subscription_count() > 0, 20.0)
-            time.sleep(0.2)
             for k in range(15):
                 data.publish(Float64(data=float(k)))
-                time.sleep(0.02)
-            time.sleep(0.2)
+            # in the recorder's queue once acknowledged; record takes its queue before it stops
+            assert data.wait_for_all_acked(Duration(seconds=20))
         finally:
             rec.send_signal(signal.SIGINT)
             out, _ = rec.communicate(timeout=20.0)
@@ -359,7 +363,6 @@ def test_bad_qos_in_metadata_is_a_clear_error(tmp_path, capsys, edit, expected):
 
 def test_recorder_adds_the_qos_of_later_publishers(tmp_path, capfd):
     """A publisher appearing later adds its profile; an incompatible one is reported."""
-    from rclpy.duration import Duration
     from rclpy.qos import ReliabilityPolicy
 
     from ballscrew_thermal.nodes.recorder import Recorder

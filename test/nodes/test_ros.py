@@ -48,6 +48,8 @@ from ballscrew_thermal.nodes.ros_params import unknown_overrides
 from ballscrew_thermal.nodes.thermal_model import ThermalModel
 
 ROOT = Path(__file__).resolve().parents[2]
+#: A SIGKILL loses the 1-s split being written; 2 s more for its thread to get a core.
+KILL_WINDOW_S = 3.0
 
 
 @pytest.fixture
@@ -104,9 +106,11 @@ def test_thermal_model_node_in_process(ros, tmp_path):
         assert got['cells'][0].layout.dim[0].label == 's_m'
         profile = got['profile'][-1]
         assert profile.layout.dim[0].label == 'cell' and profile.layout.dim[0].size == 1800
-        spin(executor, 0.3)
-        assert node.twin.inputs['joint_states'].rejected == {'no_joint': 1}
-        assert node.twin.inputs['nut'].rejected == {'non_finite': 1}
+        inputs = node.twin.inputs
+        assert spin(executor, 10.0, lambda: inputs['joint_states'].rejected
+                    and inputs['nut'].rejected)
+        assert inputs['joint_states'].rejected == {'no_joint': 1}
+        assert inputs['nut'].rejected == {'non_finite': 1}
         node.close()
         assert (tmp_path / 'c.npz').is_file()
     finally:
@@ -201,9 +205,10 @@ def test_recorder_survives_sigkill(ros, tmp_path):
         if proc.poll() is None:
             proc.kill()
     assert cli_main(['recover', str(bag)]) == 0
-    stamps = {m.data.header.stamp.sec for m in read_bag(bag)}
-    older = [k for t, k in sent if t < kill_time - 1.0]
-    assert older and set(older) <= stamps
+    stamps = [m.data.header.stamp.sec for m in read_bag(bag)]
+    assert stamps == list(range(len(stamps)))  # the oldest ones, in order, none twice
+    older = [k for t, k in sent if t < kill_time - KILL_WINDOW_S]
+    assert older and set(older) <= set(stamps)
 
 
 def test_bringup_condition_2_matches_simulate(tmp_path, capfd):

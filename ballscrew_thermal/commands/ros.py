@@ -189,7 +189,13 @@ class Child:
                 pass
 
     def stop(self) -> int:
-        """SIGINT, then SIGTERM, then SIGKILL, ``stop_timeout_s`` apart; return the exit code."""
+        """
+        SIGINT, then SIGTERM, then SIGKILL, ``stop_timeout_s`` apart; return the exit code.
+
+        A child is signalled once it has printed its first line: before
+        that it may still be importing, with Python's own handlers.
+        """
+        self.ready.wait(self.stop_timeout_s)
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             self.signal(sig)
             try:
@@ -420,6 +426,8 @@ def cmd_play(args: argparse.Namespace) -> int:
             every = {**pubs, **({'/clock': clock_pub} if clock_pub is not None else {})}
             if waited_for is not None:
                 _wait_for_subscribers(every, waited_for, ok)
+            print(f'playing {len(topics)} topics of {args.bag} at rate {args.rate:g}'
+                  + (' in a loop' if args.loop else ''), flush=True)
             _sleep_while(ok, args.discovery_wait)  # subscribers discover the publishers
             kit = messages.rclpy_kit()
             while ok():

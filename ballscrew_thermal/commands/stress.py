@@ -20,7 +20,9 @@ malformed input tried and what it got (:mod:`ballscrew_thermal.nodes.badinput`);
 ``--load`` runs thermal_model under JointState at 1 kHz and 8 temperatures
 at 10 Hz (:func:`ballscrew_thermal.nodes.bench.run_bench`); ``--record-load``
 runs ``bringup --record`` beside busy-loop processes
-(:func:`ballscrew_thermal.nodes.faults.run_recorder_load`); ``--faults``
+(:func:`ballscrew_thermal.nodes.faults.run_recorder_load`); ``--stops``
+stops every node and command at random instants
+(:func:`ballscrew_thermal.nodes.faults.run_random_stops`); ``--faults``
 runs the fault scenarios of :mod:`ballscrew_thermal.nodes.faults` at their
 real durations. Each prints its figures as ``key: value`` lines.
 """
@@ -54,6 +56,9 @@ def register(subparsers: Any) -> None:
                    help='simulated seconds per wall second of --record-load (120)')
     p.add_argument('--hogs', type=int, default=2, metavar='N',
                    help='busy-loop processes running beside --record-load (2: both cores)')
+    p.add_argument('--stops', type=int, metavar='N',
+                   help='stop each node and command N times at random instants (SIGINT, '
+                        'SIGTERM); all must exit 0 with no error line; e.g. 20')
     p.add_argument('--faults', action='store_true',
                    help='run the fault scenarios (silent sensor, kills, full disk)')
     p.add_argument('--silence', type=positive_float, default=300.0, metavar='S',
@@ -71,7 +76,8 @@ def _print(title: str, figures: dict[str, Any]) -> None:
 
 def cmd_stress(args: argparse.Namespace) -> int:
     """Run what was asked; print the figures; 1 if a scenario's checks failed."""
-    if not (args.bad_input_table or args.load or args.faults or args.record_load):
+    if not (args.bad_input_table or args.load or args.faults or args.record_load
+            or args.stops):
         args.bad_input_table = True
     ok = True
     if args.bad_input_table:
@@ -80,7 +86,7 @@ def cmd_stress(args: argparse.Namespace) -> int:
         rows = run_bad_inputs()
         print(markdown_table(rows))
         ok &= all(row.clear and row.kept and row.outcome != 'crashed' for row in rows)
-    if args.load or args.faults or args.record_load:
+    if args.load or args.faults or args.record_load or args.stops:
         ok &= _run_nodes(args)
     return 0 if ok else 1
 
@@ -105,6 +111,11 @@ def _run_nodes(args: argparse.Namespace) -> bool:
                                                hogs=args.hogs)
         _print(f'recorder: bringup --record, {args.record_load:g} s of condition 2 at '
                f'{args.record_time_scale:g}x, {args.hogs} CPU hogs', figures)
+        ok &= not figures['failed']
+    if args.stops:
+        with tempfile.TemporaryDirectory(prefix='stress-') as workdir:
+            figures = faults.run_random_stops(Path(workdir), count=args.stops)
+        _print(f'stops: each command {args.stops} times at random instants', figures)
         ok &= not figures['failed']
     if args.faults:
         scenarios = [

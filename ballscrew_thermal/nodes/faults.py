@@ -39,6 +39,7 @@ import fcntl
 import os
 from pathlib import Path
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -686,6 +687,101 @@ def run_recorder_load(workdir: Path, *, duration_s: float = 10800.0, time_scale:
             failed.append(f'{topic}: {recorded} in the bag + {counted} counted lost != '
                           f'{published} published')
     figures['recorder_custom_data'] = custom
+    figures['failed'] = failed
+    return figures
+
+
+# -- stops at random instants ------------------------------------------------------------
+
+#: A line that a clean stop never prints.
+ERROR_LINE = re.compile(r'Traceback|Error|ERROR|Failed|failed|[Ee]xception|Aborted')
+
+
+def _stop_once(argv: list[str], delay_s: float, sig: int, env: dict[str, str],
+               timeout_s: float = 120.0) -> tuple[int, list[str]]:
+    """Start ``argv``; ``delay_s`` after its first line send ``sig``; return code, error lines."""
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    assert proc.stdout is not None
+    first = proc.stdout.readline()  # the process runs: its signal handlers are in place
+    time.sleep(delay_s)
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        rest, _ = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        rest, _ = proc.communicate()
+        return -9, [f'did not exit within {timeout_s:g} s of {signal.Signals(sig).name}']
+    return proc.returncode, [line for line in (first + rest).splitlines()
+                             if ERROR_LINE.search(line)]
+
+
+def _float_bag(path: Path, count: int = 20, period_s: float = 0.05) -> None:
+    from ballscrew_thermal.io.bag import BagWriter, jazzy_typestore
+
+    float64 = jazzy_typestore().types['std_msgs/msg/Float64']
+    with BagWriter(path) as writer:
+        writer.add_topic('/stops/data', 'std_msgs/msg/Float64')
+        for k in range(count):
+            writer.write('/stops/data', int(T0 * 1e9) + round(k * period_s * 1e9),
+                         float64(data=float(k)))
+
+
+def run_random_stops(workdir: Path, *, count: int = 20, seed: int = 0, workers: int = 4,
+                     window_s: float = 3.0) -> dict[str, Any]:
+    """
+    Stop each node and command ``count`` times at random instants with SIGINT or SIGTERM.
+
+    Each run is signalled a uniformly random 0..``window_s`` seconds
+    (twice that for ``bringup``) after its first line, SIGINT and SIGTERM
+    in turn; ``workers`` runs go at once, so the machine is loaded while
+    they stop. thermal_model is fed by a ``duty_cycle_sim`` at 120x
+    meanwhile. Every stop must exit 0 and print no error line.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    from ballscrew_thermal.commands.ros import child_env, node_argv
+
+    rng = random.Random(seed)
+    bag = workdir / 'play_bag'
+    _float_bag(bag)
+    cli = [sys.executable, '-m', 'ballscrew_thermal.cli']
+    sim = {'time_scale': '120.0', 'publish_clock': 'true', 'on_end': 'hold'}
+    kinds: dict[str, Callable[[int], list[str]]] = {
+        'thermal_model': lambda i: node_argv(
+            'ballscrew_thermal.nodes.thermal_model', [],
+            {'checkpoint_file': str(workdir / f'c{i}.npz')}, []),
+        'duty_cycle_sim': lambda i: node_argv('ballscrew_thermal.nodes.duty_cycle_sim', [],
+                                              sim, []),
+        'record': lambda i: [*cli, 'record', '-o', str(workdir / f'rec{i}')],
+        'play': lambda i: [*cli, 'play', str(bag), '--loop', '--rate', '4'],
+        'bringup': lambda i: [*cli, 'bringup', '--time-scale', '120',
+                              *(['--record', str(workdir / f'bringup{i}')] if i % 2 else [])],
+    }
+    env = child_env()
+    figures: dict[str, Any] = {'stops_per_command': count, 'seed': seed}
+    failed: list[str] = []
+    feeder = subprocess.Popen(node_argv('ballscrew_thermal.nodes.duty_cycle_sim', [], sim, []),
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    try:
+        for kind, argv in kinds.items():
+            window = 2.0 * window_s if kind == 'bringup' else window_s
+            plan = [(argv(i), rng.uniform(0.0, window),
+                     signal.SIGINT if i % 2 == 0 else signal.SIGTERM) for i in range(count)]
+            with ThreadPoolExecutor(workers) as pool:
+                results = list(pool.map(lambda p: _stop_once(*p, env), plan))
+            codes = [code for code, _ in results]
+            figures[f'{kind}_exit_0'] = f'{codes.count(0)} of {count}'
+            for (_, delay, sig), (code, errors) in zip(plan, results):
+                if code != 0 or errors:
+                    failed.append(f'{kind} stopped by {signal.Signals(sig).name} {delay:.2f} s '
+                                  f'after its first line: exit {code}; {errors[:3]}')
+    finally:
+        stop(feeder)
+    for rec in sorted(workdir.glob('rec*')) + sorted(workdir.glob('bringup*')):
+        if not (rec / 'metadata.yaml').is_file():
+            failed.append(f'{rec}: no metadata.yaml after a clean stop')
     figures['failed'] = failed
     return figures
 

@@ -77,8 +77,8 @@ setup(
     entry_points={
         'console_scripts': [
             'ballscrew-thermal = ballscrew_thermal.cli:main',
-            'thermal_model = ballscrew_thermal.nodes.thermal_model:main',
-            'duty_cycle_sim = ballscrew_thermal.nodes.duty_cycle_sim:main',
+            'thermal_model = ballscrew_thermal.nodes.launch:thermal_model',
+            'duty_cycle_sim = ballscrew_thermal.nodes.launch:duty_cycle_sim',
         ],
     },
 )

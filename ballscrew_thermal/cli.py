@@ -20,8 +20,9 @@ Each area of the package registers its subcommands from its own module in
 :mod:`ballscrew_thermal.commands` (``register(subparsers)``; each parser sets
 ``func(args) -> int``). Errors a user can cause (:class:`ThermalModelError`,
 bad arguments, and an :class:`OSError` such as an ``--out`` that cannot be
-created) print ``ERROR: ...`` on stderr and exit 1; logging is configured here
-and nowhere else.
+created) print ``ERROR: ...`` on stderr and exit 1; a ROS subcommand
+(``needs_ros(args)`` true) on a machine without rclpy says what to install
+and exits 2. Logging is configured here and nowhere else.
 """
 
 from __future__ import annotations
@@ -34,6 +35,11 @@ from typing import Sequence
 
 from ballscrew_thermal import __version__
 from ballscrew_thermal.core.errors import ThermalModelError
+from ballscrew_thermal.nodes.launch import NO_ROS_EXIT, no_ros_message, ros_available
+
+#: Modules of a ROS 2 install whose absence means "no ROS here".
+ROS_MODULES = ('rclpy', 'rcl_interfaces', 'sensor_msgs', 'std_msgs', 'diagnostic_msgs',
+               'rosgraph_msgs', 'builtin_interfaces')
 
 #: Modules that register subcommands, in the order they appear in ``--help``.
 COMMAND_MODULES = (
@@ -72,8 +78,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format='%(levelname)s %(name)s: %(message)s')
+    if getattr(args, 'needs_ros', lambda _: False)(args) and not ros_available():
+        print(no_ros_message(f'ballscrew-thermal {args.command}'), file=sys.stderr)
+        return NO_ROS_EXIT
     try:
         return int(args.func(args) or 0)
+    except ModuleNotFoundError as exc:
+        if exc.name not in ROS_MODULES:
+            raise
+        print(no_ros_message(f'ballscrew-thermal {args.command}'), file=sys.stderr)
+        return NO_ROS_EXIT
     except ThermalModelError as exc:
         print(f'ERROR: {exc}', file=sys.stderr)
         return 1

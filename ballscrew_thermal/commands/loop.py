@@ -119,6 +119,22 @@ def _responses(paths: Sequence[Path], machine: Any, deviation_sigma_um: float | 
     return out
 
 
+def channels_used(resp: Sequence[Responses]) -> dict[str, list[str]]:
+    """Return the measured channels each data set contributes to the fit, by data set."""
+    return {str(r.obs.name): list(r.full.slices) for r in resp}
+
+
+def _note_channels(resp: Sequence[Responses], out: dict[str, Any]) -> None:
+    """Put the channels used (and data sets without a deviation) into ``out``; print them."""
+    out['channels'] = channels_used(resp)
+    out['deviation_not_measured'] = [name for name, chans in out['channels'].items()
+                                     if 'deviation' not in chans]
+    for name, chans in out['channels'].items():
+        print(f'{name}: channels {", ".join(chans)}'
+              + ('; the deviation was not measured (no deviation.csv): temperatures only'
+                 if name in out['deviation_not_measured'] else ''))
+
+
 def run_plant(args: argparse.Namespace) -> int:
     """Write one plant data set."""
     from ballscrew_thermal.io.dataset import write_dataset
@@ -162,6 +178,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
                          'q_nut_w_per_m2': 605.7, 'h_forced_w_per_m2_k': 67.2},
         'seconds': time.perf_counter() - t0,
     }
+    _note_channels(resp, out)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / 'calibration.json').write_text(json.dumps(out, indent=2), encoding='utf8')
     _write_model(args.out / 'calibrated.yaml', best.machine(machine))
@@ -184,6 +201,7 @@ def run_close_loop(args: argparse.Namespace) -> int:
     report, base, final = diagnosis.close_loop(train, test, args.max_effects, args.workers)
     report['train'] = [str(p) for p in args.train]
     report['test'] = [str(p) for p in args.test]
+    _note_channels(train + test, report)
     if len(train) < 2:
         report['evidence_note'] = IN_SAMPLE
         for e in report['effects']:
@@ -243,7 +261,8 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
     for a in axes:
         a.set_xlabel('axis x [m]')
     axes[0].set_ylabel('model - measured [um]')
-    axes[1].legend(fontsize=6)
+    if axes[1].lines:  # no deviation measured: an empty plot, no legend
+        axes[1].legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(out / 'residual_axis.png', dpi=80)
     plt.close(fig)
@@ -277,6 +296,11 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
              f'is {within} the noise on the train sets', '']
     if 'evidence_note' in report:
         lines += [f"Note: {report['evidence_note']}.", '']
+    for name, chans in report.get('channels', {}).items():
+        lines.append(f"- {name}: channels {', '.join(chans)}"
+                     + ('; the deviation was not measured (temperatures only)'
+                        if name in report['deviation_not_measured'] else ''))
+    lines.append('')
     for e in report['effects']:
         loc = f", location {e['location_m']} m" if 'location_m' in e else ''
         lines.append(f"- {e['name']}: {e['params']}{loc}; {e['evidence']}")

@@ -62,6 +62,9 @@ def register(subparsers: Any) -> None:
     p.add_argument('--time-scale', type=positive_float, default=120.0,
                    help='simulated seconds per wall second (default 120)')
     p.add_argument('--record', metavar='DIR', help='record every topic into this new bag')
+    p.add_argument('--dataset', action='store_true',
+                   help='with --record: make DIR a data set (DIR/bag/ and DIR/dataset.yaml '
+                   'naming the condition and the machine file), ready for close-loop')
     p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     p.add_argument('--params', metavar='FILE', action='append', default=[],
                    help='ROS params file for every node (after the package defaults)')
@@ -69,7 +72,7 @@ def register(subparsers: Any) -> None:
                    help='topic remap for every node')
     p.add_argument('--grace', type=positive_float, default=2.0,
                    help='seconds the others run on after the simulator ends (default 2)')
-    p.set_defaults(func=cmd_bringup)
+    p.set_defaults(func=cmd_bringup, needs_ros=_always)
 
     p = subparsers.add_parser('record', help='record topics into a crash-safe rosbag2')
     p.add_argument('-o', '--output', required=True, metavar='DIR', help='new bag directory')
@@ -77,10 +80,17 @@ def register(subparsers: Any) -> None:
     p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
     p.add_argument('--split', type=positive_float, default=1.0, metavar='S',
                    help='seconds per split: at most this is lost on a kill (default 1)')
+    p.add_argument('--dataset', action='store_true',
+                   help='make DIR a data set: the bag in DIR/bag/ and DIR/dataset.yaml (see '
+                   '--description, --machine-file), which close-loop and calibrate read')
+    p.add_argument('--description', metavar='TEXT',
+                   help='with --dataset: the text of dataset.yaml (default: when and what)')
+    p.add_argument('--machine-file', metavar='FILE',
+                   help='with --dataset: the machine parameter file the data set refers to')
     p.add_argument('--queue-depth', type=positive_int, default=RECORD_DEPTH, metavar='N',
                    help='messages each subscription holds while the recorder waits for a '
                    f'core (default {RECORD_DEPTH}: 8 s at 1200 Hz)')
-    p.set_defaults(func=cmd_record)
+    p.set_defaults(func=cmd_record, needs_ros=_always)
 
     p = subparsers.add_parser('recover', help='make a bag whose writer died readable')
     p.add_argument('bag', metavar='DIR')
@@ -98,7 +108,7 @@ def register(subparsers: Any) -> None:
     p.add_argument('--wait-for-subscribers', nargs='*', metavar='TOPIC',
                    help='before that, wait until each TOPIC has a subscriber (no TOPIC: until '
                    'any topic played has one)')
-    p.set_defaults(func=cmd_play)
+    p.set_defaults(func=cmd_play, needs_ros=_always)
 
     p = subparsers.add_parser('replay', help='run the model over a data set into a new bag')
     p.add_argument('dataset', metavar='DATASET')
@@ -123,7 +133,11 @@ def register(subparsers: Any) -> None:
                    'compiled + bare + lean + stock, one after the other')
     p.add_argument('--temperature-rate', type=positive_float, default=1.0,
                    help='Hz per temperature sensor (8 sensors)')
-    p.set_defaults(func=cmd_node_bench)
+    p.set_defaults(func=cmd_node_bench, needs_ros=_always)
+
+
+def _always(_args: argparse.Namespace) -> bool:
+    return True
 
 
 # -- processes ------------------------------------------------------------------------
@@ -220,6 +234,14 @@ def node_argv(module: str, params: Sequence[str | Path], overrides: dict[str, st
     return argv
 
 
+def sim_machine_file(sim_params: Sequence[str | Path]) -> str:
+    """Return the machine file the simulator uses (the package's by default)."""
+    name = ''
+    for path in sim_params:
+        name = str(read_params_file(path, 'duty_cycle_sim').get('machine_file', name))
+    return name or 'dk1200_x_axis.yaml'
+
+
 def record_depth(sim_params: Sequence[str | Path], time_scale: float) -> int:
     """Return a recorder queue depth holding RECORD_QUEUE_S of the simulator's JointState."""
     rate_hz = 10.0
@@ -242,6 +264,8 @@ def cmd_bringup(args: argparse.Namespace) -> int:
             raise ParameterError(f'--remap {remap!r}: expected FROM:=TO')
     if args.record and Path(args.record).exists():
         raise BagError(f'{args.record} exists already; a bag is never overwritten.')
+    if args.dataset and not args.record:
+        raise ParameterError('--dataset: needs --record DIR (the data set to write)')
     sim_clock = args.time_scale != 1.0
     subscribers = 2 if args.record else 1
     specs = [
@@ -266,9 +290,13 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     try:
         if args.record:
             depth = record_depth(specs[1][1], args.time_scale)
+            dataset = ['--dataset', '--description',
+                       f'ballscrew-thermal bringup of condition {args.condition} at time scale '
+                       f'{args.time_scale:g} ({time.strftime("%Y-%m-%d %H:%M:%S")})',
+                       '--machine-file', sim_machine_file(specs[1][1])] if args.dataset else []
             rec = Child('recorder', [sys.executable, '-m', 'ballscrew_thermal.cli', 'record',
                                      '-o', args.record, '--storage', args.storage,
-                                     '--queue-depth', str(depth)],
+                                     '--queue-depth', str(depth), *dataset],
                         stop_timeout_s=RECORDER_STOP_TIMEOUT_S)
             children.append(rec)
             rec.ready.wait(20.0)
@@ -326,17 +354,27 @@ def cmd_record(args: argparse.Namespace) -> int:
     from ballscrew_thermal.nodes.recorder import Recorder
     from ballscrew_thermal.nodes.runtime import init_ros, spin_lean, StopSignals
 
-    writer = BagWriter(args.output, storage=args.storage, split_s=args.split)
+    if args.dataset and Path(args.output).exists():
+        raise BagError(f'{args.output} exists already; a data set is never overwritten.')
+    bag = Path(args.output) / 'bag' if args.dataset else Path(args.output)
+    writer = BagWriter(bag, storage=args.storage, split_s=args.split)
     try:
         writer.start()
+        if args.dataset:
+            from ballscrew_thermal.io.dataset import write_description
+
+            write_description(args.output, args.description or (
+                f'recorded by ballscrew-thermal record from {time.strftime("%Y-%m-%d %H:%M:%S")}'
+                + (f': {", ".join(args.topics)}' if args.topics else ', every topic')),
+                args.machine_file)
     except OSError as err:  # a read-only or full file system, no permission
-        raise BagError(f'cannot create bag {args.output}: {err}') from None
+        raise BagError(f'cannot create bag {bag}: {err}') from None
     node = None
     with StopSignals() as stop:
         init_ros()
         try:
             node = Recorder(writer, args.topics or None, depth=args.queue_depth)
-            print(f'recording to {args.output} ({args.storage}, splits of {args.split:g} s, '
+            print(f'recording to {bag} ({args.storage}, splits of {args.split:g} s, '
                   f'{args.queue_depth} messages queued per topic)', flush=True)
             try:
                 spin_lean(node, stopped=stop)
@@ -353,7 +391,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     tallies = node.report()
     lost = sum(t.lost or 0 for t in tallies)
     recorded = sum(t.recorded for t in tallies)
-    print(f'recorded {recorded} messages on {len(tallies)} topics to {args.output}, '
+    print(f'recorded {recorded} messages on {len(tallies)} topics to {bag}, '
           + (f'{lost} lost:' if lost else 'none lost'), flush=True)
     for t in tallies:
         if t.lost or t.lost is None:

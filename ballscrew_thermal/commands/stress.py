@@ -65,7 +65,8 @@ def register(subparsers: Any) -> None:
                    help='seconds a sensor stays silent in --faults (300)')
     p.add_argument('--time-scale', type=positive_float, default=1.0,
                    help='sim-time speed-up of the silent-sensor scenario (1 = real time)')
-    p.set_defaults(func=cmd_stress)
+    p.set_defaults(func=cmd_stress, needs_ros=lambda a: bool(
+        a.load or a.faults or a.record_load or a.stops))
 
 
 def _print(title: str, figures: dict[str, Any]) -> None:

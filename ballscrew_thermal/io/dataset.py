@@ -17,7 +17,10 @@ Reader and writer of measured data sets (/work/shared/DATA_CONTRACT.md).
 
 A data set is a directory holding ``bag/`` (rosbag2, Jazzy, CDR),
 ``deviation.csv`` (interferometer sweeps) and optionally ``dataset.yaml``
-(keys ``description`` and ``machine_file``). :func:`load_dataset` returns a
+(keys ``description`` and ``machine_file``). Without ``deviation.csv`` it
+holds temperatures only (``Dataset.deviation_measured`` is False); a bag
+directory itself (a recording: ``metadata.yaml``, no ``bag/``) is read as
+such a data set. :func:`load_dataset` returns a
 frozen :class:`Dataset` of float64 arrays in SI units (temperature in degC);
 :func:`write_dataset` writes one (the plant simulator uses it).
 
@@ -122,7 +125,7 @@ class Dataset:
     velocity_m_per_s: FloatArray
     #: per sensor name (frame_id = topic suffix)
     temperatures: Mapping[str, TemperatureSeries]
-    #: sweeps in time order
+    #: sweeps in time order (none when the deviation was not measured)
     sweeps: tuple[Sweep, ...]
     #: free text of dataset.yaml ('' if none)
     description: str = ''
@@ -138,6 +141,8 @@ class Dataset:
     velocity_derived: npt.NDArray[np.bool_] | None = None
     #: human-readable list of everything tolerated while loading
     notes: tuple[str, ...] = ()
+    #: False when the data set has no deviation.csv (temperatures only)
+    deviation_measured: bool = True
 
     @property
     def sensors(self) -> tuple[str, ...]:
@@ -301,7 +306,9 @@ class _Loader:
 
     def __init__(self, root: Path, joint: str) -> None:
         self.root = root
-        self.bag = root / 'bag'
+        # a recording (a bag directory) is a data set of its own
+        self.bag = root if not (root / 'bag').is_dir() and (root / 'metadata.yaml').is_file() \
+            else root / 'bag'
         self.joint = joint
         self.notes: list[str] = []
         self.dropped: dict[str, int] = {}
@@ -450,8 +457,9 @@ class _Loader:
     def read_deviation(self) -> tuple[Sweep, ...]:
         path = self.root / 'deviation.csv'
         if not path.is_file():
-            msg = f'{self.root}: no deviation.csv (the data contract requires it).'
-            raise DatasetError(msg)
+            self.notes.append(f'{self.root}: no deviation.csv: temperatures only, the '
+                              'deviation was not measured')
+            return ()
         try:
             text = path.read_text(encoding='utf-8-sig')  # Excel starts its CSV with a BOM
         except (OSError, UnicodeDecodeError) as err:
@@ -586,7 +594,8 @@ def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x') -> Dataset:
         raise DatasetError(msg)
     loader = _Loader(root, joint)
     if not loader.bag.is_dir():
-        msg = f'{root}: no bag/ directory (the data contract requires a rosbag2 bag there).'
+        msg = (f'{root}: no bag/ directory (the data contract requires a rosbag2 bag there) '
+               'and not a bag directory itself (no metadata.yaml).')
         raise DatasetError(msg)
     description, machine_file = loader.read_description()
     sweeps = loader.read_deviation()
@@ -603,6 +612,7 @@ def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x') -> Dataset:
         dropped_nonfinite=loader.dropped,
         out_of_order=loader.out_of_order,
         notes=tuple(loader.notes),
+        deviation_measured=(root / 'deviation.csv').is_file(),
         **joint_data,
     )
 
@@ -744,9 +754,17 @@ def write_dataset(
         stream.write(','.join(DEVIATION_COLUMNS) + '\n')
         for row in zip(*sweep_cols):
             stream.write(','.join(repr(float(v)) for v in row) + '\n')
+    write_description(root, description, machine_file)
+    return root
+
+
+def write_description(root: str | os.PathLike[str], description: str,
+                      machine_file: str | None = None) -> Path:
+    """Write ``<root>/dataset.yaml`` (``description``, ``machine_file``); return its path."""
     info: dict[str, Any] = {'description': description}
     if machine_file is not None:
         info['machine_file'] = machine_file
-    with (root / 'dataset.yaml').open('w', encoding='utf8') as stream:
+    path = Path(root) / 'dataset.yaml'
+    with path.open('w', encoding='utf8') as stream:
         yaml.safe_dump(info, stream, sort_keys=False, allow_unicode=True)
-    return root
+    return path

@@ -201,16 +201,21 @@ def _tree_hash(root: Path) -> str:
 
 def _refusal(group: str, what: str, handler: str, root: Path,
              call: Callable[[], Any]) -> BadInputRow:
-    """Run ``call``; it must raise a ThermalModelError and leave ``root`` unchanged."""
+    """
+    Run ``call``; it must leave ``root`` unchanged.
+
+    A ThermalModelError is a refusal; a text returned says how the input
+    was handled.
+    """
     before = _tree_hash(root)
     try:
-        call()
+        result = call()
     except ThermalModelError as err:
         got, outcome = f'{type(err).__name__}: {err}', 'refused'
     except Exception as err:  # what the suite exists to catch
         got, outcome = f'Traceback-worthy {type(err).__name__}: {err}', 'crashed'
     else:
-        got, outcome = '', 'accepted'
+        got, outcome = (result, 'handled') if isinstance(result, str) else ('', 'accepted')
     got = got.replace(str(root.parent) + '/', '')
     return BadInputRow(group, what, handler, outcome, got, _tree_hash(root) == before)
 
@@ -256,7 +261,8 @@ def _file_rows(tmp: Path) -> list[BadInputRow]:
     root = _small_dataset(tmp / 'no_deviation')
     (root / 'deviation.csv').unlink()
     rows.append(_refusal('data set', 'data set with no deviation.csv', 'load_dataset', root,
-                         lambda: load_dataset(root)))
+                         lambda: 'Dataset, deviation_measured False: ' + next(
+                             n for n in load_dataset(root).notes if 'deviation.csv' in n)))
     csv_cases = [
         ('deviation.csv missing column deviation_um', 'stamp_s,target_m\n1,0\n'),
         ('deviation.csv row missing a value', 'stamp_s,target_m,deviation_um\n1,0,1\n1,0.1\n'),

@@ -625,7 +625,8 @@ def _twin_counts(bag: Path) -> dict[str, int]:
 
 
 def run_recorder_load(workdir: Path, *, duration_s: float = 10800.0, time_scale: float = 120.0,
-                      hogs: int = 2, storage: str = 'mcap') -> dict[str, Any]:
+                      hogs: int = 2, storage: str = 'mcap', dataset: bool = False
+                      ) -> dict[str, Any]:
     """
     ``bringup --record`` of condition 2's motion while ``hogs`` processes use the CPU.
 
@@ -634,6 +635,8 @@ def run_recorder_load(workdir: Path, *, duration_s: float = 10800.0, time_scale:
     its ``/diagnostics`` how many it published. Checks: the bag holds at
     least 99.9 % of both, and what it lacks is exactly what the recorder
     counted as lost (the rest of its figures are in the bag's custom_data).
+    With ``dataset`` the recording is the data set ``workdir/recording``
+    (``bag/`` and ``dataset.yaml``).
     """
     import yaml
 
@@ -649,14 +652,15 @@ def run_recorder_load(workdir: Path, *, duration_s: float = 10800.0, time_scale:
     params = workdir / 'sim.yaml'
     params.write_text(yaml.safe_dump({'duty_cycle_sim': {'ros__parameters': {
         'conditions_file': str(conditions)}}}))
-    bag = workdir / 'bag'
+    bag = workdir / 'recording' / 'bag' if dataset else workdir / 'bag'
     log = workdir / 'bringup.log'
     busy = cpu_hogs(hogs)
     try:
         with open(log, 'w', encoding='utf8') as out:
             code = subprocess.run(
                 [sys.executable, '-m', 'ballscrew_thermal.cli', 'bringup', '--condition',
-                 'load', '--time-scale', repr(time_scale), '--record', str(bag),
+                 'load', '--time-scale', repr(time_scale), '--record',
+                 str(bag.parent if dataset else bag), *(['--dataset'] if dataset else []),
                  '--storage', storage, '--params', str(params)],
                 env=child_env(), stdout=out, stderr=subprocess.STDOUT,
                 timeout=duration_s / time_scale + 300.0).returncode

@@ -246,8 +246,14 @@ def test_missing_deviation_csv_and_bad_yaml(tmp_path: Path) -> None:
         load_dataset(root)
     (root / 'dataset.yaml').unlink()
     (root / 'deviation.csv').unlink()
-    with pytest.raises(DatasetError, match='no deviation.csv'):
-        load_dataset(root)
+    data = load_dataset(root)  # temperatures only
+    assert not data.deviation_measured and data.sweeps == ()
+    assert f'{root}: no deviation.csv: temperatures only, the deviation was not measured' \
+        in data.notes
+    assert load_dataset(root / 'bag').joint_stamp_s.size == data.joint_stamp_s.size
+    (root / 'bag' / 'metadata.yaml').rename(root / 'metadata.yaml')
+    with pytest.raises(DatasetError, match='no bag/ directory .*itself .no metadata.yaml'):
+        load_dataset(root / 'bag')
 
 
 def test_nonfinite_deviation_rows_dropped_and_counted(tmp_path: Path) -> None:

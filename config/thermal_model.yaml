@@ -12,7 +12,8 @@
     dt_s: 60.0                      # largest model time step
     theta: 0.5                      # 0.5 Crank-Nicolson, 1.0 backward Euler
     joint_name: x                   # axis joint in JointState.name
-    sensors: [front_bearing, rear_bearing, nut, motor, slide, beam, ambient_1, ambient_2]
+    # the sensors duty_cycle_sim publishes; a machine may add motor, slide, beam (Table 6)
+    sensors: [front_bearing, rear_bearing, nut, ambient_1, ambient_2]
     ambient_sensors: [ambient_1, ambient_2]   # their mean is the boundary temperature
     joint_topic: /axis/joint_states
     temperature_prefix: /axis/temperature/

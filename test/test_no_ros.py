@@ -63,7 +63,7 @@ def test_thermal_model_help_lists_parameters_with_units_and_ranges(no_ros, capsy
     assert launch.thermal_model(['thermal_model', '--help']) == 0
     out = capsys.readouterr().out
     assert out.startswith('usage: thermal_model [--ros-args --params-file FILE]')
-    assert "  dx_m (float, default 0.001, range 0.0001..0.2 m; read-only)\n" \
+    assert '  dx_m (float, default 0.001, range 0.0001..0.2 m; read-only)\n' \
            '      cell size of the FDM grid\n' in out
     assert '  max_offset_m (float, default 0.0003, range 1e-06..0.01 m; dynamic)\n' in out
     assert 'example:\n  thermal_model --ros-args --params-file config/thermal_model.yaml' in out
@@ -74,7 +74,7 @@ def test_duty_cycle_sim_help_lists_parameters(no_ros, capsys):
     out = capsys.readouterr().out
     assert "  condition (str, default '2'; read-only)" in out
     assert '  time_scale (float, default 1.0, range ' in out
-    assert "-p time_scale:=120.0" in out
+    assert '-p time_scale:=120.0' in out
 
 
 def test_offline_commands_run_without_ros(no_ros, capsys):

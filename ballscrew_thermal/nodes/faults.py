@@ -608,20 +608,23 @@ def cpu_hogs(count: int) -> list[subprocess.Popen]:
     return [subprocess.Popen([sys.executable, '-c', 'while 1: pass']) for _ in range(count)]
 
 
-def _twin_counts(bag: Path) -> dict[str, int]:
-    """Return thermal_model's JointStates taken and offsets published (last /diagnostics)."""
+def _twin_counts(bag: Path) -> dict[str, Any]:
+    """Return thermal_model's inputs and offsets published, from its last /diagnostics."""
     from ballscrew_thermal.io.bag import read_bag
 
     values: dict[str, dict[str, str]] = {}
+    silent: list[str] = []
     for msg in read_bag(bag, topics=['/diagnostics']):
         statuses = {st.name: {kv.key: kv.value for kv in st.values} for st in msg.data.status}
         if 'thermal_model: output offset' in statuses:
             values = statuses
+            silent = [st.name for st in msg.data.status if st.message == 'no message yet']
     joint = values.get('thermal_model: input joint_states', {})
     return {'joint_states_received_by_twin': int(joint.get('accepted', 0)),
             'joint_states_lost_to_twin': int(joint.get('lost', 0)),
             'offsets_published': int(values.get('thermal_model: output offset', {}).get(
-                'published', 0))}
+                'published', 0)),
+            'twin_inputs_never_heard': silent}
 
 
 def run_recorder_load(workdir: Path, *, duration_s: float = 10800.0, time_scale: float = 120.0,
@@ -678,6 +681,8 @@ def run_recorder_load(workdir: Path, *, duration_s: float = 10800.0, time_scale:
         'bringup_exit_code': code,
         'joint_states_published': round(duration_s * 10.0) + 1, **_twin_counts(bag)}
     failed = [] if code == 0 else [f'bringup exited with {code} (log {log})']
+    if figures['twin_inputs_never_heard']:
+        failed.append(f'the twin never heard {figures["twin_inputs_never_heard"]}')
     for name, topic, published in (
             ('joint_states', '/axis/joint_states', figures['joint_states_published']),
             ('offsets', '/axis/thermal/offset', figures['offsets_published'])):

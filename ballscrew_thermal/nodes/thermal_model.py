@@ -82,7 +82,9 @@ class ThermalModel(Node):
         self.LEAN_SPIN = p.lean_spin
         path = p.checkpoint_file or default_checkpoint_path(self.get_name())
         self._where = f'node {self.get_fully_qualified_name()} parameters: '
-        self.twin = Twin(p, log=self._log, checkpoint_path=path, source=self._where)
+        sim_time = self.get_parameter('use_sim_time').value
+        self.twin = Twin(p, log=self._log, checkpoint_path=path, source=self._where,
+                         clock='simulated' if sim_time else '')
         self.kit = messages.rclpy_kit()
         self._pubs: dict[str, Any] = {}
         for topic, typename in messages.output_topics(p, predicted_sensors()).items():

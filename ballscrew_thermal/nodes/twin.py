@@ -402,8 +402,11 @@ class Twin:
 
     def __init__(self, params: TwinParams, machine: MachineModel | None = None, *,
                  log: Log | None = None, checkpoint_path: str | os.PathLike[str] | None = None,
-                 monotonic: Callable[[], float] = time.monotonic, source: str = '') -> None:
+                 monotonic: Callable[[], float] = time.monotonic, source: str = '',
+                 clock: str = '') -> None:
         self.params = params
+        #: the node clock the ages of inputs are told in ('simulated': sim time)
+        self.clock_note = f' of {clock} time' if clock else ''
         self.machine = machine if machine is not None else load_machine(
             params.machine_file or None)
         try:
@@ -816,7 +819,7 @@ class Twin:
             if stale and health.stale is False:
                 health.went_stale = True
                 self._log('warn', f'{health.name}/stale',
-                          f'{health.name}: stale, no message for {age:.1f} s')
+                          f'{health.name}: stale, no message for {age:.1f} s{self.clock_note}')
             elif not stale and health.stale and health.went_stale:
                 self._log('info', f'{health.name}/fresh', f'{health.name}: receiving again')
             health.stale = stale
@@ -826,7 +829,8 @@ class Twin:
             health.reported_lost = health.lost
             if stale:
                 level = STALE
-                message = 'no message yet' if age is None else f'stale: last {age:.1f} s ago'
+                message = 'no message yet' if age is None else \
+                    f'stale: last {age:.1f} s{self.clock_note} ago'
             elif new_rejects:
                 level, message = WARN, f'{new_rejects} rejected, last: {health.last_reason}'
             elif new_lost:

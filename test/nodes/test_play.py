@@ -408,3 +408,31 @@ def test_recorder_adds_the_qos_of_later_publishers(tmp_path, capfd):
     assert [q.lifespan for q in offered] == [INFINITE, QosTime(5, 0)]
     assert BagReader(tmp_path / 'bag').offered_qos(DATA) == tuple(offered)
     assert sorted(m.data.data for m in read_bag(tmp_path / 'bag')) == [0.0, 1.0]
+
+
+def test_wait_for_the_named_subscribers_each_listed_once(tmp_path, listener):
+    """--wait-for-subscribers TOPIC...: play waits for those, names each once, then plays."""
+    bag = tmp_path / 'bag'
+    write_bag(bag, 5, 0.1, latched_qos=[])
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'ballscrew_thermal.cli', 'play', str(bag), '--clock',
+         '--wait-for-subscribers', DATA, '/clock', DATA, '--discovery-wait', '0.3'],
+        env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    first = proc.stdout.readline().strip()
+    assert first == f'waiting for a subscriber on {DATA}, /clock'
+    listener.subscribe(DATA, Float64)
+    listener.subscribe('/clock', Clock, 100)
+    code, out, err = finish(proc)
+    assert code == 0, err
+    assert played(out) == 6  # LATCHED too: only DATA and /clock were waited for
+    assert [m.data for _, m in listener.received(DATA)] == [0.0, 1.0, 2.0, 3.0, 4.0]
+
+
+def test_wait_for_a_topic_not_played_is_a_clear_error(tmp_path, capsys):
+    bag = tmp_path / 'bag'
+    write_bag(bag, 2, 0.1)
+    assert cli_main(['play', str(bag), '--wait-for-subscribers', '/nope']) == 1
+    err = capsys.readouterr().err
+    assert f'ERROR: --wait-for-subscribers: {bag} plays no topic /nope (it plays: {DATA})' \
+        in err

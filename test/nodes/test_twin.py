@@ -136,6 +136,32 @@ def test_stale_inputs_are_reported():
     assert any('stale' in text for _, text in logs)
 
 
+def test_ages_are_told_in_the_clock_of_the_node():
+    """Under sim time a stale input's age is simulated seconds, and says so."""
+    logs: list[tuple[str, str]] = []
+    twin = Twin(TwinParams(log_period_s=0.0), log=lambda level, text: logs.append((level, text)),
+                clock='simulated')
+    twin.on_joint_sample(T0, 0.1, T0)
+    assert twin.diagnostics(T0 + 0.5)[0].message == 'ok'
+    status = twin.diagnostics(T0 + 129.7)[0]
+    assert status.message == 'stale: last 129.7 s of simulated time ago'
+    assert ('warn', 'joint_states: stale, no message for 129.7 s of simulated time') in logs
+    plain, _ = make_twin()
+    plain.on_joint_sample(T0, 0.1, T0)
+    assert plain.diagnostics(T0 + 3.0)[0].message == 'stale: last 3.0 s ago'
+
+
+def test_shipped_params_expect_what_the_simulator_publishes():
+    """The demo's twin hears every sensor it expects (no input stays 'no message yet')."""
+    from ballscrew_thermal.commands.ros import read_params_file
+    from ballscrew_thermal.core.params import default_config
+
+    twin = read_params_file(default_config('thermal_model.yaml'), 'thermal_model')
+    sim = read_params_file(default_config('duty_cycle_sim.yaml'), 'duty_cycle_sim')
+    assert twin['sensors'] == sim['sensors'] == (
+        'front_bearing', 'rear_bearing', 'nut', 'ambient_1', 'ambient_2')
+
+
 def test_a_sensor_outside_table_6_is_monitored_with_a_warning():
     """A misspelt sensor is not an error (the contract allows others), but it is said."""
     twin, logs = make_twin(sensors=('front_bearin', 'ambient_1', 'ambient_2'))

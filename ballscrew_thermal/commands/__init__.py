@@ -14,3 +14,24 @@
 
 
 """Subcommands of the ``ballscrew-thermal`` command line, one module per area."""
+
+from __future__ import annotations
+
+import argparse
+import textwrap
+from typing import Any
+
+
+def add_command(subparsers: Any, name: str, summary: str, description: str,
+                *examples: str) -> argparse.ArgumentParser:
+    """
+    Add a subcommand with its one-line summary, a description and examples.
+
+    ``--help`` prints the description and, below the options, each example
+    as a command line.
+    """
+    lines = '\n'.join(f'  ballscrew-thermal {name} {example}' for example in examples)
+    return subparsers.add_parser(
+        name, help=summary, description=textwrap.fill(description, 79),
+        epilog=f'example{"s" if len(examples) > 1 else ""}:\n{lines}',
+        formatter_class=argparse.RawDescriptionHelpFormatter)

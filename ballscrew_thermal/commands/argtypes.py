@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 
 
 def positive_float(text: str) -> float:
@@ -43,16 +44,27 @@ def positive_int(text: str) -> int:
     return value
 
 
+#: Suffixes --times accepts, in seconds.
+TIME_UNITS_S = {'': 1.0, 's': 1.0, 'min': 60.0, 'h': 3600.0}
+_TIME = re.compile(r'^\s*([-+0-9.eE]+)\s*(h|min|s)?\s*$')
+
+
 def time_list(text: str) -> list[float]:
-    """Argparse type: comma separated output times in seconds."""
-    try:
-        values = [float(v) for v in text.split(',') if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f'{text!r}: expected comma separated seconds, e.g. 1800,3600') from None
+    """Argparse type: comma separated output times in seconds, or with an h/min/s suffix."""
+    hint = 'expected comma separated seconds (or with h/min: 30min, 0.5h), e.g. 1800,3600'
+    values = []
+    for part in (v for v in text.split(',') if v.strip()):
+        match = _TIME.match(part)
+        try:
+            value = float(match.group(1)) * TIME_UNITS_S[match.group(2) or ''] if match \
+                else float('nan')
+        except ValueError:
+            value = float('nan')
+        if math.isnan(value):
+            raise argparse.ArgumentTypeError(f'{text!r}: {part.strip()!r} is not a time; {hint}')
+        values.append(value)
     if not values:
-        raise argparse.ArgumentTypeError(
-            f'{text!r}: no times in the list; expected comma separated seconds, e.g. 1800,3600')
+        raise argparse.ArgumentTypeError(f'{text!r}: no times in the list; {hint}')
     if any(v < 0.0 or not math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f'{text!r}: times must be finite and >= 0 s')
     return sorted(values)

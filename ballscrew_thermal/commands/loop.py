@@ -34,6 +34,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import yaml
 
+from ballscrew_thermal.commands import add_command
 from ballscrew_thermal.commands.argtypes import positive_float
 from ballscrew_thermal.core import calibration as cal
 from ballscrew_thermal.core import diagnosis, plant
@@ -64,42 +65,80 @@ def int_at_least(low: int) -> Callable[[str], int]:
     return parse
 
 
+def effects_help() -> str:
+    """Return the plant's effects with their parameters and defaults, for ``--help``."""
+    known = {name: dict(zip(spec.params, spec.default)) for name, spec in
+             plant.REGISTRY.items() if name != 'unexplained_source'}
+    known.update(plant.UNDECLARED)
+    return '; '.join(f'{name} (' + ', '.join(f'{k}={v:g}' for k, v in params.items()) + ')'
+                     for name, params in known.items())
+
+
 def register(subparsers: Any) -> None:
     """Add plant, calibrate, close-loop and close-loop-bench."""
-    p = subparsers.add_parser('plant', help='write a synthetic data set (plant simulator)')
+    p = add_command(
+        subparsers, 'plant', 'write a synthetic data set (plant simulator)',
+        'Simulate a working condition on the fine plant model, with injected effects and '
+        'measurement noise, and write it as a data set (bag/, deviation.csv, dataset.yaml).',
+        '--condition 2 --effects sensor_lag:tau_s=600,hot_spot:s_m=1.0 --seed 3 --out ds2')
     p.add_argument('--condition', required=True, help="working condition ('1'..'5')")
-    p.add_argument('--effects', default='', help='NAME[:k=v...],... injected effects')
-    p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--out', required=True, type=Path, help='data-set directory')
-    p.add_argument('--machine', type=Path, default=None, help='machine file (truth)')
+    p.add_argument('--effects', default='',
+                   help='injected effects, NAME[:key=value...] comma separated (units in the '
+                   f'key names; defaults shown): {effects_help()}')
+    p.add_argument('--seed', type=int, default=0, help='seed of the measurement noise (0)')
+    p.add_argument('--out', required=True, type=Path, help='data-set directory to write')
+    p.add_argument('--machine', type=Path, default=None,
+                   help="machine file of the truth (default: the package's DK-1200 X axis)")
     p.add_argument('--dx-m', type=positive_float, default=0.001, help='plant cell size [m]')
     p.add_argument('--dt-s', type=positive_float, default=10.0, help='plant step [s]')
-    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                   help='bag storage format (default mcap)')
     p.set_defaults(func=run_plant)
 
-    c = subparsers.add_parser('calibrate', help='RSM calibration of x1..x4 (Section 3.2)')
-    c.add_argument('datasets', nargs='+', type=Path)
-    c.add_argument('--out', required=True, type=Path)
-    c.add_argument('--machine', type=Path, default=None)
+    c = add_command(
+        subparsers, 'calibrate', 'RSM calibration of x1..x4 (Section 3.2)',
+        'Calibrate the boundary values x1..x4 (Eq 35) on data sets by the response surface '
+        'of Section 3.2 and by a direct fit; write calibration.json and calibrated.yaml. '
+        'A data set without deviation.csv (a recording) is fitted on its temperatures.',
+        'ds1 ds2 ds4 --out cal/', 'run1 --out cal/   # a bringup --record run1 --dataset')
+    c.add_argument('datasets', nargs='+', type=Path, metavar='DATASET',
+                   help='data-set directories (or recorded bag directories)')
+    c.add_argument('--out', required=True, type=Path, help='output directory')
+    c.add_argument('--machine', type=Path, default=None,
+                   help="machine file to calibrate (default: the package's DK-1200 X axis)")
     c.set_defaults(func=run_calibrate)
 
-    loop = subparsers.add_parser('close-loop', help='calibrate, trace the residual, refit')
-    loop.add_argument('--train', nargs='+', required=True, type=Path)
-    loop.add_argument('--test', nargs='+', required=True, type=Path)
-    loop.add_argument('--out', required=True, type=Path)
-    loop.add_argument('--machine', type=Path, default=None)
-    loop.add_argument('--max-effects', type=int_at_least(0), default=2)
+    loop = add_command(
+        subparsers, 'close-loop', 'calibrate, trace the residual, refit',
+        'Calibrate on the --train data sets, find the effects that explain what the paper '
+        'model misses (cross-validated), and report before and after on the --test sets: '
+        'report.json, report.md with plots, model.yaml.',
+        '--train ds1 ds2 ds4 --test ds3 ds5 --out loop/',
+        '--train run1 --test run2 --out loop/   # recordings: temperatures only')
+    loop.add_argument('--train', nargs='+', required=True, type=Path, metavar='DATASET',
+                      help='data sets to fit on (two or more for cross-validation)')
+    loop.add_argument('--test', nargs='+', required=True, type=Path, metavar='DATASET',
+                      help='data sets to score on, not fitted')
+    loop.add_argument('--out', required=True, type=Path, help='output directory')
+    loop.add_argument('--machine', type=Path, default=None,
+                      help="machine file to start from (default: the package's DK-1200 X axis)")
+    loop.add_argument('--max-effects', type=int_at_least(0), default=2,
+                      help='most effects added to the paper model (default 2)')
     loop.add_argument('--deviation-sigma-um', type=positive_float, default=None,
                       help='uncertainty of the deviation readings [um] (default 0.5)')
     loop.add_argument('--workers', type=int_at_least(1), default=None,
                       help='processes for the candidate fits (default: 2 if a core is idle)')
     loop.set_defaults(func=run_close_loop)
 
-    b = subparsers.add_parser('close-loop-bench', help='the loop over plant data sets')
+    b = add_command(
+        subparsers, 'close-loop-bench', 'the loop over plant data sets',
+        'Run the loop over plant data sets of conditions 1-5 with each case injected '
+        '(train 1, 2, 4; test 3, 5) and print the target table.',
+        '--cases none,sensor_lag --in-memory')
     b.add_argument('--cases', default='none,ambient_drift,sensor_lag,motor_heat,'
                    'friction_temperature,structure_growth,sensor_lag+structure_growth,hot_spot',
                    help='comma-separated cases; effects of a case joined by +')
-    b.add_argument('--seed', type=int, default=1)
+    b.add_argument('--seed', type=int, default=1, help='seed of the plant noise (1)')
     b.add_argument('--in-memory', action='store_true',
                    help='skip writing and reading the bags (loop only)')
     b.add_argument('--workers', type=int_at_least(1), default=None,

@@ -38,6 +38,7 @@ from typing import Any, Callable, Sequence
 
 import yaml
 
+from ballscrew_thermal.commands import add_command
 from ballscrew_thermal.commands.argtypes import positive_float, positive_int
 from ballscrew_thermal.core.errors import BagError, ParameterError
 from ballscrew_thermal.core.params import default_config, load_machine
@@ -57,15 +58,23 @@ RECORD_QUEUE_S = 10.0
 
 def register(subparsers: Any) -> None:
     """Add the ROS subcommands."""
-    p = subparsers.add_parser('bringup', help='start duty_cycle_sim, thermal_model (and record)')
-    p.add_argument('--condition', default='2', help='working condition (default 2)')
+    p = add_command(
+        subparsers, 'bringup', 'start duty_cycle_sim, thermal_model (and record)',
+        'Start the simulator and the twin (and the recorder first, with --record), each in '
+        'a process of its own with the package params files, as launch would; SIGINT or '
+        'SIGTERM stops them all (exit 0), a node that fails stops the rest (exit 1).',
+        '--condition 2 --time-scale 120 --record run1   # 3 h in 90 s',
+        '--record run1 --dataset   # run1/bag/ and run1/dataset.yaml: a data set')
+    p.add_argument('--condition', default='2',
+                   help='working condition of config/working_conditions.yaml (default 2)')
     p.add_argument('--time-scale', type=positive_float, default=120.0,
                    help='simulated seconds per wall second (default 120)')
     p.add_argument('--record', metavar='DIR', help='record every topic into this new bag')
     p.add_argument('--dataset', action='store_true',
                    help='with --record: make DIR a data set (DIR/bag/ and DIR/dataset.yaml '
                    'naming the condition and the machine file), ready for close-loop')
-    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                   help='bag storage format of --record (default mcap)')
     p.add_argument('--params', metavar='FILE', action='append', default=[],
                    help='ROS params file for every node (after the package defaults)')
     p.add_argument('--remap', metavar='FROM:=TO', action='append', default=[],
@@ -74,10 +83,16 @@ def register(subparsers: Any) -> None:
                    help='seconds the others run on after the simulator ends (default 2)')
     p.set_defaults(func=cmd_bringup, needs_ros=_always)
 
-    p = subparsers.add_parser('record', help='record topics into a crash-safe rosbag2')
+    p = add_command(
+        subparsers, 'record', 'record topics into a crash-safe rosbag2',
+        'Record topics (all but /rosout and /parameter_events by default) into a rosbag2 '
+        'that a SIGKILL leaves readable up to its last split; messages lost on the way are '
+        'counted per topic and reported at the end, on /diagnostics and in the bag.',
+        '-o run1 /axis/joint_states /axis/thermal/offset', '-o run1 --dataset')
     p.add_argument('-o', '--output', required=True, metavar='DIR', help='new bag directory')
     p.add_argument('topics', nargs='*', help='topics (default: all)')
-    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                   help='storage format (default mcap)')
     p.add_argument('--split', type=positive_float, default=1.0, metavar='S',
                    help='seconds per split: at most this is lost on a kill (default 1)')
     p.add_argument('--dataset', action='store_true',
@@ -92,16 +107,26 @@ def register(subparsers: Any) -> None:
                    f'core (default {RECORD_DEPTH}: 8 s at 1200 Hz)')
     p.set_defaults(func=cmd_record, needs_ros=_always)
 
-    p = subparsers.add_parser('recover', help='make a bag whose writer died readable')
-    p.add_argument('bag', metavar='DIR')
+    p = add_command(
+        subparsers, 'recover', 'make a bag whose writer died readable',
+        'Rebuild metadata.yaml of a bag whose writer was killed from its complete storage '
+        'files, salvage what the incomplete ones hold, and move the rest to set_aside/.',
+        'run1')
+    p.add_argument('bag', metavar='DIR', help='the bag directory')
     p.set_defaults(func=cmd_recover)
 
-    p = subparsers.add_parser('play', help="publish a bag's messages with their timing")
-    p.add_argument('bag', metavar='DIR')
-    p.add_argument('--rate', type=positive_float, default=1.0, help='speed factor (default 1)')
-    p.add_argument('--clock', action='store_true', help='publish /clock from the bag time')
-    p.add_argument('--loop', action='store_true', help='play again and again')
-    p.add_argument('--topics', nargs='+', help='only these topics')
+    p = add_command(
+        subparsers, 'play', "publish a bag's messages with their timing",
+        "Publish a bag's messages with their recorded timing and QoS, scaled by --rate; "
+        'SIGINT or SIGTERM ends it between two messages (exit 0, the count printed).',
+        'run1 --rate 10 --clock', 'run1 --loop --wait-for-subscribers /axis/joint_states')
+    p.add_argument('bag', metavar='DIR', help='the bag directory')
+    p.add_argument('--rate', type=positive_float, default=1.0,
+                   help='bag seconds per wall second (default 1)')
+    p.add_argument('--clock', action='store_true',
+                   help="publish /clock at 100 Hz from the bag time (instead of the bag's own)")
+    p.add_argument('--loop', action='store_true', help='play again until stopped')
+    p.add_argument('--topics', nargs='+', metavar='TOPIC', help='only these topics')
     p.add_argument('--discovery-wait', type=positive_float, default=0.5, metavar='S',
                    help='seconds between creating the publishers and the first message, for '
                    'subscribers to discover them (default 0.5)')
@@ -110,21 +135,31 @@ def register(subparsers: Any) -> None:
                    'any topic played has one)')
     p.set_defaults(func=cmd_play, needs_ros=_always)
 
-    p = subparsers.add_parser('replay', help='run the model over a data set into a new bag')
-    p.add_argument('dataset', metavar='DATASET')
+    p = add_command(
+        subparsers, 'replay', 'run the model over a data set into a new bag',
+        'Run the twin offline (no DDS) over a data set: its inputs and every output of '
+        'thermal_model, stamped as the node would, into a new bag.',
+        'ds2 --out replay2 --params config/thermal_model.yaml')
+    p.add_argument('dataset', metavar='DATASET', help='data-set directory (or a bag directory)')
     p.add_argument('--out', required=True, metavar='DIR', help='new bag: inputs and outputs')
     p.add_argument('--params', metavar='FILE', help='thermal_model params file')
     p.add_argument('--period', type=positive_float, default=1.0,
-                   help='stamp seconds between offset/compensation/predicted outputs')
+                   help='stamp seconds between offset/compensation/predicted outputs (1)')
     p.add_argument('--profile-period', type=positive_float, default=10.0,
-                   help='stamp seconds between temperature/growth profiles')
-    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+                   help='stamp seconds between temperature/growth profiles (10)')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                   help='storage format (default mcap)')
     p.set_defaults(func=cmd_replay)
 
-    p = subparsers.add_parser('node-bench',
-                              help='CPU share and latency of thermal_model (prints figures)')
-    p.add_argument('--duration', type=positive_float, default=30.0, help='seconds measured')
-    p.add_argument('--joint-rate', type=positive_float, default=100.0, help='JointState Hz')
+    p = add_command(
+        subparsers, 'node-bench', 'CPU share and latency of thermal_model (prints figures)',
+        'Feed thermal_model (in a process of its own) JointState and 8 temperatures; print '
+        'its CPU share, the JointState -> offset latency and the counts.',
+        '--duration 30 --executor all')
+    p.add_argument('--duration', type=positive_float, default=30.0,
+                   help='seconds measured (30)')
+    p.add_argument('--joint-rate', type=positive_float, default=100.0,
+                   help='JointState rate [Hz] (100)')
     p.add_argument('--executor', choices=('lean', 'stock', 'bare', 'compiled', 'both', 'all'),
                    default='lean',
                    help="the node's lean spin loop, rclpy's SingleThreadedExecutor, the bare "

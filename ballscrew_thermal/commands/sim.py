@@ -27,11 +27,13 @@ import dataclasses
 import json
 import math
 from pathlib import Path
+import sys
 import time
 from typing import Any, Callable
 
 import numpy as np
 
+from ballscrew_thermal.commands import add_command
 from ballscrew_thermal.commands.argtypes import positive_float, time_list
 from ballscrew_thermal.core import effects
 from ballscrew_thermal.core.duty import Trajectory
@@ -47,31 +49,34 @@ TIME_SERIES_STEP_S = 60.0
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``simulate``, ``bench`` and ``reproduce``."""
-    p = sub.add_parser('simulate', help='simulate a working condition, write summary and plots',
-                       description='Simulate a working condition of the paper (Tables 4-5) or '
-                       'of a conditions file; write DIR/summary.json and PNG plots.')
+    p = add_command(sub, 'simulate', 'simulate a working condition, write summary and plots',
+                    'Simulate a working condition of the paper (Tables 4-5) or of a conditions '
+                    'file; write DIR/summary.json and PNG plots.',
+                    '--condition 2 --out out/condition_2',
+                    '--condition 5 --times 0.5h,1h,1.5h --solver explicit --out out/c5')
     p.add_argument('--condition', required=True, help='condition name, e.g. 2 or B')
     _add_model_args(p)
     p.add_argument('--times', type=time_list, default=None,
-                   help='output times [s], comma separated (default: every 1800 s and the end)')
+                   help='output times in seconds, comma separated, or with an h/min suffix '
+                   '(e.g. 1800,3600 or 0.5h,1h); default: every 1800 s and the end')
     p.add_argument('--out', required=True, type=Path, help='output directory')
     p.add_argument('--no-plots', action='store_true', help='write summary.json only')
     p.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
                    help='progress bar (default: when stderr is a terminal)')
     p.set_defaults(func=cmd_simulate)
 
-    b = sub.add_parser('bench', help='speed and accuracy of the solvers, side by side',
-                       description='Paper condition 1 (3 h) at 1 mm cells: explicit at its '
-                       'largest stable step vs implicit at its defaults, both against a '
-                       'converged run; cost against cell count and duration.')
+    b = add_command(sub, 'bench', 'speed and accuracy of the solvers, side by side',
+                    'Paper condition 1 (3 h) at 1 mm cells: explicit at its largest stable '
+                    'step vs implicit at its defaults, both against a converged run; cost '
+                    'against cell count and duration.', '--quick', '--json')
     b.add_argument('--json', action='store_true', help='print one JSON object')
     b.add_argument('--quick', action='store_true',
                    help='shorter runs (30 min simulated) for a smoke test')
     b.set_defaults(func=cmd_bench)
 
-    r = sub.add_parser('reproduce', help="compare with the paper's reported figures",
-                       description='Run conditions 1-5, A and B with Tables 1-3 taken '
-                       'literally and print them beside the figures the paper reports.')
+    r = add_command(sub, 'reproduce', "compare with the paper's reported figures",
+                    'Run conditions 1-5, A and B with Tables 1-3 taken literally and print '
+                    'them beside the figures the paper reports.', '', '--json')
     r.add_argument('--config', type=Path, default=None, help='machine parameter file')
     r.add_argument('--json', action='store_true', help='print one JSON object')
     r.set_defaults(func=cmd_reproduce)
@@ -82,7 +87,9 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
                    help='machine parameter file (default: config/dk1200_x_axis.yaml)')
     p.add_argument('--conditions', type=Path, default=None,
                    help='working conditions file (default: config/working_conditions.yaml)')
-    p.add_argument('--solver', choices=('implicit', 'explicit'), default='implicit')
+    p.add_argument('--solver', choices=('implicit', 'explicit'), default='implicit',
+                   help='implicit: Crank-Nicolson, any step (default); explicit: Eq 28 '
+                   'literally, steps up to the stability limit')
     p.add_argument('--dx', type=positive_float, default=DEFAULT_DX_M, help='cell size [m]')
     p.add_argument('--dt', type=positive_float, default=None,
                    help=f'time step [s] (implicit default {DEFAULT_DT_S:g}; explicit: largest '
@@ -174,6 +181,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if len(out_times) < len(args.times):
             raise ParameterError(f'--times: condition {cond.name} lasts only '
                                  f'{cond.duration_s:g} s')
+        if max(out_times) < 60.0 < cond.duration_s / 10.0:
+            print(f'note: --times are seconds ({", ".join(f"{t:g}" for t in out_times)} s '
+                  'after the start); for hours or minutes write e.g. 0.5h,1h or 30min',
+                  file=sys.stderr)
     args.out.mkdir(parents=True, exist_ok=True)  # before the run: a bad --out fails at once
     t0 = time.perf_counter()
     run = run_condition(machine, cond, out_times, solver=args.solver, dx_m=args.dx,

@@ -36,16 +36,22 @@ from typing import Any
 
 def register(subparsers: Any) -> None:
     """Add the ``stress`` subcommand."""
-    from ballscrew_thermal.commands.ros import positive_float
+    from ballscrew_thermal.commands import add_command
+    from ballscrew_thermal.commands.argtypes import positive_float
 
-    p = subparsers.add_parser(
-        'stress', help='reliability runs: bad-input table, load, faults (prints figures)')
+    p = add_command(
+        subparsers, 'stress', 'reliability runs: bad-input table, load, faults (prints figures)',
+        'Run the reliability scenarios and print their figures as key: value lines; exit 1 '
+        "when a scenario's checks fail. Without options: the bad-input table.",
+        '--bad-input-table', '--record-load 10800 --hogs 2', '--stops 20', '--load 60',
+        '--faults')
     p.add_argument('--bad-input-table', action='store_true',
                    help='print the markdown table of every malformed input and what it got')
     p.add_argument('--load', type=positive_float, metavar='S',
                    help='seconds of JointState at --joint-rate and temperatures at '
                         '--temperature-rate into thermal_model')
-    p.add_argument('--joint-rate', type=positive_float, default=1000.0, help='Hz (1000)')
+    p.add_argument('--joint-rate', type=positive_float, default=1000.0,
+                   help='JointState rate of --load [Hz] (1000)')
     p.add_argument('--temperature-rate', type=positive_float, default=10.0,
                    help='Hz per sensor, 8 sensors (10)')
     p.add_argument('--record-load', type=positive_float, metavar='S',

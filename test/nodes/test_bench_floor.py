@@ -26,6 +26,7 @@ import time
 
 import pytest
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState, Temperature
 from std_msgs.msg import Float64
@@ -71,7 +72,9 @@ def test_compiled_floor_answers_each_message_with_its_value(tmp_path) -> None:
                 temp_pub.publish(Temperature(temperature=20.0))
             executor.spin_once(timeout_sec=0.002)
         assert spin(lambda: len(answers) >= 50)
-        spin(lambda: False, 0.3)
+        # acknowledged: in the floor's queues, so its callback has taken them
+        assert temp_pub.wait_for_all_acked(Duration(seconds=10))
+        assert joint_pub.wait_for_all_acked(Duration(seconds=10))
         assert answers == [VALUE] * 50
         assert responder.detach_all() == 55
         joint_pub.publish(JointState(name=['x'], position=[0.0]))

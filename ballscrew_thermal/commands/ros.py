@@ -52,6 +52,8 @@ NODE_MODULES = {
 STOP_TIMEOUT_S = 10.0
 #: The recorder merges its splits into one file when it stops: it gets longer.
 RECORDER_STOP_TIMEOUT_S = 120.0
+#: What bringup waits for the recorder to subscribe to before the simulator starts.
+OFFSET_TOPIC = '/axis/thermal/offset'
 #: bringup sizes the recorder's queues to hold this many seconds of JointState.
 RECORD_QUEUE_S = 10.0
 
@@ -218,6 +220,8 @@ class Child:
             self.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=child_env(),
             start_new_session=True, text=True, bufsize=1)
         self.ready = threading.Event()
+        self._said = threading.Condition()
+        self._lines: list[str] = []
         self._thread = threading.Thread(target=self._pump, name=f'log {name}', daemon=True)
         self._thread.start()
 
@@ -227,7 +231,19 @@ class Child:
             self.ready.set()
             self._out.write(f'[{self.name}] {line}')
             self._out.flush()
+            with self._said:
+                self._lines.append(line)
+                self._said.notify_all()
         self.ready.set()
+        with self._said:
+            self._said.notify_all()
+
+    def wait_for_line(self, text: str, timeout_s: float) -> bool:
+        """Wait until the child printed a line containing ``text`` (or exited)."""
+        with self._said:
+            return self._said.wait_for(lambda: any(text in line for line in self._lines)
+                                       or self.proc.poll() is not None, timeout_s) \
+                and any(text in line for line in self._lines)
 
     def signal(self, sig: int) -> None:
         """Send a signal if the process still runs."""
@@ -338,6 +354,9 @@ def cmd_bringup(args: argparse.Namespace) -> int:
         for name, params, overrides in specs:
             if stopping.is_set():
                 break
+            if name == 'duty_cycle_sim' and args.record:
+                # the recorder takes the twin's outputs from their first message on
+                children[0].wait_for_line(f'recording {OFFSET_TOPIC} ', 20.0)
             child = Child(name, node_argv(NODE_MODULES[name], params, overrides, args.remap))
             children.append(child)
             child.ready.wait(20.0)

@@ -361,55 +361,6 @@ def test_bad_qos_in_metadata_is_a_clear_error(tmp_path, capsys, edit, expected):
     assert 'Traceback' not in err
 
 
-def test_recorder_adds_the_qos_of_later_publishers(tmp_path, capfd):
-    """A publisher appearing later adds its profile; an incompatible one is reported."""
-    from rclpy.qos import ReliabilityPolicy
-
-    from ballscrew_thermal.nodes.recorder import Recorder
-
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    writer = BagWriter(tmp_path / 'bag', split_s=0.2)
-    writer.start()
-    try:
-        src = rclpy.create_node('qos_source', context=context)
-        first = src.create_publisher(Float64, DATA, 10)
-        rec = Recorder(writer, [DATA], context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(src)
-        executor.add_node(rec)
-
-        def spin(until, timeout_s=10.0):
-            end = time.monotonic() + timeout_s
-            while time.monotonic() < end and not until():
-                executor.spin_once(timeout_sec=0.02)
-            return until()
-
-        assert spin(lambda: first.get_subscription_count() > 0)
-        second = src.create_publisher(Float64, DATA, QoSProfile(
-            depth=10, lifespan=Duration(seconds=5)))
-        third = src.create_publisher(Float64, DATA, QoSProfile(
-            depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-        assert spin(lambda: second.get_subscription_count() > 0
-                    and len(rec._publisher_gids[DATA]) == 3)
-        for k, pub in enumerate((first, second, third)):
-            pub.publish(Float64(data=float(k)))
-        assert spin(lambda: rec.counts[DATA] >= 2)
-        spin(lambda: False, 0.3)
-        offered = list(rec.writer.offered_qos(DATA))
-        executor.shutdown()
-        rec.destroy_node()
-        src.destroy_node()
-    finally:
-        writer.close()
-        rclpy.try_shutdown(context=context)
-    err = capfd.readouterr().err
-    assert 'offers a QoS the recording subscription cannot match' in err
-    assert [q.lifespan for q in offered] == [INFINITE, QosTime(5, 0)]
-    assert BagReader(tmp_path / 'bag').offered_qos(DATA) == tuple(offered)
-    assert sorted(m.data.data for m in read_bag(tmp_path / 'bag')) == [0.0, 1.0]
-
-
 def test_wait_for_the_named_subscribers_each_listed_once(tmp_path, listener):
     """--wait-for-subscribers TOPIC...: play waits for those, names each once, then plays."""
     bag = tmp_path / 'bag'

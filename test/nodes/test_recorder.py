@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-The recorder counts what it loses: a burst larger than its queue, in-process.
+The recorder in-process: what it loses is counted; later publishers add their QoS.
 
 The recorder is not spun while a publisher sends a burst into a queue of 5
 messages, so most of the burst is overwritten; whatever the machine's
@@ -23,19 +23,24 @@ report, its ``/diagnostics`` status and the bag's ``custom_data``.
 
 from __future__ import annotations
 
+from pathlib import Path
 import time
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import QosTime
 from std_msgs.msg import Float64
 import yaml
 
-from ballscrew_thermal.io.bag import BagWriter, read_bag
+from ballscrew_thermal.io.bag import BagReader, BagWriter, read_bag
 from ballscrew_thermal.nodes.recorder import Recorder
 from ballscrew_thermal.nodes.twin import missed
 
 TOPIC = '/recorder_test/data'
 BURST = 500
+INFINITE = QosTime(9223372036, 854775807)
 
 
 def test_missed_counts_gaps_of_one_publisher():
@@ -43,25 +48,41 @@ def test_missed_counts_gaps_of_one_publisher():
             missed(0, 7)] == [0, 0, 4, 0, 0, 0]
 
 
+class InProcess:
+    """A source node and a :class:`Recorder` in one rclpy context, spun by hand."""
+
+    def __init__(self, bag: Path, topics: list[str], **kwargs) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.writer = BagWriter(bag, split_s=0.2)
+        self.writer.start()
+        self.src = rclpy.create_node('recorder_source', context=self.context)
+        self.rec = Recorder(self.writer, topics, context=self.context, **kwargs)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.src)
+        self.executor.add_node(self.rec)
+
+    def spin(self, until, timeout_s: float = 10.0) -> bool:
+        """Spin until ``until()`` holds (at most ``timeout_s``); return whether it does."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and not until():
+            self.executor.spin_once(timeout_sec=0.02)
+        return until()
+
+    def close(self) -> None:
+        """Destroy the nodes, close the bag, shut the context down."""
+        self.executor.shutdown()
+        self.rec.destroy_node()
+        self.src.destroy_node()
+        self.writer.close()
+        rclpy.try_shutdown(context=self.context)
+
+
 def test_a_burst_larger_than_the_queue_is_counted_as_lost(tmp_path):
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    writer = BagWriter(tmp_path / 'bag', split_s=0.2)
-    writer.start()
+    run = InProcess(tmp_path / 'bag', [TOPIC], depth=5)
     try:
-        src = rclpy.create_node('burst_source', context=context)
-        pub = src.create_publisher(Float64, TOPIC, BURST)
-        rec = Recorder(writer, [TOPIC], depth=5, context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(src)
-        executor.add_node(rec)
-
-        def spin(until, timeout_s=10.0):
-            end = time.monotonic() + timeout_s
-            while time.monotonic() < end and not until():
-                executor.spin_once(timeout_sec=0.02)
-            return until()
-
+        rec, spin = run.rec, run.spin
+        pub = run.src.create_publisher(Float64, TOPIC, BURST)
         assert spin(lambda: pub.get_subscription_count() > 0)
         pub.publish(Float64(data=0.0))
         assert spin(lambda: rec.counts.get(TOPIC) == 1)
@@ -70,15 +91,10 @@ def test_a_burst_larger_than_the_queue_is_counted_as_lost(tmp_path):
         assert spin(lambda: rec.counts[TOPIC] + rec.lost[TOPIC] == BURST)
         (tally,) = rec.report()
         (status,) = rec.statuses()
-        custom = rec.custom_data()
-        for key, value in custom.items():
-            writer.set_custom_data(key, value)
-        executor.shutdown()
-        rec.destroy_node()
-        src.destroy_node()
+        for key, value in rec.custom_data().items():
+            run.writer.set_custom_data(key, value)
     finally:
-        writer.close()
-        rclpy.try_shutdown(context=context)
+        run.close()
     print(tally, status.message)
     assert tally.recorded + tally.lost == BURST
     assert 2 <= tally.recorded <= BURST - 5
@@ -92,3 +108,32 @@ def test_a_burst_larger_than_the_queue_is_counted_as_lost(tmp_path):
     assert meta['rosbag2_bagfile_information']['custom_data'] == {
         'recorder.recorded': str(tally.recorded), 'recorder.lost': str(tally.lost),
         'recorder.lost_by_topic': f'{TOPIC}: {tally.lost}', 'recorder.not_counted': ''}
+
+
+def test_recorder_adds_the_qos_of_later_publishers(tmp_path, capfd):
+    """A publisher appearing later adds its profile; an incompatible one is reported."""
+    run = InProcess(tmp_path / 'bag', [TOPIC])
+    try:
+        rec, spin, src = run.rec, run.spin, run.src
+        first = src.create_publisher(Float64, TOPIC, 10)
+        assert spin(lambda: first.get_subscription_count() > 0)
+        second = src.create_publisher(Float64, TOPIC, QoSProfile(
+            depth=10, lifespan=Duration(seconds=5)))
+        third = src.create_publisher(Float64, TOPIC, QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        assert spin(lambda: second.get_subscription_count() > 0
+                    and len(rec._publisher_gids[TOPIC]) == 3)
+        for k, pub in enumerate((first, second, third)):
+            pub.publish(Float64(data=float(k)))
+        assert spin(lambda: rec.counts[TOPIC] >= 2)
+        spin(lambda: False, 0.3)  # the best-effort one must not come
+        offered = list(rec.writer.offered_qos(TOPIC))
+        (tally,) = rec.report()
+    finally:
+        run.close()
+    err = capfd.readouterr().err
+    assert 'offers a QoS the recording subscription cannot match' in err
+    assert [q.lifespan for q in offered] == [INFINITE, QosTime(5, 0)]
+    assert BagReader(tmp_path / 'bag').offered_qos(TOPIC) == tuple(offered)
+    assert sorted(m.data.data for m in read_bag(tmp_path / 'bag')) == [0.0, 1.0]
+    assert tally.lost is None and tally.publishers == 3  # several publishers: not counted

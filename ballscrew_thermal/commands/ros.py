@@ -476,7 +476,7 @@ def cmd_play(args: argparse.Namespace) -> int:
     from ballscrew_thermal.nodes.runtime import init_ros, StopSignals, wait_for_acks
 
     reader = BagReader(args.bag)
-    topics = reader.topics if not args.topics else {
+    topics = dict(reader.topics) if not args.topics else {
         t: reader.topics[t] for t in args.topics if t in reader.topics}
     missing = sorted(set(args.topics or ()) - set(topics))
     if missing:

@@ -64,17 +64,15 @@ class StopSignals:
     """
     SIGINT and SIGTERM as a request to stop, for the loop to check (a context manager).
 
-    Installs Python handlers that only set :attr:`event` (and note the
-    signal in :attr:`received`); leaving the ``with`` block restores the
-    previous handlers. Outside the main thread it installs nothing (Python
-    allows signal handlers only there) and only :meth:`request` stops.
+    Installs Python handlers that only set :attr:`event`; leaving the
+    ``with`` block restores the previous handlers. Outside the main thread
+    it installs nothing (Python allows signal handlers only there).
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self) -> None:
         self.event = threading.Event()
-        self.received: int | None = None
         self._old: dict[int, Any] = {}
 
     def __enter__(self) -> StopSignals:
@@ -87,12 +85,7 @@ class StopSignals:
             signal.signal(sig, handler)
         self._old = {}
 
-    def _handle(self, signum: int, _frame: Any) -> None:
-        self.received = signum
-        self.event.set()
-
-    def request(self) -> None:
-        """Ask the loop to stop (as a signal does)."""
+    def _handle(self, _signum: int, _frame: Any) -> None:
         self.event.set()
 
     def __call__(self) -> bool:

@@ -26,6 +26,7 @@ rclpy is imported only by the subcommands that need it.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 import signal
@@ -37,9 +38,11 @@ from typing import Any, Callable, Sequence
 
 import yaml
 
-from ballscrew_thermal.commands.argtypes import positive_float
+from ballscrew_thermal.commands import add_command
+from ballscrew_thermal.commands.argtypes import positive_float, positive_int
 from ballscrew_thermal.core.errors import BagError, ParameterError
 from ballscrew_thermal.core.params import default_config, load_machine
+from ballscrew_thermal.io.bag import RECORD_DEPTH
 
 #: Nodes of ``bringup`` in start order (the recorder, if any, starts first).
 NODE_MODULES = {
@@ -47,64 +50,118 @@ NODE_MODULES = {
     'duty_cycle_sim': 'ballscrew_thermal.nodes.duty_cycle_sim',
 }
 STOP_TIMEOUT_S = 10.0
+#: The recorder merges its splits into one file when it stops: it gets longer.
+RECORDER_STOP_TIMEOUT_S = 120.0
+#: What bringup waits for the recorder to subscribe to before the simulator starts.
+OFFSET_TOPIC = '/axis/thermal/offset'
+#: bringup sizes the recorder's queues to hold this many seconds of JointState.
+RECORD_QUEUE_S = 10.0
 
 
 def register(subparsers: Any) -> None:
     """Add the ROS subcommands."""
-    p = subparsers.add_parser('bringup', help='start duty_cycle_sim, thermal_model (and record)')
-    p.add_argument('--condition', default='2', help='working condition (default 2)')
+    p = add_command(
+        subparsers, 'bringup', 'start duty_cycle_sim, thermal_model (and record)',
+        'Start the simulator and the twin (and the recorder first, with --record), each in '
+        'a process of its own with the package params files, as launch would; SIGINT or '
+        'SIGTERM stops them all (exit 0), a node that fails stops the rest (exit 1).',
+        '--condition 2 --time-scale 120 --record run1   # 3 h in 90 s',
+        '--record run1 --dataset   # run1/bag/ and run1/dataset.yaml: a data set')
+    p.add_argument('--condition', default='2',
+                   help='working condition of config/working_conditions.yaml (default 2)')
     p.add_argument('--time-scale', type=positive_float, default=120.0,
                    help='simulated seconds per wall second (default 120)')
     p.add_argument('--record', metavar='DIR', help='record every topic into this new bag')
-    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--dataset', action='store_true',
+                   help='with --record: make DIR a data set (DIR/bag/ and DIR/dataset.yaml '
+                   'naming the condition and the machine file), ready for close-loop')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                   help='bag storage format of --record (default mcap)')
     p.add_argument('--params', metavar='FILE', action='append', default=[],
                    help='ROS params file for every node (after the package defaults)')
     p.add_argument('--remap', metavar='FROM:=TO', action='append', default=[],
                    help='topic remap for every node')
     p.add_argument('--grace', type=positive_float, default=2.0,
                    help='seconds the others run on after the simulator ends (default 2)')
-    p.set_defaults(func=cmd_bringup)
+    p.set_defaults(func=cmd_bringup, needs_ros=_always)
 
-    p = subparsers.add_parser('record', help='record topics into a crash-safe rosbag2')
+    p = add_command(
+        subparsers, 'record', 'record topics into a crash-safe rosbag2',
+        'Record topics (all but /rosout and /parameter_events by default) into a rosbag2 '
+        'that a SIGKILL leaves readable up to its last split; messages lost on the way are '
+        'counted per topic and reported at the end, on /diagnostics and in the bag.',
+        '-o run1 /axis/joint_states /axis/thermal/offset', '-o run1 --dataset')
     p.add_argument('-o', '--output', required=True, metavar='DIR', help='new bag directory')
     p.add_argument('topics', nargs='*', help='topics (default: all)')
-    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                   help='storage format (default mcap)')
     p.add_argument('--split', type=positive_float, default=1.0, metavar='S',
                    help='seconds per split: at most this is lost on a kill (default 1)')
-    p.set_defaults(func=cmd_record)
+    p.add_argument('--dataset', action='store_true',
+                   help='make DIR a data set: the bag in DIR/bag/ and DIR/dataset.yaml (see '
+                   '--description, --machine-file), which close-loop and calibrate read')
+    p.add_argument('--description', metavar='TEXT',
+                   help='with --dataset: the text of dataset.yaml (default: when and what)')
+    p.add_argument('--machine-file', metavar='FILE',
+                   help='with --dataset: the machine parameter file the data set refers to')
+    p.add_argument('--queue-depth', type=positive_int, default=RECORD_DEPTH, metavar='N',
+                   help='messages each subscription holds while the recorder waits for a '
+                   f'core (default {RECORD_DEPTH}: 8 s at 1200 Hz)')
+    p.set_defaults(func=cmd_record, needs_ros=_always)
 
-    p = subparsers.add_parser('recover', help='make a bag whose writer died readable')
-    p.add_argument('bag', metavar='DIR')
+    p = add_command(
+        subparsers, 'recover', 'make a bag whose writer died readable',
+        'Rebuild metadata.yaml of a bag whose writer was killed from its complete storage '
+        'files, salvage what the incomplete ones hold, and move the rest to set_aside/.',
+        'run1')
+    p.add_argument('bag', metavar='DIR', help='the bag directory')
     p.set_defaults(func=cmd_recover)
 
-    p = subparsers.add_parser('play', help="publish a bag's messages with their timing")
-    p.add_argument('bag', metavar='DIR')
-    p.add_argument('--rate', type=positive_float, default=1.0, help='speed factor (default 1)')
-    p.add_argument('--clock', action='store_true', help='publish /clock from the bag time')
-    p.add_argument('--loop', action='store_true', help='play again and again')
-    p.add_argument('--topics', nargs='+', help='only these topics')
+    p = add_command(
+        subparsers, 'play', "publish a bag's messages with their timing",
+        "Publish a bag's messages with their recorded timing and QoS, scaled by --rate; "
+        'SIGINT or SIGTERM ends it between two messages (exit 0, the count printed).',
+        'run1 --rate 10 --clock', 'run1 --loop --wait-for-subscribers /axis/joint_states')
+    p.add_argument('bag', metavar='DIR', help='the bag directory')
+    p.add_argument('--rate', type=positive_float, default=1.0,
+                   help='bag seconds per wall second (default 1)')
+    p.add_argument('--clock', action='store_true',
+                   help="publish /clock at 100 Hz from the bag time (instead of the bag's own)")
+    p.add_argument('--loop', action='store_true', help='play again until stopped')
+    p.add_argument('--topics', nargs='+', metavar='TOPIC', help='only these topics')
     p.add_argument('--discovery-wait', type=positive_float, default=0.5, metavar='S',
                    help='seconds between creating the publishers and the first message, for '
                    'subscribers to discover them (default 0.5)')
-    p.add_argument('--wait-for-subscribers', action='store_true',
-                   help='before that, wait until every topic played has a subscriber')
-    p.set_defaults(func=cmd_play)
+    p.add_argument('--wait-for-subscribers', nargs='*', metavar='TOPIC',
+                   help='before that, wait until each TOPIC has a subscriber (no TOPIC: until '
+                   'any topic played has one)')
+    p.set_defaults(func=cmd_play, needs_ros=_always)
 
-    p = subparsers.add_parser('replay', help='run the model over a data set into a new bag')
-    p.add_argument('dataset', metavar='DATASET')
+    p = add_command(
+        subparsers, 'replay', 'run the model over a data set into a new bag',
+        'Run the twin offline (no DDS) over a data set: its inputs and every output of '
+        'thermal_model, stamped as the node would, into a new bag.',
+        'ds2 --out replay2 --params config/thermal_model.yaml')
+    p.add_argument('dataset', metavar='DATASET', help='data-set directory (or a bag directory)')
     p.add_argument('--out', required=True, metavar='DIR', help='new bag: inputs and outputs')
     p.add_argument('--params', metavar='FILE', help='thermal_model params file')
     p.add_argument('--period', type=positive_float, default=1.0,
-                   help='stamp seconds between offset/compensation/predicted outputs')
+                   help='stamp seconds between offset/compensation/predicted outputs (1)')
     p.add_argument('--profile-period', type=positive_float, default=10.0,
-                   help='stamp seconds between temperature/growth profiles')
-    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+                   help='stamp seconds between temperature/growth profiles (10)')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                   help='storage format (default mcap)')
     p.set_defaults(func=cmd_replay)
 
-    p = subparsers.add_parser('node-bench',
-                              help='CPU share and latency of thermal_model (prints figures)')
-    p.add_argument('--duration', type=positive_float, default=30.0, help='seconds measured')
-    p.add_argument('--joint-rate', type=positive_float, default=100.0, help='JointState Hz')
+    p = add_command(
+        subparsers, 'node-bench', 'CPU share and latency of thermal_model (prints figures)',
+        'Feed thermal_model (in a process of its own) JointState and 8 temperatures; print '
+        'its CPU share, the JointState -> offset latency and the counts.',
+        '--duration 30 --executor all')
+    p.add_argument('--duration', type=positive_float, default=30.0,
+                   help='seconds measured (30)')
+    p.add_argument('--joint-rate', type=positive_float, default=100.0,
+                   help='JointState rate [Hz] (100)')
     p.add_argument('--executor', choices=('lean', 'stock', 'bare', 'compiled', 'both', 'all'),
                    default='lean',
                    help="the node's lean spin loop, rclpy's SingleThreadedExecutor, the bare "
@@ -113,7 +170,11 @@ def register(subparsers: Any) -> None:
                    'compiled + bare + lean + stock, one after the other')
     p.add_argument('--temperature-rate', type=positive_float, default=1.0,
                    help='Hz per temperature sensor (8 sensors)')
-    p.set_defaults(func=cmd_node_bench)
+    p.set_defaults(func=cmd_node_bench, needs_ros=_always)
+
+
+def _always(_args: argparse.Namespace) -> bool:
+    return True
 
 
 # -- processes ------------------------------------------------------------------------
@@ -149,14 +210,18 @@ def child_env() -> dict[str, str]:
 class Child:
     """One node process with a log prefix."""
 
-    def __init__(self, name: str, argv: Sequence[str], out: Any = None) -> None:
+    def __init__(self, name: str, argv: Sequence[str], out: Any = None, *,
+                 stop_timeout_s: float = STOP_TIMEOUT_S) -> None:
         self.name = name
         self.argv = list(argv)
+        self.stop_timeout_s = stop_timeout_s
         self._out = out if out is not None else sys.stdout
         self.proc = subprocess.Popen(
             self.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=child_env(),
             start_new_session=True, text=True, bufsize=1)
         self.ready = threading.Event()
+        self._said = threading.Condition()
+        self._lines: list[str] = []
         self._thread = threading.Thread(target=self._pump, name=f'log {name}', daemon=True)
         self._thread.start()
 
@@ -166,7 +231,19 @@ class Child:
             self.ready.set()
             self._out.write(f'[{self.name}] {line}')
             self._out.flush()
+            with self._said:
+                self._lines.append(line)
+                self._said.notify_all()
         self.ready.set()
+        with self._said:
+            self._said.notify_all()
+
+    def wait_for_line(self, text: str, timeout_s: float) -> bool:
+        """Wait until the child printed a line containing ``text`` (or exited)."""
+        with self._said:
+            return self._said.wait_for(lambda: any(text in line for line in self._lines)
+                                       or self.proc.poll() is not None, timeout_s) \
+                and any(text in line for line in self._lines)
 
     def signal(self, sig: int) -> None:
         """Send a signal if the process still runs."""
@@ -176,12 +253,18 @@ class Child:
             except ProcessLookupError:
                 pass
 
-    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> int:
-        """SIGINT, then SIGTERM, then SIGKILL; return the exit code."""
+    def stop(self) -> int:
+        """
+        SIGINT, then SIGTERM, then SIGKILL, ``stop_timeout_s`` apart; return the exit code.
+
+        A child is signalled once it has printed its first line: before
+        that it may still be importing, with Python's own handlers.
+        """
+        self.ready.wait(self.stop_timeout_s)
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             self.signal(sig)
             try:
-                self.proc.wait(timeout_s)
+                self.proc.wait(self.stop_timeout_s)
                 break
             except subprocess.TimeoutExpired:
                 continue
@@ -202,6 +285,22 @@ def node_argv(module: str, params: Sequence[str | Path], overrides: dict[str, st
     return argv
 
 
+def sim_machine_file(sim_params: Sequence[str | Path]) -> str:
+    """Return the machine file the simulator uses (the package's by default)."""
+    name = ''
+    for path in sim_params:
+        name = str(read_params_file(path, 'duty_cycle_sim').get('machine_file', name))
+    return name or 'dk1200_x_axis.yaml'
+
+
+def record_depth(sim_params: Sequence[str | Path], time_scale: float) -> int:
+    """Return a recorder queue depth holding RECORD_QUEUE_S of the simulator's JointState."""
+    rate_hz = 10.0
+    for path in sim_params:
+        rate_hz = float(read_params_file(path, 'duty_cycle_sim').get('joint_rate_hz', rate_hz))
+    return max(RECORD_DEPTH, math.ceil(RECORD_QUEUE_S * rate_hz * time_scale))
+
+
 def _check_files(paths: Sequence[str | Path], what: str) -> None:
     for path in paths:
         if not Path(path).is_file():
@@ -216,6 +315,8 @@ def cmd_bringup(args: argparse.Namespace) -> int:
             raise ParameterError(f'--remap {remap!r}: expected FROM:=TO')
     if args.record and Path(args.record).exists():
         raise BagError(f'{args.record} exists already; a bag is never overwritten.')
+    if args.dataset and not args.record:
+        raise ParameterError('--dataset: needs --record DIR (the data set to write)')
     sim_clock = args.time_scale != 1.0
     subscribers = 2 if args.record else 1
     specs = [
@@ -239,13 +340,23 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     old = {sig: signal.signal(sig, forward) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         if args.record:
+            depth = record_depth(specs[1][1], args.time_scale)
+            dataset = ['--dataset', '--description',
+                       f'ballscrew-thermal bringup of condition {args.condition} at time scale '
+                       f'{args.time_scale:g} ({time.strftime("%Y-%m-%d %H:%M:%S")})',
+                       '--machine-file', sim_machine_file(specs[1][1])] if args.dataset else []
             rec = Child('recorder', [sys.executable, '-m', 'ballscrew_thermal.cli', 'record',
-                                     '-o', args.record, '--storage', args.storage])
+                                     '-o', args.record, '--storage', args.storage,
+                                     '--queue-depth', str(depth), *dataset],
+                        stop_timeout_s=RECORDER_STOP_TIMEOUT_S)
             children.append(rec)
             rec.ready.wait(20.0)
         for name, params, overrides in specs:
             if stopping.is_set():
                 break
+            if name == 'duty_cycle_sim' and args.record:
+                # the recorder takes the twin's outputs from their first message on
+                children[0].wait_for_line(f'recording {OFFSET_TOPIC} ', 20.0)
             child = Child(name, node_argv(NODE_MODULES[name], params, overrides, args.remap))
             children.append(child)
             child.ready.wait(20.0)
@@ -282,8 +393,6 @@ def _supervise(children: list[Child], stopping: threading.Event, grace_s: float)
         print('bringup: failed: ' + ', '.join(f'{n} (exit {c})' for n, c in failed),
               file=sys.stderr)
         return 1
-    if first is None:  # stopped by a signal
-        return 130
     return 0
 
 
@@ -293,37 +402,56 @@ def _supervise(children: list[Child], stopping: threading.Event, grace_s: float)
 def cmd_record(args: argparse.Namespace) -> int:
     """Record until SIGINT/SIGTERM; the bag is complete up to the last split."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
     from ballscrew_thermal.io.bag import BagWriter
     from ballscrew_thermal.nodes.recorder import Recorder
+    from ballscrew_thermal.nodes.runtime import init_ros, spin_lean, StopSignals
 
-    writer = BagWriter(args.output, storage=args.storage, split_s=args.split)
+    if args.dataset and Path(args.output).exists():
+        raise BagError(f'{args.output} exists already; a data set is never overwritten.')
+    bag = Path(args.output) / 'bag' if args.dataset else Path(args.output)
+    writer = BagWriter(bag, storage=args.storage, split_s=args.split)
     try:
         writer.start()
+        if args.dataset:
+            from ballscrew_thermal.io.dataset import write_description
+
+            write_description(args.output, args.description or (
+                f'recorded by ballscrew-thermal record from {time.strftime("%Y-%m-%d %H:%M:%S")}'
+                + (f': {", ".join(args.topics)}' if args.topics else ', every topic')),
+                args.machine_file)
     except OSError as err:  # a read-only or full file system, no permission
-        raise BagError(f'cannot create bag {args.output}: {err}') from None
-    rclpy.init()
+        raise BagError(f'cannot create bag {bag}: {err}') from None
     node = None
-    counts: dict[str, int] = {}
-    executor = SingleThreadedExecutor()
-    try:
-        node = Recorder(writer, args.topics or None)
-        executor.add_node(node)
-        print(f'recording to {args.output} ({args.storage}, splits of {args.split:g} s)',
-              flush=True)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            counts = dict(node.counts)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
-        writer.close()
-    print(f'recorded {sum(counts.values())} messages on {len(counts)} topics to '
-          f'{args.output}', flush=True)
+    with StopSignals() as stop:
+        init_ros()
+        try:
+            node = Recorder(writer, args.topics or None, depth=args.queue_depth)
+            print(f'recording to {bag} ({args.storage}, splits of {args.split:g} s, '
+                  f'{args.queue_depth} messages queued per topic)', flush=True)
+            try:
+                spin_lean(node, stopped=stop)
+            except ExternalShutdownException:
+                pass
+            node.drain()  # what arrived before the stop is recorded too
+        finally:
+            if node is not None:
+                for key, value in node.custom_data().items():
+                    writer.set_custom_data(key, value)
+                node.destroy_node()
+            rclpy.try_shutdown()
+            writer.close()
+    tallies = node.report()
+    lost = sum(t.lost or 0 for t in tallies)
+    recorded = sum(t.recorded for t in tallies)
+    print(f'recorded {recorded} messages on {len(tallies)} topics to {bag}, '
+          + (f'{lost} lost:' if lost else 'none lost'), flush=True)
+    for t in tallies:
+        if t.lost or t.lost is None:
+            print(f'  {t.topic}: {t.recorded} recorded, '
+                  + (f'{t.lost} lost' if t.lost is not None
+                     else f'losses not counted ({t.publishers} publishers)'), flush=True)
     return 0
 
 
@@ -345,13 +473,16 @@ def cmd_play(args: argparse.Namespace) -> int:
     from ballscrew_thermal.io.bag import BagReader, playback_qos
     from ballscrew_thermal.nodes import messages
     from ballscrew_thermal.nodes.recorder import rclpy_qos
+    from ballscrew_thermal.nodes.runtime import init_ros, StopSignals, wait_for_acks
 
     reader = BagReader(args.bag)
-    topics = reader.topics if not args.topics else {
+    topics = dict(reader.topics) if not args.topics else {
         t: reader.topics[t] for t in args.topics if t in reader.topics}
     missing = sorted(set(args.topics or ()) - set(topics))
     if missing:
         raise BagError(f'{args.bag}: no topic {missing[0]} (topics: {", ".join(reader.topics)})')
+    if args.clock:  # one /clock: the one made from the bag time
+        topics.pop('/clock', None)
     offers = {t: playback_qos(t, reader.offered_qos(t)) for t in topics}
     classes = {}
     for topic, msgtype in topics.items():
@@ -360,45 +491,66 @@ def cmd_play(args: argparse.Namespace) -> int:
         except (ImportError, AttributeError, ValueError) as err:
             raise BagError(f'{args.bag}: topic {topic}: message type {msgtype} is not '
                            f'available to rclpy ({err})') from None
-    rclpy.init()
-    context = rclpy.get_default_context()
-    node = rclpy.create_node('player')
-    count = [0]  # messages published, counted as they go (a signal may end a pass)
-    try:
-        pubs = {}
-        for topic, cls in classes.items():
-            try:
-                pubs[topic] = node.create_publisher(cls, topic, rclpy_qos(offers[topic]))
-            except Exception as err:  # rclpy raises assorted errors on a QoS it refuses
-                raise BagError(f'{Path(args.bag) / "metadata.yaml"}: topic {topic}: cannot '
-                               f'offer its recorded QoS: {err}') from None
-        clock_pub = node.create_publisher(messages.rclpy_type(messages.CLOCK), '/clock', 10) \
-            if args.clock else None
-        kit = messages.rclpy_kit()
-        # rclpy's SIGINT/SIGTERM handler shuts the context down: poll context.ok()
-        waited = [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]
-        if args.wait_for_subscribers and any(p.get_subscription_count() == 0 for p in waited):
-            print('waiting for a subscriber on ' + ', '.join(
-                p.topic_name for p in waited if p.get_subscription_count() == 0), flush=True)
-            while context.ok() and any(p.get_subscription_count() == 0 for p in waited):
-                time.sleep(0.01)
-        _sleep_while(context.ok, args.discovery_wait)  # subscribers discover the publishers
-        while context.ok():
-            passed = _play_once(reader, topics, pubs, clock_pub, kit, args.rate, count,
-                                context.ok)
-            if not args.loop or not passed:  # an empty bag is not looped over
-                break
-        # DDS sends asynchronously: a writer destroyed right after its last message can
-        # lose it (waiting for the acknowledgements would take a heartbeat period, ~3 s)
-        _sleep_while(context.ok, 0.3)
-        print(f'played {count[0]} messages from {args.bag}'
-              + ('' if context.ok() else ' (stopped)'), flush=True)
-    except KeyboardInterrupt:
-        print(f'played {count[0]} messages from {args.bag} (stopped)', flush=True)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    waited_for = args.wait_for_subscribers
+    unknown = sorted(set(waited_for or ()) - set(topics) - ({'/clock'} if args.clock else set()))
+    if unknown:
+        raise BagError(f'--wait-for-subscribers: {args.bag} plays no topic {unknown[0]} '
+                       f'(it plays: {", ".join(topics)})')
+    with StopSignals() as stop:
+        init_ros()
+        context = rclpy.get_default_context()
+
+        def ok() -> bool:
+            return context.ok() and not stop()
+
+        node = rclpy.create_node('player')
+        count = [0]  # messages published, counted as they go (a signal may end a pass)
+        try:
+            pubs = {}
+            for topic, cls in classes.items():
+                try:
+                    pubs[topic] = node.create_publisher(cls, topic, rclpy_qos(offers[topic]))
+                except Exception as err:  # rclpy raises assorted errors on a QoS it refuses
+                    raise BagError(f'{Path(args.bag) / "metadata.yaml"}: topic {topic}: '
+                                   f'cannot offer its recorded QoS: {err}') from None
+            clock_pub = node.create_publisher(
+                messages.rclpy_type(messages.CLOCK), '/clock', 10) if args.clock else None
+            every = {**pubs, **({'/clock': clock_pub} if clock_pub is not None else {})}
+            if waited_for is not None:
+                _wait_for_subscribers(every, waited_for, ok)
+            print(f'playing {len(topics)} topics of {args.bag} at rate {args.rate:g}'
+                  + (' in a loop' if args.loop else ''), flush=True)
+            _sleep_while(ok, args.discovery_wait)  # subscribers discover the publishers
+            kit = messages.rclpy_kit()
+            while ok():
+                passed = _play_once(reader, topics, pubs, clock_pub, kit, args.rate, count, ok)
+                if not args.loop or not passed:  # an empty bag is not looped over
+                    break
+            wait_for_acks(every.values())
+            print(f'played {count[0]} messages from {args.bag}'
+                  + ('' if not stop() else ' (stopped)'), flush=True)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
+
+
+def _wait_for_subscribers(pubs: dict[str, Any], names: Sequence[str],
+                          ok: Callable[[], bool]) -> None:
+    """Wait until each topic of ``names`` has a subscriber (none named: any one topic)."""
+    chosen = [pubs[n] for n in dict.fromkeys(names)] if names else list(pubs.values())
+    need = all if names else any
+
+    def met() -> bool:
+        return need(p.get_subscription_count() > 0 for p in chosen)
+
+    if met():
+        return
+    what = ', '.join(p.topic_name for p in chosen if p.get_subscription_count() == 0)
+    print(f'waiting for a subscriber on {what}' if names or len(chosen) == 1
+          else f'waiting for a subscriber on any of {what}', flush=True)
+    while ok() and not met():
+        time.sleep(0.01)
 
 
 def _sleep_while(ok: Callable[[], bool], seconds: float, poll_s: float = 0.05) -> None:
@@ -409,51 +561,39 @@ def _sleep_while(ok: Callable[[], bool], seconds: float, poll_s: float = 0.05) -
 
 
 def _play_once(reader: Any, topics: dict[str, str], pubs: dict[str, Any], clock_pub: Any,
-               kit: Any, rate: float, tally: list[int], ok: Any = None) -> int:
+               kit: Any, rate: float, tally: list[int], ok: Callable[[], bool]) -> int:
     """
     Publish the bag once, paced by its receive stamps over ``rate``.
 
     ``/clock`` (when ``clock_pub``) carries the bag time: the first and the
     last message's stamp exactly and, in between, 100 times per wall second
     the time interpolated between messages, never going back. Adds each
-    message published to ``tally[0]`` as it goes (a signal may end the pass)
-    and returns how many this pass published; returns early when ``ok()``
-    turns false.
+    message published to ``tally[0]`` as it goes and returns how many this
+    pass published; returns early, between two messages, when ``ok()``
+    turns false (a stop asked for).
     """
     from ballscrew_thermal.nodes import messages
 
     clock_period_s = 0.01  # wall seconds between /clock messages
     poll_s = 0.05          # longest sleep between two checks of ok()
-    ok = ok if ok is not None else (lambda: True)
     start_wall = time.monotonic()
     first_ns = None
     last_ns = None
     clock = {'ns': -1, 'next': 0.0}  # last /clock published, wall time of the next one
     before = tally[0]
 
-    def publish(pub: Any, data: Any) -> bool:
-        try:
-            pub.publish(data)
-        except Exception:  # publishing on a context that a signal shut down
-            if ok():
-                raise
-            return False
-        return True
-
-    def publish_clock(stamp_ns: int, now: float) -> bool:
+    def publish_clock(stamp_ns: int, now: float) -> None:
         clock['next'] = now + clock_period_s
-        if stamp_ns <= clock['ns']:
-            return True
-        clock['ns'] = stamp_ns
-        return publish(clock_pub, messages.clock_ns(kit, stamp_ns))
+        if stamp_ns > clock['ns']:
+            clock['ns'] = stamp_ns
+            clock_pub.publish(messages.clock_ns(kit, stamp_ns))
 
     def wait_until(wall: float, stamp_ns: int) -> bool:
         while ok():
             now = time.monotonic()
             if clock_pub is not None and first_ns is not None and now >= clock['next']:
                 bag_ns = first_ns + int((now - start_wall) * rate * 1e9)
-                if not publish_clock(min(bag_ns, stamp_ns), now):
-                    return False
+                publish_clock(min(bag_ns, stamp_ns), now)
             remaining = wall - now
             if remaining <= 0.0:
                 return True
@@ -470,10 +610,8 @@ def _play_once(reader: Any, topics: dict[str, str], pubs: dict[str, Any], clock_
         if not wait_until(start_wall + (msg.stamp_ns - first_ns) * 1e-9 / rate, msg.stamp_ns):
             break
         if clock_pub is not None and (last_ns is None or time.monotonic() >= clock['next']):
-            if not publish_clock(msg.stamp_ns, time.monotonic()):
-                break
-        if not publish(pubs[msg.topic], bytes(msg.data)):
-            break
+            publish_clock(msg.stamp_ns, time.monotonic())
+        pubs[msg.topic].publish(bytes(msg.data))
         tally[0] += 1
         last_ns = msg.stamp_ns
     else:

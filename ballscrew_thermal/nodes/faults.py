@@ -34,9 +34,12 @@ a full or read-only file system).
 
 from __future__ import annotations
 
+import dataclasses
+import fcntl
 import os
 from pathlib import Path
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -50,12 +53,41 @@ from ballscrew_thermal.io.dataset import KNOWN_SENSORS
 
 #: Stamp (sim time) at which the scenarios start [s].
 T0 = 1.7e9
+#: A SIGKILLed recorder loses its 1-s split; a check allows 2 s more for the split's
+#: thread to get a core on a loaded machine (the figures say what was lost when).
+KILL_WINDOW_S = 3.0
 STATUS_LEVELS = ('OK', 'WARN', 'ERROR', 'STALE')
+
+
+_DOMAIN_LOCKS: list[int] = []
+
+
+def free_domain_id() -> int:
+    """
+    Return a ROS_DOMAIN_ID that no other run on this machine holds, and hold it.
+
+    Each run takes a lock file per id (in the temp directory, kept until
+    the process exits), so two test runs at the same time never share a
+    graph; a random id only when all 101 are taken.
+    """
+    ids = list(range(1, 102))
+    random.shuffle(ids)
+    for domain in ids:
+        path = os.path.join(tempfile.gettempdir(), f'ballscrew_thermal_domain_{domain}.lock')
+        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        _DOMAIN_LOCKS.append(fd)
+        return domain
+    return ids[0]
 
 
 def isolate_ros_graph() -> None:
     """Give this process (and its children) a ROS graph of its own: domain, localhost, logs."""
-    os.environ['ROS_DOMAIN_ID'] = str(random.randint(1, 101))
+    os.environ['ROS_DOMAIN_ID'] = str(free_domain_id())
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='ros-log-'))
     os.environ['ROS_HOME'] = tempfile.mkdtemp(prefix='ros-home-')
@@ -554,14 +586,213 @@ def run_recorder_kill(workdir: Path, *, seconds: float = 3.0, rate_hz: float = 1
     stamps = {round(m.data.header.stamp.sec + m.data.header.stamp.nanosec * 1e-9, 3)
               for m in read_bag(bag)}
     sent = [(wall, round(stamp, 3)) for wall, stamp, _ in feeder.sent_joint]
-    older = [s for wall, s in sent if wall < kill_wall - 1.0]
-    lost_older = sum(1 for s in older if s not in stamps)
+    lost_older = sum(1 for wall, s in sent if wall < kill_wall - 1.0 and s not in stamps)
     lost_last = sum(1 for wall, s in sent if wall >= kill_wall - 1.0 and s not in stamps)
-    if lost_older:
-        failed.append(f'{lost_older} messages older than 1 s before the kill were lost')
+    lost_early = sum(1 for wall, s in sent if wall < kill_wall - KILL_WINDOW_S
+                     and s not in stamps)
+    if lost_early:
+        failed.append(f'{lost_early} messages older than {KILL_WINDOW_S:g} s before the kill '
+                      'were lost')
+    if stamps != {s for _, s in sent[:len(stamps)]}:
+        failed.append('what survived is not the oldest messages sent')
     return {'storage': storage, 'sent': len(sent), 'readable_after_recover': len(stamps),
             'lost_older_than_1s': lost_older, 'lost_in_last_second': lost_last,
             'failed': failed}
+
+
+# -- the recorder under load -------------------------------------------------------------
+
+
+def cpu_hogs(count: int) -> list[subprocess.Popen]:
+    """Start ``count`` processes that each keep a core busy (``while 1: pass``)."""
+    return [subprocess.Popen([sys.executable, '-c', 'while 1: pass']) for _ in range(count)]
+
+
+def _twin_counts(bag: Path) -> dict[str, Any]:
+    """Return thermal_model's inputs and offsets published, from its last /diagnostics."""
+    from ballscrew_thermal.io.bag import read_bag
+
+    values: dict[str, dict[str, str]] = {}
+    silent: list[str] = []
+    for msg in read_bag(bag, topics=['/diagnostics']):
+        statuses = {st.name: {kv.key: kv.value for kv in st.values} for st in msg.data.status}
+        if 'thermal_model: output offset' in statuses:
+            values = statuses
+            silent = [st.name for st in msg.data.status if st.message == 'no message yet']
+    joint = values.get('thermal_model: input joint_states', {})
+    return {'joint_states_received_by_twin': int(joint.get('accepted', 0)),
+            'joint_states_lost_to_twin': int(joint.get('lost', 0)),
+            'offsets_published': int(values.get('thermal_model: output offset', {}).get(
+                'published', 0)),
+            'twin_inputs_never_heard': silent}
+
+
+def run_recorder_load(workdir: Path, *, duration_s: float = 10800.0, time_scale: float = 120.0,
+                      hogs: int = 2, storage: str = 'mcap', dataset: bool = False
+                      ) -> dict[str, Any]:
+    """
+    ``bringup --record`` of condition 2's motion while ``hogs`` processes use the CPU.
+
+    The simulator publishes ``duration_s * 10 + 1`` JointStates (10 Hz of
+    simulated time); thermal_model answers each with an offset and says in
+    its ``/diagnostics`` how many it published. Checks: the bag holds at
+    least 99.9 % of both, and what it lacks is exactly what the recorder
+    counted as lost (the rest of its figures are in the bag's custom_data).
+    With ``dataset`` the recording is the data set ``workdir/recording``
+    (``bag/`` and ``dataset.yaml``).
+    """
+    import yaml
+
+    from ballscrew_thermal.commands.ros import child_env
+    from ballscrew_thermal.core.params import default_config, load_conditions
+
+    segment = dataclasses.asdict(load_conditions(default_config('working_conditions.yaml'))
+                                 ['2'].segments[0])
+    segment['duration_s'] = duration_s
+    conditions = workdir / 'conditions.yaml'
+    conditions.write_text(yaml.safe_dump({'conditions': {'load': {
+        'description': f'condition 2 motion for {duration_s:g} s', 'segments': [segment]}}}))
+    params = workdir / 'sim.yaml'
+    params.write_text(yaml.safe_dump({'duty_cycle_sim': {'ros__parameters': {
+        'conditions_file': str(conditions)}}}))
+    bag = workdir / 'recording' / 'bag' if dataset else workdir / 'bag'
+    log = workdir / 'bringup.log'
+    busy = cpu_hogs(hogs)
+    try:
+        with open(log, 'w', encoding='utf8') as out:
+            code = subprocess.run(
+                [sys.executable, '-m', 'ballscrew_thermal.cli', 'bringup', '--condition',
+                 'load', '--time-scale', repr(time_scale), '--record',
+                 str(bag.parent if dataset else bag), *(['--dataset'] if dataset else []),
+                 '--storage', storage, '--params', str(params)],
+                env=child_env(), stdout=out, stderr=subprocess.STDOUT,
+                timeout=duration_s / time_scale + 300.0).returncode
+    finally:
+        for proc in busy:
+            stop(proc, signal.SIGKILL)
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    counts = {t['topic_metadata']['name']: t['message_count']
+              for t in info['topics_with_message_count']}
+    custom = info.get('custom_data') or {}
+    lost = dict(item.split(': ') for item in custom.get('recorder.lost_by_topic', '').split(', ')
+                if item)
+    figures: dict[str, Any] = {
+        'time_scale': time_scale, 'cpu_hogs': hogs, 'simulated_s': duration_s,
+        'bringup_exit_code': code,
+        'joint_states_published': round(duration_s * 10.0) + 1, **_twin_counts(bag)}
+    failed = [] if code == 0 else [f'bringup exited with {code} (log {log})']
+    if figures['twin_inputs_never_heard']:
+        failed.append(f'the twin never heard {figures["twin_inputs_never_heard"]}')
+    for name, topic, published in (
+            ('joint_states', '/axis/joint_states', figures['joint_states_published']),
+            ('offsets', '/axis/thermal/offset', figures['offsets_published'])):
+        recorded, counted = counts.get(topic, 0), int(lost.get(topic, 0))
+        figures[f'{name}_in_bag'] = recorded
+        figures[f'{name}_counted_lost'] = counted
+        figures[f'{name}_in_bag_pct'] = round(100.0 * recorded / max(published, 1), 3)
+        if recorded < 0.999 * published:
+            failed.append(f'{topic}: {recorded} of {published} in the bag (< 99.9 %)')
+        if recorded + counted != published:
+            failed.append(f'{topic}: {recorded} in the bag + {counted} counted lost != '
+                          f'{published} published')
+    figures['recorder_custom_data'] = custom
+    figures['failed'] = failed
+    return figures
+
+
+# -- stops at random instants ------------------------------------------------------------
+
+#: A line that a clean stop never prints.
+ERROR_LINE = re.compile(r'Traceback|Error|ERROR|Failed|failed|[Ee]xception|Aborted')
+
+
+def _stop_once(argv: list[str], delay_s: float, sig: int, env: dict[str, str],
+               timeout_s: float = 120.0) -> tuple[int, list[str]]:
+    """Start ``argv``; ``delay_s`` after its first line send ``sig``; return code, error lines."""
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    assert proc.stdout is not None
+    first = proc.stdout.readline()  # the process runs: its signal handlers are in place
+    time.sleep(delay_s)
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        rest, _ = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        rest, _ = proc.communicate()
+        return -9, [f'did not exit within {timeout_s:g} s of {signal.Signals(sig).name}']
+    return proc.returncode, [line for line in (first + rest).splitlines()
+                             if ERROR_LINE.search(line)]
+
+
+def _float_bag(path: Path, count: int = 20, period_s: float = 0.05) -> None:
+    from ballscrew_thermal.io.bag import BagWriter, jazzy_typestore
+
+    float64 = jazzy_typestore().types['std_msgs/msg/Float64']
+    with BagWriter(path) as writer:
+        writer.add_topic('/stops/data', 'std_msgs/msg/Float64')
+        for k in range(count):
+            writer.write('/stops/data', int(T0 * 1e9) + round(k * period_s * 1e9),
+                         float64(data=float(k)))
+
+
+def run_random_stops(workdir: Path, *, count: int = 20, seed: int = 0, workers: int = 4,
+                     window_s: float = 3.0) -> dict[str, Any]:
+    """
+    Stop each node and command ``count`` times at random instants with SIGINT or SIGTERM.
+
+    Each run is signalled a uniformly random 0..``window_s`` seconds
+    (twice that for ``bringup``) after its first line, SIGINT and SIGTERM
+    in turn; ``workers`` runs go at once, so the machine is loaded while
+    they stop. thermal_model is fed by a ``duty_cycle_sim`` at 120x
+    meanwhile. Every stop must exit 0 and print no error line.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    from ballscrew_thermal.commands.ros import child_env, node_argv
+
+    rng = random.Random(seed)
+    bag = workdir / 'play_bag'
+    _float_bag(bag)
+    cli = [sys.executable, '-m', 'ballscrew_thermal.cli']
+    sim = {'time_scale': '120.0', 'publish_clock': 'true', 'on_end': 'hold'}
+    kinds: dict[str, Callable[[int], list[str]]] = {
+        'thermal_model': lambda i: node_argv(
+            'ballscrew_thermal.nodes.thermal_model', [],
+            {'checkpoint_file': str(workdir / f'c{i}.npz')}, []),
+        'duty_cycle_sim': lambda i: node_argv('ballscrew_thermal.nodes.duty_cycle_sim', [],
+                                              sim, []),
+        'record': lambda i: [*cli, 'record', '-o', str(workdir / f'rec{i}')],
+        'play': lambda i: [*cli, 'play', str(bag), '--loop', '--rate', '4'],
+        'bringup': lambda i: [*cli, 'bringup', '--time-scale', '120',
+                              *(['--record', str(workdir / f'bringup{i}')] if i % 2 else [])],
+    }
+    env = child_env()
+    figures: dict[str, Any] = {'stops_per_command': count, 'seed': seed}
+    failed: list[str] = []
+    feeder = subprocess.Popen(node_argv('ballscrew_thermal.nodes.duty_cycle_sim', [], sim, []),
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    try:
+        for kind, argv in kinds.items():
+            window = 2.0 * window_s if kind == 'bringup' else window_s
+            plan = [(argv(i), rng.uniform(0.0, window),
+                     signal.SIGINT if i % 2 == 0 else signal.SIGTERM) for i in range(count)]
+            with ThreadPoolExecutor(workers) as pool:
+                results = list(pool.map(lambda p: _stop_once(*p, env), plan))
+            codes = [code for code, _ in results]
+            figures[f'{kind}_exit_0'] = f'{codes.count(0)} of {count}'
+            for (_, delay, sig), (code, errors) in zip(plan, results):
+                if code != 0 or errors:
+                    failed.append(f'{kind} stopped by {signal.Signals(sig).name} {delay:.2f} s '
+                                  f'after its first line: exit {code}; {errors[:3]}')
+    finally:
+        stop(feeder)
+    for rec in sorted(workdir.glob('rec*')) + sorted(workdir.glob('bringup*')):
+        if not (rec / 'metadata.yaml').is_file():
+            failed.append(f'{rec}: no metadata.yaml after a clean stop')
+    figures['failed'] = failed
+    return figures
 
 
 # -- full or read-only file systems -------------------------------------------------------

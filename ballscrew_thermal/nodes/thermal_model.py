@@ -82,11 +82,16 @@ class ThermalModel(Node):
         self.LEAN_SPIN = p.lean_spin
         path = p.checkpoint_file or default_checkpoint_path(self.get_name())
         self._where = f'node {self.get_fully_qualified_name()} parameters: '
-        self.twin = Twin(p, log=self._log, checkpoint_path=path, source=self._where)
+        sim_time = self.get_parameter('use_sim_time').value
+        self.twin = Twin(p, log=self._log, checkpoint_path=path, source=self._where,
+                         clock='simulated' if sim_time else '')
         self.kit = messages.rclpy_kit()
         self._pubs: dict[str, Any] = {}
         for topic, typename in messages.output_topics(p, predicted_sensors()).items():
-            qos = LATCHED if topic == p.topic('cell_positions') else 10
+            # the offset goes out with every JointState: as deep a history as the input's,
+            # so that a reliable subscriber (a recorder) that missed some gets them again
+            qos = LATCHED if topic == p.topic('cell_positions') else \
+                INPUT_DEPTH if topic == p.topic('offset') else 10
             self._pubs[topic] = self.create_publisher(
                 messages.rclpy_type(typename), topic, qos, event_callbacks=QUIET_PUB)
         self._offset_pub = self._pubs[p.topic('offset')]
@@ -190,7 +195,8 @@ class ThermalModel(Node):
             self.get_logger().debug(f'checkpoint of stamp {ckpt.time_s:.3f} s written')
 
     def close(self) -> None:
-        """Save the final checkpoint (called before destroy_node)."""
+        """Save the final checkpoint, publish the final counts (called before destroy_node)."""
+        self.publish_diagnostics()
         self.save_checkpoint()
         if self.twin.started and not self.twin.checkpoint_error:
             self.get_logger().info(f'checkpoint written to {self.twin.checkpoint_path}')

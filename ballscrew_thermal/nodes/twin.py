@@ -257,6 +257,19 @@ class DiagStatus(NamedTuple):
     values: tuple[tuple[str, str], ...]
 
 
+def missed(last: int | None, sequence: int | None) -> int:
+    """
+    Messages missing between two publication sequence numbers of one publisher.
+
+    0 when either is unknown (None, or 0: the middleware does not number) or
+    when ``sequence`` is not after ``last`` (a restarted publisher): the
+    count restarts rather than guesses.
+    """
+    if last is None or sequence is None or last <= 0 or sequence <= last:
+        return 0
+    return sequence - last - 1
+
+
 @dataclass
 class OutputHealth:
     """What the guard did to one controller-facing output (offset or compensation)."""
@@ -390,8 +403,11 @@ class Twin:
 
     def __init__(self, params: TwinParams, machine: MachineModel | None = None, *,
                  log: Log | None = None, checkpoint_path: str | os.PathLike[str] | None = None,
-                 monotonic: Callable[[], float] = time.monotonic, source: str = '') -> None:
+                 monotonic: Callable[[], float] = time.monotonic, source: str = '',
+                 clock: str = '') -> None:
         self.params = params
+        #: the node clock the ages of inputs are told in ('simulated': sim time)
+        self.clock_note = f' of {clock} time' if clock else ''
         self.machine = machine if machine is not None else load_machine(
             params.machine_file or None)
         try:
@@ -594,9 +610,10 @@ class Twin:
             return
         health = self.inputs[name]
         last = health.last_sequence
-        if last is not None and sequence > last + 1:
-            health.lost += sequence - last - 1
-            self._log('warn', f'{name}/lost', f'{name}: {sequence - last - 1} messages lost '
+        gap = missed(last, sequence)
+        if gap:
+            health.lost += gap
+            self._log('warn', f'{name}/lost', f'{name}: {gap} messages lost '
                       f'(sequence {last} -> {sequence}); {health.lost} in all')
         health.last_sequence = sequence
 
@@ -807,7 +824,7 @@ class Twin:
             if stale and health.stale is False:
                 health.went_stale = True
                 self._log('warn', f'{health.name}/stale',
-                          f'{health.name}: stale, no message for {age:.1f} s')
+                          f'{health.name}: stale, no message for {age:.1f} s{self.clock_note}')
             elif not stale and health.stale and health.went_stale:
                 self._log('info', f'{health.name}/fresh', f'{health.name}: receiving again')
             health.stale = stale
@@ -817,7 +834,8 @@ class Twin:
             health.reported_lost = health.lost
             if stale:
                 level = STALE
-                message = 'no message yet' if age is None else f'stale: last {age:.1f} s ago'
+                message = 'no message yet' if age is None else \
+                    f'stale: last {age:.1f} s{self.clock_note} ago'
             elif new_rejects:
                 level, message = WARN, f'{new_rejects} rejected, last: {health.last_reason}'
             elif new_lost:

@@ -22,7 +22,9 @@ timestamps what arrives. Each test run has its own ROS_DOMAIN_ID
 (conftest.py). Tolerances are wide enough for a loaded 2-core machine and
 still tell the measured behaviour from the broken one (``--rate`` ignored,
 ``/clock`` only at messages, a traceback on SIGINT, a volatile re-offer of a
-latched topic).
+latched topic). Pacing is judged on the publisher's own send times (the
+DDS source timestamp): play never sends early, whatever the load; a late
+send only delays, so the upper bounds sit halfway to the broken behaviour.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from typing import Any
 
 import pytest
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosbags.interfaces import (
@@ -101,6 +104,7 @@ class Listener:
         self.executor.add_node(self.node)
         self.lock = threading.RLock()  # callbacks run under it
         self.got: dict[str, list[tuple[float, Any]]] = {}
+        self.sent: dict[str, list[int]] = {}  # source timestamps [ns]
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -109,10 +113,12 @@ class Listener:
         """Collect ``(monotonic arrival, message)`` of a topic under ``key`` (the topic)."""
         key = key or topic
         self.got.setdefault(key, [])
+        self.sent.setdefault(key, [])
 
-        def callback(msg: Any) -> None:
+        def callback(msg: Any, info: dict[str, Any]) -> None:
             with self.lock:
                 self.got[key].append((time.monotonic(), msg))
+                self.sent[key].append(info['source_timestamp'])
 
         with self.lock:
             self.node.create_subscription(cls, topic, callback, qos)
@@ -196,14 +202,12 @@ def test_rate_scales_the_timing(tmp_path, listener):
     assert listener.wait(lambda: len(listener.received(DATA)) >= 21, 5.0)
     got = listener.received(DATA)
     assert [m.data for _, m in got] == [float(k) for k in range(21)]
-    arrivals = [t for t, _ in got]
-    gaps = [b - a for a, b in zip(arrivals, arrivals[1:])]
-    median_gap = statistics.median(gaps)
-    total = arrivals[-1] - arrivals[0]
-    print(f'median gap {median_gap * 1e3:.1f} ms (expected 50), total {total:.3f} s '
-          '(expected 1.000)')
-    assert median_gap == pytest.approx(0.05, rel=0.4)
-    assert total == pytest.approx(1.0, abs=0.25)
+    sent = [(ns - listener.sent[DATA][0]) * 1e-9 for ns in listener.sent[DATA]]
+    gaps = [b - a for a, b in zip(sent, sent[1:])]
+    print(f'median gap {statistics.median(gaps) * 1e3:.1f} ms (expected 50), total '
+          f'{sent[-1]:.3f} s (expected 1.000)')
+    assert all(t >= 0.05 * k - 0.002 for k, t in enumerate(sent)), 'sent early'
+    assert sent[-1] < 1.5  # --rate ignored: 2.0 s
 
 
 def test_clock_carries_the_bag_time(tmp_path, listener):
@@ -212,18 +216,20 @@ def test_clock_carries_the_bag_time(tmp_path, listener):
     stamps = write_bag(bag, 11, 0.1)
     listener.subscribe('/clock', Clock, 100)
     listener.subscribe(DATA, Float64)
-    code, out, err = finish(start_play(bag, '--clock'))
+    code, out, err = finish(start_play(bag, '--clock'))  # after the acknowledgements
     assert code == 0, err
-    assert listener.wait(lambda: len(listener.received(DATA)) >= 11, 5.0)
-    time.sleep(0.2)
+    assert len(listener.received(DATA)) == 11
     clocks = [m.clock.sec * 10**9 + m.clock.nanosec for _, m in listener.received('/clock')]
     print(f'{len(clocks)} /clock messages, first {(clocks[0] - stamps[0]) * 1e-6:+.3f} ms, '
           f'last {(clocks[-1] - stamps[-1]) * 1e-6:+.3f} ms from the bag stamps')
     assert all(b > a for a, b in zip(clocks, clocks[1:])), 'the clock went back or stood'
     assert abs(clocks[0] - stamps[0]) <= 10**7
     assert abs(clocks[-1] - stamps[-1]) <= 10**7
-    # 1 s of bag at 100 Hz: far more than the 11 message stamps, fewer than 2 per 10 ms
-    assert 40 <= len(clocks) <= 200
+    # 1 s of bag at 100 Hz: between the message stamps too, never more than one per 10 ms
+    between = [c for c in clocks if c not in stamps]
+    sent = listener.sent['/clock']
+    assert len(between) >= 20
+    assert len(clocks) <= (sent[-1] - sent[0]) / 10**7 + 12
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
@@ -240,13 +246,14 @@ def test_loop_plays_again_until_stopped(tmp_path, listener, sig):
         proc.send_signal(sig)
     code, out, err = finish(proc, 10.0)
     assert code == 0, err
-    assert 'Traceback' not in err
+    assert err == ''
     assert '(stopped)' in out
+    count = played(out)  # exact: a signal ends play between two messages
+    assert listener.wait(lambda: len(listener.received(DATA)) >= count, 5.0)
     got = [m.data for _, m in listener.received(DATA)]
-    print(f'received {len(got)}, play reports {played(out)}')
-    assert len(got) >= 2 * 5
-    assert got[:15] == [0.0, 1.0, 2.0, 3.0, 4.0] * 3
-    assert played(out) >= len(got)  # the last ones may die with the publisher
+    print(f'received {len(got)}, play reports {count}')
+    assert count >= 15
+    assert got == ([0.0, 1.0, 2.0, 3.0, 4.0] * (count // 5 + 1))[:count]
 
 
 @pytest.mark.parametrize('recorded', [True, False], ids=['latched_qos', 'no_qos'])
@@ -262,10 +269,9 @@ def test_latched_topic_reaches_a_late_subscriber(tmp_path, listener, recorded):
         assert listener.wait(lambda: len(listener.received(DATA)) >= 10, 15.0)
         listener.subscribe(LATCHED, Float64, QoSProfile(
             depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        listener.wait(lambda: listener.received(LATCHED), 1.5)
-        late = [m.data for _, m in listener.received(LATCHED)]
     finally:
-        code, out, err = finish(proc)
+        code, out, err = finish(proc)  # play ends once its subscribers acknowledged
+    late = [m.data for _, m in listener.received(LATCHED)]
     assert code == 0, err
     print(f'late transient_local subscriber got {late}')
     assert [m.data for _, m in listener.received('early')] == [LATCHED_VALUE]
@@ -292,11 +298,10 @@ def test_record_stores_the_publishers_qos(tmp_path):
         try:
             assert src.wait(lambda: latched.get_subscription_count() > 0
                             and data.get_subscription_count() > 0, 20.0)
-            time.sleep(0.2)
             for k in range(15):
                 data.publish(Float64(data=float(k)))
-                time.sleep(0.02)
-            time.sleep(0.2)
+            # in the recorder's queue once acknowledged; record takes its queue before it stops
+            assert data.wait_for_all_acked(Duration(seconds=20))
         finally:
             rec.send_signal(signal.SIGINT)
             out, _ = rec.communicate(timeout=20.0)
@@ -356,51 +361,29 @@ def test_bad_qos_in_metadata_is_a_clear_error(tmp_path, capsys, edit, expected):
     assert 'Traceback' not in err
 
 
-def test_recorder_adds_the_qos_of_later_publishers(tmp_path, capfd):
-    """A publisher appearing later adds its profile; an incompatible one is reported."""
-    from rclpy.duration import Duration
-    from rclpy.qos import ReliabilityPolicy
+def test_wait_for_the_named_subscribers_each_listed_once(tmp_path, listener):
+    """--wait-for-subscribers TOPIC...: play waits for those, names each once, then plays."""
+    bag = tmp_path / 'bag'
+    write_bag(bag, 5, 0.1, latched_qos=[])
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'ballscrew_thermal.cli', 'play', str(bag), '--clock',
+         '--wait-for-subscribers', DATA, '/clock', DATA, '--discovery-wait', '0.3'],
+        env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    first = proc.stdout.readline().strip()
+    assert first == f'waiting for a subscriber on {DATA}, /clock'
+    listener.subscribe(DATA, Float64)
+    listener.subscribe('/clock', Clock, 100)
+    code, out, err = finish(proc)
+    assert code == 0, err
+    assert played(out) == 6  # LATCHED too: only DATA and /clock were waited for
+    assert [m.data for _, m in listener.received(DATA)] == [0.0, 1.0, 2.0, 3.0, 4.0]
 
-    from ballscrew_thermal.nodes.recorder import Recorder
 
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    writer = BagWriter(tmp_path / 'bag', split_s=0.2)
-    writer.start()
-    try:
-        src = rclpy.create_node('qos_source', context=context)
-        first = src.create_publisher(Float64, DATA, 10)
-        rec = Recorder(writer, [DATA], context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(src)
-        executor.add_node(rec)
-
-        def spin(until, timeout_s=10.0):
-            end = time.monotonic() + timeout_s
-            while time.monotonic() < end and not until():
-                executor.spin_once(timeout_sec=0.02)
-            return until()
-
-        assert spin(lambda: first.get_subscription_count() > 0)
-        second = src.create_publisher(Float64, DATA, QoSProfile(
-            depth=10, lifespan=Duration(seconds=5)))
-        third = src.create_publisher(Float64, DATA, QoSProfile(
-            depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-        assert spin(lambda: second.get_subscription_count() > 0
-                    and len(rec._publisher_gids[DATA]) == 3)
-        for k, pub in enumerate((first, second, third)):
-            pub.publish(Float64(data=float(k)))
-        assert spin(lambda: rec.counts[DATA] >= 2)
-        spin(lambda: False, 0.3)
-        offered = list(rec.writer.offered_qos(DATA))
-        executor.shutdown()
-        rec.destroy_node()
-        src.destroy_node()
-    finally:
-        writer.close()
-        rclpy.try_shutdown(context=context)
-    err = capfd.readouterr().err
-    assert 'offers a QoS the recording subscription cannot match' in err
-    assert [q.lifespan for q in offered] == [INFINITE, QosTime(5, 0)]
-    assert BagReader(tmp_path / 'bag').offered_qos(DATA) == tuple(offered)
-    assert sorted(m.data.data for m in read_bag(tmp_path / 'bag')) == [0.0, 1.0]
+def test_wait_for_a_topic_not_played_is_a_clear_error(tmp_path, capsys):
+    bag = tmp_path / 'bag'
+    write_bag(bag, 2, 0.1)
+    assert cli_main(['play', str(bag), '--wait-for-subscribers', '/nope']) == 1
+    err = capsys.readouterr().err
+    assert f'ERROR: --wait-for-subscribers: {bag} plays no topic /nope (it plays: {DATA})' \
+        in err

@@ -34,9 +34,11 @@ BINARY_SUFFIXES = {'.mcap', '.db3', '.png', '.npz'}
 
 #: A relative path that leaves the repository for a sibling folder.
 SIBLING = re.compile(r'\.\./(?:\.\./)*shared\b')
-#: An absolute path under a directory that only exists on some build machine.
+#: An absolute path under a directory that only exists on some build machine (a ROS 2
+#: install's standard prefix, /opt/ros/<distro>, is every Jazzy user's, not one machine's).
 MACHINE_PATH = re.compile(
-    r'(?<![\w.~-])/(?:work|home|root|Users|mnt|opt|srv|scratch)/[\w.-]+|\b[A-Z]:\\\w')
+    r'(?<![\w.~-])/(?:work|home|root|Users|mnt|opt(?!/ros/)|srv|scratch)/[\w.-]+'
+    r'|\b[A-Z]:\\\w')
 #: A Markdown file named in a text (a path or a bare name).
 MARKDOWN_NAME = re.compile(r'[\w./-]*\b[\w-]+\.md\b')
 #: Markdown files the package writes (close-loop's report), not documents.
@@ -118,3 +120,9 @@ def test_links_of_the_readme_and_docs_resolve():
             if not (page.parent / target.split('#', 1)[0]).exists():
                 broken.append(f'{page.relative_to(ROOT)}: {target}')
     assert not broken, 'broken links:\n' + '\n'.join(broken)
+
+
+def test_the_machine_path_pattern_allows_only_the_standard_ros_prefix():
+    assert not MACHINE_PATH.search('source /opt/ros/jazzy/setup.bash')
+    for path in ('/opt/tools/x', '/work/main/config', '/home/me/ws', 'C:\\Users'):
+        assert MACHINE_PATH.search(path), path

@@ -74,7 +74,7 @@ calibration's checks and the ROS node use these.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field as dc_field
+from dataclasses import dataclass
 import math
 from typing import Any, Callable, Mapping, Sequence
 
@@ -401,7 +401,6 @@ class Measured:
     t_s: FloatArray
     ambient_c: FloatArray | None
     drivers: Mapping[str, FloatArray]
-    sources: Mapping[str, tuple[str, ...]] = dc_field(default_factory=dict)  #: sensors behind each
 
     @classmethod
     def from_series(cls, t_end_s: float, series: Mapping[str, tuple[FloatArray, FloatArray]],
@@ -427,11 +426,7 @@ class Measured:
         readings = {k: on_grid([k]) for k in ('motor', 'front_bearing') + STRUCTURE_SENSORS
                     if k in usable}
         drivers = driver_rises(readings, base, {k: v[0] for k, v in readings.items()})
-        sources = {'ambient': tuple(amb_names), 'motor': ('motor',),
-                   'motor_gap': ('motor', 'front_bearing'),
-                   **{k: (k,) for k in STRUCTURE_SENSORS}}
-        sources = {k: v for k, v in sources.items() if k in drivers or k == 'ambient'}
-        return cls(grid, ambient, drivers, sources)
+        return cls(grid, ambient, drivers)
 
     def ambient_mean(self, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
         """Mean of T0 over [ta, tb] (the grid's linear interpolant) [degC]."""

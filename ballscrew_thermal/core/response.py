@@ -174,12 +174,11 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     inputs = {k: (temps[k].stamp_s - t0, temps[k].temperature_c) for k in temps
               if (k.startswith('ambient') or k in DRIVER_SENSORS + ('front_bearing',))
               and temps[k].stamp_s.size >= 2}
-    measured = Measured.from_series(t_end, inputs, initial)
+    measured = Measured.from_series(t_end, inputs, initial)  # initial: T0 without ambients
     if measured.ambient_c is not None:
         # the cold start is the ambient at t = 0: the local regression of the filter gives
         # it without the lag of a mean over the first minutes (0.18 K on a falling ambient)
         initial = float(measured.ambient_c[0])
-        measured = Measured.from_series(t_end, inputs, initial)
     notes = []
     if measured.ambient_c is None:
         notes.append(f'no ambient sensors: the ambient is constant at the initial '
@@ -433,11 +432,9 @@ class Responses:
         self._cond: dict[float, FloatArray] = {}
         self._cond_exact: dict[float, FloatArray] = {}
         meas = obs.measured
-        mid = 0.5 * (self.edges[:-1] + self.edges[1:])
         #: measured ambient T0 per step, relative to the initial temperature [K] (or None)
         self.ambient_rise = None if meas is None or meas.ambient_c is None else \
             meas.ambient_mean(self.edges[:-1], self.edges[1:]) - obs.initial_c
-        self._mid_h = mid / 3600.0
         self._functionals()
         self._cache: dict[tuple[object, float], FloatArray] = {}
 

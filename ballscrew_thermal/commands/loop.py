@@ -479,7 +479,7 @@ def _plot_source(path: Path, entry: dict[str, Any], machine: Any) -> None:
 def loop_on_datas(machine: Any, datas: dict[str, dict[str, Any]], in_memory: bool,
                   workers: int | None = None) -> tuple[dict[str, Any], float]:
     """Run the loop on plant data sets of conditions 1, 2, 4 (train) and 3, 5 (test)."""
-    from ballscrew_thermal.io.dataset import load_dataset, write_dataset
+    from ballscrew_thermal.io.dataset import dataset_in_memory, load_dataset, write_dataset
     with tempfile.TemporaryDirectory() as tmp:
         paths = {}
         if not in_memory:
@@ -488,7 +488,7 @@ def loop_on_datas(machine: Any, datas: dict[str, dict[str, Any]], in_memory: boo
         t0 = time.perf_counter()
         resp = {}
         for n, d in datas.items():
-            ds = plant.as_dataset(d, f'cond{n}') if in_memory else load_dataset(paths[n])
+            ds = dataset_in_memory(d, f'cond{n}') if in_memory else load_dataset(paths[n])
             resp[n] = Responses(machine, observations_from_dataset(ds, machine),
                                 dx_m=MODEL_DX_M, dt_s=MODEL_DT_S)
         report, _, _ = diagnosis.close_loop([resp['1'], resp['2'], resp['4']],

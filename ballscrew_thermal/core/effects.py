@@ -82,6 +82,9 @@ import numpy as np
 import numpy.typing as npt
 
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
+from ballscrew_thermal.core.effect_specs import (  # noqa: F401  (re-exported)
+    check_effects, EffectSpec, Form, form_name, HOUSINGS, lag_of, REGISTRY, SOURCE_ON_MAX_S,
+    STRUCTURE_SENSORS, STRUCTURE_TERMS)
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.params import MachineModel
@@ -89,152 +92,6 @@ from ballscrew_thermal.core.solver import (
     Ambient, Grid, ScrewModel, sensor_temperatures, SENSORS)
 
 FloatArray = npt.NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class Form:
-    """One form of an effect: its parameters, their plausible bounds and what drives it."""
-
-    name: str
-    params: tuple[str, ...]           #: parameters, in the order of ``bounds``
-    bounds: tuple[tuple[float, float], ...]  #: plausible range of each (the loop's box)
-    default: tuple[float, ...]        #: a typical value (plant default)
-    drivers: tuple[str, ...] = ()     #: contract sensors behind its inputs
-    inputs: tuple[str, ...] = ()      #: :class:`Measured` drivers it uses (any one of them)
-
-    @property
-    def sensor_words(self) -> str:
-        """Name the sensors it needs in words: all of them for one input, else any one."""
-        return (' and ' if len(self.inputs) == 1 else ' or ').join(self.drivers)
-
-
-@dataclass(frozen=True)
-class EffectSpec:
-    """One effect of the library: its basic form, other forms and how it acts."""
-
-    name: str
-    params: tuple[str, ...]           #: parameters of the basic form
-    bounds: tuple[tuple[float, float], ...]  #: plausible range of each
-    default: tuple[float, ...]        #: a typical value (plant default)
-    kind: str                         #: 'ambient', 'output', 'heat' or 'scale'
-    doc: str
-    more: tuple[Form, ...] = ()       #: the other forms
-    basic_name: str = 'basic'         #: name of the basic form
-
-    @property
-    def forms(self) -> tuple[Form, ...]:
-        """Every form, the basic one first."""
-        return (Form(self.basic_name, self.params, self.bounds, self.default),) + self.more
-
-    def form(self, name: str) -> Form:
-        """Return the form called ``name``."""
-        for f in self.forms:
-            if f.name == name:
-                return f
-        raise ParameterError(f'{self.name}: no form {name!r} (forms: '
-                             f'{", ".join(f.name for f in self.forms)})')
-
-    def form_of(self, params: Mapping[str, float]) -> Form:
-        """Return the form whose parameters ``params`` are (told by their names)."""
-        keys = {k for k in params if not (self.name == 'unexplained_source'
-                                          and k.startswith('q_'))}
-        for f in self.forms:
-            if keys == set(f.params):
-                return f
-        best = min(self.forms, key=lambda f: len(keys ^ set(f.params)))
-        extra = sorted(keys - set(best.params))
-        if extra:
-            raise ParameterError(f'{extra[0]}: unknown parameter (known: '
-                                 f'{", ".join(best.params)}; forms: {_forms_text(self)})')
-        missing = [p for p in best.params if p not in keys]
-        raise ParameterError(f'{missing[0]}: missing parameter (forms: {_forms_text(self)})')
-
-
-#: Latest switch-on of the ``switched`` unexplained source [s].
-SOURCE_ON_MAX_S = 7200.0
-#: Sensors of the structure (slide, bed) that drive ``structure_growth``.
-STRUCTURE_SENSORS = ('slide', 'beam')
-#: Terms of the driven ``structure_growth`` per sensor: per metre of x, lever, per m^2 of x.
-STRUCTURE_TERMS = ('um_per_m_k', 'um_per_k', 'um_per_m2_k')
-#: Housing sensors and the prefix of their own lag in the ``housing`` form of ``sensor_lag``.
-HOUSINGS = {'front_bearing': 'front', 'rear_bearing': 'rear', 'nut': 'nut'}
-
-
-def lag_of(params: Mapping[str, float], sensor: str) -> tuple[float, float]:
-    """(tau_s, gain) of ``sensor_lag`` for one housing sensor (either form)."""
-    if 'tau_s' in params:
-        return params['tau_s'], params['gain']
-    prefix = HOUSINGS[sensor]
-    return params[f'{prefix}_tau_s'], params[f'{prefix}_gain']
-
-
-def _forms_text(spec: EffectSpec) -> str:
-    return '; '.join(f'{f.name} {{{", ".join(f.params)}}}' for f in spec.forms)
-
-
-REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
-    EffectSpec('ambient_drift', ('rate_c_per_h',), ((-5.0, 5.0),), (0.6,), 'ambient',
-               'the air around the screw drifts from what the ambient sensors read',
-               (Form('smooth', ('rate_c_per_h', 'amp_c', 'tau_s'),
-                     ((-5.0, 5.0), (-10.0, 10.0), (300.0, 10800.0)), (0.0, 1.0, 3600.0)),
-                Form('running', ('amp_c', 'tau_s'), ((-10.0, 10.0), (300.0, 30000.0)),
-                     (1.0, 3600.0))),
-               'ramp'),
-    EffectSpec('sensor_lag', ('tau_s', 'gain'), ((10.0, 7200.0), (0.2, 1.2)), (900.0, 0.7),
-               'output', 'housing sensors lag and attenuate the shaft temperature',
-               (Form('housing', tuple(f'{h}_{p}' for h in HOUSINGS.values()
-                                      for p in ('tau_s', 'gain')),
-                     ((10.0, 7200.0), (0.2, 1.2)) * 3, (900.0, 0.7) * 3),)),
-    EffectSpec('motor_heat', ('power_w', 'tau_s'), ((-50.0, 50.0), (60.0, 30000.0)),
-               (4.0, 1800.0), 'heat', 'heat from the motor through the coupling',
-               (Form('idle', ('power_w', 'idle_power_w', 'tau_s'),
-                     ((-50.0, 50.0), (-50.0, 50.0), (60.0, 30000.0)), (4.0, 1.0, 1800.0)),
-                Form('driven', ('gain_w_per_k', 'tau_s'), ((-5.0, 5.0), (60.0, 30000.0)),
-                     (0.3, 600.0), ('motor',), ('motor',)),
-                Form('coupled', ('conductance_w_per_k', 'tau_s'),
-                     ((-5.0, 5.0), (60.0, 30000.0)), (0.5, 600.0), ('motor', 'front_bearing'),
-                     ('motor_gap',))),
-               'warm_up'),
-    EffectSpec('friction_temperature', ('coeff_per_k',), ((-0.05, 0.2),), (0.03,), 'scale',
-               'friction heat falls as the lubricant warms'),
-    EffectSpec('structure_growth', ('coeff_um_per_m', 'tau_s'),
-               ((-100.0, 100.0), (60.0, 30000.0)), (15.0, 3600.0), 'output',
-               'bed and slide growth, a deviation linear in position',
-               (Form('driven', tuple(f'{c}_{u}' for c in STRUCTURE_SENSORS
-                                     for u in STRUCTURE_TERMS) + ('tau_s',),
-                     ((-50.0, 50.0), (-20.0, 20.0), (-50.0, 50.0)) * 2 + ((1.0, 30000.0),),
-                     (0.0, 0.0, 0.0, 5.0, 1.0, 0.0, 600.0), STRUCTURE_SENSORS,
-                     STRUCTURE_SENSORS),),
-               'warm_up'),
-    EffectSpec('unexplained_source', ('start_m', 'step_m'), ((0.0, 20.0), (0.01, 2.0)),
-               (0.0, 0.1), 'heat',
-               'non-parametric extra heat along the screw, from the residual',
-               (Form('switched', ('start_m', 'step_m', 'on_s'),
-                     ((0.0, 20.0), (0.01, 2.0), (0.0, SOURCE_ON_MAX_S)), (0.0, 0.1, 0.0)),)),
-)}
-
-
-def form_name(name: str, params: Mapping[str, float]) -> str:
-    """Name of the form of effect ``name`` that ``params`` are."""
-    return REGISTRY[name].form_of(params).name
-
-
-def check_effects(effects: Mapping[str, Mapping[str, float]], where: str = 'effects'
-                  ) -> None:
-    """Raise :class:`ParameterError` for an unknown effect, form or parameter, or off bounds."""
-    for name, params in effects.items():
-        spec = REGISTRY.get(name)
-        if spec is None:
-            raise ParameterError(f'{where}.{name}: unknown effect (known: '
-                                 f'{", ".join(REGISTRY)})')
-        try:
-            form = spec.form_of(params)
-        except ParameterError as exc:
-            raise ParameterError(f'{where}.{name}.{exc}') from None
-        for key, (lo, hi) in zip(form.params, form.bounds):
-            if not lo <= params[key] <= hi:  # NaN too
-                raise ParameterError(f'{where}.{name}.{key} = {params[key]:g} is outside the '
-                                     f'plausible {lo:g}..{hi:g} (the range the loop fits)')
 
 
 # ----------------------------------------------------------------- building blocks

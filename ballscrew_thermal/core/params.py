@@ -43,6 +43,7 @@ from typing import Any, Mapping
 
 import yaml
 
+from ballscrew_thermal.core.effect_specs import check_effects
 from ballscrew_thermal.core.errors import ParameterError
 
 PACKAGE_CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
@@ -408,7 +409,6 @@ def _check_effects(value: Any, where: str) -> dict[str, dict[str, float]]:
                                      f'got {val!r}')
             checked[str(key)] = float(val)
         out[str(name)] = checked
-    from ballscrew_thermal.core.effects import check_effects  # effects imports this module
     check_effects(out, where)
     return out
 

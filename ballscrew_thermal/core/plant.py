@@ -181,18 +181,3 @@ def run_plant(machine: MachineModel, condition: Condition,
             'velocity_m_per_s': traj.speed_m_per_s(jt), 'temperatures': temps,
             'sweeps': sweeps,
             'description': f'plant simulation of condition {condition.name} (seed {seed})'}
-
-
-def as_dataset(data: Mapping[str, Any], name: str = 'plant') -> Any:
-    """Build the in-memory ``io.dataset.Dataset`` of :func:`run_plant` output (no files)."""
-    from pathlib import Path
-
-    from ballscrew_thermal.io.dataset import Dataset, Sweep, TemperatureSeries
-    temps = {k: TemperatureSeries(*(np.asarray(c, dtype=float) for c in v))
-             for k, v in data['temperatures'].items()}
-    st, tg, dv = (np.asarray(c, dtype=float) for c in data['sweeps'])
-    sweeps = tuple(Sweep(float(s), tg[st == s], dv[st == s]) for s in np.unique(st))
-    return Dataset(path=Path(name), joint_stamp_s=np.asarray(data['joint_stamp_s']),
-                   position_m=np.asarray(data['position_m']),
-                   velocity_m_per_s=np.asarray(data['velocity_m_per_s']),
-                   temperatures=temps, sweeps=sweeps, description=data['description'])

@@ -49,6 +49,8 @@ from scipy import sparse
 from scipy.linalg import lapack
 
 from ballscrew_thermal.core import heat
+from ballscrew_thermal.core.contract import (
+    DRIVER_SENSORS, JOINT_TOPIC, MODEL_SENSORS, TEMPERATURE_PREFIX)
 from ballscrew_thermal.core.convection import forced_speed_scale
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
 from ballscrew_thermal.core.effects import (
@@ -74,9 +76,7 @@ ON_NODES = np.arange(0.0, SOURCE_ON_MAX_S + 1e-9, 300.0)
 NUT_STRIDE = 5
 #: Time constants the responses with one are marched at [s] (log grid, ratio 1.35).
 TAU_NODES = np.exp(np.arange(math.log(36.0), math.log(50000.0), math.log(1.35)))
-CHANNELS = ('front_bearing', 'rear_bearing', 'nut', 'deviation')
-#: Sensors of the data contract that drive effects (not predicted by the model).
-DRIVER_SENSORS = ('motor', 'slide', 'beam')
+CHANNELS = MODEL_SENSORS + ('deviation',)
 #: Typical noise of the contract's sensors, used where the data do not tell.
 DEFAULT_SIGMA = {'temperature': 0.042, 'deviation': 0.5}
 #: Positions this far outside the travel pass (the default of the node's travel_margin_m) [m].
@@ -203,7 +203,6 @@ def check_positions(dataset: object, machine: MachineModel,
     into a fit (the nut runs off the screw) or a replay (the twin rejects
     every sample).
     """
-    from ballscrew_thermal.io.dataset import JOINT_TOPIC
     x = dataset.position_m[np.isfinite(dataset.position_m)]
     travel = machine.screw.travel_m
     bad = (x < -margin_m) | (x > travel + margin_m)
@@ -219,7 +218,6 @@ def check_temperatures(dataset: object, sensors: Sequence[str],
                        limits_c: tuple[float, float] = (GuardLimits.min_temperature_c,
                                                         GuardLimits.max_temperature_c)) -> None:
     """Refuse temperatures of ``sensors`` outside the node's plausible range (-50..200 degC)."""
-    from ballscrew_thermal.io.dataset import TEMPERATURE_PREFIX
     lo, hi = limits_c
     for sensor in sensors:
         v = dataset.temperatures[sensor].temperature_c

@@ -55,6 +55,7 @@ import numpy.typing as npt
 from scipy.linalg import lapack
 
 from ballscrew_thermal.core import convection, heat
+from ballscrew_thermal.core.contract import MODEL_SENSORS
 from ballscrew_thermal.core.duty import overlap_m, swept_overlap_m, Trajectory
 from ballscrew_thermal.core.errors import ParameterError, StabilityError
 from ballscrew_thermal.core.growth import (
@@ -69,7 +70,7 @@ SOLVERS = ('implicit', 'explicit')
 DEFAULT_DX_M = 0.001
 DEFAULT_DT_S = 60.0
 DEFAULT_THETA = 0.5
-SENSORS = ('front_bearing', 'rear_bearing', 'nut')
+SENSORS = MODEL_SENSORS
 
 
 @dataclass(frozen=True)

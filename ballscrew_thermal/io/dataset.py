@@ -52,6 +52,9 @@ from typing import Any, TYPE_CHECKING
 import numpy as np
 import yaml
 
+from ballscrew_thermal.core.contract import (  # noqa: F401  (re-exported: io's names)
+    DEVIATION_COLUMNS, JOINT_STATE_TYPE, JOINT_TOPIC, KNOWN_SENSORS, TEMPERATURE_PREFIX,
+    TEMPERATURE_TYPE)
 from ballscrew_thermal.core.errors import DatasetError
 from ballscrew_thermal.io.bag import (
     BagReader, BagWriter, damaged_message_error, jazzy_typestore)
@@ -63,17 +66,6 @@ if TYPE_CHECKING:
 
     FloatArray = npt.NDArray[np.float64]
 
-#: Topic of the axis joint states.
-JOINT_TOPIC = '/axis/joint_states'
-#: Prefix of the temperature topics; the rest of the name is the sensor.
-TEMPERATURE_PREFIX = '/axis/temperature/'
-JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
-TEMPERATURE_TYPE = 'sensor_msgs/msg/Temperature'
-#: Sensor names of the paper's Table 6; others are allowed.
-KNOWN_SENSORS = (
-    'front_bearing', 'rear_bearing', 'nut', 'motor', 'slide', 'beam', 'ambient_1', 'ambient_2',
-)
-DEVIATION_COLUMNS = ('stamp_s', 'target_m', 'deviation_um')
 #: A sweep's stamp_s is on the clock of header.stamp (the contract), but may lie
 #: outside the recording (a cool-down sweep after it stopped): the model takes the
 #: axis at rest there. Farther out than the recording's own length, and this [s],
@@ -153,6 +145,25 @@ class Dataset:
     def unknown_sensors(self) -> tuple[str, ...]:
         """Sensors present that are not in the paper's Table 6."""
         return tuple(s for s in self.sensors if s not in KNOWN_SENSORS)
+
+
+def dataset_in_memory(data: Mapping[str, Any], name: str = 'in_memory') -> Dataset:
+    """
+    Build a :class:`Dataset` from the keyword arrays of :func:`write_dataset` (no files).
+
+    ``data`` holds ``joint_stamp_s``, ``position_m``, ``velocity_m_per_s``,
+    ``temperatures`` (name -> (stamp_s, temperature_c, variance_c2)),
+    ``sweeps`` ((stamp_s, target_m, deviation_um) columns) and ``description``,
+    as the synthetic plants return them.
+    """
+    temps = {k: TemperatureSeries(*(np.asarray(c, dtype=float) for c in v))
+             for k, v in data['temperatures'].items()}
+    st, tg, dv = (np.asarray(c, dtype=float) for c in data['sweeps'])
+    sweeps = tuple(Sweep(float(s), tg[st == s], dv[st == s]) for s in np.unique(st))
+    return Dataset(path=Path(name), joint_stamp_s=np.asarray(data['joint_stamp_s']),
+                   position_m=np.asarray(data['position_m']),
+                   velocity_m_per_s=np.asarray(data['velocity_m_per_s']),
+                   temperatures=temps, sweeps=sweeps, description=data['description'])
 
 
 # -- fast CDR decoding --------------------------------------------------------------

@@ -313,13 +313,14 @@ def test_the_model_under_test_reproduces_a_clean_draw_on_its_coarse_grid():
 
 
 def test_without_ambient_sensors_the_hall_is_the_machines_ambient():
+    from ballscrew_thermal.io.dataset import dataset_in_memory
     d = _draw(['no_ambient'])
     run = pf.simulate_draw(MACHINE, CONDITIONS['4'], d, seed=1, settings=COARSE)[0]
     assert run.initial_c == MACHINE.ambient_c
     np.testing.assert_array_equal(run.air_c, MACHINE.ambient_c)
     data = pf.run_draw(MACHINE, CONDITIONS['4'], d, seed=1, settings=COARSE)
     assert 'ambient_1' not in data['temperatures'] and 'motor' in data['temperatures']
-    assert sorted(plant.as_dataset(data).temperatures) == [
+    assert sorted(dataset_in_memory(data).temperatures) == [
         'beam', 'front_bearing', 'motor', 'nut', 'rear_bearing', 'slide']
 
 

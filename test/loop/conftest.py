@@ -29,6 +29,7 @@ import pytest
 from ballscrew_thermal.core import plant
 from ballscrew_thermal.core.params import load_conditions, load_machine
 from ballscrew_thermal.core.response import observations_from_dataset, Responses
+from ballscrew_thermal.io.dataset import dataset_in_memory
 
 SETTINGS = plant.PlantSettings(dx_m=0.002, dt_s=15.0)
 TRAIN, TEST = ('1', '2', '4'), ('3',)
@@ -64,7 +65,7 @@ def make_responses(machine):  # noqa: ANN001, ANN201
         for i, n in enumerate(names):
             data = plant.run_plant(machine, short(conditions[n]), effects, seed=seed + i,
                                    settings=SETTINGS)
-            obs = observations_from_dataset(plant.as_dataset(data, f'cond{n}'), machine)
+            obs = observations_from_dataset(dataset_in_memory(data, f'cond{n}'), machine)
             out.append(Responses(machine, obs))
         return out
 

@@ -22,6 +22,7 @@ import pytest
 from ballscrew_thermal.core import calibration as cal
 from ballscrew_thermal.core.effects import simulate_effects
 from ballscrew_thermal.core.response import BOUNDARY_KEYS
+from ballscrew_thermal.io.dataset import dataset_in_memory
 
 TABLE3 = (1788.6, 1027.3, 605.7, 67.2)
 # the values are recovered within 0.19 % (Table 3) and 0.26 % (moved truth): 2x margin
@@ -74,7 +75,7 @@ def test_rsm_moves_with_the_truth(machine, make_responses, plant_tools):  # noqa
     resp = []
     for i, n in enumerate(('1', '2', '4')):
         data = plant.run_plant(truth, short(conds[n]), {}, seed=20 + i, settings=settings)
-        resp.append(Responses(machine, observations_from_dataset(plant.as_dataset(data),
+        resp.append(Responses(machine, observations_from_dataset(dataset_in_memory(data),
                                                                  machine)))
     res = cal.rsm_calibrate(resp)
     got = [res.optimum.boundary[k] for k in BOUNDARY_KEYS]

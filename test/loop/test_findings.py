@@ -32,6 +32,7 @@ from ballscrew_thermal.core import calibration as cal
 from ballscrew_thermal.core import diagnosis, effects, plant
 from ballscrew_thermal.core.params import load_conditions
 from ballscrew_thermal.core.response import BOUNDARY_KEYS, observations_from_dataset, Responses
+from ballscrew_thermal.io.dataset import dataset_in_memory
 
 
 def _sets(machine, truth, names, seed, plant_tools, effects_=None):  # noqa: ANN001, ANN202
@@ -42,7 +43,7 @@ def _sets(machine, truth, names, seed, plant_tools, effects_=None):  # noqa: ANN
         data = plant.run_plant(truth, short(conds[n]), effects_ or {}, seed=seed + i,
                                settings=settings)
         out.append(Responses(machine, observations_from_dataset(
-            plant.as_dataset(data, f'cond{n}'), machine)))
+            dataset_in_memory(data, f'cond{n}'), machine)))
     return out
 
 
@@ -126,6 +127,6 @@ def test_forms_follow_the_channels_of_the_data(machine, make_responses):  # noqa
     data = plant.run_plant(machine, load_conditions()['5'], {}, seed=3)
     data['temperatures'] = {k: v for k, v in data['temperatures'].items()
                             if not k.startswith('ambient')}
-    obs = observations_from_dataset(plant.as_dataset(data), machine)
+    obs = observations_from_dataset(dataset_in_memory(data), machine)
     assert obs.measured.ambient_c is None
     assert any('no ambient sensors' in n for n in obs.notes)

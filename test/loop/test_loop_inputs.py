@@ -34,7 +34,7 @@ from ballscrew_thermal.core import plant
 from ballscrew_thermal.core.errors import DatasetError
 from ballscrew_thermal.core.params import load_conditions
 from ballscrew_thermal.core.response import BOUNDARY_KEYS, observations_from_dataset
-from ballscrew_thermal.io.dataset import write_dataset
+from ballscrew_thermal.io.dataset import dataset_in_memory, write_dataset
 
 SETTINGS = plant.PlantSettings(dx_m=0.02, dt_s=10.0, rest_s=600.0)
 
@@ -72,7 +72,7 @@ def test_close_loop_checks_its_integers(tmp_path, capsys, argv, message):  # noq
 
 def test_positions_in_mm_are_refused(tmp_path, machine, data, capsys):  # noqa: ANN001
     """Positions x1000 gave 'SVD did not converge'; now the topic, range and travel."""
-    ds = plant.as_dataset(data, 'mm')
+    ds = dataset_in_memory(data, 'mm')
     mm = dataclasses.replace(ds, position_m=ds.position_m * 1000.0)
     with pytest.raises(DatasetError, match=r'mm: /axis/joint_states: positions 600\.\.800 m '
                        r'.*outside the travel 0\.\.0\.8 m .*in metres'):
@@ -84,7 +84,7 @@ def test_positions_in_mm_are_refused(tmp_path, machine, data, capsys):  # noqa: 
 
 
 def test_temperatures_in_kelvin_are_refused(machine, data):  # noqa: ANN001
-    ds = plant.as_dataset(data, 'kelvin')
+    ds = dataset_in_memory(data, 'kelvin')
     temps = dict(ds.temperatures)
     temps['nut'] = dataclasses.replace(temps['nut'],
                                        temperature_c=temps['nut'].temperature_c + 273.15)
@@ -95,7 +95,7 @@ def test_temperatures_in_kelvin_are_refused(machine, data):  # noqa: ANN001
 
 def test_simulation_check_takes_sweeps_with_other_targets(machine, data):  # noqa: ANN001
     """A sweep without one target (valid data) was refused by simulated_objective."""
-    ds = plant.as_dataset(data, 'full')
+    ds = dataset_in_memory(data, 'full')
     sweeps = list(ds.sweeps)
     k = 2
     sweeps[k] = dataclasses.replace(sweeps[k], target_m=np.delete(sweeps[k].target_m, 5),

@@ -46,14 +46,14 @@ import dataclasses
 from dataclasses import dataclass, field
 import itertools
 import math
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
 from scipy import optimize
 
 from ballscrew_thermal.core.effects import (
-    Activity, form_name, HOUSINGS, lag_of, lowpass, REGISTRY, simulate_effects,
+    Activity, form_name, HOUSINGS, lag_of, lowpass, lowpass_chain, REGISTRY, simulate_effects,
     source_params, STRUCTURE_SENSORS, STRUCTURE_TERMS)
 from ballscrew_thermal.core.errors import CalibrationError
 from ballscrew_thermal.core.params import MachineModel
@@ -79,6 +79,9 @@ NONLINEAR = {('sensor_lag', 'basic'): (('tau_s', True), ('gain', False)),
              ('sensor_lag', 'housing'): tuple((f'{h}_{p}', p == 'tau_s')
                                               for h in HOUSINGS.values()
                                               for p in ('tau_s', 'gain')),
+             ('sensor_lag', 'second_order'): tuple((f'{h}_{p}', p != 'gain')
+                                                   for h in HOUSINGS.values()
+                                                   for p in ('tau_s', 'tau2_s', 'gain')),
              ('friction_temperature', 'basic'): (('coeff_per_k', False),),
              ('unexplained_source', 'switched'): (('on_s', False),),
              ('ambient_drift', 'smooth'): (('tau_s', True),),
@@ -201,6 +204,40 @@ class Design:
         self.w, self.const = _weights(resp, which)
         self.y = self.rows.values
         self.fric_hist: FloatArray | None = None
+        # the design before the sensor lag at the last (h, nl), and per channel its
+        # lagged rows and normal-equation terms: a search that moves one lag leaves
+        # the other channels and everything before the lag as they were
+        self._pre_key: tuple[Any, ...] | None = None
+        self._pre: tuple[FloatArray, FloatArray] | None = None
+        self._memo: dict[tuple[Any, ...], Any] = {}
+
+    def set_friction(self, hist: FloatArray) -> None:
+        """Linearise the friction feedback about the lubricant rise ``hist`` (steps, 3)."""
+        self.fric_hist = hist
+        self._pre_key = None
+
+    def _pre_lag(self, h: float, nl: Mapping[str, Mapping[str, float]]
+                 ) -> tuple[FloatArray, FloatArray]:
+        """Design and ambient offsets before ``sensor_lag`` (cached for one (h, nl))."""
+        key = (h, tuple(sorted((k, tuple(sorted(v.items()))) for k, v in nl.items()
+                               if k != 'sensor_lag')))
+        if key != self._pre_key or self._pre is None:
+            self._pre_key, self._pre, self._memo = key, self._build(h, nl), {}
+        return self._pre
+
+    def _channel(self, ch: str, sl: slice, nl: Mapping[str, Mapping[str, float]]
+                 ) -> tuple[tuple[Any, ...], FloatArray]:
+        """Key and rows of one channel (lagged for a housing sensor with ``sensor_lag``)."""
+        a, off = self._pre  # type: ignore[misc]
+        if 'sensor_lag' not in self.effects or ch == 'deviation':
+            return (ch,), a[sl]
+        taus, gain = lag_of(nl['sensor_lag'], ch)
+        key = (ch, taus, gain)
+        hit = self._memo.get(('rows',) + key)
+        if hit is None:
+            hit = _lagged(self.rows, sl, a[sl], off[sl], taus, gain)
+            self._memo[('rows',) + key] = hit
+        return key, hit
 
     def columns(self, h: float, nl: Mapping[str, Mapping[str, float]]
                 ) -> tuple[FloatArray, FloatArray]:
@@ -210,6 +247,32 @@ class Design:
         Returns the columns of the fitted amplitudes and the rows of the
         measured ambient course (coefficient 1, not fitted).
         """
+        a, _ = self._pre_lag(h, nl)
+        if 'sensor_lag' in self.effects:
+            a = a.copy()
+            for ch, sl in self.rows.slices.items():
+                a[sl] = self._channel(ch, sl, nl)[1]
+        return a[:, :-1], a[:, -1]
+
+    def normal(self, h: float, nl: Mapping[str, Mapping[str, float]]) -> 'Normal':
+        """Build the normal equations at (h, nl), summed over the channels (each cached)."""
+        self._pre_lag(h, nl)
+        g = b = 0.0
+        c = self.const
+        for ch, sl in self.rows.slices.items():
+            key, rows = self._channel(ch, sl, nl)
+            part = self._memo.get(('normal',) + key)
+            if part is None:
+                wa = rows[:, :-1] * self.w[sl, None]
+                wy = (self.y[sl] - rows[:, -1]) * self.w[sl]
+                part = (wa.T @ wa, wa.T @ wy, float(wy @ wy))
+                self._memo[('normal',) + key] = part
+            g, b, c = g + part[0], b + part[1], c + part[2]
+        return Normal(np.asarray(g), np.asarray(b), c)
+
+    def _build(self, h: float, nl: Mapping[str, Mapping[str, float]]
+               ) -> tuple[FloatArray, FloatArray]:
+        """Design before the sensor lag, with the ambient column last, and its offsets."""
         r, rs, which = self.resp, self.rows, self.which
         zeros = np.zeros((rs.n_rows, 1))
         cols = [r.component('sources', h, which)]
@@ -246,14 +309,7 @@ class Design:
             offsets.append(np.zeros(b.shape))
         cols.append(r.component('ambient', h, which))
         offsets.append(r.ambient_offset(which)[:, None])
-        a = np.hstack(cols)
-        if 'sensor_lag' in self.effects:
-            p = nl['sensor_lag']
-            off = np.hstack(offsets)
-            for ch, sl in rs.slices.items():
-                if ch != 'deviation':
-                    a[sl] = _lagged(rs, sl, a[sl], off[sl], *lag_of(p, ch))
-        return a[:, :-1], a[:, -1]
+        return np.hstack(cols), np.hstack(offsets)
 
     def _structure(self, form: str, tau_s: float) -> list[FloatArray]:
         """
@@ -296,30 +352,35 @@ class Design:
         return r.interpolated(('fric', id(hist), self.which), h, build)
 
 
-def _lagged(rs: RowSet, sl: slice, a: FloatArray, off: FloatArray, tau_s: float,
+def _lagged(rs: RowSet, sl: slice, a: FloatArray, off: FloatArray, taus_s: Sequence[float],
             gain: float) -> FloatArray:
     """
     Rows of a housing sensor (``sensor_lag``) from the shaft's rows of one channel.
 
-    Value rows: ``off + gain * lowpass(a - off)`` from a cold start (rise 0
-    at t = 0), held between samples (one per second) or linear between the
-    bin means of a binned set. Slope rows: the lag's slope ``(u - y) / tau``
-    at the bin's mean time.
+    Value rows: ``off + gain * lowpass(a - off)`` (a cascade for several
+    time constants) from a cold start (rise 0 at t = 0), held between samples
+    (one per second) or linear between the bin means of a binned set. Slope
+    rows: the last stage's slope ``(u - y) / tau`` at the bin's mean time.
     """
     slope_of = rs.slope_of[sl]
     val = slope_of < 0
     t = rs.times_s[sl][val]
     u = a[val] - off[val]
     hold = 'zero' if rs.agg is None else 'linear'
-    y = lowpass(np.concatenate(([0.0], t)), np.vstack((np.zeros((1,) + u.shape[1:]), u)),
-                tau_s, hold)[1:]
+    tt = np.concatenate(([0.0], t))
+    inp = np.vstack((np.zeros((1,) + u.shape[1:]), u))
+    if len(taus_s) > 1:  # the last stage's input, for its slope
+        inp = lowpass_chain(tt, inp, taus_s[:-1], hold)
+        hold = 'linear'
+    y = lowpass(tt, inp, taus_s[-1], hold)[1:]
+    u = inp[1:]
     out = np.empty_like(a)
     out[val] = off[val] + gain * y
     if not np.all(val):
         pos = np.full(slope_of.size, -1)
         pos[val] = np.arange(int(val.sum()))
         k = pos[slope_of[~val] - sl.start]
-        out[~val] = off[~val] + gain * (u[k] - y[k]) / tau_s
+        out[~val] = off[~val] + gain * (u[k] - y[k]) / taus_s[-1]
     return out
 
 
@@ -359,13 +420,6 @@ class Normal:
     g: FloatArray
     b: FloatArray
     c: float
-
-    @classmethod
-    def of(cls, design: Design, a: FloatArray, fixed: FloatArray | None = None) -> 'Normal':
-        """Build the normal equations of a design matrix (``fixed``: rows not fitted)."""
-        wa = a * design.w[:, None]
-        wy = (design.y if fixed is None else design.y - fixed) * design.w
-        return cls(wa.T @ wa, wa.T @ wy, float(wy @ wy) + design.const)
 
     def value(self, theta: FloatArray) -> float:
         """Weighted sum of squares at theta."""
@@ -465,7 +519,7 @@ class Fitter:
 
     def normals(self, h: float, nl: Mapping[str, Mapping[str, float]]) -> list[Normal]:
         """Build the normal equations of every data set at (h, nl)."""
-        return [Normal.of(d, *d.columns(h, nl)) for d in self.designs]
+        return [d.normal(h, nl) for d in self.designs]
 
     def linear(self, normals: Sequence[Normal], subset: Sequence[int] | None = None
                ) -> FloatArray:
@@ -490,7 +544,7 @@ class Fitter:
             q = [fit.boundary[k] for k in BOUNDARY_KEYS[:3]]
             coeff = fit.effects.get('friction_temperature', {}).get('coeff_per_k', 0.0)
             hist = _friction_scale_history(r, fit.boundary['h_forced_w_per_m2_k'], q, coeff)
-            d.fric_hist = hist
+            d.set_friction(hist)
 
     def run(self, start: Fit | None = None, maxfev: int | None = None, rounds: int = 2,
             scan: bool = True) -> Fit:

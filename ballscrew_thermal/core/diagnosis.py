@@ -54,14 +54,19 @@ import numpy as np
 from scipy import stats
 
 from ballscrew_thermal.core import calibration as cal
-from ballscrew_thermal.core.effects import REGISTRY, source_knots
+from ballscrew_thermal.core.effects import HOUSINGS, REGISTRY, source_knots
 from ballscrew_thermal.core.response import BOUNDARY_KEYS, Responses
 
 NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',
          'structure_growth')
 #: Forms the loop tries for each effect without its measured driver (or with none).
 PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'), 'motor_heat': ('warm_up', 'idle'),
-              'structure_growth': ('warm_up',), 'sensor_lag': ('basic', 'housing')}
+              'structure_growth': ('warm_up',),
+              'sensor_lag': ('basic', 'housing', 'second_order')}
+#: Richer form of a chosen form, tried from its fit instead of screened from scratch:
+#: (effect, form) -> the form that nests it.
+REFINE = {('sensor_lag', 'basic'): 'housing', ('sensor_lag', 'housing'): 'second_order',
+          ('ambient_drift', 'ramp'): 'smooth', ('motor_heat', 'warm_up'): 'idle'}
 PENALTY = 0.02
 #: Search evaluations of a screening fit, and how many screened candidates get a full fit.
 SCREEN_MAXFEV = 40
@@ -140,6 +145,19 @@ def choose_forms(sets: Sequence[Responses]) -> tuple[dict[str, tuple[str, ...]],
             notes.append(f'{name}: its {" or ".join(parametric)} form stands in')
     options['unexplained_source'] = ('switched',)
     return options, notes
+
+
+def refined_start(fit: cal.Fit, name: str, form: str) -> cal.Fit:
+    """``fit`` with effect ``name`` in the richer ``form``, at the same model (REFINE)."""
+    p = dict(fit.effects[name])
+    if name == 'sensor_lag' and 'tau_s' in p:  # basic -> housing: every housing the same
+        p = {f'{h}_{k}': p[k] for h in HOUSINGS.values() for k in ('tau_s', 'gain')}
+    elif name == 'sensor_lag' and form == 'second_order':  # split each lag into two
+        for h in HOUSINGS.values():
+            tau = p[f'{h}_tau_s']
+            p[f'{h}_tau_s'], p[f'{h}_tau2_s'] = 0.8 * tau, max(10.0, 0.2 * tau)
+    # other forms nest by name: the new parameters start at their form's default
+    return dataclasses.replace(fit, effects={**fit.effects, name: p})
 
 
 def evaluate(train: Sequence[Responses], effects: Sequence[str],
@@ -306,13 +324,30 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
             record([cur])
         return cur
 
+    def refine(cur: Candidate) -> Candidate:
+        """Try the richer form of each chosen effect from its fit (REFINE), keep a gain."""
+        for name in cur.effects:
+            form = REFINE.get((name, cur.forms[name]))
+            while form is not None and form in setup.options.get(name, ()):
+                cand = evaluate(train, cur.effects, refined_start(cur.fit, name, form), setup,
+                                {**cur.forms, name: form})
+                record([cand])
+                if cand.score >= cur.score * (1.0 - MIN_GAIN):
+                    break
+                log.append(f'{name}: the {form} form refines the {cur.forms[name]} form')
+                cur = cand
+                form = REFINE.get((name, form))
+        return cur
+
+    # a richer form is screened only where the form it refines is not an option
+    refined = {(e, r) for (e, simple), r in REFINE.items() if simple in setup.options.get(e, ())}
     for _ in range(max_effects):
         if current.fit.objective / len(train) < NOISE_CHI2:
             log.append('within noise: stop')
             break
         rest = [e for e in NAMED if e not in current.effects]
         jobs = [(current.effects + (e,), current.fit, {**current.forms, e: form})
-                for e in rest for form in setup.options[e]]
+                for e in rest for form in setup.options[e] if (e, form) not in refined]
         # screen every effect-form pair with a short search, then fit the best few fully
         screened = sorted(evaluate_all(train, jobs, workers, setup, quick=True),
                           key=lambda c: c.score)
@@ -322,7 +357,7 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
         record(cands)
         best = min(cands, key=lambda c: c.score)
         if best.score < current.score * (1.0 - MIN_GAIN):
-            current = prune(best) if len(best.effects) > 1 else best
+            current = refine(prune(best) if len(best.effects) > 1 else best)
         else:
             break
     if current.fit.objective / len(train) >= NOISE_CHI2:

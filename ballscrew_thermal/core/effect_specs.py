@@ -98,12 +98,15 @@ STRUCTURE_TERMS = ('um_per_m_k', 'um_per_k', 'um_per_m2_k')
 HOUSINGS = {'front_bearing': 'front', 'rear_bearing': 'rear', 'nut': 'nut'}
 
 
-def lag_of(params: Mapping[str, float], sensor: str) -> tuple[float, float]:
-    """(tau_s, gain) of ``sensor_lag`` for one housing sensor (either form)."""
+def lag_of(params: Mapping[str, float], sensor: str) -> tuple[tuple[float, ...], float]:
+    """(time constants of the cascade [s], gain) of ``sensor_lag`` for one housing sensor."""
     if 'tau_s' in params:
-        return params['tau_s'], params['gain']
+        return (params['tau_s'],), params['gain']
     prefix = HOUSINGS[sensor]
-    return params[f'{prefix}_tau_s'], params[f'{prefix}_gain']
+    taus = (params[f'{prefix}_tau_s'],)
+    if f'{prefix}_tau2_s' in params:
+        taus += (params[f'{prefix}_tau2_s'],)
+    return taus, params[f'{prefix}_gain']
 
 
 def _forms_text(spec: EffectSpec) -> str:
@@ -122,7 +125,11 @@ REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
                'output', 'housing sensors lag and attenuate the shaft temperature',
                (Form('housing', tuple(f'{h}_{p}' for h in HOUSINGS.values()
                                       for p in ('tau_s', 'gain')),
-                     ((10.0, 7200.0), (0.2, 1.2)) * 3, (900.0, 0.7) * 3),)),
+                     ((10.0, 7200.0), (0.2, 1.2)) * 3, (900.0, 0.7) * 3),
+                Form('second_order', tuple(f'{h}_{p}' for h in HOUSINGS.values()
+                                           for p in ('tau_s', 'tau2_s', 'gain')),
+                     ((10.0, 7200.0), (10.0, 3600.0), (0.2, 1.2)) * 3,
+                     (900.0, 120.0, 0.7) * 3))),
     EffectSpec('motor_heat', ('power_w', 'tau_s'), ((-50.0, 50.0), (60.0, 30000.0)),
                (4.0, 1800.0), 'heat', 'heat from the motor through the coupling',
                (Form('idle', ('power_w', 'idle_power_w', 'tau_s'),

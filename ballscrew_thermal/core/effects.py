@@ -35,7 +35,9 @@ sensors), else the machine's ``ambient_c``.
     The sensors sit on the housings (Section 5): each housing sensor reads
     ``T0 + gain * L_tau[T_shaft - T0]``; ``basic`` {tau_s, gain} for all,
     ``housing`` {front_tau_s, front_gain, rear_tau_s, rear_gain, nut_tau_s,
-    nut_gain} each housing its own coupling.
+    nut_gain} each housing its own coupling; ``second_order`` {front_tau_s,
+    front_tau2_s, front_gain, ...}: ``T0 + gain L_tau2[L_tau[T_shaft - T0]]``,
+    a housing and a sensor of their own heat capacity in series.
 ``motor_heat``
     Heat through the coupling into the front end face (none in the paper,
     Section 2.1). ``warm_up`` {power_w, tau_s}: ``P = power a(t)``;
@@ -194,6 +196,20 @@ def lowpass(t_s: FloatArray, u: FloatArray, tau_s: float, hold: str = 'zero'
         y[start:stop] = np.exp(-c) * (prev + np.cumsum(np.exp(c) * drive[start:stop], axis=0))
         prev = y[stop - 1]
         start = stop
+    return y
+
+
+def lowpass_chain(t_s: FloatArray, u: FloatArray, taus_s: Sequence[float], hold: str = 'zero'
+                  ) -> FloatArray:
+    """
+    Cascade of first-order lags (:func:`lowpass`), one per time constant.
+
+    The first stage holds ``u`` as ``hold`` says; the later ones take the
+    previous stage's output, a continuous course, as linear between samples.
+    """
+    y = u
+    for i, tau in enumerate(taus_s):
+        y = lowpass(t_s, y, tau, hold if i == 0 else 'linear')
     return y
 
 
@@ -411,7 +427,7 @@ class LiveEffects:
         self.reference: dict[str, float] = {}
         self._act: dict[str, Activity] = {}
         self._span: tuple[float, float, dict[str, tuple[float, float]]] = (0.0, 0.0, {})
-        self._lag: dict[str, tuple[float, float]] = {}  # sensor -> (t_s, lagged rise)
+        self._lag: dict[str, tuple[float, ...]] = {}  # sensor -> (t_s, each stage's rise)
         heat_terms: list[Callable[[float, float], FloatArray]] = []
         if 'motor_heat' in eff:
             p = eff['motor_heat']
@@ -472,7 +488,7 @@ class LiveEffects:
         if state:
             self.activity.update({k: float(v) for k, v in state.get('activity', {}).items()
                                   if k in self.activity})
-            self._lag = {k: (float(t), float(v)) for k, (t, v) in state.get('lag', {}).items()}
+            self._lag = {k: tuple(float(x) for x in v) for k, v in state.get('lag', {}).items()}
             self.lag_state = {k: (float(t), float(u), float(y))
                               for k, (t, u, y) in state.get('driven', {}).items()}
             start = state.get('start_s')
@@ -596,16 +612,21 @@ class LiveEffects:
         if p is None:
             return shaft_c
         ambient_c = ambient_c + float(self.drift_c(t_s, t_s))
-        tau, gain = lag_of(p, name)
+        taus, gain = lag_of(p, name)
         rise = shaft_c - ambient_c
         last = self._lag.get(name)
-        if last is None or t_s <= last[0]:
-            lagged = rise if last is None else last[1]
+        if last is None or len(last) != 1 + len(taus):  # cold (or another form): settled
+            stages = [rise] * len(taus)
+        elif t_s <= last[0]:
+            stages = list(last[1:])
         else:
-            lagged = float(lowpass(np.array([last[0], t_s]), np.array([last[1], rise]),
-                                   tau)[-1])
-        self._lag[name] = (t_s, lagged)
-        return ambient_c + gain * lagged
+            dt = t_s - last[0]
+            stages = [float(lowpass(np.array([last[0], t_s]), np.array([last[1], rise]),
+                                    taus[0])[-1])]
+            for k in range(1, len(taus)):  # later stages: input linear over the step
+                stages.append(lag_step(last[k + 1], last[k], stages[k - 1], dt, taus[k]))
+        self._lag[name] = (t_s, *stages)
+        return ambient_c + gain * stages[-1]
 
     def _structure(self) -> dict[str, float]:
         """Per channel: lagged rise [K] of the driven ``structure_growth`` (else the activity)."""
@@ -760,9 +781,9 @@ def apply_outputs(machine: MachineModel, trajectory: Trajectory,
     out = {}
     for name, (t, temp) in sensors.items():
         if 'sensor_lag' in eff:
-            tau, gain = lag_of(eff['sensor_lag'], name)
+            taus, gain = lag_of(eff['sensor_lag'], name)
             amb = ambient_at(machine, t, measured, trajectory)
-            temp = amb + gain * lowpass(t, temp - amb, tau)
+            temp = amb + gain * lowpass_chain(t, temp - amb, taus)
         out[name] = temp
     dev = np.array(deviation_um, dtype=float)
     if 'structure_growth' in eff:

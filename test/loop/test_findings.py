@@ -130,3 +130,38 @@ def test_forms_follow_the_channels_of_the_data(machine, make_responses):  # noqa
     obs = observations_from_dataset(dataset_in_memory(data), machine)
     assert obs.measured.ambient_c is None
     assert any('no ambient sensors' in n for n in obs.notes)
+
+
+def _objective(train, fit_, forms):  # noqa: ANN001, ANN202
+    """Weighted Eq 36 at a fit's nonlinear parameters, the linear ones refitted."""
+    fitter = cal.Fitter(train, tuple(forms), forms=forms)
+    nl = {k: dict(v) for k, v in fit_.effects.items()}
+    normals = fitter.normals(fit_.boundary['h_forced_w_per_m2_k'], nl)
+    theta = fitter.linear(normals)
+    return sum(n.value(theta) for n in normals)
+
+
+def test_a_richer_form_starts_where_the_simpler_fit_ended(machine, make_responses):  # noqa: ANN001
+    lag = {'sensor_lag': {'tau_s': 600.0, 'gain': 0.7}}
+    train = make_responses(lag, ('1', '2'), seed=81)
+    basic = cal.Fitter(train, ('sensor_lag',)).run()
+    assert basic.effects['sensor_lag']['tau_s'] == pytest.approx(600.0, rel=0.1)
+    # basic -> housing: every housing at the basic lag is the same model
+    housing = diagnosis.refined_start(basic, 'sensor_lag', 'housing')
+    assert housing.forms['sensor_lag'] == 'housing'
+    assert _objective(train, housing, {'sensor_lag': 'housing'}) == pytest.approx(
+        basic.objective, rel=1e-9)
+    # housing -> second_order: the lag split in two, each housing's sum of lags kept
+    second = diagnosis.refined_start(housing, 'sensor_lag', 'second_order')
+    p = second.effects['sensor_lag']
+    assert second.forms['sensor_lag'] == 'second_order'
+    assert p['front_tau_s'] + p['front_tau2_s'] == pytest.approx(600.0, rel=0.1)
+    # a second stage of 10 s is the first-order model, to its share of the lag
+    short_ = dataclasses.replace(second, effects={'sensor_lag': {
+        **p, **{f'{h}_{k}': housing.effects['sensor_lag'][f'{h}_{k}']
+                for h in ('front', 'rear', 'nut') for k in ('tau_s', 'gain')},
+        **{f'{h}_tau2_s': 10.0 for h in ('front', 'rear', 'nut')}}})
+    first = _objective(train, housing, {'sensor_lag': 'housing'})
+    # (objective ~2 for two data sets at the noise: a 10-s stage adds less than 10 %)
+    assert _objective(train, short_, {'sensor_lag': 'second_order'}) == pytest.approx(
+        first, rel=0.1)

@@ -77,3 +77,40 @@ def test_live_updates_reproduce_the_batch_run():
         raw.append(check.sensors_c(float(traj.position_m(tb)))['front_bearing'])
     batch_lag = 20.0 + 0.7 * effects.lowpass(edges[1:], np.array(raw) - 20.0, 600.0)
     assert np.abs(shaft_series - batch_lag).max() < 1e-9
+
+
+def test_second_order_lag_is_the_analytic_cascade():
+    # unit step through tau1 = 300 s then tau2 = 120 s:
+    # y = 1 - (t1 exp(-t/t1) - t2 exp(-t/t2)) / (t1 - t2)
+    t = np.linspace(0.0, 3000.0, 3001)
+    u = np.ones_like(t)
+    u[0] = 0.0
+    y = effects.lowpass_chain(t, u, (300.0, 120.0))
+    exact = 1.0 - (300.0 * np.exp(-t / 300.0) - 120.0 * np.exp(-t / 120.0)) / 180.0
+    assert np.abs(y - exact).max() < 2e-3  # the second stage's linear hold, at 1 s
+    # the cascade commutes: the order of the stages does not matter
+    assert np.abs(effects.lowpass_chain(t, u, (120.0, 300.0)) - y).max() < 2e-3
+    # one time constant is the plain first-order lag
+    np.testing.assert_array_equal(effects.lowpass_chain(t, u, (300.0,)),
+                                  effects.lowpass(t, u, 300.0))
+
+
+def test_live_second_order_lag_follows_the_batch_cascade():
+    p = {f'{h}_{k}': v for h in ('front', 'rear', 'nut')
+         for k, v in (('tau_s', 400.0), ('tau2_s', 150.0), ('gain', 0.8))}
+    machine = dataclasses.replace(load_machine(), effects={'sensor_lag': p})
+    faces = ScrewModel(machine, dx_m=0.004).faces_m
+    live = effects.LiveEffects(machine, faces)
+    t = np.arange(0.0, 3600.0, 7.3)
+    shaft = 20.0 + 5.0 * (1.0 - np.exp(-t / 900.0)) + 0.5 * np.sin(t / 200.0)
+    got = np.array([live.sensor_c('rear_bearing', float(a), float(s), 20.0)
+                    for a, s in zip(t, shaft)])
+    want = 20.0 + 0.8 * effects.lowpass_chain(t, shaft - 20.0, (400.0, 150.0))
+    assert np.abs(got - want).max() < 1e-9
+    # the carried state restores: the same readings go on from a checkpoint
+    state = live.state()
+    again = effects.LiveEffects(machine, faces)
+    again.restore(state)
+    nxt = 3600.0
+    assert again.sensor_c('nut', nxt, 26.0, 20.0) == pytest.approx(
+        live.sensor_c('nut', nxt, 26.0, 20.0), abs=1e-12)

@@ -16,9 +16,9 @@
 The closed loop: calibrate, find the residual, trace it to an effect, refit.
 
 1. Inputs: the measured ambient is the boundary temperature of every fit;
-   an effect with a measured driver (motor, slide, beam) takes its driven
-   form when every data set has that channel, else its parametric form
-   (:func:`choose_forms`, said in the report).
+   an effect with a measured driver (motor, slide, beam) may take its driven
+   form when every data set has that channel, and its parametric forms in
+   any case (:func:`choose_forms`; what is missing is said in the report).
 2. Baseline: x1..x4 of the paper model fitted on the train sets (Eq 36) in
    the machine's calibration box. A value that ends on the box is a finding:
    the loop refits in the widened box and goes on from there.
@@ -123,9 +123,10 @@ def choose_forms(sets: Sequence[Responses]) -> tuple[dict[str, tuple[str, ...]],
     """
     Forms the loop may give each named effect on these data sets, and notes.
 
-    An effect with a measured driver takes its driven form where every data
-    set has the driver's channel; otherwise, and for effects without one,
-    the loop tries each of its parametric forms (``PARAMETRIC``).
+    An effect with a measured driver may take its driven form where every
+    data set has the driver's channel; its parametric forms (``PARAMETRIC``)
+    are tried as well, with the channel or without it: a motor whose housing
+    sensor reads warm need not be what heats the coupling.
     """
     options, notes = {}, []
     for name in NAMED:
@@ -140,7 +141,7 @@ def choose_forms(sets: Sequence[Responses]) -> tuple[dict[str, tuple[str, ...]],
             else:
                 notes.append(f'{name}: no {f.sensor_words} sensor in {", ".join(lacking)}: '
                              f'the {f.name} form is not tried')
-        options[name] = tuple(measured) or parametric
+        options[name] = tuple(measured) + parametric
         if not measured and notes and notes[-1].startswith(name):
             notes.append(f'{name}: its {" or ".join(parametric)} form stands in')
     options['unexplained_source'] = ('switched',)

@@ -264,25 +264,29 @@ class Measured:
     """
     Measured inputs of the model on a uniform grid of the model clock.
 
-    ``ambient_c`` is T0(t), the mean of the ambient sensors (None: the
-    machine's ``ambient_c``). ``drivers`` are the rises that drive effects
-    [K]: ``motor`` = T_motor - T0, ``motor_gap`` = T_motor - T_front_bearing,
-    ``slide`` and ``beam`` their rise since the start. Between grid points the
-    inputs are linear; before and after the samples they are held.
+    ``ambient_c`` is T0(t), the mean of the ambient sensors; without them
+    the constant ``still_air_c`` given (the machine's ``ambient_c``), and
+    ``ambient_measured`` is False. ``drivers`` are the rises that drive
+    effects [K]: ``motor`` = T_motor - T0, ``motor_gap`` = T_motor -
+    T_front_bearing, ``slide`` and ``beam`` their rise since the start.
+    Between grid points the inputs are linear; before and after the samples
+    they are held.
     """
 
     t_s: FloatArray
     ambient_c: FloatArray | None
     drivers: Mapping[str, FloatArray]
+    ambient_measured: bool = True
 
     @classmethod
     def from_series(cls, t_end_s: float, series: Mapping[str, tuple[FloatArray, FloatArray]],
-                    initial_c: float, window_s: float = MEASURED_WINDOW_S) -> 'Measured':
+                    still_air_c: float, window_s: float = MEASURED_WINDOW_S) -> 'Measured':
         """
         Build from raw sensor series (t [s], degC) of the contract's names.
 
         Each series is filtered by :func:`smooth` over ``window_s`` and
-        interpolated on the grid; the ambient is the mean of ``ambient_*``.
+        interpolated on the grid; the ambient is the mean of ``ambient_*``,
+        else ``still_air_c`` [degC].
         """
         n = max(2, int(math.ceil(t_end_s / MEASURED_STEP_S)) + 1)
         grid = np.linspace(0.0, max(t_end_s, MEASURED_STEP_S), n)
@@ -295,11 +299,13 @@ class Measured:
         usable = {k: v for k, v in series.items() if np.asarray(v[0]).size >= 2}
         amb_names = sorted(k for k in usable if k.startswith('ambient'))
         ambient = on_grid(amb_names)
-        base = ambient if ambient is not None else np.full(grid.size, initial_c)
+        measured = ambient is not None
+        if ambient is None:
+            ambient = np.full(grid.size, float(still_air_c))
         readings = {k: on_grid([k]) for k in ('motor', 'front_bearing') + STRUCTURE_SENSORS
                     if k in usable}
-        drivers = driver_rises(readings, base, {k: v[0] for k, v in readings.items()})
-        return cls(grid, ambient, drivers)
+        drivers = driver_rises(readings, ambient, {k: v[0] for k, v in readings.items()})
+        return cls(grid, ambient, drivers, measured)
 
     def ambient_mean(self, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
         """Mean of T0 over [ta, tb] (the grid's linear interpolant) [degC]."""

@@ -128,7 +128,8 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     The initial temperature is the measured ambient at the start (the filter's
     local regression at t = 0; without ambient sensors the mean of the model
     sensors over the first minute, else the machine's ``ambient_c``). The
-    measured ambient T0(t) (mean of the ambient sensors) is the model's
+    measured ambient T0(t) (mean of the ambient sensors; without them the
+    machine's ``ambient_c``, constant) is the model's
     boundary temperature and the motor, slide and
     beam sensors drive the effects that have them (:class:`Measured`); what
     is missing is said in ``notes``. Temperature noise is estimated from
@@ -174,15 +175,16 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     inputs = {k: (temps[k].stamp_s - t0, temps[k].temperature_c) for k in temps
               if (k.startswith('ambient') or k in DRIVER_SENSORS + ('front_bearing',))
               and temps[k].stamp_s.size >= 2}
-    measured = Measured.from_series(t_end, inputs, initial)  # initial: T0 without ambients
-    if measured.ambient_c is not None:
+    measured = Measured.from_series(t_end, inputs, machine.ambient_c)
+    if measured.ambient_measured:
         # the cold start is the ambient at t = 0: the local regression of the filter gives
         # it without the lag of a mean over the first minutes (0.18 K on a falling ambient)
         initial = float(measured.ambient_c[0])
     notes = []
-    if measured.ambient_c is None:
-        notes.append(f'no ambient sensors: the ambient is constant at the initial '
-                     f'{initial:.2f} degC')
+    if not measured.ambient_measured:
+        notes.append(f'no ambient sensors: the ambient is the machine\'s ambient_c, '
+                     f'{machine.ambient_c:.2f} degC, constant; the screw starts at '
+                     f'{initial:.2f} degC (its sensors)')
     if not sweeps:
         notes.append('no deviation.csv: the deviation was not measured; temperatures only')
     return Observations(

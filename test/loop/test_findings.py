@@ -111,12 +111,13 @@ def test_forms_follow_the_channels_of_the_data(machine, make_responses):  # noqa
         return types.SimpleNamespace(obs=dataclasses.replace(r.obs, measured=meas))
 
     options, notes = diagnosis.choose_forms([with_inputs(full)])
-    assert options['motor_heat'] == ('driven',) and options['structure_growth'] == ('driven',)
+    assert options['motor_heat'] == ('driven', 'warm_up', 'idle')
+    assert options['structure_growth'] == ('driven', 'warm_up')
     assert notes == ['motor_heat: no motor and front_bearing sensor in cond5: the coupled '
                      'form is not tried']
     full['front_bearing'] = (t, 20.0 + 0 * t)
     options, notes = diagnosis.choose_forms([with_inputs(full)])
-    assert options['motor_heat'] == ('driven', 'coupled') and notes == []
+    assert options['motor_heat'] == ('driven', 'coupled', 'warm_up', 'idle') and notes == []
     options, notes = diagnosis.choose_forms([with_inputs(full), with_inputs(['ambient_1'])])
     assert options['motor_heat'] == ('warm_up', 'idle')
     assert options['structure_growth'] == ('warm_up',)
@@ -128,8 +129,12 @@ def test_forms_follow_the_channels_of_the_data(machine, make_responses):  # noqa
     data['temperatures'] = {k: v for k, v in data['temperatures'].items()
                             if not k.startswith('ambient')}
     obs = observations_from_dataset(dataset_in_memory(data), machine)
-    assert obs.measured.ambient_c is None
-    assert any('no ambient sensors' in n for n in obs.notes)
+    # without ambient sensors the air is the machine's ambient_c, the start the sensors'
+    assert not obs.measured.ambient_measured
+    np.testing.assert_array_equal(obs.measured.ambient_c, machine.ambient_c)
+    early = np.mean(np.concatenate([v[t < 60.0] for t, v in obs.sensors.values()]))
+    assert obs.initial_c == pytest.approx(early, abs=1e-9)
+    assert any('no ambient sensors' in n and 'ambient_c' in n for n in obs.notes)
 
 
 def _objective(train, fit_, forms):  # noqa: ANN001, ANN202

@@ -688,7 +688,7 @@ class Fitter:
         """
         h = fit.boundary['h_forced_w_per_m2_k']
         nl = _nl_of(fit)
-        theta = _theta(fit)
+        theta = linear_vector(fit)
         names = _linear_names(self.effects, self.forms, self.n_basis)
         steps = [('boundary', 'h_forced_w_per_m2_k', max(0.5, 0.01 * h))]
         steps += [(name, key, 0.01 * abs(nl[name][key]) if log else 1e-3 * (b_hi - b_lo))
@@ -795,10 +795,10 @@ def predict_rows(resp: Responses, result: Fit, which: str = 'full') -> FloatArra
     if 'friction_temperature' in result.effects:
         fitter._friction_history(result)  # noqa: SLF001
     a, fixed = d.columns(result.boundary['h_forced_w_per_m2_k'], _nl_of(result))
-    return a @ _theta(result) + fixed
+    return a @ linear_vector(result) + fixed
 
 
-def _theta(result: Fit) -> FloatArray:
+def linear_vector(result: Fit) -> FloatArray:
     """Linear parameters of a fit in design order (x1..x3, amplitudes, source)."""
     theta = [result.boundary[k] for k in BOUNDARY_KEYS[:3]]
     forms = result.forms

@@ -261,7 +261,7 @@ def insignificant(train: Sequence[Responses], cand: Candidate, setup: Setup
     names, cov = fitter.covariance
     h = cand.fit.boundary['h_forced_w_per_m2_k']
     nl = {k: dict(v) for k, v in cand.fit.effects.items()}
-    theta = cal._theta(cand.fit)  # noqa: SLF001
+    theta = cal.linear_vector(cand.fit)
     columns = [d.columns(h, nl)[0] for d in fitter.designs]
     out = {}
     for name in cand.effects:

@@ -734,6 +734,27 @@ def drift_mean(params: Mapping[str, float] | None, ta_s: npt.ArrayLike,
     return out
 
 
+def _ambient_mean(machine: MachineModel, measured: Measured | None,
+                  trajectory: Trajectory | None
+                  ) -> Callable[[FloatArray, FloatArray], FloatArray] | float:
+    """Mean ambient over [ta, tb], vectorised (a float where it is constant)."""
+    p = machine.effects.get('ambient_drift')
+    drift: Callable[[FloatArray, FloatArray], FloatArray]
+    if p is not None and 'rate_c_per_h' not in p:
+        if trajectory is None:
+            raise ParameterError('effects.ambient_drift: the running form needs the motion')
+        act = Activity(trajectory, p['tau_s'])
+        drift = lambda ta, tb: p['amp_c'] * act.mean(ta, tb)  # noqa: E731
+    else:
+        drift = lambda ta, tb: drift_mean(p, ta, tb)  # noqa: E731
+    if measured is not None and measured.ambient_c is not None:
+        return lambda ta, tb: measured.ambient_mean(ta, tb) + drift(ta, tb)
+    t0 = machine.ambient_c
+    if p is None:
+        return t0
+    return lambda ta, tb: t0 + drift(ta, tb)
+
+
 def ambient_fn(machine: MachineModel, measured: Measured | None = None,
                trajectory: Trajectory | None = None
                ) -> Callable[[float, float], float] | float:
@@ -742,23 +763,10 @@ def ambient_fn(machine: MachineModel, measured: Measured | None = None,
 
     ``ambient_drift``'s ``running`` form follows the motion of ``trajectory``.
     """
-    p = machine.effects.get('ambient_drift')
-    if p is not None and 'rate_c_per_h' not in p:
-        if trajectory is None:
-            raise ParameterError('effects.ambient_drift: the running form needs the motion')
-        act = Activity(trajectory, p['tau_s'])
-
-        def drift(ta: float, tb: float) -> float:
-            return p['amp_c'] * float(act.mean(ta, tb))
-    else:
-        def drift(ta: float, tb: float) -> float:
-            return float(drift_mean(p, ta, tb))
-    if measured is not None and measured.ambient_c is not None:
-        return lambda ta, tb: float(measured.ambient_mean(ta, tb)) + drift(ta, tb)
-    t0 = machine.ambient_c
-    if p is None:
-        return t0
-    return lambda ta, tb: t0 + drift(ta, tb)
+    fn = _ambient_mean(machine, measured, trajectory)
+    if not callable(fn):
+        return fn
+    return lambda ta, tb: float(fn(np.asarray(ta, dtype=float), np.asarray(tb, dtype=float)))
 
 
 def ambient_at(machine: MachineModel, t_s: npt.ArrayLike,
@@ -766,10 +774,10 @@ def ambient_at(machine: MachineModel, t_s: npt.ArrayLike,
                trajectory: Trajectory | None = None) -> FloatArray:
     """Ambient temperature at times t [degC]."""
     t = np.asarray(t_s, dtype=float)
-    fn = ambient_fn(machine, measured, trajectory)
+    fn = _ambient_mean(machine, measured, trajectory)
     if not callable(fn):
         return np.full(t.shape, fn)
-    return np.array([fn(float(v), float(v)) for v in t.ravel()]).reshape(t.shape)
+    return np.asarray(fn(t, t), dtype=float).reshape(t.shape)
 
 
 def apply_outputs(machine: MachineModel, trajectory: Trajectory,

@@ -182,7 +182,7 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
         initial = float(measured.ambient_c[0])
     notes = []
     if not measured.ambient_measured:
-        notes.append(f'no ambient sensors: the ambient is the machine\'s ambient_c, '
+        notes.append(f'no ambient sensors: the ambient is ambient_c of the machine file, '
                      f'{machine.ambient_c:.2f} degC, constant; the screw starts at '
                      f'{initial:.2f} degC (its sensors)')
     if not sweeps:

@@ -103,7 +103,7 @@ def lag_of(params: Mapping[str, float], sensor: str) -> tuple[tuple[float, ...],
     if 'tau_s' in params:
         return (params['tau_s'],), params['gain']
     prefix = HOUSINGS[sensor]
-    taus = (params[f'{prefix}_tau_s'],)
+    taus: tuple[float, ...] = (params[f'{prefix}_tau_s'],)
     if f'{prefix}_tau2_s' in params:
         taus += (params[f'{prefix}_tau2_s'],)
     return taus, params[f'{prefix}_gain']

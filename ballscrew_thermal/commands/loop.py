@@ -29,6 +29,7 @@ import argparse
 import json
 import logging
 from pathlib import Path
+import resource
 import sys
 import tempfile
 import time
@@ -476,16 +477,28 @@ def _plot_source(path: Path, entry: dict[str, Any], machine: Any) -> None:
 
 # ----------------------------------------------------------------- bench
 
+def cpu_seconds() -> float:
+    """CPU time of this process and its reaped children (the loop's forked workers) [s]."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
+        resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def loop_on_datas(machine: Any, datas: dict[str, dict[str, Any]], in_memory: bool,
-                  workers: int | None = None) -> tuple[dict[str, Any], float]:
-    """Run the loop on plant data sets of conditions 1, 2, 4 (train) and 3, 5 (test)."""
+                  workers: int | None = None) -> tuple[dict[str, Any], float, float]:
+    """
+    Run the loop on plant data sets of conditions 1, 2, 4 (train) and 3, 5 (test).
+
+    Returns the report and the loop's wall-clock and CPU seconds (the CPU
+    figure is the one a shared machine does not inflate).
+    """
     from ballscrew_thermal.io.dataset import dataset_in_memory, load_dataset, write_dataset
     with tempfile.TemporaryDirectory() as tmp:
         paths = {}
         if not in_memory:
             for n, d in datas.items():
                 paths[n] = write_dataset(Path(tmp) / f'cond{n}', **d)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_seconds()
         resp = {}
         for n, d in datas.items():
             ds = dataset_in_memory(d, f'cond{n}') if in_memory else load_dataset(paths[n])
@@ -493,14 +506,15 @@ def loop_on_datas(machine: Any, datas: dict[str, dict[str, Any]], in_memory: boo
                                 dx_m=MODEL_DX_M, dt_s=MODEL_DT_S)
         report, _, _ = diagnosis.close_loop([resp['1'], resp['2'], resp['4']],
                                             [resp['3'], resp['5']], workers=workers)
-        return report, time.perf_counter() - t0
+        return report, time.perf_counter() - t0, cpu_seconds() - c0
 
 
 BENCH_CONDITIONS = ('1', '2', '4', '3', '5')
 
 
 def bench_case(machine: Any, effects: dict[str, dict[str, float]], seed: int,
-               in_memory: bool, workers: int | None = None) -> tuple[dict[str, Any], float]:
+               in_memory: bool, workers: int | None = None
+               ) -> tuple[dict[str, Any], float, float]:
     """Plant data sets of conditions 1-5 (library forms), loop trained on 1, 2, 4."""
     conditions = load_conditions()
     datas = {n: plant.run_plant(machine, conditions[n], effects, seed=seed + i)
@@ -557,11 +571,12 @@ def randomised_bench(n: int, seed: int, in_memory: bool, workers: int | None = N
         datas = {c: plant_families.run_draw(machine, conditions[c], draw,
                                             seed=plant_families.dataset_seed(draw, c))
                  for c in BENCH_CONDITIONS}
-        report, seconds = loop_on_datas(machine, datas, in_memory, workers)
+        report, seconds, cpu = loop_on_datas(machine, datas, in_memory, workers)
         case = judge_draw(draw, report)
         case['draw'] = k
         case['seed'] = draw.seed
         case['loop_s'] = round(seconds, 1)
+        case['loop_cpu_s'] = round(cpu, 1)
         case['within_2x_noise'] = bool(
             (case['dev_rmse_after_um'] is None
              or case['dev_rmse_after_um'] <= 2.0 * case['noise_dev_um'])
@@ -574,6 +589,7 @@ def randomised_bench(n: int, seed: int, in_memory: bool, workers: int | None = N
             'with_spurious': sum(bool(c['spurious']) for c in cases),
             'clean': len(clean), 'clean_none': sum(not c['found'] for c in clean),
             'loop_s_max': max((c['loop_s'] for c in cases), default=0.0),
+            'loop_cpu_s_max': max((c['loop_cpu_s'] for c in cases), default=0.0),
             'cases': cases}
 
 
@@ -597,14 +613,15 @@ def run_bench(args: argparse.Namespace) -> int:
         return 0
     machine = load_machine()
     header = ('| injected | found | verdict | dev RMSE um before/after | sensor RMSE degC '
-              'before/after (worst) | peak dev err um | loop s | ok |')
+              'before/after (worst) | peak dev err um | loop s (CPU s) | ok |')
     print(header)
     print('|' + '---|' * 8)
     failures = 0
     for case in filter(None, args.cases.split(',')):
         names = [] if case == 'none' else case.split('+')
         effects = plant.parse_effects(','.join(names))
-        report, seconds = bench_case(machine, effects, args.seed, args.in_memory, args.workers)
+        report, seconds, cpu = bench_case(machine, effects, args.seed, args.in_memory,
+                                          args.workers)
         found = [e['name'] for e in report['effects']]
         b, a = report['baseline']['rmse'], report['after']['rmse']
         worst_b = max(v for k, v in b.items() if k.endswith('_C'))
@@ -619,19 +636,19 @@ def run_bench(args: argparse.Namespace) -> int:
             found = [f'{f} {loc}' if f == 'unexplained_source' else f for f in found]
         else:
             right = sorted(found) == sorted(names)
-        ok = right and a['deviation_um'] <= 1.0 and worst_a <= 0.1 and seconds <= 60.0
+        ok = right and a['deviation_um'] <= 1.0 and worst_a <= 0.1 and cpu <= 60.0
         failures += not ok
         print(f"| {case} | {', '.join(map(str, found)) or '-'} | {report['verdict']} | "
               f"{b['deviation_um']:.2f} / {a['deviation_um']:.2f} | {worst_b:.3f} / "
               f"{worst_a:.3f} | {report['after']['peak_deviation_error_um']:.2f} | "
-              f"{seconds:.1f} | {'yes' if ok else 'NO'} |", flush=True)
+              f"{seconds:.1f} ({cpu:.1f}) | {'yes' if ok else 'NO'} |", flush=True)
     return 0 if failures == 0 else 1
 
 
 def randomised_table(out: dict[str, Any]) -> str:
     """Format the randomised bench as a Markdown table and a summary line."""
     rows = ['| draw | expected | found | findings | right | dev RMSE um (noise) | '
-            'sensor RMSE K (noise) | loop s |', '|' + '---|' * 8]
+            'sensor RMSE K (noise) | loop s (CPU s) |', '|' + '---|' * 8]
     for c in out['cases']:
         fnd = ', '.join(f"{f['kind']} {f['param']}" for f in c['findings']) or '-'
         exp = ', '.join(c['expected'] + [f"{f['kind']} {f['param']}"
@@ -642,10 +659,10 @@ def randomised_table(out: dict[str, Any]) -> str:
                     f"{'yes' if c['right'] else 'NO'} | "
                     f"{'-' if dev is None else f'{dev:.2f}'} ({c['noise_dev_um']:.2f}) | "
                     f"{'-' if sens is None else f'{sens:.3f}'} ({c['noise_sens_c']:.3f}) | "
-                    f"{c['loop_s']} |")
+                    f"{c['loop_s']} ({c['loop_cpu_s']}) |")
     rows.append('')
     rows.append(f"right {out['right']} of {out['draws']}; within 2x noise "
                 f"{out['within_2x_noise']}; with a spurious effect {out['with_spurious']}; "
                 f"clean data with verdict none {out['clean_none']} of {out['clean']}; "
-                f"slowest loop {out['loop_s_max']} s")
+                f"slowest loop {out['loop_s_max']} s ({out['loop_cpu_s_max']} s of CPU)")
     return '\n'.join(rows)

@@ -28,7 +28,8 @@ The closed loop: calibrate, find the residual, trace it to an effect, refit.
 4. Greedy: each named effect (in each form the channels allow) is fitted
    with x1..x4, first in a short screening search, the best ``SCREEN_KEEP``
    then in full; the best is kept if it
-   lowers the evidence by more than ``MIN_GAIN``; stop when the model is
+   lowers the evidence by more than ``MIN_GAIN``, and the richer forms of
+   its effects (``REFINE``) are then fitted from it and kept on the same gain; stop when the model is
    within noise (objective per data set below ``NOISE_CHI2``; 1 is the noise
    floor). If the named effects leave it above noise, ``unexplained_source``
    is tried and its location reported; one that sits on a bearing seat or
@@ -59,7 +60,7 @@ from ballscrew_thermal.core.response import BOUNDARY_KEYS, Responses
 
 NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',
          'structure_growth')
-#: Forms the loop tries for each effect without its measured driver (or with none).
+#: Forms the loop tries for each effect, beside its driven forms where the channel is.
 PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'), 'motor_heat': ('warm_up', 'idle'),
               'structure_growth': ('warm_up',),
               'sensor_lag': ('basic', 'housing', 'second_order')}

@@ -27,10 +27,10 @@ The closed loop: calibrate, find the residual, trace it to an effect, refit.
    other sets), times ``1 + PENALTY * extra parameters``.
 4. Greedy: each named effect (in each form the channels allow) is fitted
    with x1..x4, first in a short screening search, the best ``SCREEN_KEEP``
-   then in full; the best is kept if it
-   lowers the evidence by more than ``MIN_GAIN``, and the richer forms of
-   its effects (``REFINE``) are then fitted from it and kept on the same gain; stop when the model is
-   within noise (objective per data set below ``NOISE_CHI2``; 1 is the noise
+   then in full; the best is kept if it lowers the evidence by more than
+   ``MIN_GAIN``, and the richer forms of its effects (``REFINE``) are then
+   fitted from it and kept on the same gain; stop when the model is within
+   noise (objective per data set below ``NOISE_CHI2``; 1 is the noise
    floor). If the named effects leave it above noise, ``unexplained_source``
    is tried and its location reported; one that sits on a bearing seat or
    the nut's range and is explained as well by that source's own flux in

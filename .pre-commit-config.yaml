@@ -10,13 +10,13 @@ repos:
         entry: ament_flake8 --config test/flake8.ini
         language: system
         types: [python]
-        files: ^(ballscrew_thermal|test|config)/|^setup\.py$
+        files: ^(ballscrew_thermal|benchmarks|test|config)/|^setup\.py$
       - id: ament-pep257
         name: ament_pep257 (test/test_pep257.py)
         entry: ament_pep257
         language: system
         types: [python]
-        files: ^(ballscrew_thermal|test|config)/
+        files: ^(ballscrew_thermal|benchmarks|test|config)/
       - id: mypy
         name: mypy core and io (test/test_mypy.py)
         entry: python -m mypy --config-file setup.cfg

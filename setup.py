@@ -48,9 +48,8 @@ ROS_WHEELS = [
 setup(
     name=package_name,
     version='0.1.0',
-    packages=find_packages(exclude=['test', 'test.*']),
-    # node-bench's compiled floor, built when measured (not a compiled part of the package)
-    package_data={package_name: ['nodes/floor_responder.c']},
+    # benchmarks/ is the repository's harness, run from a clone: not installed
+    packages=find_packages(include=[package_name, package_name + '.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -87,7 +86,7 @@ setup(
             'catkin_pkg>=1.0',
         ],
     },
-    zip_safe=False,  # reads config files and floor_responder.c beside the modules
+    zip_safe=False,  # reads its config files beside the modules
     maintainer='ballscrew_thermal maintainers',
     maintainer_email='maintainers@ballscrew-thermal.invalid',
     description='Live thermal twin of a machine-tool ball-screw axis (ROS 2 Jazzy).',

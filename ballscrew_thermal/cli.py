@@ -46,7 +46,6 @@ COMMAND_MODULES = (
     'ballscrew_thermal.commands.sim',
     'ballscrew_thermal.commands.loop',
     'ballscrew_thermal.commands.ros',
-    'ballscrew_thermal.commands.stress',
 )
 
 

@@ -24,6 +24,8 @@ from ballscrew_thermal.cli import build_parser, main as cli_main
 from ballscrew_thermal.commands.argtypes import time_list
 from ballscrew_thermal.core import plant
 
+from benchmarks import node, solver, stress
+
 
 def subcommands() -> dict[str, argparse.ArgumentParser]:
     parser = build_parser()
@@ -43,6 +45,20 @@ def test_every_command_and_option_has_help_and_an_example(name, capsys):
     assert done.value.code == 0
     out = capsys.readouterr().out
     assert '\nexample' in out and f'\n  ballscrew-thermal {name} ' in out
+
+
+@pytest.mark.parametrize('bench', [node, solver, stress], ids=lambda m: m.__name__)
+def test_every_benchmark_and_option_has_help_and_an_example(bench, capsys):
+    parser = bench.build_parser()
+    undocumented = [a.dest for a in parser._actions
+                    if not a.help and not isinstance(a, argparse._HelpAction)]
+    assert undocumented == []
+    assert len(parser.description) > 40
+    with pytest.raises(SystemExit) as done:
+        bench.main(['--help'])
+    assert done.value.code == 0
+    out = capsys.readouterr().out
+    assert '\nexample' in out and f'\n  python -m {bench.__name__} ' in out
 
 
 def test_plant_help_lists_every_effect_with_its_parameters(capsys):

@@ -26,6 +26,8 @@ import yaml
 from ballscrew_thermal.cli import main
 from ballscrew_thermal.core.params import BOUNDARY_OVERRIDES, default_config, load_conditions
 
+from benchmarks.solver import main as solver_bench
+
 
 def test_simulate_writes_summary_and_plots(tmp_path, capsys):
     out = tmp_path / 'c2'
@@ -66,7 +68,7 @@ def test_simulate_refuses_bad_input_without_traceback(tmp_path, capsys):
 
 
 def test_bench_quick_prints_the_figures(capsys):
-    assert main(['bench', '--quick', '--json']) == 0
+    assert solver_bench(['--quick', '--json']) == 0
     fig = json.loads(capsys.readouterr().out)
     for key in ('implicit_s', 'explicit_s', 'speedup', 'max_abs_dT_K', 'max_abs_dE_um'):
         assert key in fig

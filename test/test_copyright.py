@@ -44,7 +44,7 @@ COPYRIGHT = re.compile(r'^Copyright (\d{4})(-\d{4})? \S.*$')
 def source_files() -> list[Path]:
     """Return the .py and .c files that must carry the header."""
     files = [ROOT / 'setup.py']
-    for top in ('ballscrew_thermal', 'test', 'config'):
+    for top in ('ballscrew_thermal', 'benchmarks', 'test', 'config'):
         for pattern in ('*.py', '*.c'):
             files += sorted((ROOT / top).rglob(pattern))
     return [f for f in files if '__pycache__' not in f.parts]

@@ -28,6 +28,8 @@ import pytest
 from ballscrew_thermal.cli import main as cli_main
 from ballscrew_thermal.nodes import launch
 
+from benchmarks import node, stress
+
 HINT = "pip install -e '.[ros]' -c config/constraints-jazzy.txt"
 
 
@@ -39,13 +41,23 @@ def no_ros(monkeypatch):
 
 
 @pytest.mark.parametrize('argv', [
-    ['bringup'], ['record', '-o', 'never'], ['play', 'never'], ['node-bench'],
-    ['stress', '--load', '1'],
+    ['bringup'], ['record', '-o', 'never'], ['play', 'never'],
 ], ids=lambda a: a[0])
 def test_ros_subcommands_without_ros_say_what_to_install(no_ros, capsys, argv):
     assert cli_main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith(f'ERROR: ballscrew-thermal {argv[0]} needs ROS 2 (rclpy is not '
+                          'installed)')
+    assert HINT in err and 'source /opt/ros/jazzy/setup.bash' in err
+    assert 'Traceback' not in err
+
+
+@pytest.mark.parametrize('bench, argv', [(node, []), (stress, ['--load', '1'])],
+                         ids=['node', 'stress'])
+def test_ros_benchmarks_without_ros_say_what_to_install(no_ros, capsys, bench, argv):
+    assert bench.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f'ERROR: python -m {bench.__name__} needs ROS 2 (rclpy is not '
                           'installed)')
     assert HINT in err and 'source /opt/ros/jazzy/setup.bash' in err
     assert 'Traceback' not in err
@@ -78,5 +90,5 @@ def test_duty_cycle_sim_help_lists_parameters(no_ros, capsys):
 
 
 def test_offline_commands_run_without_ros(no_ros, capsys):
-    assert cli_main(['stress', '--bad-input-table']) == 0
+    assert stress.main(['--bad-input-table']) == 0
     assert '| temperature NaN |' in capsys.readouterr().out

@@ -25,5 +25,6 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.pep257
 def test_pep257(required_module):
     main = required_module('ament_pep257.main').main
-    rc = main(argv=[str(ROOT / 'ballscrew_thermal'), str(ROOT / 'test'), str(ROOT / 'config')])
+    rc = main(argv=[str(ROOT / top) for top in ('ballscrew_thermal', 'benchmarks', 'test',
+                                                'config')])
     assert rc == 0, 'Found code style errors / warnings'

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-ROS subcommands: ``bringup``, ``record``, ``recover``, ``play``, ``replay``, ``node-bench``.
+ROS subcommands: ``bringup``, ``record``, ``recover``, ``play``, ``replay``.
 
 ``bringup`` starts each node in its own process, the way ``launch`` would
 (parameters files, remaps, ``[name]`` log prefixes, SIGINT/SIGTERM
@@ -27,29 +27,26 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 from pathlib import Path
 import signal
-import subprocess
 import sys
 import threading
 import time
 from typing import Any, Callable, Sequence
 
-import yaml
 
 from ballscrew_thermal.commands import add_command
 from ballscrew_thermal.commands.argtypes import positive_float, positive_int
 from ballscrew_thermal.core.errors import BagError, ParameterError
 from ballscrew_thermal.core.params import default_config, load_machine
 from ballscrew_thermal.io.bag import RECORD_DEPTH
+from ballscrew_thermal.nodes.process import Child, node_argv, read_params_file
 
 #: Nodes of ``bringup`` in start order (the recorder, if any, starts first).
 NODE_MODULES = {
     'thermal_model': 'ballscrew_thermal.nodes.thermal_model',
     'duty_cycle_sim': 'ballscrew_thermal.nodes.duty_cycle_sim',
 }
-STOP_TIMEOUT_S = 10.0
 #: The recorder merges its splits into one file when it stops: it gets longer.
 RECORDER_STOP_TIMEOUT_S = 120.0
 #: What bringup waits for the recorder to subscribe to before the simulator starts.
@@ -153,136 +150,12 @@ def register(subparsers: Any) -> None:
                    help='storage format (default mcap)')
     p.set_defaults(func=cmd_replay)
 
-    p = add_command(
-        subparsers, 'node-bench', 'CPU share and latency of thermal_model (prints figures)',
-        'Feed thermal_model (in a process of its own) JointState and 8 temperatures; print '
-        'its CPU share, the JointState -> offset latency and the counts.',
-        '--duration 30 --executor all')
-    p.add_argument('--duration', type=positive_float, default=30.0,
-                   help='seconds measured (30)')
-    p.add_argument('--joint-rate', type=positive_float, default=100.0,
-                   help='JointState rate [Hz] (100)')
-    p.add_argument('--executor', choices=('lean', 'stock', 'bare', 'compiled', 'both', 'all'),
-                   default='lean',
-                   help="the node's lean spin loop, rclpy's SingleThreadedExecutor, the bare "
-                   'floor (same inputs and loop, no model), the compiled floor (same inputs, '
-                   'answered in C, no Python per message), both = lean + stock, all = '
-                   'compiled + bare + lean + stock, one after the other')
-    p.add_argument('--temperature-rate', type=positive_float, default=1.0,
-                   help='Hz per temperature sensor (8 sensors)')
-    p.set_defaults(func=cmd_node_bench, needs_ros=_always)
-
 
 def _always(_args: argparse.Namespace) -> bool:
     return True
 
 
 # -- processes ------------------------------------------------------------------------
-
-
-def child_env() -> dict[str, str]:
-    """
-    Environment for a child Python that may belong to another venv.
-
-    The ROS wheels' bootstrapper marks a process with
-    ``_ROS_WHEELS_BOOTSTRAP_COMPLETE`` after setting LD_LIBRARY_PATH for
-    *its* venv; a child inheriting both would skip its own bootstrap and
-    load this venv's libraries. Both are undone so that the child
-    bootstraps itself; on a ROS install (no marker) nothing changes.
-    """
-    env = dict(os.environ)
-    if env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None) is None:
-        return env
-    prefix = os.path.realpath(sys.prefix)
-    ours = {os.path.join(prefix, 'lib'), os.path.join(sys.prefix, 'lib')}
-    parts = [part for part in env.get('LD_LIBRARY_PATH', '').split(os.pathsep)
-             if part and part not in ours
-             and not (os.path.realpath(part).startswith(prefix)
-                      and os.path.basename(part).startswith('ros_')
-                      and part.endswith('.libs'))]
-    if parts:
-        env['LD_LIBRARY_PATH'] = os.pathsep.join(parts)
-    else:
-        env.pop('LD_LIBRARY_PATH', None)
-    return env
-
-
-class Child:
-    """One node process with a log prefix."""
-
-    def __init__(self, name: str, argv: Sequence[str], out: Any = None, *,
-                 stop_timeout_s: float = STOP_TIMEOUT_S) -> None:
-        self.name = name
-        self.argv = list(argv)
-        self.stop_timeout_s = stop_timeout_s
-        self._out = out if out is not None else sys.stdout
-        self.proc = subprocess.Popen(
-            self.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=child_env(),
-            start_new_session=True, text=True, bufsize=1)
-        self.ready = threading.Event()
-        self._said = threading.Condition()
-        self._lines: list[str] = []
-        self._thread = threading.Thread(target=self._pump, name=f'log {name}', daemon=True)
-        self._thread.start()
-
-    def _pump(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.ready.set()
-            self._out.write(f'[{self.name}] {line}')
-            self._out.flush()
-            with self._said:
-                self._lines.append(line)
-                self._said.notify_all()
-        self.ready.set()
-        with self._said:
-            self._said.notify_all()
-
-    def wait_for_line(self, text: str, timeout_s: float) -> bool:
-        """Wait until the child printed a line containing ``text`` (or exited)."""
-        with self._said:
-            return self._said.wait_for(lambda: any(text in line for line in self._lines)
-                                       or self.proc.poll() is not None, timeout_s) \
-                and any(text in line for line in self._lines)
-
-    def signal(self, sig: int) -> None:
-        """Send a signal if the process still runs."""
-        if self.proc.poll() is None:
-            try:
-                self.proc.send_signal(sig)
-            except ProcessLookupError:
-                pass
-
-    def stop(self) -> int:
-        """
-        SIGINT, then SIGTERM, then SIGKILL, ``stop_timeout_s`` apart; return the exit code.
-
-        A child is signalled once it has printed its first line: before
-        that it may still be importing, with Python's own handlers.
-        """
-        self.ready.wait(self.stop_timeout_s)
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            self.signal(sig)
-            try:
-                self.proc.wait(self.stop_timeout_s)
-                break
-            except subprocess.TimeoutExpired:
-                continue
-        self._thread.join(2.0)
-        return self.proc.returncode
-
-
-def node_argv(module: str, params: Sequence[str | Path], overrides: dict[str, str],
-              remaps: Sequence[str]) -> list[str]:
-    """Command line of one node process."""
-    argv = [sys.executable, '-m', module, '--ros-args']
-    for path in params:
-        argv += ['--params-file', str(path)]
-    for key, value in overrides.items():
-        argv += ['-p', f'{key}:={value}']
-    for remap in remaps:
-        argv += ['-r', remap]
-    return argv
 
 
 def sim_machine_file(sim_params: Sequence[str | Path]) -> str:
@@ -623,31 +496,6 @@ def _play_once(reader: Any, topics: dict[str, str], pubs: dict[str, Any], clock_
 # -- replay ------------------------------------------------------------------------------
 
 
-def read_params_file(path: str | Path, node_name: str) -> dict[str, Any]:
-    """Return the ``ros__parameters`` of ``node_name`` (and ``/**``) in a ROS params file."""
-    try:
-        data = yaml.safe_load(Path(path).read_text(encoding='utf8'))
-    except FileNotFoundError:
-        raise ParameterError(f'{path}: no such file') from None
-    except yaml.YAMLError as err:
-        raise ParameterError(f'{path}: not valid YAML: {err}') from None
-    if not isinstance(data, dict):
-        raise ParameterError(f'{path}: not a ROS params file (expected node: ros__parameters)')
-    values: dict[str, Any] = {}
-    for key in ('/**', node_name, f'/{node_name}'):
-        section = data.get(key)
-        if section is None:
-            continue
-        if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'),
-                                                           dict):
-            raise ParameterError(f'{path}: {key}: expected a ros__parameters mapping')
-        values.update(section['ros__parameters'])
-    for key, value in values.items():
-        if isinstance(value, list):
-            values[key] = tuple(value)
-    return values
-
-
 def cmd_replay(args: argparse.Namespace) -> int:
     """Run the twin offline over a data set; write inputs and outputs into a new bag."""
     from ballscrew_thermal.io.dataset import load_dataset
@@ -672,26 +520,4 @@ def cmd_replay(args: argparse.Namespace) -> int:
     for topic, count in sorted(summary.items()):
         print(f'{topic}: {count}')
     print(f'wrote {args.out}')
-    return 0
-
-
-# -- benchmark ---------------------------------------------------------------------------
-
-
-def cmd_node_bench(args: argparse.Namespace) -> int:
-    """Measure thermal_model's CPU share and JointState -> offset latency; print them."""
-    from ballscrew_thermal.nodes.bench import run_bench
-
-    variants = {'both': ['lean', 'stock'], 'all': ['compiled', 'bare', 'lean', 'stock']}.get(
-        args.executor, [args.executor])
-    for variant in variants:
-        try:
-            figures = run_bench(args.duration, args.joint_rate, args.temperature_rate,
-                                variant=variant)
-        except RuntimeError as err:  # the compiled floor needs a C compiler and rcl headers
-            if variant != 'compiled':
-                raise
-            figures = {'not measured': str(err)}
-        for key, value in figures.items():
-            print(f'{variant} {key}: {value}' if len(variants) > 1 else f'{key}: {value}')
     return 0

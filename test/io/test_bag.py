@@ -38,7 +38,7 @@ from ballscrew_thermal.core.errors import BagError
 from ballscrew_thermal.io.bag import (
     BagReader, BagWriter, DEFAULT_PLAY_QOS, jazzy_typestore, parse_offered_qos, playback_qos,
     read_bag, recover_bag, STORAGE_SUFFIX)
-from ballscrew_thermal.nodes.faults import KILL_WINDOW_S
+from benchmarks.faults import KILL_WINDOW_S
 
 TS = jazzy_typestore()
 TEMPERATURE = 'sensor_msgs/msg/Temperature'

@@ -30,7 +30,9 @@ import yaml
 
 from ballscrew_thermal.cli import main as cli_main
 from ballscrew_thermal.io.dataset import load_dataset
-from ballscrew_thermal.nodes.faults import isolate_ros_graph, run_recorder_load
+from ballscrew_thermal.nodes.process import isolate_ros_graph
+
+from benchmarks.faults import run_recorder_load
 
 NOT_MEASURED = 'the deviation was not measured'
 TABLE3 = {'q_front_w_per_m2': 1788.6, 'q_rear_w_per_m2': 1027.3, 'q_nut_w_per_m2': 605.7,

@@ -16,6 +16,6 @@
 
 from __future__ import annotations
 
-from ballscrew_thermal.nodes.faults import isolate_ros_graph
+from ballscrew_thermal.nodes.process import isolate_ros_graph
 
 isolate_ros_graph()

@@ -31,7 +31,7 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState, Temperature
 from std_msgs.msg import Float64
 
-from ballscrew_thermal.nodes.bench import build_floor_responder, load_floor_responder
+from benchmarks.node import build_floor_responder, load_floor_responder
 
 VALUE = 1.25e-6
 
@@ -90,7 +90,7 @@ def test_compiled_floor_answers_each_message_with_its_value(tmp_path) -> None:
 
 def test_floor_build_failures_say_why(tmp_path, monkeypatch) -> None:
     """No rcl headers, or a compiler error: a RuntimeError saying which (bench: not measured)."""
-    from ballscrew_thermal.nodes import bench
+    from benchmarks import node as bench
 
     broken = tmp_path / 'floor_responder.c'
     broken.write_text('#include <rcl/rcl.h>\nint broken(void) { return }\n')

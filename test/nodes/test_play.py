@@ -51,8 +51,8 @@ from std_msgs.msg import Float64
 import yaml
 
 from ballscrew_thermal.cli import main as cli_main
-from ballscrew_thermal.commands.ros import child_env
 from ballscrew_thermal.io.bag import BagReader, BagWriter, jazzy_typestore, read_bag
+from ballscrew_thermal.nodes.process import child_env
 
 TS = jazzy_typestore()
 FLOAT64 = 'std_msgs/msg/Float64'

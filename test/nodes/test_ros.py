@@ -37,13 +37,13 @@ from sensor_msgs.msg import JointState, Temperature
 from std_msgs.msg import Float64, Float64MultiArray
 
 from ballscrew_thermal.cli import main as cli_main
-from ballscrew_thermal.commands.ros import child_env
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import load_conditions, load_machine
 from ballscrew_thermal.core.solver import simulate
 from ballscrew_thermal.io.bag import BagReader, read_bag
 from ballscrew_thermal.io.dataset import write_dataset
+from ballscrew_thermal.nodes.process import child_env
 from ballscrew_thermal.nodes.ros_params import unknown_overrides
 from ballscrew_thermal.nodes.thermal_model import ThermalModel
 

@@ -153,7 +153,7 @@ def test_ages_are_told_in_the_clock_of_the_node():
 
 def test_shipped_params_expect_what_the_simulator_publishes():
     """The demo's twin hears every sensor it expects (no input stays 'no message yet')."""
-    from ballscrew_thermal.commands.ros import read_params_file
+    from ballscrew_thermal.nodes.process import read_params_file
     from ballscrew_thermal.core.params import default_config
 
     twin = read_params_file(default_config('thermal_model.yaml'), 'thermal_model')

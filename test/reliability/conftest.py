@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import pytest
 
-from ballscrew_thermal.nodes.faults import isolate_ros_graph
+from ballscrew_thermal.nodes.process import isolate_ros_graph
 
 isolate_ros_graph()
 

@@ -15,9 +15,9 @@
 """
 The bad-input table: every malformed input required gets a clear answer, nothing is lost.
 
-The rows come from :func:`ballscrew_thermal.nodes.badinput.run_bad_inputs`,
+The rows come from :func:`benchmarks.badinput.run_bad_inputs`,
 the same function that prints the table of ``docs/reliability.md``
-(``ballscrew-thermal stress --bad-input-table``).
+(``python -m benchmarks.stress --bad-input-table``).
 """
 
 from __future__ import annotations
@@ -26,8 +26,8 @@ import re
 
 import pytest
 
-from ballscrew_thermal.cli import main as cli_main
-from ballscrew_thermal.nodes.badinput import markdown_table, run_bad_inputs
+from benchmarks.badinput import markdown_table, run_bad_inputs
+from benchmarks.stress import main as stress_main
 
 #: The malformed inputs the twin is required to survive, each a prefix of at least one row.
 REQUIRED_INPUTS = [
@@ -81,7 +81,7 @@ def test_message_rejections_are_counted_in_diagnostics(rows):
 
 
 def test_the_docs_table_is_printed_from_the_same_rows(rows, capsys):
-    assert cli_main(['stress', '--bad-input-table']) == 0
+    assert stress_main(['--bad-input-table']) == 0
     out = capsys.readouterr().out
     assert out.strip() == markdown_table(run_bad_inputs()).strip()
     assert out.count('\n| ') == len(rows)  # one line per row after the header

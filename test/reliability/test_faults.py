@@ -33,7 +33,7 @@ import os
 
 import pytest
 
-from ballscrew_thermal.nodes import faults
+from benchmarks import faults
 
 
 def check(figures):

@@ -33,12 +33,13 @@ from hypothesis import example, given, HealthCheck, settings, strategies as st
 import numpy as np
 import yaml
 
-from ballscrew_thermal.commands.ros import read_params_file
 from ballscrew_thermal.core.errors import DatasetError, ParameterError
 from ballscrew_thermal.core.params import default_config
 from ballscrew_thermal.io.dataset import load_dataset
-from ballscrew_thermal.nodes.badinput import _Messages, _small_dataset, T0
+from ballscrew_thermal.nodes.process import read_params_file
 from ballscrew_thermal.nodes.twin import JOINT_INPUT, Twin, TwinParams
+
+from benchmarks.badinput import _Messages, _small_dataset, T0
 
 _SPEC = importlib.util.spec_from_file_location(
     'params_fuzz', Path(__file__).resolve().parents[1] / 'core' / 'test_params_fuzz.py')

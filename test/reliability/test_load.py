@@ -30,8 +30,8 @@ import json
 
 import pytest
 
-from ballscrew_thermal.nodes.bench import run_bench
-from ballscrew_thermal.nodes.faults import run_recorder_load
+from benchmarks.faults import run_recorder_load
+from benchmarks.node import run_bench
 
 
 def check(figures, max_growth_mb):

@@ -27,7 +27,7 @@ import json
 
 import pytest
 
-from ballscrew_thermal.nodes.faults import run_random_stops
+from benchmarks.faults import run_random_stops
 
 
 def check(figures, count):

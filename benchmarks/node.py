@@ -15,10 +15,14 @@
 """
 Benchmark of the ``thermal_model`` node: load held, CPU share, latency, memory.
 
+``python -m benchmarks.node --duration 30 --executor all`` prints the figures
+(:func:`main`); started with ``--ros-args`` it is the floor node
+(:func:`floor_main`).
+
 :func:`run_bench` starts ``thermal_model`` in its own process (default
 parameters, checkpoints into a temporary directory), publishes JointState
 at ``joint_rate_hz`` and 8 temperatures at ``temperature_rate_hz`` from this
-process (a :class:`~ballscrew_thermal.nodes.faults.Feeder`), and measures
+process (a :class:`~benchmarks.faults.Feeder`), and measures
 over ``duration_s``: the messages sent and those the node accepted and lost
 (its ``/diagnostics`` counters, losses from the publisher's sequence
 numbers), the node's CPU time (utime + stime of ``/proc/<pid>/stat``) per
@@ -38,6 +42,7 @@ per message: what answering JointState costs a process at all.
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 import os
 from pathlib import Path
@@ -48,12 +53,16 @@ import sysconfig
 import tempfile
 import threading
 import time
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
+from ballscrew_thermal.commands.argtypes import positive_float
+
+from benchmarks import make_parser, run
+
 WARMUP_S = 3.0
-#: What ``node-bench --executor`` measures: the node (lean or stock spin) or a floor.
+#: What ``--executor`` measures: the node (lean or stock spin) or a floor.
 VARIANTS = ('bare', 'compiled', 'lean', 'stock')
 FLOOR_SOURCE = Path(__file__).with_name('floor_responder.c')
 
@@ -217,7 +226,7 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
     ``/diagnostics``: their counts are those of the offsets). ``compiled``
     raises RuntimeError when the responder cannot be built here.
     """
-    from ballscrew_thermal.nodes.faults import (
+    from benchmarks.faults import (
         Feeder, node_process, rss_mb, stop, T0, thermal_model_process)
 
     if variant not in VARIANTS:
@@ -227,10 +236,10 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
     bare = variant in ('bare', 'compiled')
     if variant == 'compiled':
         library = build_floor_responder(tmp)
-        proc = node_process('ballscrew_thermal.nodes.bench',
+        proc = node_process('benchmarks.node',
                             {'floor': 'compiled', 'library': library}, log)
     elif bare:
-        proc = node_process('ballscrew_thermal.nodes.bench', {'floor': 'python'}, log)
+        proc = node_process('benchmarks.node', {'floor': 'python'}, log)
     else:
         proc = thermal_model_process({'checkpoint_file': f'{tmp}/bench.npz',
                                       'lean_spin': variant == 'lean', **(node_params or {})},
@@ -342,5 +351,49 @@ def _feed(feeder: Any, seconds: float, joint_rate_hz: float, temperature_rate_hz
             (k / joint_rate_hz) - (time.perf_counter() - wall0), 0.001)))
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """Parser of ``python -m benchmarks.node``."""
+    p = make_parser(
+        'node',
+        'Feed thermal_model (in a process of its own) JointState and 8 temperatures; print '
+        'its CPU share, the JointState -> offset latency and the counts.',
+        '--duration 30 --executor all')
+    p.add_argument('--duration', type=positive_float, default=30.0,
+                   help='seconds measured (30)')
+    p.add_argument('--joint-rate', type=positive_float, default=100.0,
+                   help='JointState rate [Hz] (100)')
+    p.add_argument('--executor', choices=('lean', 'stock', 'bare', 'compiled', 'both', 'all'),
+                   default='lean',
+                   help="the node's lean spin loop, rclpy's SingleThreadedExecutor, the bare "
+                   'floor (same inputs and loop, no model), the compiled floor (same inputs, '
+                   'answered in C, no Python per message), both = lean + stock, all = '
+                   'compiled + bare + lean + stock, one after the other')
+    p.add_argument('--temperature-rate', type=positive_float, default=1.0,
+                   help='Hz per temperature sensor (8 sensors)')
+    return p
+
+
+def cmd_node_bench(args: argparse.Namespace) -> int:
+    """Measure thermal_model's CPU share and JointState -> offset latency; print them."""
+    variants = {'both': ['lean', 'stock'], 'all': ['compiled', 'bare', 'lean', 'stock']}.get(
+        args.executor, [args.executor])
+    for variant in variants:
+        try:
+            figures = run_bench(args.duration, args.joint_rate, args.temperature_rate,
+                                variant=variant)
+        except RuntimeError as err:  # the compiled floor needs a C compiler and rcl headers
+            if variant != 'compiled':
+                raise
+            figures = {'not measured': str(err)}
+        for key, value in figures.items():
+            print(f'{variant} {key}: {value}' if len(variants) > 1 else f'{key}: {value}')
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``python -m benchmarks.node``; return the exit code."""
+    return run(build_parser(), cmd_node_bench, argv, lambda _args: True)
+
+
 if __name__ == '__main__':
-    sys.exit(floor_main())
+    sys.exit(floor_main() if '--ros-args' in sys.argv else main())

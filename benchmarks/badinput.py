@@ -28,7 +28,7 @@ or the twin's state and counters of good input are as before and the next
 good message is accepted.
 
 The table in ``docs/reliability.md`` is :func:`markdown_table` of these rows
-(``ballscrew-thermal stress --bad-input-table``), so it cannot drift from
+(``python -m benchmarks.stress --bad-input-table``), so it cannot drift from
 the code; ``test/reliability/test_bad_input.py`` asserts every row.
 No rclpy: runs anywhere.
 """
@@ -309,7 +309,7 @@ def _params_file(tmp: Path, name: str, values: dict[str, Any]) -> Path:
 
 
 def _load_twin_params(path: Path) -> Twin:
-    from ballscrew_thermal.commands.ros import read_params_file
+    from ballscrew_thermal.nodes.process import read_params_file
 
     params = TwinParams.from_values(read_params_file(path, 'thermal_model'), f'{path}: ')
     return Twin(params, source=f'{path}: ')

@@ -13,17 +13,17 @@
 # limitations under the License.
 
 """
-The ``stress`` subcommand: the reliability figures of ``docs/reliability.md``, measured.
+The reliability figures of ``docs/reliability.md``, measured: ``python -m benchmarks.stress``.
 
-``ballscrew-thermal stress --bad-input-table`` prints the table of every
-malformed input tried and what it got (:mod:`ballscrew_thermal.nodes.badinput`);
+``python -m benchmarks.stress --bad-input-table`` prints the table of every
+malformed input tried and what it got (:mod:`benchmarks.badinput`);
 ``--load`` runs thermal_model under JointState at 1 kHz and 8 temperatures
-at 10 Hz (:func:`ballscrew_thermal.nodes.bench.run_bench`); ``--record-load``
+at 10 Hz (:func:`benchmarks.node.run_bench`); ``--record-load``
 runs ``bringup --record`` beside busy-loop processes
-(:func:`ballscrew_thermal.nodes.faults.run_recorder_load`); ``--stops``
+(:func:`benchmarks.faults.run_recorder_load`); ``--stops``
 stops every node and command at random instants
-(:func:`ballscrew_thermal.nodes.faults.run_random_stops`); ``--faults``
-runs the fault scenarios of :mod:`ballscrew_thermal.nodes.faults` at their
+(:func:`benchmarks.faults.run_random_stops`); ``--faults``
+runs the fault scenarios of :mod:`benchmarks.faults` at their
 real durations. Each prints its figures as ``key: value`` lines.
 """
 
@@ -31,16 +31,18 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+import sys
+from typing import Any, Sequence
+
+from ballscrew_thermal.commands.argtypes import positive_float
+
+from benchmarks import make_parser, run
 
 
-def register(subparsers: Any) -> None:
-    """Add the ``stress`` subcommand."""
-    from ballscrew_thermal.commands import add_command
-    from ballscrew_thermal.commands.argtypes import positive_float
-
-    p = add_command(
-        subparsers, 'stress', 'reliability runs: bad-input table, load, faults (prints figures)',
+def build_parser() -> argparse.ArgumentParser:
+    """Parser of ``python -m benchmarks.stress``."""
+    p = make_parser(
+        'stress',
         'Run the reliability scenarios and print their figures as key: value lines; exit 1 '
         "when a scenario's checks fail. Without options: the bad-input table.",
         '--bad-input-table', '--record-load 10800 --hogs 2', '--stops 20', '--load 60',
@@ -71,8 +73,17 @@ def register(subparsers: Any) -> None:
                    help='seconds a sensor stays silent in --faults (300)')
     p.add_argument('--time-scale', type=positive_float, default=1.0,
                    help='sim-time speed-up of the silent-sensor scenario (1 = real time)')
-    p.set_defaults(func=cmd_stress, needs_ros=lambda a: bool(
-        a.load or a.faults or a.record_load or a.stops))
+    return p
+
+
+def needs_ros(args: argparse.Namespace) -> bool:
+    """Return whether the run asked for starts nodes."""
+    return bool(args.load or args.faults or args.record_load or args.stops)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``python -m benchmarks.stress``; return the exit code."""
+    return run(build_parser(), cmd_stress, argv, needs_ros)
 
 
 def _print(title: str, figures: dict[str, Any]) -> None:
@@ -88,7 +99,7 @@ def cmd_stress(args: argparse.Namespace) -> int:
         args.bad_input_table = True
     ok = True
     if args.bad_input_table:
-        from ballscrew_thermal.nodes.badinput import markdown_table, run_bad_inputs
+        from benchmarks.badinput import markdown_table, run_bad_inputs
 
         rows = run_bad_inputs()
         print(markdown_table(rows))
@@ -102,10 +113,12 @@ def _run_nodes(args: argparse.Namespace) -> bool:
     """Run the load and fault scenarios on a ROS graph of their own; True if all held."""
     import tempfile
 
-    from ballscrew_thermal.nodes import faults
-    from ballscrew_thermal.nodes.bench import run_bench
+    from ballscrew_thermal.nodes.process import isolate_ros_graph
 
-    faults.isolate_ros_graph()
+    from benchmarks import faults
+    from benchmarks.node import run_bench
+
+    isolate_ros_graph()
     ok = True
     if args.load:
         _print(f'load: JointState {args.joint_rate:g} Hz, 8 temperatures '
@@ -150,3 +163,7 @@ def _run_nodes(args: argparse.Namespace) -> bool:
             _print(title, figures)
             ok &= not figures['failed']
     return ok
+
+
+if __name__ == '__main__':
+    sys.exit(main())

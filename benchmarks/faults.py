@@ -21,7 +21,7 @@ temperatures, optionally ``/clock``) and collects what the node publishes
 (offsets, ``/diagnostics``, the temperature profile). Each scenario returns a
 dict of figures with a ``failed`` list naming every check that did not hold,
 so the same code is the test (``test/reliability``, shortened, on sim time
-where the scenario allows) and the measurement (``ballscrew-thermal stress
+where the scenario allows) and the measurement (``python -m benchmarks.stress
 --faults``, real durations).
 
 Scenarios: :func:`run_input_faults` (a sensor silent then back, all sensors
@@ -35,7 +35,6 @@ a full or read-only file system).
 from __future__ import annotations
 
 import dataclasses
-import fcntl
 import os
 from pathlib import Path
 import random
@@ -43,7 +42,6 @@ import re
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from typing import Any, Callable, Iterable
 
@@ -59,48 +57,18 @@ KILL_WINDOW_S = 3.0
 STATUS_LEVELS = ('OK', 'WARN', 'ERROR', 'STALE')
 
 
-_DOMAIN_LOCKS: list[int] = []
-
-
-def free_domain_id() -> int:
-    """
-    Return a ROS_DOMAIN_ID that no other run on this machine holds, and hold it.
-
-    Each run takes a lock file per id (in the temp directory, kept until
-    the process exits), so two test runs at the same time never share a
-    graph; a random id only when all 101 are taken.
-    """
-    ids = list(range(1, 102))
-    random.shuffle(ids)
-    for domain in ids:
-        path = os.path.join(tempfile.gettempdir(), f'ballscrew_thermal_domain_{domain}.lock')
-        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        _DOMAIN_LOCKS.append(fd)
-        return domain
-    return ids[0]
-
-
-def isolate_ros_graph() -> None:
-    """Give this process (and its children) a ROS graph of its own: domain, localhost, logs."""
-    os.environ['ROS_DOMAIN_ID'] = str(free_domain_id())
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='ros-log-'))
-    os.environ['ROS_HOME'] = tempfile.mkdtemp(prefix='ros-home-')
-
-
 def node_process(module: str, params: dict[str, Any], log: Path) -> subprocess.Popen:
     """Start ``python -m module --ros-args -p k:=v ...``; its output goes to ``log``."""
-    from ballscrew_thermal.commands.ros import child_env, node_argv
+    from ballscrew_thermal.nodes.process import child_env, node_argv
 
     overrides = {k: (str(v).lower() if isinstance(v, bool) else str(v))
                  for k, v in params.items()}
+    env = child_env()
+    if module.startswith('benchmarks.'):  # the harness is not installed: found beside it
+        root = str(Path(__file__).resolve().parents[1])
+        env['PYTHONPATH'] = os.pathsep.join(filter(None, [root, env.get('PYTHONPATH')]))
     with open(log, 'ab') as out:
-        return subprocess.Popen(node_argv(module, [], overrides, []), env=child_env(),
+        return subprocess.Popen(node_argv(module, [], overrides, []), env=env,
                                 stdout=out, stderr=subprocess.STDOUT)
 
 
@@ -556,7 +524,7 @@ def run_node_kill(workdir: Path, *, warm_s: float = 1800.0, live_s: float = 8.0,
 def run_recorder_kill(workdir: Path, *, seconds: float = 3.0, rate_hz: float = 100.0,
                       storage: str = 'mcap') -> dict[str, Any]:
     """SIGKILL ``record`` while JointState flows; ``recover``; count what survived."""
-    from ballscrew_thermal.commands.ros import child_env
+    from ballscrew_thermal.nodes.process import child_env
     from ballscrew_thermal.io.bag import read_bag, recover_bag
 
     bag = workdir / f'killed_{storage}'
@@ -643,7 +611,7 @@ def run_recorder_load(workdir: Path, *, duration_s: float = 10800.0, time_scale:
     """
     import yaml
 
-    from ballscrew_thermal.commands.ros import child_env
+    from ballscrew_thermal.nodes.process import child_env
     from ballscrew_thermal.core.params import default_config, load_conditions
 
     segment = dataclasses.asdict(load_conditions(default_config('working_conditions.yaml'))
@@ -750,7 +718,7 @@ def run_random_stops(workdir: Path, *, count: int = 20, seed: int = 0, workers: 
     """
     from concurrent.futures import ThreadPoolExecutor
 
-    from ballscrew_thermal.commands.ros import child_env, node_argv
+    from ballscrew_thermal.nodes.process import child_env, node_argv
 
     rng = random.Random(seed)
     bag = workdir / 'play_bag'
@@ -838,7 +806,7 @@ def run_full_disk(workdir: Path, *, read_only: bool = False) -> dict[str, Any]:
     written and keep publishing offsets. Needs root (mount); the caller
     skips when :func:`mount_tmpfs` fails.
     """
-    from ballscrew_thermal.commands.ros import child_env
+    from ballscrew_thermal.nodes.process import child_env
     from ballscrew_thermal.core.errors import BagError
     from ballscrew_thermal.io.bag import read_bag, recover_bag
 

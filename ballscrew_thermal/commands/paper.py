@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
-from ballscrew_thermal.commands.sim import DEVIATION_TARGETS_M, moving_range_mask
+from ballscrew_thermal.commands.deviation import DEVIATION_TARGETS_M, moving_range_mask
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.params import Condition, load_conditions, load_machine, MachineModel
 from ballscrew_thermal.core.solver import simulate

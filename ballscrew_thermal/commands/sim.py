@@ -33,6 +33,7 @@ import numpy as np
 
 from ballscrew_thermal.commands import add_command
 from ballscrew_thermal.commands.argtypes import positive_float, time_list
+from ballscrew_thermal.commands.deviation import DEVIATION_TARGETS_M, moving_range_mask
 from ballscrew_thermal.core import effects
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
@@ -41,7 +42,6 @@ from ballscrew_thermal.core.params import (
 from ballscrew_thermal.core.solver import (
     DEFAULT_DT_S, DEFAULT_DX_M, Grid, ScrewModel, simulate, SimulationResult)
 
-DEVIATION_TARGETS_M = np.round(np.arange(0.0, 0.8001, 0.05), 3)
 TIME_SERIES_STEP_S = 60.0
 
 
@@ -196,14 +196,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
           f'deviation at 0.8 m {last[-1]:.1f} um')
     print(f'wrote {", ".join(str(args.out / w) for w in written)}')
     return 0
-
-
-def moving_range_mask(machine: MachineModel, cond: Condition, s_m: np.ndarray) -> np.ndarray:
-    """Cells swept by the nut in any segment of the condition."""
-    start, ln = machine.screw.travel_start_m, machine.nut.length_m
-    lo = min(seg.p1_m for seg in cond.segments)
-    hi = max(max(seg.p1_m, seg.p2_m) for seg in cond.segments)
-    return (s_m >= start + lo) & (s_m <= start + hi + ln)
 
 
 # ------------------------------------------------------------------ reproduce

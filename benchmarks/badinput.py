@@ -19,7 +19,7 @@ Every malformed input the package is promised to survive, tried, and what it got
 the data-set reader and the parameter readers are required to survive (NaN,
 out-of-range and misaddressed messages, damaged bags, broken data sets and
 parameter files) in a scratch directory, hands it to the
-part of the package that reads it (the :class:`~ballscrew_thermal.nodes.twin.Twin`
+part of the package that reads it (the :class:`~ballscrew_thermal.twin.twin.Twin`
 message handlers, the bag reader, the data-set reader, the parameter
 readers) and records what came back: the error message, or the rejection
 reason and the ``/diagnostics`` entry. Each case also checks that nothing
@@ -49,7 +49,9 @@ from ballscrew_thermal.core.params import default_config, load_conditions, load_
 from ballscrew_thermal.io.bag import BagReader, jazzy_typestore, read_bag
 from ballscrew_thermal.io.dataset import KNOWN_SENSORS, load_dataset, write_dataset
 from ballscrew_thermal.nodes import messages
-from ballscrew_thermal.nodes.twin import JOINT_INPUT, Twin, TwinParams
+from ballscrew_thermal.twin.health import JOINT_INPUT
+from ballscrew_thermal.twin.params import TwinParams
+from ballscrew_thermal.twin.twin import Twin
 
 T0 = 1.7e9
 

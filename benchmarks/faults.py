@@ -439,7 +439,9 @@ def run_node_kill(workdir: Path, *, warm_s: float = 1800.0, live_s: float = 8.0,
     and runs ``live_s`` more, then stops cleanly (its last checkpoint is the
     state compared). The reference twin gets every message that was sent.
     """
-    from ballscrew_thermal.nodes.twin import load_checkpoint, Twin, TwinParams
+    from ballscrew_thermal.twin.checkpoint import load_checkpoint
+    from ballscrew_thermal.twin.params import TwinParams
+    from ballscrew_thermal.twin.twin import Twin
 
     ckpt = workdir / 'kill.npz'
     params = {'checkpoint_file': ckpt, 'checkpoint_period_s': checkpoint_period_s}

@@ -170,7 +170,7 @@ def floor_main(args: list[str] | None = None) -> int:
 
     from ballscrew_thermal.nodes.runtime import run_node
     from ballscrew_thermal.nodes.thermal_model import INPUT_DEPTH
-    from ballscrew_thermal.nodes.twin import TwinParams
+    from ballscrew_thermal.twin.params import TwinParams
 
     p = TwinParams()  # thermal_model's default topics and sensors
 

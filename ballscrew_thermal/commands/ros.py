@@ -500,7 +500,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     """Run the twin offline over a data set; write inputs and outputs into a new bag."""
     from ballscrew_thermal.io.dataset import load_dataset
     from ballscrew_thermal.nodes.replay import replay_dataset
-    from ballscrew_thermal.nodes.twin import TwinParams
+    from ballscrew_thermal.twin.params import TwinParams
 
     values = read_params_file(args.params, 'thermal_model') if args.params else {}
     values.pop('use_sim_time', None)

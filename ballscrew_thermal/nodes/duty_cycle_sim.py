@@ -16,7 +16,7 @@
 The ``duty_cycle_sim`` node: a working condition played as a running axis.
 
 Publishes the axis JointState and the sensor temperatures of a
-:class:`~ballscrew_thermal.nodes.plant.Plant` (the same core model, with
+:class:`~ballscrew_thermal.twin.axis_sim.Plant` (the same core model, with
 measurement noise), stamped in simulated time, which runs ``time_scale``
 times faster than the wall clock; with ``publish_clock`` it also publishes
 ``/clock`` so that nodes with ``use_sim_time`` follow. With ``on_end:
@@ -38,9 +38,9 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, Temperature
 
 from ballscrew_thermal.nodes import messages
-from ballscrew_thermal.nodes.plant import JointSample, Plant, SimParams
 from ballscrew_thermal.nodes.ros_params import declare_params
 from ballscrew_thermal.nodes.runtime import run_node
+from ballscrew_thermal.twin.axis_sim import JointSample, Plant, SimParams
 
 
 class DutyCycleSim(Node):

@@ -88,7 +88,7 @@ def _run(prog: str, argv: Sequence[str] | None, usage: Any, module: str) -> int:
 
 def thermal_model(argv: Sequence[str] | None = None) -> int:
     """Console script ``thermal_model``."""
-    from ballscrew_thermal.nodes.twin import DYNAMIC_PARAMS, TwinParams
+    from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, TwinParams
 
     return _run('thermal_model', argv, lambda: _usage(
         'thermal_model', 'The live thermal twin of the ball-screw axis: JointState and sensor '
@@ -100,7 +100,7 @@ def thermal_model(argv: Sequence[str] | None = None) -> int:
 
 def duty_cycle_sim(argv: Sequence[str] | None = None) -> int:
     """Console script ``duty_cycle_sim``."""
-    from ballscrew_thermal.nodes.plant import SimParams
+    from ballscrew_thermal.twin.axis_sim import SimParams
 
     return _run('duty_cycle_sim', argv, lambda: _usage(
         'duty_cycle_sim', 'A working condition played as a running axis: JointState and the '

@@ -47,7 +47,9 @@ from typing import Any, Callable, Iterable, NamedTuple, TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from ballscrew_thermal.nodes.twin import DiagStatus, Outputs, TwinParams
+    from ballscrew_thermal.twin.health import DiagStatus
+    from ballscrew_thermal.twin.params import TwinParams
+    from ballscrew_thermal.twin.twin import Outputs
 
 FLOAT64 = 'std_msgs/msg/Float64'
 FLOAT64_ARRAY = 'std_msgs/msg/Float64MultiArray'

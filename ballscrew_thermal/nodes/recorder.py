@@ -60,7 +60,7 @@ from ballscrew_thermal.core.errors import BagError
 from ballscrew_thermal.io.bag import BagWriter, qos_time_ns, RECORD_DEPTH
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.messages import rclpy_type
-from ballscrew_thermal.nodes.twin import DiagStatus, missed, OK, WARN
+from ballscrew_thermal.twin.health import DiagStatus, missed, OK, WARN
 
 DISCOVERY_PERIOD_S = 0.2
 DIAGNOSTICS_PERIOD_S = 1.0

@@ -17,7 +17,7 @@ Offline replay: the twin over a measured data set, as fast as it goes.
 
 :func:`replay_dataset` feeds the samples of a
 :class:`~ballscrew_thermal.io.dataset.Dataset` to a
-:class:`~ballscrew_thermal.nodes.twin.Twin` in stamp order (no DDS, no
+:class:`~ballscrew_thermal.twin.twin.Twin` in stamp order (no DDS, no
 clock), and writes a new bag with the data set's input messages (copied
 byte for byte) and the twin's outputs (the topics of the live node,
 received at the model time), so that Foxglove and PlotJuggler show
@@ -41,12 +41,13 @@ from ballscrew_thermal.core.response import check_positions, check_temperatures
 from ballscrew_thermal.io.bag import BagReader, BagWriter, jazzy_typestore
 from ballscrew_thermal.io.dataset import JOINT_TOPIC, TEMPERATURE_PREFIX
 from ballscrew_thermal.nodes import messages
-from ballscrew_thermal.nodes.twin import JOINT_INPUT, predicted_sensors, Twin
+from ballscrew_thermal.twin.health import JOINT_INPUT
+from ballscrew_thermal.twin.twin import predicted_sensors, Twin
 
 if TYPE_CHECKING:
     from ballscrew_thermal.core.params import MachineModel
     from ballscrew_thermal.io.dataset import Dataset
-    from ballscrew_thermal.nodes.twin import TwinParams
+    from ballscrew_thermal.twin.params import TwinParams
 
 
 def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[str], *,

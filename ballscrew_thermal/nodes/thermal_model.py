@@ -16,7 +16,7 @@
 The ``thermal_model`` node: the live thermal twin of the axis.
 
 Subscribes to the axis JointState and the sensor temperatures (raw CDR,
-decoded by :class:`~ballscrew_thermal.nodes.twin.Twin`), advances the model
+decoded by :class:`~ballscrew_thermal.twin.twin.Twin`), advances the model
 on the message stamps, and publishes the outputs listed in
 :mod:`ballscrew_thermal.nodes.messages` at ``publish_rate_hz`` (wall clock),
 the offset on every JointState, and ``/diagnostics`` once a second. The
@@ -51,8 +51,10 @@ from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.ros_params import declare_params, updated_params
 from ballscrew_thermal.nodes.runtime import run_node
-from ballscrew_thermal.nodes.twin import (
-    default_checkpoint_path, DYNAMIC_PARAMS, JOINT_INPUT, predicted_sensors, Twin, TwinParams)
+from ballscrew_thermal.twin.checkpoint import default_checkpoint_path
+from ballscrew_thermal.twin.health import JOINT_INPUT
+from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, TwinParams
+from ballscrew_thermal.twin.twin import predicted_sensors, Twin
 
 #: Queue depth of the inputs: a burst of this many messages is not dropped.
 INPUT_DEPTH = 1000

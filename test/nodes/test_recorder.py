@@ -36,7 +36,7 @@ import yaml
 
 from ballscrew_thermal.io.bag import BagReader, BagWriter, read_bag
 from ballscrew_thermal.nodes.recorder import Recorder
-from ballscrew_thermal.nodes.twin import missed
+from ballscrew_thermal.twin.health import missed
 
 TOPIC = '/recorder_test/data'
 BURST = 500

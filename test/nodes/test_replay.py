@@ -27,7 +27,7 @@ from ballscrew_thermal.core.errors import DatasetError
 from ballscrew_thermal.core.params import load_conditions
 from ballscrew_thermal.io.dataset import load_dataset, write_dataset
 from ballscrew_thermal.nodes.replay import replay_dataset
-from ballscrew_thermal.nodes.twin import TwinParams
+from ballscrew_thermal.twin.params import TwinParams
 
 T0 = 1.7e9
 

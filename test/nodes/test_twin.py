@@ -27,8 +27,9 @@ from ballscrew_thermal.core.params import default_config, load_conditions, load_
 from ballscrew_thermal.core.solver import ScrewModel, sensor_temperatures, simulate
 from ballscrew_thermal.io.bag import jazzy_typestore
 from ballscrew_thermal.nodes import messages
-from ballscrew_thermal.nodes.twin import (
-    DYNAMIC_PARAMS, JOINT_INPUT, STALE, STEP_SAMPLES, Twin, TwinParams, WARN)
+from ballscrew_thermal.twin.health import JOINT_INPUT, STALE, WARN
+from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, TwinParams
+from ballscrew_thermal.twin.twin import STEP_SAMPLES, Twin
 
 T0 = 1.7e9
 KIT = messages.rosbags_kit(jazzy_typestore())

@@ -90,7 +90,8 @@ def test_recorder_sigkilled_sqlite3(tmp_path):
                                                  (60.0, 'resting')])
 def test_restart_bridges_a_short_downtime_and_rests_over_a_long_one(tmp_path, downtime_s,
                                                                     how):
-    from ballscrew_thermal.nodes.twin import Twin, TwinParams
+    from ballscrew_thermal.twin.params import TwinParams
+    from ballscrew_thermal.twin.twin import Twin
 
     first = Twin(TwinParams(), checkpoint_path=tmp_path / 'c.npz')
     for k in range(100):

@@ -37,7 +37,9 @@ from ballscrew_thermal.core.errors import DatasetError, ParameterError
 from ballscrew_thermal.core.params import default_config
 from ballscrew_thermal.io.dataset import load_dataset
 from ballscrew_thermal.nodes.process import read_params_file
-from ballscrew_thermal.nodes.twin import JOINT_INPUT, Twin, TwinParams
+from ballscrew_thermal.twin.health import JOINT_INPUT
+from ballscrew_thermal.twin.params import TwinParams
+from ballscrew_thermal.twin.twin import Twin
 
 from benchmarks.badinput import _Messages, _small_dataset, T0
 

@@ -38,7 +38,9 @@ from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.params import load_conditions
 from ballscrew_thermal.io.bag import jazzy_typestore
 from ballscrew_thermal.nodes import messages
-from ballscrew_thermal.nodes.twin import ERROR, OK, STALE, Twin, TwinParams, WARN
+from ballscrew_thermal.twin.health import ERROR, OK, STALE, WARN
+from ballscrew_thermal.twin.params import TwinParams
+from ballscrew_thermal.twin.twin import Twin
 
 T0 = 1.7e9
 

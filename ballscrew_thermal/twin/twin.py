@@ -12,6 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
+
 """
 The thermal twin of the axis without ROS: what the ``thermal_model`` node does.
 
@@ -46,17 +47,15 @@ Times are seconds (float): message stamps for the model, the node's clock
 (``receive_s``) for staleness.
 """
 
+
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
-import hashlib
-import json
+from dataclasses import dataclass
 import math
 import os
 from pathlib import Path
 import struct
-import tempfile
 import time
 from typing import Any, Callable, NamedTuple, TYPE_CHECKING
 
@@ -67,13 +66,15 @@ from ballscrew_thermal.core.effects import LiveEffects
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
-from ballscrew_thermal.core.params import (
-    CELL_SIZE_M, from_mapping, load_machine, machine_to_mapping, MachineModel, option,
-    quantity)
-from ballscrew_thermal.core.response import TRAVEL_MARGIN_M
-from ballscrew_thermal.core.solver import Grid, ScrewModel, SENSORS, SOLVERS
+from ballscrew_thermal.core.params import load_machine, MachineModel
+from ballscrew_thermal.core.solver import Grid, ScrewModel, SENSORS
 from ballscrew_thermal.io.dataset import (
     decode_joint_state, decode_temperature, KNOWN_SENSORS)
+from ballscrew_thermal.twin.checkpoint import (
+    Checkpoint, load_checkpoint, model_fingerprint, save_checkpoint)
+from ballscrew_thermal.twin.health import (
+    DiagStatus, ERROR, InputHealth, JOINT_INPUT, missed, OK, OutputHealth, STALE, Verdict, WARN)
+from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, TwinParams
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -82,10 +83,6 @@ if TYPE_CHECKING:
 
     FloatArray = npt.NDArray[np.float64]
 
-#: diagnostic_msgs/DiagnosticStatus levels.
-OK, WARN, ERROR, STALE = 0, 1, 2, 3
-#: Name of the axis input in counters and diagnostics.
-JOINT_INPUT = 'joint_states'
 #: Points over the travel at which the straight-line compensation is fitted.
 COMPENSATION_POINTS = 81
 #: Pending axis samples after which the model is advanced without waiting.
@@ -93,195 +90,11 @@ MAX_PENDING = 10000
 #: Samples after which a periodic update steps even before ``min_step_s``: a step
 #: over 1000 samples (1 s at 1 kHz) took ~25 ms, the offsets waited that long.
 STEP_SAMPLES = 100
-#: Parameters that may change while the node runs (the others fix the model or topics).
-DYNAMIC_PARAMS = frozenset({
-    'publish_rate_hz', 'min_step_s', 'min_temperature_c', 'max_temperature_c',
-    'travel_margin_m', 'joint_stale_s', 'temperature_stale_s', 'max_gap_s',
-    'max_backward_jump_s', 'max_forward_jump_s', 'checkpoint_max_age_s', 'restart_bridge_s',
-    'reference_position_m', 'log_period_s', 'max_offset_m', 'max_offset_rate_m_per_s'})
 #: Outputs a controller applies: bounded by the guard, withheld when the model is bad.
 OUTPUT_GUARDED = ('offset', 'linear_compensation')
 _GUARD_RANK = {'ok': 0, 'warn': 1, 'error': 2}
 
 Log = Callable[[str, str], None]
-
-
-@dataclass(frozen=True)
-class TwinParams:
-    """Parameters of the ``thermal_model`` node (one ROS parameter per field)."""
-
-    machine_file: str = option("machine parameter file ('' = the package's DK-1200 X axis)", '')
-    solver: str = option("FDM solver: 'implicit' or 'explicit'", 'implicit')
-    dx_m: float = quantity(**CELL_SIZE_M, default=0.001)
-    dt_s: float = quantity('s', 1e-3, 3600.0, 'largest model time step', default=60.0)
-    theta: float = quantity('1', 0.5, 1.0, 'implicitness (0.5 Crank-Nicolson, 1 backward Euler)',
-                            default=0.5)
-    joint_name: str = option('name of the axis joint in JointState.name', 'x')
-    sensors: tuple[str, ...] = option('temperature sensors to subscribe to', KNOWN_SENSORS)
-    ambient_sensors: tuple[str, ...] = option(
-        'sensors whose mean is the boundary (ambient) temperature', ('ambient_1', 'ambient_2'))
-    joint_topic: str = option('axis JointState topic', '/axis/joint_states')
-    temperature_prefix: str = option('prefix of the temperature topics (+ sensor name)',
-                                     '/axis/temperature/')
-    output_prefix: str = option('prefix of the output topics', '/axis/thermal/')
-    publish_rate_hz: float = quantity('Hz', 0.01, 1000.0, 'rate of the profile outputs',
-                                      default=10.0)
-    min_step_s: float = quantity(
-        's', 0.0, 3600.0, 'stamp time gathered before the model advances (publications in '
-        'between repeat the last state; the offset follows every position)', default=1.0)
-    offset_on_joint_state: bool = option('publish the offset on every JointState', True)
-    min_temperature_c: float = quantity('degC', -273.15, 1000.0,
-                                        'lowest plausible sensor temperature', default=-50.0)
-    max_temperature_c: float = quantity('degC', -273.15, 1000.0,
-                                        'highest plausible sensor temperature', default=200.0)
-    travel_margin_m: float = quantity('m', 0.0, 1.0, 'tolerance on positions outside the travel',
-                                      default=TRAVEL_MARGIN_M)
-    joint_stale_s: float = quantity('s', 0.01, 3600.0, 'joint states older than this are stale',
-                                    default=1.0)
-    temperature_stale_s: float = quantity('s', 0.01, 86400.0,
-                                          'temperatures older than this are stale', default=5.0)
-    max_gap_s: float = quantity('s', 0.01, 86400.0,
-                                'longer gaps between axis samples: the nut rests', default=5.0)
-    max_backward_jump_s: float = quantity(
-        's', 0.0, 86400.0, 'a stamp further back than this resets the model', default=1.0)
-    max_forward_jump_s: float = quantity(
-        's', 1.0, 3.2e7, 'a stamp further ahead than this resets the model', default=604800.0)
-    checkpoint_file: str = option(
-        "checkpoint file ('' = $ROS_HOME/ballscrew_thermal/<node>.checkpoint.npz)", '')
-    checkpoint_period_s: float = quantity(
-        's', 0.0, 86400.0, 'wall-clock period of checkpoints (0 = only on shutdown)',
-        default=60.0)
-    checkpoint_max_age_s: float = quantity(
-        's', 0.0, 3.2e7, 'a checkpoint older than this (in stamp time) is not restored',
-        default=3600.0)
-    restore_checkpoint: bool = option('restore the checkpoint on start when it fits', True)
-    restart_bridge_s: float = quantity(
-        's', 0.0, 3600.0, 'a restart at most this long after the checkpoint takes the nut '
-        'straight on to its new position (longer: the nut rests over the downtime)',
-        default=30.0)
-    reference_position_m: float = quantity(
-        'm', -20.0, 20.0, 'axis position x of the reference of the linear compensation',
-        default=0.0)
-    log_period_s: float = quantity('s', 0.0, 3600.0,
-                                   'at most one log line per input and reason this often',
-                                   default=5.0)
-    max_offset_m: float = quantity('m', 1e-6, 0.01,
-                                   'largest offset magnitude published (larger: clamped)',
-                                   default=300e-6)
-    max_offset_rate_m_per_s: float = quantity(
-        'm/s', 1e-9, 0.01, 'largest change of the published offset per stamp second '
-        '(slew limit; includes the change from axis motion)', default=50e-6)
-    lean_spin: bool = option("spin with the package's lean loop (one wait set, about half "
-                             "the CPU of rclpy's executor); false: SingleThreadedExecutor", True)
-
-    def __post_init__(self) -> None:
-        """Check the non-numeric fields."""
-        if self.solver not in SOLVERS:
-            raise ParameterError(f"solver: '{self.solver}' is not one of {', '.join(SOLVERS)}")
-        for name in ('sensors', 'ambient_sensors'):
-            value = getattr(self, name)
-            if not isinstance(value, (list, tuple)):
-                raise ParameterError(f'{name}: expected a list of sensor names, got {value!r}')
-            value = tuple(value)
-            bad = [s for s in value if not s or not isinstance(s, str) or '/' in s]
-            if bad:
-                raise ParameterError(f'{name}: {bad[0]!r} is not a sensor name')
-            object.__setattr__(self, name, value)
-        missing = [s for s in self.ambient_sensors if s not in self.sensors]
-        if missing:
-            raise ParameterError(f'ambient_sensors: {missing[0]!r} is not in sensors')
-        if not self.joint_name:
-            raise ParameterError('joint_name: must not be empty')
-        for name in ('joint_topic', 'temperature_prefix', 'output_prefix'):
-            if not getattr(self, name):
-                raise ParameterError(f'{name}: must not be empty')
-        if self.min_temperature_c >= self.max_temperature_c:
-            raise ParameterError('min_temperature_c: must be below max_temperature_c')
-
-    @classmethod
-    def from_values(cls, values: Mapping[str, Any], where: str) -> TwinParams:
-        """Build and validate from a mapping; errors name ``where`` and the key."""
-        return from_mapping(cls, values, where)
-
-    def topic(self, name: str) -> str:
-        """Output topic ``name`` under ``output_prefix``."""
-        return self.output_prefix.rstrip('/') + '/' + name
-
-
-class Verdict(NamedTuple):
-    """What happened to one input message."""
-
-    accepted: bool
-    reason: str = ''
-
-
-#: Reasons counted in ``InputHealth.rejected`` whose sample is still taken (handled).
-HANDLED_REASONS = ('clock_jump', 'gap')
-
-
-@dataclass
-class InputHealth:
-    """Counters and last value of one input."""
-
-    name: str
-    accepted: int = 0
-    rejected: dict[str, int] = field(default_factory=dict)
-    last_receive_s: float | None = None
-    last_stamp_s: float | None = None
-    last_value: float = math.nan
-    last_reason: str = ''
-    stale: bool | None = None
-    went_stale: bool = False
-    reported_rejected: int = 0
-    lost: int = 0                   #: messages missed (gaps in the publisher's sequence)
-    reported_lost: int = 0
-    last_sequence: int | None = None
-
-    @property
-    def rejected_total(self) -> int:
-        """Rejected messages, all reasons."""
-        return sum(self.rejected.values())
-
-    @property
-    def dropped(self) -> dict[str, int]:
-        """Rejections whose sample was not taken, by reason (not the handled ones)."""
-        return {k: v for k, v in self.rejected.items() if k not in HANDLED_REASONS}
-
-
-class DiagStatus(NamedTuple):
-    """One diagnostic_msgs/DiagnosticStatus, message-type free."""
-
-    level: int
-    name: str
-    message: str
-    values: tuple[tuple[str, str], ...]
-
-
-def missed(last: int | None, sequence: int | None) -> int:
-    """
-    Messages missing between two publication sequence numbers of one publisher.
-
-    0 when either is unknown (None, or 0: the middleware does not number) or
-    when ``sequence`` is not after ``last`` (a restarted publisher): the
-    count restarts rather than guesses.
-    """
-    if last is None or sequence is None or last <= 0 or sequence <= last:
-        return 0
-    return sequence - last - 1
-
-
-@dataclass
-class OutputHealth:
-    """What the guard did to one controller-facing output (offset or compensation)."""
-
-    name: str
-    published: int = 0
-    limited: int = 0                #: clamped or slew-limited
-    withheld: int = 0
-    last_level: str = 'ok'          #: of the latest verdict: 'ok', 'warn' or 'error'
-    last_reason: str = ''           #: of the latest warn/error verdict
-    worst_since_report: str = 'ok'
-    last_value_m: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -305,76 +118,6 @@ class _StateView(NamedTuple):
     state_error: str                #: why the state is unfit to publish ('' = fit)
     #: the deviation the effects add: at x = 0 [m], per x [m/m], per x^2 [m/m^2]
     deviation_terms: tuple[float, float, float]
-
-
-@dataclass(frozen=True)
-class Checkpoint:
-    """Thermal state saved to disk."""
-
-    time_s: float                   #: model time (stamp clock) [s]
-    x_m: float                      #: axis position at that time [m]
-    temperature_c: FloatArray       #: per cell [degC]
-    fingerprint: str                #: configuration the state belongs to
-    saved_wall_s: float             #: wall-clock time of saving [s]
-    #: state of the machine file's effects (``LiveEffects.state``; {} without effects)
-    effects: Mapping[str, Any] = field(default_factory=dict)
-
-
-def model_fingerprint(model: ScrewModel) -> str:
-    """Hash of everything a saved state depends on (machine, grid, solver)."""
-    text = repr((sorted(machine_to_mapping(model.machine).items()), model.solver,
-                 model.theta, model.s_m.size, model.dx_m))
-    return hashlib.sha256(text.encode('utf8')).hexdigest()[:16]
-
-
-def default_checkpoint_path(node_name: str) -> Path:
-    """``$ROS_HOME/ballscrew_thermal/<node>.checkpoint.npz`` (ROS_HOME: ~/.ros)."""
-    home = os.environ.get('ROS_HOME') or os.path.join(os.path.expanduser('~'), '.ros')
-    return Path(home) / 'ballscrew_thermal' / f'{node_name}.checkpoint.npz'
-
-
-def save_checkpoint(path: str | os.PathLike[str], checkpoint: Checkpoint) -> None:
-    """Write a checkpoint atomically (temporary file, fsync, rename)."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f'.{target.name}.', dir=target.parent)
-    try:
-        with os.fdopen(fd, 'wb') as stream:
-            np.savez(stream, time_s=checkpoint.time_s, x_m=checkpoint.x_m,
-                     temperature_c=checkpoint.temperature_c,
-                     fingerprint=checkpoint.fingerprint, saved_wall_s=checkpoint.saved_wall_s,
-                     effects_json=json.dumps(checkpoint.effects))
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def load_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
-    """
-    Read a checkpoint.
-
-    Raises
-    ------
-    FileNotFoundError
-        There is none.
-    ValueError
-        The file is not a checkpoint (the message names it).
-
-    """
-    target = Path(path)
-    try:
-        with np.load(target, allow_pickle=False) as data:
-            effects = json.loads(str(data['effects_json'])) if 'effects_json' in data else {}
-            return Checkpoint(float(data['time_s']), float(data['x_m']),
-                              np.array(data['temperature_c'], dtype=float),
-                              str(data['fingerprint']), float(data['saved_wall_s']), effects)
-    except FileNotFoundError:
-        raise
-    except Exception as err:  # numpy raises assorted errors on a bad file
-        raise ValueError(f'{target}: not a thermal_model checkpoint ({err})') from None
 
 
 class Twin:

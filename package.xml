@@ -36,6 +36,7 @@
   <test_depend>python3-mypy</test_depend>
   <test_depend>python3-types-pyyaml</test_depend>
   <test_depend>python3-catkin-pkg</test_depend>
+  <test_depend>python3-grimp-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

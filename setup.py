@@ -84,6 +84,7 @@ setup(
             'types-PyYAML',
             'types-tqdm',
             'catkin_pkg>=1.0',
+            'grimp>=3.4',
         ],
     },
     zip_safe=False,  # reads its config files beside the modules

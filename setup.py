@@ -63,13 +63,13 @@ setup(
         'matplotlib>=3.7',  # the main job draws plots (docs/development.md)
         'tqdm>=4.60',
         'rosbags>=0.11,<0.12',
+        'mcap>=1.1',  # recover reads cut MCAP files (it brings lz4 and zstandard)
     ],
     extras_require={
         'ros': ROS_WHEELS,
         'test': [
             'pytest>=7',
             'hypothesis>=6',
-            'mcap>=1.1',
             'mcap-ros2-support>=0.5',
             'flake8>=7',
             'flake8-builtins',

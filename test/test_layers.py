@@ -53,7 +53,7 @@ FORBIDDEN = {
 HARNESS_COMMANDS = {f'{PACKAGE}.commands', f'{PACKAGE}.commands.argtypes'}
 
 #: Run in one process: preload what no rule is about, then fork once per module.
-DRIVER = r'''
+DRIVER = r"""
 import importlib, json, os, sys
 for name in ('numpy', 'scipy', 'scipy.linalg', 'scipy.optimize', 'yaml'):
     importlib.import_module(name)
@@ -77,7 +77,7 @@ for module in sys.argv[1:]:
         text = stream.read()
     os.waitpid(pid, 0)
     print(text, flush=True)
-'''
+"""
 
 
 def module_names(top: str) -> list[str]:
@@ -94,7 +94,7 @@ MODULES = module_names(PACKAGE) + module_names('benchmarks')
 
 @pytest.fixture(scope='module')
 def loaded() -> dict[str, dict[str, object]]:
-    """What each module loads when imported alone, by module name."""
+    """Import each module alone; return what it loaded, by module name."""
     done = subprocess.run([sys.executable, '-c', DRIVER, *MODULES], cwd=ROOT,
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr

@@ -324,7 +324,7 @@ def test_unreadable_metadata_and_storage_named(
     def denied(*args: object, **kwargs: object) -> None:
         raise PermissionError(13, 'Permission denied')
 
-    monkeypatch.setattr('ballscrew_thermal.io.bag.Reader', denied)
+    monkeypatch.setattr('ballscrew_thermal.io.bag.reader.Reader', denied)
     with pytest.raises(BagError, match='bag_0.mcap: cannot read: Permission denied'):
         list(read_bag(bag))
     monkeypatch.setattr(Path, 'read_text', denied)  # root may read anything: no chmod

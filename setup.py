@@ -69,6 +69,7 @@ setup(
         'ros': ROS_WHEELS,
         'test': [
             'pytest>=7',
+            'pytest-xdist>=3',
             'hypothesis>=6',
             'mcap-ros2-support>=0.5',
             'flake8>=7',

@@ -15,7 +15,7 @@
  */
 
 /*
- * The compiled floor of `ballscrew-thermal node-bench --executor compiled`.
+ * The compiled floor of `python -m benchmarks.node --executor compiled`.
  *
  * Not part of the model: a benchmark instrument. It answers every message of
  * an rclpy subscription with a constant std_msgs/Float64, in C, from the
@@ -141,7 +141,7 @@ static PyMethodDef methods[] = {
 };
 
 static struct PyModuleDef module = {
-  PyModuleDef_HEAD_INIT, "floor_responder", "Compiled floor of node-bench.", -1, methods,
+  PyModuleDef_HEAD_INIT, "floor_responder", "Compiled floor of benchmarks.node.", -1, methods,
   NULL, NULL, NULL, NULL
 };
 

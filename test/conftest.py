@@ -12,14 +12,26 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Shared fixtures: the tools a check needs, skipped locally but required under CI."""
+"""
+Shared fixtures: the tools a check needs (skipped locally, required under CI); timing alone.
+
+Tests marked ``timing`` assert how soon or how often something happens (a
+latency, a rate held, what a SIGKILL loses within a window). Under
+pytest-xdist (``-n 2``) each runs alone: it waits until the other workers'
+running tests end, and they start none until it ends (file locks shared by
+the workers of one run), so another test's load never enters its figures.
+They are collected last, so that the wait for them costs least.
+"""
 
 from __future__ import annotations
 
+import fcntl
 import importlib
 import os
+from pathlib import Path
+import tempfile
 from types import ModuleType
-from typing import Callable
+from typing import Callable, Iterator
 
 import pytest
 
@@ -48,3 +60,28 @@ def required_module() -> Callable[[str], ModuleType]:
             _missing(f'{name} ({err})')
             raise  # not reached: skip and fail raise
     return load
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Run the ``timing`` tests last: a worker waiting to run one alone then idles least."""
+    items.sort(key=lambda item: item.get_closest_marker('timing') is not None)
+
+
+@pytest.fixture(autouse=True)
+def _timing_tests_run_alone(request: pytest.FixtureRequest) -> Iterator[None]:
+    """Hold the run's lock: exclusive for a ``timing`` test, shared for the others."""
+    workerinput = getattr(request.config, 'workerinput', None)
+    if workerinput is None:  # not under xdist: one test at a time anyway
+        yield
+        return
+    stem = Path(tempfile.gettempdir()) / f'ballscrew_thermal_{workerinput["testrunuid"]}'
+    exclusive = request.node.get_closest_marker('timing') is not None
+    with open(f'{stem}.turnstile', 'a') as turnstile, open(f'{stem}.lock', 'a') as lock:
+        # the turnstile lets a waiting timing test in before later tests of other workers
+        fcntl.flock(turnstile, fcntl.LOCK_EX)
+        fcntl.flock(lock, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        fcntl.flock(turnstile, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)

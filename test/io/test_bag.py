@@ -373,6 +373,7 @@ def _start_writer(
     return proc, stamps, collector
 
 
+@pytest.mark.timing  # what a SIGKILL loses within a window
 @pytest.mark.parametrize(('storage', 'merge_every'),
                          [('mcap', 60), ('sqlite3', 60), ('mcap', 2)])
 def test_sigkill_loses_at_most_last_second(

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-The compiled floor of ``node-bench``: it builds here and answers as it claims.
+The compiled floor of ``benchmarks.node``: it builds here and answers as it claims.
 
 Its CPU figure is only worth quoting if it does the work the node does: one
 Float64 with the right bytes per JointState, none lost, the other inputs

@@ -172,6 +172,7 @@ def test_node_process_exits_1_on_bad_params(tmp_path):
     assert 'Traceback' not in proc.stderr
 
 
+@pytest.mark.timing  # what a SIGKILL loses within a window
 def test_recorder_survives_sigkill(ros, tmp_path):
     bag = tmp_path / 'bag'
     proc = subprocess.Popen(

@@ -80,6 +80,7 @@ def lean_and_peer():
         lean.destroy_node()
 
 
+@pytest.mark.timing  # a latency and timer rates
 def test_spin_lean_serves_urgent_polled_timers_and_parameters(lean_and_peer):
     lean, peer, spun = lean_and_peer
     peer_ctx = peer.context

@@ -22,8 +22,8 @@ sensor runs on sim time at 60x (``/clock`` from the test, 300 sim seconds in
 5 wall seconds). Kills are real SIGKILLs. The full disk is a 1 MB tmpfs
 (needs root; skipped otherwise, but not under CI), the read-only case a read-only remount of
 it (or a mode-0555 directory when not root). The ``slow`` tests run the
-silent sensor in real time (5 min) and sqlite3 recording; the
-``ballscrew-thermal stress --faults`` command prints the same figures.
+silent sensor in real time (5 min) and sqlite3 recording;
+``python -m benchmarks.stress --faults`` prints the same figures.
 """
 
 from __future__ import annotations
@@ -56,6 +56,7 @@ def test_node_sigkilled_and_restarted_from_its_checkpoint(tmp_path):
     assert figures['restored'] and figures['profile_difference_vs_uninterrupted_k'] <= 0.1
 
 
+@pytest.mark.timing  # what a SIGKILL loses within a window
 def test_recorder_sigkilled_loses_at_most_the_last_second(tmp_path):
     figures = faults.run_recorder_kill(tmp_path, storage='mcap')
     check(figures)

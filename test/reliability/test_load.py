@@ -18,7 +18,7 @@ Load: thermal_model under JointState at 1 kHz, the recorder beside CPU hogs.
 Counts and bounds only (the machine is shared): every message sent is
 either accepted by the node or counted as lost in its ``/diagnostics``;
 memory does not grow. The fast tier runs 5 s; the ``slow`` one the specified
-60 s (``ballscrew-thermal stress --load 60`` prints the same figures).
+60 s (``python -m benchmarks.stress --load 60`` prints the same figures).
 Timings (CPU share, latency) are printed, not asserted. The recorder runs in
 ``bringup --record`` at 120x while two busy loops take both cores: the bag
 holds >= 99.9 % of what was published and the recorder counted the rest.
@@ -32,6 +32,9 @@ import pytest
 
 from benchmarks.faults import run_recorder_load
 from benchmarks.node import run_bench
+
+#: rates held and queues kept up with: each runs alone under xdist
+pytestmark = pytest.mark.timing
 
 
 def check(figures, max_growth_mb):

@@ -18,7 +18,7 @@ Clean stops: every node and command, SIGINT or SIGTERM at a random instant, exit
 The instants are drawn from a fixed seed, so a failure can be repeated;
 the assertions hold wherever the signal falls. The fast tier stops each of
 thermal_model, duty_cycle_sim, record, play and bringup 4 times (20 stops),
-the ``slow`` tier 20 times each (``ballscrew-thermal stress --stops 20``).
+the ``slow`` tier 20 times each (``python -m benchmarks.stress --stops 20``).
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ latency, a rate held, what a SIGKILL loses within a window). Under
 pytest-xdist (``-n 2``) each runs alone: it waits until the other workers'
 running tests end, and they start none until it ends (file locks shared by
 the workers of one run), so another test's load never enters its figures.
-They are collected last, so that the wait for them costs least.
+They are collected first, so that the wait for them costs least.
 """
 
 from __future__ import annotations
@@ -63,8 +63,14 @@ def required_module() -> Callable[[str], ModuleType]:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Run the ``timing`` tests last: a worker waiting to run one alone then idles least."""
-    items.sort(key=lambda item: item.get_closest_marker('timing') is not None)
+    """
+    Run the ``timing`` tests first.
+
+    A worker waiting to run one alone idles while the other finishes its
+    current test; at the start that is another timing test (seconds), at the
+    end it would be one of the long loop or bringup tests (minutes).
+    """
+    items.sort(key=lambda item: item.get_closest_marker('timing') is None)
 
 
 @pytest.fixture(autouse=True)

@@ -39,6 +39,7 @@ from ballscrew_thermal.io.bag import (
     BagReader, BagWriter, DEFAULT_PLAY_QOS, jazzy_typestore, parse_offered_qos, playback_qos,
     read_bag, recover_bag, STORAGE_SUFFIX)
 from benchmarks.faults import KILL_WINDOW_S
+from benchmarks.recover import cut_and_recover
 
 TS = jazzy_typestore()
 TEMPERATURE = 'sensor_msgs/msg/Temperature'
@@ -283,6 +284,15 @@ def test_recover_partial_split_in_writing_dir(tmp_path: Path, storage: str) -> N
     # the 'late' messages repeat the stamps of the first ten, salvaged from the partial file
     assert sorted(stamps) == sorted(2 * [10**18 + k * 10**9 for k in range(10)])
     assert 'salvaged' in (bag / 'set_aside' / 'REPORT.txt').read_text()
+
+
+def test_a_cut_mcap_file_keeps_its_complete_chunks(tmp_path: Path) -> None:
+    """A file cut as a killed writer leaves it: recover keeps the chunks before the cut."""
+    figures = cut_and_recover(tmp_path, 30000, 0.75)
+    assert 0 < figures['salvaged'] < 30000
+    # read with mcap's StreamReader, chunk by chunk: the messages before the cut, in order
+    assert [m.stamp_ns for m in read_bag(tmp_path / 'bag')] == [
+        10**18 + k * 10**7 for k in range(figures['salvaged'])]
 
 
 DAMAGE = {  # seed of the 5000 random bytes: how rosbags fails on them

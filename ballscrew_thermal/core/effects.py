@@ -35,7 +35,9 @@ sensors), else the machine's ``ambient_c``.
     The sensors sit on the housings (Section 5): each housing sensor reads
     ``T0 + gain * L_tau[T_shaft - T0]``; ``basic`` {tau_s, gain} for all,
     ``housing`` {front_tau_s, front_gain, rear_tau_s, rear_gain, nut_tau_s,
-    nut_gain} each housing its own coupling.
+    nut_gain} each housing its own coupling; ``second_order`` {front_tau_s,
+    front_tau2_s, front_gain, ...}: ``T0 + gain L_tau2[L_tau[T_shaft - T0]]``,
+    a housing and a sensor of their own heat capacity in series.
 ``motor_heat``
     Heat through the coupling into the front end face (none in the paper,
     Section 2.1). ``warm_up`` {power_w, tau_s}: ``P = power a(t)``;
@@ -82,6 +84,9 @@ import numpy as np
 import numpy.typing as npt
 
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
+from ballscrew_thermal.core.effect_specs import (  # noqa: F401  (re-exported)
+    check_effects, EffectSpec, Form, form_name, HOUSINGS, lag_of, REGISTRY, SOURCE_ON_MAX_S,
+    STRUCTURE_SENSORS, STRUCTURE_TERMS)
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.params import MachineModel
@@ -89,152 +94,6 @@ from ballscrew_thermal.core.solver import (
     Ambient, Grid, ScrewModel, sensor_temperatures, SENSORS)
 
 FloatArray = npt.NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class Form:
-    """One form of an effect: its parameters, their plausible bounds and what drives it."""
-
-    name: str
-    params: tuple[str, ...]           #: parameters, in the order of ``bounds``
-    bounds: tuple[tuple[float, float], ...]  #: plausible range of each (the loop's box)
-    default: tuple[float, ...]        #: a typical value (plant default)
-    drivers: tuple[str, ...] = ()     #: contract sensors behind its inputs
-    inputs: tuple[str, ...] = ()      #: :class:`Measured` drivers it uses (any one of them)
-
-    @property
-    def sensor_words(self) -> str:
-        """Name the sensors it needs in words: all of them for one input, else any one."""
-        return (' and ' if len(self.inputs) == 1 else ' or ').join(self.drivers)
-
-
-@dataclass(frozen=True)
-class EffectSpec:
-    """One effect of the library: its basic form, other forms and how it acts."""
-
-    name: str
-    params: tuple[str, ...]           #: parameters of the basic form
-    bounds: tuple[tuple[float, float], ...]  #: plausible range of each
-    default: tuple[float, ...]        #: a typical value (plant default)
-    kind: str                         #: 'ambient', 'output', 'heat' or 'scale'
-    doc: str
-    more: tuple[Form, ...] = ()       #: the other forms
-    basic_name: str = 'basic'         #: name of the basic form
-
-    @property
-    def forms(self) -> tuple[Form, ...]:
-        """Every form, the basic one first."""
-        return (Form(self.basic_name, self.params, self.bounds, self.default),) + self.more
-
-    def form(self, name: str) -> Form:
-        """Return the form called ``name``."""
-        for f in self.forms:
-            if f.name == name:
-                return f
-        raise ParameterError(f'{self.name}: no form {name!r} (forms: '
-                             f'{", ".join(f.name for f in self.forms)})')
-
-    def form_of(self, params: Mapping[str, float]) -> Form:
-        """Return the form whose parameters ``params`` are (told by their names)."""
-        keys = {k for k in params if not (self.name == 'unexplained_source'
-                                          and k.startswith('q_'))}
-        for f in self.forms:
-            if keys == set(f.params):
-                return f
-        best = min(self.forms, key=lambda f: len(keys ^ set(f.params)))
-        extra = sorted(keys - set(best.params))
-        if extra:
-            raise ParameterError(f'{extra[0]}: unknown parameter (known: '
-                                 f'{", ".join(best.params)}; forms: {_forms_text(self)})')
-        missing = [p for p in best.params if p not in keys]
-        raise ParameterError(f'{missing[0]}: missing parameter (forms: {_forms_text(self)})')
-
-
-#: Latest switch-on of the ``switched`` unexplained source [s].
-SOURCE_ON_MAX_S = 7200.0
-#: Sensors of the structure (slide, bed) that drive ``structure_growth``.
-STRUCTURE_SENSORS = ('slide', 'beam')
-#: Terms of the driven ``structure_growth`` per sensor: per metre of x, lever, per m^2 of x.
-STRUCTURE_TERMS = ('um_per_m_k', 'um_per_k', 'um_per_m2_k')
-#: Housing sensors and the prefix of their own lag in the ``housing`` form of ``sensor_lag``.
-HOUSINGS = {'front_bearing': 'front', 'rear_bearing': 'rear', 'nut': 'nut'}
-
-
-def lag_of(params: Mapping[str, float], sensor: str) -> tuple[float, float]:
-    """(tau_s, gain) of ``sensor_lag`` for one housing sensor (either form)."""
-    if 'tau_s' in params:
-        return params['tau_s'], params['gain']
-    prefix = HOUSINGS[sensor]
-    return params[f'{prefix}_tau_s'], params[f'{prefix}_gain']
-
-
-def _forms_text(spec: EffectSpec) -> str:
-    return '; '.join(f'{f.name} {{{", ".join(f.params)}}}' for f in spec.forms)
-
-
-REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
-    EffectSpec('ambient_drift', ('rate_c_per_h',), ((-5.0, 5.0),), (0.6,), 'ambient',
-               'the air around the screw drifts from what the ambient sensors read',
-               (Form('smooth', ('rate_c_per_h', 'amp_c', 'tau_s'),
-                     ((-5.0, 5.0), (-10.0, 10.0), (300.0, 10800.0)), (0.0, 1.0, 3600.0)),
-                Form('running', ('amp_c', 'tau_s'), ((-10.0, 10.0), (300.0, 30000.0)),
-                     (1.0, 3600.0))),
-               'ramp'),
-    EffectSpec('sensor_lag', ('tau_s', 'gain'), ((10.0, 7200.0), (0.2, 1.2)), (900.0, 0.7),
-               'output', 'housing sensors lag and attenuate the shaft temperature',
-               (Form('housing', tuple(f'{h}_{p}' for h in HOUSINGS.values()
-                                      for p in ('tau_s', 'gain')),
-                     ((10.0, 7200.0), (0.2, 1.2)) * 3, (900.0, 0.7) * 3),)),
-    EffectSpec('motor_heat', ('power_w', 'tau_s'), ((-50.0, 50.0), (60.0, 30000.0)),
-               (4.0, 1800.0), 'heat', 'heat from the motor through the coupling',
-               (Form('idle', ('power_w', 'idle_power_w', 'tau_s'),
-                     ((-50.0, 50.0), (-50.0, 50.0), (60.0, 30000.0)), (4.0, 1.0, 1800.0)),
-                Form('driven', ('gain_w_per_k', 'tau_s'), ((-5.0, 5.0), (60.0, 30000.0)),
-                     (0.3, 600.0), ('motor',), ('motor',)),
-                Form('coupled', ('conductance_w_per_k', 'tau_s'),
-                     ((-5.0, 5.0), (60.0, 30000.0)), (0.5, 600.0), ('motor', 'front_bearing'),
-                     ('motor_gap',))),
-               'warm_up'),
-    EffectSpec('friction_temperature', ('coeff_per_k',), ((-0.05, 0.2),), (0.03,), 'scale',
-               'friction heat falls as the lubricant warms'),
-    EffectSpec('structure_growth', ('coeff_um_per_m', 'tau_s'),
-               ((-100.0, 100.0), (60.0, 30000.0)), (15.0, 3600.0), 'output',
-               'bed and slide growth, a deviation linear in position',
-               (Form('driven', tuple(f'{c}_{u}' for c in STRUCTURE_SENSORS
-                                     for u in STRUCTURE_TERMS) + ('tau_s',),
-                     ((-50.0, 50.0), (-20.0, 20.0), (-50.0, 50.0)) * 2 + ((1.0, 30000.0),),
-                     (0.0, 0.0, 0.0, 5.0, 1.0, 0.0, 600.0), STRUCTURE_SENSORS,
-                     STRUCTURE_SENSORS),),
-               'warm_up'),
-    EffectSpec('unexplained_source', ('start_m', 'step_m'), ((0.0, 20.0), (0.01, 2.0)),
-               (0.0, 0.1), 'heat',
-               'non-parametric extra heat along the screw, from the residual',
-               (Form('switched', ('start_m', 'step_m', 'on_s'),
-                     ((0.0, 20.0), (0.01, 2.0), (0.0, SOURCE_ON_MAX_S)), (0.0, 0.1, 0.0)),)),
-)}
-
-
-def form_name(name: str, params: Mapping[str, float]) -> str:
-    """Name of the form of effect ``name`` that ``params`` are."""
-    return REGISTRY[name].form_of(params).name
-
-
-def check_effects(effects: Mapping[str, Mapping[str, float]], where: str = 'effects'
-                  ) -> None:
-    """Raise :class:`ParameterError` for an unknown effect, form or parameter, or off bounds."""
-    for name, params in effects.items():
-        spec = REGISTRY.get(name)
-        if spec is None:
-            raise ParameterError(f'{where}.{name}: unknown effect (known: '
-                                 f'{", ".join(REGISTRY)})')
-        try:
-            form = spec.form_of(params)
-        except ParameterError as exc:
-            raise ParameterError(f'{where}.{name}.{exc}') from None
-        for key, (lo, hi) in zip(form.params, form.bounds):
-            if not lo <= params[key] <= hi:  # NaN too
-                raise ParameterError(f'{where}.{name}.{key} = {params[key]:g} is outside the '
-                                     f'plausible {lo:g}..{hi:g} (the range the loop fits)')
 
 
 # ----------------------------------------------------------------- building blocks
@@ -340,6 +199,20 @@ def lowpass(t_s: FloatArray, u: FloatArray, tau_s: float, hold: str = 'zero'
     return y
 
 
+def lowpass_chain(t_s: FloatArray, u: FloatArray, taus_s: Sequence[float], hold: str = 'zero'
+                  ) -> FloatArray:
+    """
+    Cascade of first-order lags (:func:`lowpass`), one per time constant.
+
+    The first stage holds ``u`` as ``hold`` says; the later ones take the
+    previous stage's output, a continuous course, as linear between samples.
+    """
+    y = u
+    for i, tau in enumerate(taus_s):
+        y = lowpass(t_s, y, tau, hold if i == 0 else 'linear')
+    return y
+
+
 def lag_step(y0: float, u0: float, u1: float, dt_s: float, tau_s: float) -> float:
     """One exact step of ``tau dy/dt = u - y`` over ``dt_s``, ``u`` linear from u0 to u1."""
     r = dt_s / tau_s
@@ -391,25 +264,29 @@ class Measured:
     """
     Measured inputs of the model on a uniform grid of the model clock.
 
-    ``ambient_c`` is T0(t), the mean of the ambient sensors (None: the
-    machine's ``ambient_c``). ``drivers`` are the rises that drive effects
-    [K]: ``motor`` = T_motor - T0, ``motor_gap`` = T_motor - T_front_bearing,
-    ``slide`` and ``beam`` their rise since the start. Between grid points the
-    inputs are linear; before and after the samples they are held.
+    ``ambient_c`` is T0(t), the mean of the ambient sensors; without them
+    the constant ``still_air_c`` given (the machine's ``ambient_c``), and
+    ``ambient_measured`` is False. ``drivers`` are the rises that drive
+    effects [K]: ``motor`` = T_motor - T0, ``motor_gap`` = T_motor -
+    T_front_bearing, ``slide`` and ``beam`` their rise since the start.
+    Between grid points the inputs are linear; before and after the samples
+    they are held.
     """
 
     t_s: FloatArray
     ambient_c: FloatArray | None
     drivers: Mapping[str, FloatArray]
+    ambient_measured: bool = True
 
     @classmethod
     def from_series(cls, t_end_s: float, series: Mapping[str, tuple[FloatArray, FloatArray]],
-                    initial_c: float, window_s: float = MEASURED_WINDOW_S) -> 'Measured':
+                    still_air_c: float, window_s: float = MEASURED_WINDOW_S) -> 'Measured':
         """
         Build from raw sensor series (t [s], degC) of the contract's names.
 
         Each series is filtered by :func:`smooth` over ``window_s`` and
-        interpolated on the grid; the ambient is the mean of ``ambient_*``.
+        interpolated on the grid; the ambient is the mean of ``ambient_*``,
+        else ``still_air_c`` [degC].
         """
         n = max(2, int(math.ceil(t_end_s / MEASURED_STEP_S)) + 1)
         grid = np.linspace(0.0, max(t_end_s, MEASURED_STEP_S), n)
@@ -422,11 +299,13 @@ class Measured:
         usable = {k: v for k, v in series.items() if np.asarray(v[0]).size >= 2}
         amb_names = sorted(k for k in usable if k.startswith('ambient'))
         ambient = on_grid(amb_names)
-        base = ambient if ambient is not None else np.full(grid.size, initial_c)
+        measured = ambient is not None
+        if ambient is None:
+            ambient = np.full(grid.size, float(still_air_c))
         readings = {k: on_grid([k]) for k in ('motor', 'front_bearing') + STRUCTURE_SENSORS
                     if k in usable}
-        drivers = driver_rises(readings, base, {k: v[0] for k, v in readings.items()})
-        return cls(grid, ambient, drivers)
+        drivers = driver_rises(readings, ambient, {k: v[0] for k, v in readings.items()})
+        return cls(grid, ambient, drivers, measured)
 
     def ambient_mean(self, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
         """Mean of T0 over [ta, tb] (the grid's linear interpolant) [degC]."""
@@ -554,7 +433,7 @@ class LiveEffects:
         self.reference: dict[str, float] = {}
         self._act: dict[str, Activity] = {}
         self._span: tuple[float, float, dict[str, tuple[float, float]]] = (0.0, 0.0, {})
-        self._lag: dict[str, tuple[float, float]] = {}  # sensor -> (t_s, lagged rise)
+        self._lag: dict[str, tuple[float, ...]] = {}  # sensor -> (t_s, each stage's rise)
         heat_terms: list[Callable[[float, float], FloatArray]] = []
         if 'motor_heat' in eff:
             p = eff['motor_heat']
@@ -615,7 +494,7 @@ class LiveEffects:
         if state:
             self.activity.update({k: float(v) for k, v in state.get('activity', {}).items()
                                   if k in self.activity})
-            self._lag = {k: (float(t), float(v)) for k, (t, v) in state.get('lag', {}).items()}
+            self._lag = {k: tuple(float(x) for x in v) for k, v in state.get('lag', {}).items()}
             self.lag_state = {k: (float(t), float(u), float(y))
                               for k, (t, u, y) in state.get('driven', {}).items()}
             start = state.get('start_s')
@@ -739,16 +618,21 @@ class LiveEffects:
         if p is None:
             return shaft_c
         ambient_c = ambient_c + float(self.drift_c(t_s, t_s))
-        tau, gain = lag_of(p, name)
+        taus, gain = lag_of(p, name)
         rise = shaft_c - ambient_c
         last = self._lag.get(name)
-        if last is None or t_s <= last[0]:
-            lagged = rise if last is None else last[1]
+        if last is None or len(last) != 1 + len(taus):  # cold (or another form): settled
+            stages = [rise] * len(taus)
+        elif t_s <= last[0]:
+            stages = list(last[1:])
         else:
-            lagged = float(lowpass(np.array([last[0], t_s]), np.array([last[1], rise]),
-                                   tau)[-1])
-        self._lag[name] = (t_s, lagged)
-        return ambient_c + gain * lagged
+            dt = t_s - last[0]
+            stages = [float(lowpass(np.array([last[0], t_s]), np.array([last[1], rise]),
+                                    taus[0])[-1])]
+            for k in range(1, len(taus)):  # later stages: input linear over the step
+                stages.append(lag_step(last[k + 1], last[k], stages[k - 1], dt, taus[k]))
+        self._lag[name] = (t_s, *stages)
+        return ambient_c + gain * stages[-1]
 
     def _structure(self) -> dict[str, float]:
         """Per channel: lagged rise [K] of the driven ``structure_growth`` (else the activity)."""
@@ -850,6 +734,27 @@ def drift_mean(params: Mapping[str, float] | None, ta_s: npt.ArrayLike,
     return out
 
 
+def _ambient_mean(machine: MachineModel, measured: Measured | None,
+                  trajectory: Trajectory | None
+                  ) -> Callable[[FloatArray, FloatArray], FloatArray] | float:
+    """Mean ambient over [ta, tb], vectorised (a float where it is constant)."""
+    p = machine.effects.get('ambient_drift')
+    drift: Callable[[FloatArray, FloatArray], FloatArray]
+    if p is not None and 'rate_c_per_h' not in p:
+        if trajectory is None:
+            raise ParameterError('effects.ambient_drift: the running form needs the motion')
+        act = Activity(trajectory, p['tau_s'])
+        drift = lambda ta, tb: p['amp_c'] * act.mean(ta, tb)  # noqa: E731
+    else:
+        drift = lambda ta, tb: drift_mean(p, ta, tb)  # noqa: E731
+    if measured is not None and measured.ambient_c is not None:
+        return lambda ta, tb: measured.ambient_mean(ta, tb) + drift(ta, tb)
+    t0 = machine.ambient_c
+    if p is None:
+        return t0
+    return lambda ta, tb: t0 + drift(ta, tb)
+
+
 def ambient_fn(machine: MachineModel, measured: Measured | None = None,
                trajectory: Trajectory | None = None
                ) -> Callable[[float, float], float] | float:
@@ -858,23 +763,10 @@ def ambient_fn(machine: MachineModel, measured: Measured | None = None,
 
     ``ambient_drift``'s ``running`` form follows the motion of ``trajectory``.
     """
-    p = machine.effects.get('ambient_drift')
-    if p is not None and 'rate_c_per_h' not in p:
-        if trajectory is None:
-            raise ParameterError('effects.ambient_drift: the running form needs the motion')
-        act = Activity(trajectory, p['tau_s'])
-
-        def drift(ta: float, tb: float) -> float:
-            return p['amp_c'] * float(act.mean(ta, tb))
-    else:
-        def drift(ta: float, tb: float) -> float:
-            return float(drift_mean(p, ta, tb))
-    if measured is not None and measured.ambient_c is not None:
-        return lambda ta, tb: float(measured.ambient_mean(ta, tb)) + drift(ta, tb)
-    t0 = machine.ambient_c
-    if p is None:
-        return t0
-    return lambda ta, tb: t0 + drift(ta, tb)
+    fn = _ambient_mean(machine, measured, trajectory)
+    if not callable(fn):
+        return fn
+    return lambda ta, tb: float(fn(np.asarray(ta, dtype=float), np.asarray(tb, dtype=float)))
 
 
 def ambient_at(machine: MachineModel, t_s: npt.ArrayLike,
@@ -882,10 +774,10 @@ def ambient_at(machine: MachineModel, t_s: npt.ArrayLike,
                trajectory: Trajectory | None = None) -> FloatArray:
     """Ambient temperature at times t [degC]."""
     t = np.asarray(t_s, dtype=float)
-    fn = ambient_fn(machine, measured, trajectory)
+    fn = _ambient_mean(machine, measured, trajectory)
     if not callable(fn):
         return np.full(t.shape, fn)
-    return np.array([fn(float(v), float(v)) for v in t.ravel()]).reshape(t.shape)
+    return np.asarray(fn(t, t), dtype=float).reshape(t.shape)
 
 
 def apply_outputs(machine: MachineModel, trajectory: Trajectory,
@@ -903,9 +795,9 @@ def apply_outputs(machine: MachineModel, trajectory: Trajectory,
     out = {}
     for name, (t, temp) in sensors.items():
         if 'sensor_lag' in eff:
-            tau, gain = lag_of(eff['sensor_lag'], name)
+            taus, gain = lag_of(eff['sensor_lag'], name)
             amb = ambient_at(machine, t, measured, trajectory)
-            temp = amb + gain * lowpass(t, temp - amb, tau)
+            temp = amb + gain * lowpass_chain(t, temp - amb, taus)
         out[name] = temp
     dev = np.array(deviation_um, dtype=float)
     if 'structure_growth' in eff:

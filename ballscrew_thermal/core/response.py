@@ -49,6 +49,8 @@ from scipy import sparse
 from scipy.linalg import lapack
 
 from ballscrew_thermal.core import heat
+from ballscrew_thermal.core.contract import (
+    DRIVER_SENSORS, JOINT_TOPIC, MODEL_SENSORS, TEMPERATURE_PREFIX)
 from ballscrew_thermal.core.convection import forced_speed_scale
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
 from ballscrew_thermal.core.effects import (
@@ -74,9 +76,7 @@ ON_NODES = np.arange(0.0, SOURCE_ON_MAX_S + 1e-9, 300.0)
 NUT_STRIDE = 5
 #: Time constants the responses with one are marched at [s] (log grid, ratio 1.35).
 TAU_NODES = np.exp(np.arange(math.log(36.0), math.log(50000.0), math.log(1.35)))
-CHANNELS = ('front_bearing', 'rear_bearing', 'nut', 'deviation')
-#: Sensors of the data contract that drive effects (not predicted by the model).
-DRIVER_SENSORS = ('motor', 'slide', 'beam')
+CHANNELS = MODEL_SENSORS + ('deviation',)
 #: Typical noise of the contract's sensors, used where the data do not tell.
 DEFAULT_SIGMA = {'temperature': 0.042, 'deviation': 0.5}
 #: Positions this far outside the travel pass (the default of the node's travel_margin_m) [m].
@@ -128,7 +128,8 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     The initial temperature is the measured ambient at the start (the filter's
     local regression at t = 0; without ambient sensors the mean of the model
     sensors over the first minute, else the machine's ``ambient_c``). The
-    measured ambient T0(t) (mean of the ambient sensors) is the model's
+    measured ambient T0(t) (mean of the ambient sensors; without them the
+    machine's ``ambient_c``, constant) is the model's
     boundary temperature and the motor, slide and
     beam sensors drive the effects that have them (:class:`Measured`); what
     is missing is said in ``notes``. Temperature noise is estimated from
@@ -174,15 +175,16 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     inputs = {k: (temps[k].stamp_s - t0, temps[k].temperature_c) for k in temps
               if (k.startswith('ambient') or k in DRIVER_SENSORS + ('front_bearing',))
               and temps[k].stamp_s.size >= 2}
-    measured = Measured.from_series(t_end, inputs, initial)  # initial: T0 without ambients
-    if measured.ambient_c is not None:
+    measured = Measured.from_series(t_end, inputs, machine.ambient_c)
+    if measured.ambient_measured:
         # the cold start is the ambient at t = 0: the local regression of the filter gives
         # it without the lag of a mean over the first minutes (0.18 K on a falling ambient)
         initial = float(measured.ambient_c[0])
     notes = []
-    if measured.ambient_c is None:
-        notes.append(f'no ambient sensors: the ambient is constant at the initial '
-                     f'{initial:.2f} degC')
+    if not measured.ambient_measured:
+        notes.append(f'no ambient sensors: the ambient is ambient_c of the machine file, '
+                     f'{machine.ambient_c:.2f} degC, constant; the screw starts at '
+                     f'{initial:.2f} degC (its sensors)')
     if not sweeps:
         notes.append('no deviation.csv: the deviation was not measured; temperatures only')
     return Observations(
@@ -203,7 +205,6 @@ def check_positions(dataset: object, machine: MachineModel,
     into a fit (the nut runs off the screw) or a replay (the twin rejects
     every sample).
     """
-    from ballscrew_thermal.io.dataset import JOINT_TOPIC
     x = dataset.position_m[np.isfinite(dataset.position_m)]
     travel = machine.screw.travel_m
     bad = (x < -margin_m) | (x > travel + margin_m)
@@ -219,7 +220,6 @@ def check_temperatures(dataset: object, sensors: Sequence[str],
                        limits_c: tuple[float, float] = (GuardLimits.min_temperature_c,
                                                         GuardLimits.max_temperature_c)) -> None:
     """Refuse temperatures of ``sensors`` outside the node's plausible range (-50..200 degC)."""
-    from ballscrew_thermal.io.dataset import TEMPERATURE_PREFIX
     lo, hi = limits_c
     for sensor in sensors:
         v = dataset.temperatures[sensor].temperature_c

@@ -32,6 +32,7 @@ from ballscrew_thermal.core import calibration as cal
 from ballscrew_thermal.core import diagnosis, effects, plant
 from ballscrew_thermal.core.params import load_conditions
 from ballscrew_thermal.core.response import BOUNDARY_KEYS, observations_from_dataset, Responses
+from ballscrew_thermal.io.dataset import dataset_in_memory
 
 
 def _sets(machine, truth, names, seed, plant_tools, effects_=None):  # noqa: ANN001, ANN202
@@ -42,7 +43,7 @@ def _sets(machine, truth, names, seed, plant_tools, effects_=None):  # noqa: ANN
         data = plant.run_plant(truth, short(conds[n]), effects_ or {}, seed=seed + i,
                                settings=settings)
         out.append(Responses(machine, observations_from_dataset(
-            plant.as_dataset(data, f'cond{n}'), machine)))
+            dataset_in_memory(data, f'cond{n}'), machine)))
     return out
 
 
@@ -110,12 +111,13 @@ def test_forms_follow_the_channels_of_the_data(machine, make_responses):  # noqa
         return types.SimpleNamespace(obs=dataclasses.replace(r.obs, measured=meas))
 
     options, notes = diagnosis.choose_forms([with_inputs(full)])
-    assert options['motor_heat'] == ('driven',) and options['structure_growth'] == ('driven',)
+    assert options['motor_heat'] == ('driven', 'warm_up', 'idle')
+    assert options['structure_growth'] == ('driven', 'warm_up')
     assert notes == ['motor_heat: no motor and front_bearing sensor in cond5: the coupled '
                      'form is not tried']
     full['front_bearing'] = (t, 20.0 + 0 * t)
     options, notes = diagnosis.choose_forms([with_inputs(full)])
-    assert options['motor_heat'] == ('driven', 'coupled') and notes == []
+    assert options['motor_heat'] == ('driven', 'coupled', 'warm_up', 'idle') and notes == []
     options, notes = diagnosis.choose_forms([with_inputs(full), with_inputs(['ambient_1'])])
     assert options['motor_heat'] == ('warm_up', 'idle')
     assert options['structure_growth'] == ('warm_up',)
@@ -126,6 +128,45 @@ def test_forms_follow_the_channels_of_the_data(machine, make_responses):  # noqa
     data = plant.run_plant(machine, load_conditions()['5'], {}, seed=3)
     data['temperatures'] = {k: v for k, v in data['temperatures'].items()
                             if not k.startswith('ambient')}
-    obs = observations_from_dataset(plant.as_dataset(data), machine)
-    assert obs.measured.ambient_c is None
-    assert any('no ambient sensors' in n for n in obs.notes)
+    obs = observations_from_dataset(dataset_in_memory(data), machine)
+    # without ambient sensors the air is the machine's ambient_c, the start the sensors'
+    assert not obs.measured.ambient_measured
+    np.testing.assert_array_equal(obs.measured.ambient_c, machine.ambient_c)
+    early = np.mean(np.concatenate([v[t < 60.0] for t, v in obs.sensors.values()]))
+    assert obs.initial_c == pytest.approx(early, abs=1e-9)
+    assert any('no ambient sensors' in n and 'ambient_c' in n for n in obs.notes)
+
+
+def _objective(train, fit_, forms):  # noqa: ANN001, ANN202
+    """Weighted Eq 36 at a fit's nonlinear parameters, the linear ones refitted."""
+    fitter = cal.Fitter(train, tuple(forms), forms=forms)
+    nl = {k: dict(v) for k, v in fit_.effects.items()}
+    normals = fitter.normals(fit_.boundary['h_forced_w_per_m2_k'], nl)
+    theta = fitter.linear(normals)
+    return sum(n.value(theta) for n in normals)
+
+
+def test_a_richer_form_starts_where_the_simpler_fit_ended(machine, make_responses):  # noqa: ANN001
+    lag = {'sensor_lag': {'tau_s': 600.0, 'gain': 0.7}}
+    train = make_responses(lag, ('1', '2'), seed=81)
+    basic = cal.Fitter(train, ('sensor_lag',)).run()
+    assert basic.effects['sensor_lag']['tau_s'] == pytest.approx(600.0, rel=0.1)
+    # basic -> housing: every housing at the basic lag is the same model
+    housing = diagnosis.refined_start(basic, 'sensor_lag', 'housing')
+    assert housing.forms['sensor_lag'] == 'housing'
+    assert _objective(train, housing, {'sensor_lag': 'housing'}) == pytest.approx(
+        basic.objective, rel=1e-9)
+    # housing -> second_order: the lag split in two, each housing's sum of lags kept
+    second = diagnosis.refined_start(housing, 'sensor_lag', 'second_order')
+    p = second.effects['sensor_lag']
+    assert second.forms['sensor_lag'] == 'second_order'
+    assert p['front_tau_s'] + p['front_tau2_s'] == pytest.approx(600.0, rel=0.1)
+    # a second stage of 10 s is the first-order model, to its share of the lag
+    short_ = dataclasses.replace(second, effects={'sensor_lag': {
+        **p, **{f'{h}_{k}': housing.effects['sensor_lag'][f'{h}_{k}']
+                for h in ('front', 'rear', 'nut') for k in ('tau_s', 'gain')},
+        **{f'{h}_tau2_s': 10.0 for h in ('front', 'rear', 'nut')}}})
+    first = _objective(train, housing, {'sensor_lag': 'housing'})
+    # (objective ~2 for two data sets at the noise: a 10-s stage adds less than 10 %)
+    assert _objective(train, short_, {'sensor_lag': 'second_order'}) == pytest.approx(
+        first, rel=0.1)

@@ -26,16 +26,19 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-mcap-pip</exec_depend>
 
   <!-- the [test] extra of setup.py -->
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pytest-xdist</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>mcap-ros2-support</test_depend>
   <test_depend>python3-mypy</test_depend>
   <test_depend>python3-types-pyyaml</test_depend>
   <test_depend>python3-catkin-pkg</test_depend>
+  <test_depend>python3-grimp-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

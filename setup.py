@@ -48,9 +48,8 @@ ROS_WHEELS = [
 setup(
     name=package_name,
     version='0.1.0',
-    packages=find_packages(exclude=['test', 'test.*']),
-    # node-bench's compiled floor, built when measured (not a compiled part of the package)
-    package_data={package_name: ['nodes/floor_responder.c']},
+    # benchmarks/ is the repository's harness, run from a clone: not installed
+    packages=find_packages(include=[package_name, package_name + '.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -64,13 +63,14 @@ setup(
         'matplotlib>=3.7',  # the main job draws plots (docs/development.md)
         'tqdm>=4.60',
         'rosbags>=0.11,<0.12',
+        'mcap>=1.1',  # recover reads cut MCAP files (it brings lz4 and zstandard)
     ],
     extras_require={
         'ros': ROS_WHEELS,
         'test': [
             'pytest>=7',
+            'pytest-xdist>=3',
             'hypothesis>=6',
-            'mcap>=1.1',
             'mcap-ros2-support>=0.5',
             'flake8>=7',
             'flake8-builtins',
@@ -85,9 +85,10 @@ setup(
             'types-PyYAML',
             'types-tqdm',
             'catkin_pkg>=1.0',
+            'grimp>=3.4',
         ],
     },
-    zip_safe=False,  # reads config files and floor_responder.c beside the modules
+    zip_safe=False,  # reads its config files beside the modules
     maintainer='ballscrew_thermal maintainers',
     maintainer_email='maintainers@ballscrew-thermal.invalid',
     description='Live thermal twin of a machine-tool ball-screw axis (ROS 2 Jazzy).',

@@ -38,7 +38,8 @@ from ballscrew_thermal.core.errors import BagError
 from ballscrew_thermal.io.bag import (
     BagReader, BagWriter, DEFAULT_PLAY_QOS, jazzy_typestore, parse_offered_qos, playback_qos,
     read_bag, recover_bag, STORAGE_SUFFIX)
-from ballscrew_thermal.nodes.faults import KILL_WINDOW_S
+from benchmarks.faults import KILL_WINDOW_S
+from benchmarks.recover import cut_and_recover
 
 TS = jazzy_typestore()
 TEMPERATURE = 'sensor_msgs/msg/Temperature'
@@ -285,6 +286,15 @@ def test_recover_partial_split_in_writing_dir(tmp_path: Path, storage: str) -> N
     assert 'salvaged' in (bag / 'set_aside' / 'REPORT.txt').read_text()
 
 
+def test_a_cut_mcap_file_keeps_its_complete_chunks(tmp_path: Path) -> None:
+    """A file cut as a killed writer leaves it: recover keeps the chunks before the cut."""
+    figures = cut_and_recover(tmp_path, 30000, 0.75)
+    assert 0 < figures['salvaged'] < 30000
+    # read with mcap's StreamReader, chunk by chunk: the messages before the cut, in order
+    assert [m.stamp_ns for m in read_bag(tmp_path / 'bag')] == [
+        10**18 + k * 10**7 for k in range(figures['salvaged'])]
+
+
 DAMAGE = {  # seed of the 5000 random bytes: how rosbags fails on them
     3: 'reading failed after 0 message.*OverflowError',  # a record length garbled
     0: 'it lists more messages than can be read .*: \\d+ of 2000',  # silently skipped
@@ -324,7 +334,7 @@ def test_unreadable_metadata_and_storage_named(
     def denied(*args: object, **kwargs: object) -> None:
         raise PermissionError(13, 'Permission denied')
 
-    monkeypatch.setattr('ballscrew_thermal.io.bag.Reader', denied)
+    monkeypatch.setattr('ballscrew_thermal.io.bag.reader.Reader', denied)
     with pytest.raises(BagError, match='bag_0.mcap: cannot read: Permission denied'):
         list(read_bag(bag))
     monkeypatch.setattr(Path, 'read_text', denied)  # root may read anything: no chmod
@@ -373,6 +383,7 @@ def _start_writer(
     return proc, stamps, collector
 
 
+@pytest.mark.timing  # what a SIGKILL loses within a window
 @pytest.mark.parametrize(('storage', 'merge_every'),
                          [('mcap', 60), ('sqlite3', 60), ('mcap', 2)])
 def test_sigkill_loses_at_most_last_second(

@@ -27,8 +27,9 @@ from ballscrew_thermal.core.params import default_config, load_conditions, load_
 from ballscrew_thermal.core.solver import ScrewModel, sensor_temperatures, simulate
 from ballscrew_thermal.io.bag import jazzy_typestore
 from ballscrew_thermal.nodes import messages
-from ballscrew_thermal.nodes.twin import (
-    DYNAMIC_PARAMS, JOINT_INPUT, STALE, STEP_SAMPLES, Twin, TwinParams, WARN)
+from ballscrew_thermal.twin.health import JOINT_INPUT, STALE, WARN
+from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, TwinParams
+from ballscrew_thermal.twin.twin import STEP_SAMPLES, Twin
 
 T0 = 1.7e9
 KIT = messages.rosbags_kit(jazzy_typestore())
@@ -153,7 +154,7 @@ def test_ages_are_told_in_the_clock_of_the_node():
 
 def test_shipped_params_expect_what_the_simulator_publishes():
     """The demo's twin hears every sensor it expects (no input stays 'no message yet')."""
-    from ballscrew_thermal.commands.ros import read_params_file
+    from ballscrew_thermal.nodes.process import read_params_file
     from ballscrew_thermal.core.params import default_config
 
     twin = read_params_file(default_config('thermal_model.yaml'), 'thermal_model')

@@ -162,6 +162,21 @@ def refined_start(fit: cal.Fit, name: str, form: str) -> cal.Fit:
     return dataclasses.replace(fit, effects={**fit.effects, name: p})
 
 
+def nested_start(fit: cal.Fit, name: str, form: str) -> cal.Fit:
+    """``fit`` with effect ``name`` brought back to the simpler ``form`` it nests (REFINE)."""
+    p = dict(fit.effects[name])
+    if name == 'sensor_lag' and form == 'basic':  # the mean housing
+        taus = [p[f'{h}_tau_s'] + p.get(f'{h}_tau2_s', 0.0) for h in HOUSINGS.values()]
+        p = {'tau_s': float(np.exp(np.mean(np.log(taus)))),
+             'gain': float(np.mean([p[f'{h}_gain'] for h in HOUSINGS.values()]))}
+    elif name == 'sensor_lag' and form == 'housing':  # one lag of the two stages' sum
+        p = {f'{h}_{k}': p[f'{h}_tau_s'] + p[f'{h}_tau2_s'] if k == 'tau_s' else p[f'{h}_gain']
+             for h in HOUSINGS.values() for k in ('tau_s', 'gain')}
+    else:
+        p = {k: v for k, v in p.items() if k in REGISTRY[name].form(form).params}
+    return dataclasses.replace(fit, effects={**fit.effects, name: p})
+
+
 def evaluate(train: Sequence[Responses], effects: Sequence[str],
              start: cal.Fit | None, setup: Setup | None = None,
              forms: Mapping[str, str] | None = None, quick: bool = False) -> Candidate:
@@ -327,7 +342,13 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
         return cur
 
     def refine(cur: Candidate) -> Candidate:
-        """Try the richer form of each chosen effect from its fit (REFINE), keep a gain."""
+        """
+        Try the richer form of each chosen effect from its fit (REFINE), keep a gain.
+
+        A gain must be the form's, not the search's: the simpler form is
+        fitted again from the richer fit brought back to it, and the richer
+        one kept only if it still beats that by ``MIN_GAIN``.
+        """
         for name in cur.effects:
             form = REFINE.get((name, cur.forms[name]))
             while form is not None and form in setup.options.get(name, ()):
@@ -335,6 +356,14 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
                                 {**cur.forms, name: form})
                 record([cand])
                 if cand.score >= cur.score * (1.0 - MIN_GAIN):
+                    break
+                again = evaluate(train, cur.effects, nested_start(cand.fit, name, cur.forms[name]),
+                                 setup, cur.forms)
+                record([again])
+                cur = min(cur, again, key=lambda c: c.score)
+                if cand.score >= cur.score * (1.0 - MIN_GAIN):
+                    log.append(f'{name}: the {form} form gains nothing on the '
+                               f'{cur.forms[name]} form refitted from it')
                     break
                 log.append(f'{name}: the {form} form refines the {cur.forms[name]} form')
                 cur = cand

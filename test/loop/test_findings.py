@@ -161,6 +161,11 @@ def test_a_richer_form_starts_where_the_simpler_fit_ended(machine, make_response
     p = second.effects['sensor_lag']
     assert second.forms['sensor_lag'] == 'second_order'
     assert p['front_tau_s'] + p['front_tau2_s'] == pytest.approx(600.0, rel=0.1)
+    # and back: the simpler form refitted from a richer fit starts at the same lags
+    back = diagnosis.nested_start(second, 'sensor_lag', 'housing').effects['sensor_lag']
+    assert back == pytest.approx(housing.effects['sensor_lag'], rel=1e-12)
+    basic_again = diagnosis.nested_start(housing, 'sensor_lag', 'basic').effects['sensor_lag']
+    assert basic_again == pytest.approx(basic.effects['sensor_lag'], rel=1e-12)
     # a second stage of 10 s is the first-order model, to its share of the lag
     short_ = dataclasses.replace(second, effects={'sensor_lag': {
         **p, **{f'{h}_{k}': housing.effects['sensor_lag'][f'{h}_{k}']

@@ -77,6 +77,8 @@ NUT_STRIDE = 5
 #: Time constants the responses with one are marched at [s] (log grid, ratio 1.35).
 TAU_NODES = np.exp(np.arange(math.log(36.0), math.log(50000.0), math.log(1.35)))
 CHANNELS = MODEL_SENSORS + ('deviation',)
+#: Without ambient sensors, a first-minute sensor mean this far from ambient_c is noted [K].
+START_TOLERANCE_K = 1.0
 #: Typical noise of the contract's sensors, used where the data do not tell.
 DEFAULT_SIGMA = {'temperature': 0.042, 'deviation': 0.5}
 #: Positions this far outside the travel pass (the default of the node's travel_margin_m) [m].
@@ -126,8 +128,9 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     Put a loaded data set (``io.dataset.Dataset``) on the model's clock.
 
     The initial temperature is the measured ambient at the start (the filter's
-    local regression at t = 0; without ambient sensors the mean of the model
-    sensors over the first minute, else the machine's ``ambient_c``). The
+    local regression at t = 0; without ambient sensors the machine's
+    ``ambient_c``, the contract's cold machine, noted if the sensors' first
+    minute is more than ``START_TOLERANCE_K`` from it). The
     measured ambient T0(t) (mean of the ambient sensors; without them the
     machine's ``ambient_c``, constant) is the model's
     boundary temperature and the motor, slide and
@@ -154,12 +157,8 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     traj = trajectory_from_joint(ds.joint_stamp_s - t0, ds.position_m, vel)
     sensors = {k: (temps[k].stamp_s - t0, temps[k].temperature_c)
                for k in SENSORS if k in temps and temps[k].stamp_s.size}
-    amb = [temps[k] for k in temps if k.startswith('ambient')]
-    early = [s.temperature_c[s.stamp_s - t0 < 300.0] for s in amb]
-    early = [e for e in early if e.size]
-    if not early:
-        early = [v[t < 60.0] for t, v in sensors.values() if np.any(t < 60.0)]
-    initial = float(np.mean(np.concatenate(early))) if early else machine.ambient_c
+    early = [v[t < 60.0] for t, v in sensors.values() if np.any(t < 60.0)]
+    start_c = float(np.mean(np.concatenate(early))) if early else machine.ambient_c
     sweeps = list(ds.sweeps)
     t_end = max([float(ds.joint_stamp_s[-1] - t0)] + [float(t[-1]) for t, _ in
                                                       sensors.values()]
@@ -176,15 +175,21 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
               if (k.startswith('ambient') or k in DRIVER_SENSORS + ('front_bearing',))
               and temps[k].stamp_s.size >= 2}
     measured = Measured.from_series(t_end, inputs, machine.ambient_c)
+    notes = []
     if measured.ambient_measured:
         # the cold start is the ambient at t = 0: the local regression of the filter gives
         # it without the lag of a mean over the first minutes (0.18 K on a falling ambient)
         initial = float(measured.ambient_c[0])
-    notes = []
-    if not measured.ambient_measured:
-        notes.append(f'no ambient sensors: the ambient is ambient_c of the machine file, '
-                     f'{machine.ambient_c:.2f} degC, constant; the screw starts at '
-                     f'{initial:.2f} degC (its sensors)')
+    else:
+        # the contract's cold machine, at the hall's temperature of the machine file; not
+        # the housing sensors' first minute, which the bearings warm within seconds (0.5 K)
+        initial = machine.ambient_c
+        notes.append(f'no ambient sensors: the air and the cold machine at the start are at '
+                     f'ambient_c of the machine file, {initial:.2f} degC')
+        if abs(start_c - initial) > START_TOLERANCE_K:
+            notes.append(f'the housing sensors read {start_c:.2f} degC in the first minute, '
+                         f'{start_c - initial:+.2f} K from ambient_c: if the machine was not '
+                         'cold or the hall not at ambient_c, set ambient_c in the machine file')
     if not sweeps:
         notes.append('no deviation.csv: the deviation was not measured; temperatures only')
     return Observations(

@@ -126,15 +126,22 @@ def test_forms_follow_the_channels_of_the_data(machine, make_responses):  # noqa
     assert any('structure_growth: no slide or beam sensor' in n for n in notes)
     # a data set without ambient sensors says it keeps the ambient constant
     data = plant.run_plant(machine, load_conditions()['5'], {}, seed=3)
+    hall = float(np.mean(data['temperatures']['ambient_1'][1]))  # this plant's hall
     data['temperatures'] = {k: v for k, v in data['temperatures'].items()
                             if not k.startswith('ambient')}
-    obs = observations_from_dataset(dataset_in_memory(data), machine)
-    # without ambient sensors the air is the machine's ambient_c, the start the sensors'
+    at_hall = dataclasses.replace(machine, ambient_c=round(hall, 1))
+    obs = observations_from_dataset(dataset_in_memory(data), at_hall)
+    # without ambient sensors the air and the cold start are the machine's ambient_c
     assert not obs.measured.ambient_measured
-    np.testing.assert_array_equal(obs.measured.ambient_c, machine.ambient_c)
-    early = np.mean(np.concatenate([v[t < 60.0] for t, v in obs.sensors.values()]))
-    assert obs.initial_c == pytest.approx(early, abs=1e-9)
+    np.testing.assert_array_equal(obs.measured.ambient_c, at_hall.ambient_c)
+    assert obs.initial_c == at_hall.ambient_c
     assert any('no ambient sensors' in n and 'ambient_c' in n for n in obs.notes)
+    assert not any('first minute' in n for n in obs.notes)
+    # a machine file whose ambient_c is not the hall's: said, with the sensors' reading
+    off = dataclasses.replace(machine, ambient_c=round(hall, 1) + 3.0)
+    obs = observations_from_dataset(dataset_in_memory(data), off)
+    assert obs.initial_c == off.ambient_c
+    assert any('first minute' in n and '-2.' in n for n in obs.notes), obs.notes
 
 
 def _objective(train, fit_, forms):  # noqa: ANN001, ANN202

@@ -189,7 +189,8 @@ def test_recorder_survives_sigkill(ros, tmp_path):
             for i in src.get_subscriptions_info_by_topic('/axis/joint_states')))
         spin(executor, 0.5)
         sent = []
-        end = time.monotonic() + 3.0
+        # longer than the window, so that messages older than it exist whatever the load
+        end = time.monotonic() + KILL_WINDOW_S + 2.0
         k = 0
         while time.monotonic() < end:
             msg = JointState(name=['x'], position=[k * 1e-4], velocity=[0.0], effort=[0.0])

@@ -279,7 +279,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
     from ballscrew_thermal.io.bag import BagWriter
     from ballscrew_thermal.nodes.recorder import Recorder
-    from ballscrew_thermal.nodes.runtime import init_ros, spin_lean, StopSignals
+    from ballscrew_thermal.nodes.runtime import init_ros, spin_node, StopSignals
 
     if args.dataset and Path(args.output).exists():
         raise BagError(f'{args.output} exists already; a data set is never overwritten.')
@@ -304,7 +304,7 @@ def cmd_record(args: argparse.Namespace) -> int:
             print(f'recording to {bag} ({args.storage}, splits of {args.split:g} s, '
                   f'{args.queue_depth} messages queued per topic)', flush=True)
             try:
-                spin_lean(node, stopped=stop)
+                spin_node(node, stop)
             except ExternalShutdownException:
                 pass
             node.drain()  # what arrived before the stop is recorded too

@@ -29,11 +29,15 @@ wait set in Python and wraps every callback in a ``Task`` on each wake-up,
 and waits on every entity of the node each time; at 100 wake-ups per second
 that costs several per cent of a core of this machine before the node does
 anything. This loop waits only on what needs an answer at once and polls
-the rest (see :func:`spin_lean`).
+the rest (see :func:`spin_lean`). It uses rclpy internals, so it runs only
+on the rclpy releases it was tested on (:data:`LEAN_TESTED_RCLPY`);
+:func:`spin_node` falls back to ``SingleThreadedExecutor`` on any other,
+with one warning.
 """
 
 from __future__ import annotations
 
+import importlib.metadata
 import inspect
 import signal
 import sys
@@ -58,6 +62,9 @@ COLD_PERIOD_NS = 100_000_000
 EVENT_POLLS = 10
 #: Longest wait of a spin loop between two looks at the stop request [s].
 STOP_POLL_S = 0.1
+#: rclpy releases spin_lean was tested on. It uses their internals (``_rclpy.WaitSet``,
+#: ``Subscription._callback_type``, the entities' ``handle``), which a patch release may change.
+LEAN_TESTED_RCLPY = ('7.1.5', '7.1.6')
 
 
 class StopSignals:
@@ -123,6 +130,57 @@ def spin_until_stopped(executor: Any, stopped: Callable[[], bool], done: Any = N
         executor.spin_once(timeout_sec=STOP_POLL_S)
 
 
+def rclpy_version() -> str:
+    """Return the installed rclpy's version ('' when no distribution says it)."""
+    for dist in ('rclpy', 'ros-rclpy'):  # a ROS install's egg-info; the PyPI wheel
+        try:
+            return importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    return ''
+
+
+def lean_unsupported(version: str | None = None) -> str:
+    """Return why :func:`spin_lean` must not run on this rclpy ('' when it may)."""
+    version = rclpy_version() if version is None else version
+    if version not in LEAN_TESTED_RCLPY:
+        return (f'rclpy {version or "(version unknown)"} is not one of the releases the lean '
+                f'spin loop was tested on ({", ".join(LEAN_TESTED_RCLPY)})')
+    if not (hasattr(_rclpy, 'WaitSet') and hasattr(Subscription, 'CallbackType')):
+        return f'rclpy {version} lacks the internals the lean spin loop uses'
+    return ''
+
+
+def spin_node(node: Any, stopped: Callable[[], bool], executor: Any = None,
+              urgent_topics: Collection[str] | None = None) -> None:
+    """
+    Spin ``node`` with :func:`spin_lean`, or ``executor`` where this rclpy is not supported.
+
+    On an rclpy release the lean loop was not tested on, the node logs one
+    warning and is spun by ``executor`` (a new ``SingleThreadedExecutor``
+    if None) until ``stopped()``. Raises ``ExternalShutdownException``
+    when the context shuts down first, as :func:`spin_lean` does.
+    """
+    why = lean_unsupported()
+    if not why:
+        spin_lean(node, urgent_topics, stopped=stopped)
+        return
+    node.get_logger().warning(f'{why}: spinning with rclpy SingleThreadedExecutor instead '
+                              '(about twice the CPU)')
+    own = executor is None
+    if own:
+        executor = SingleThreadedExecutor(context=node.context)
+        executor.add_node(node)
+    try:
+        spin_until_stopped(executor, stopped)
+    finally:
+        if own:
+            executor.remove_node(node)
+            executor.shutdown()
+    if not stopped():
+        raise ExternalShutdownException()
+
+
 def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None) -> int:
     """
     Init rclpy, build the node, spin it, shut down; return the exit code.
@@ -133,7 +191,8 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
     (:class:`ThermalModelError`) prints ``ERROR: ...`` and returns 1. A node
     without ``done`` whose class sets ``LEAN_SPIN = True`` is spun by
     :func:`spin_lean` (with the node's ``URGENT_TOPICS``, if it has them)
-    instead of ``SingleThreadedExecutor``. SIGINT and SIGTERM stop the spin
+    instead of ``SingleThreadedExecutor`` (on an rclpy release it was tested
+    on, :func:`spin_node`). SIGINT and SIGTERM stop the spin
     between callbacks (:class:`StopSignals`): exit code 0, no error lines.
     """
     with StopSignals() as stop:
@@ -150,7 +209,7 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None) -> i
             executor.add_node(node)
             done = getattr(node, 'done', None)
             if done is None and getattr(node, 'LEAN_SPIN', False):
-                spin_lean(node, getattr(node, 'URGENT_TOPICS', None), stopped=stop)
+                spin_node(node, stop, executor, getattr(node, 'URGENT_TOPICS', None))
             else:
                 spin_until_stopped(executor, stop, done)
                 code = done.result() if done is not None and done.done() else 0

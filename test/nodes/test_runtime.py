@@ -33,6 +33,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
+from ballscrew_thermal.nodes import runtime
 from ballscrew_thermal.nodes.runtime import COLD_PERIOD_NS, spin_lean
 
 
@@ -156,3 +157,52 @@ def test_spin_lean_still_reports_an_incompatible_publisher(lean_and_peer):
         time.sleep(0.05)
     assert events, 'no incompatible-QoS event within 10 s'
     assert events[0].total_count >= 1
+
+
+def test_another_rclpy_release_falls_back_to_the_stock_executor(lean_and_peer, monkeypatch):
+    """An rclpy the lean loop was not tested on: one warning, and the executor serves the node."""
+    assert runtime.lean_unsupported() == ''  # the installed release is a tested one
+    assert 'not one of the releases' in runtime.lean_unsupported('7.1.99')
+    monkeypatch.setattr(runtime, 'rclpy_version', lambda: '7.1.99')
+
+    def refuse(*args, **kwargs):
+        raise AssertionError('spin_lean ran on an untested rclpy')
+
+    monkeypatch.setattr(runtime, 'spin_lean', refuse)
+    lean, peer, _ = lean_and_peer
+    warnings: list[str] = []
+
+    class Logger:
+        def warning(self, text: str) -> None:
+            warnings.append(text)
+
+    lean.get_logger = Logger
+    got: list[float] = []
+    lean.create_subscription(Float64, '/lean/fallback', lambda m: got.append(m.data), 10)
+    stop = threading.Event()
+    outcome: list[BaseException] = []
+
+    def run():
+        try:
+            runtime.spin_node(lean, stop.is_set)
+        except BaseException as err:  # the thread's end is part of the test
+            outcome.append(err)
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    try:
+        pub = peer.create_publisher(Float64, '/lean/fallback', 10)
+        end = time.monotonic() + 10.0
+        while not pub.get_subscription_count() and time.monotonic() < end:
+            time.sleep(0.01)
+        for k in range(5):
+            pub.publish(Float64(data=float(k)))
+        while len(got) < 5 and time.monotonic() < end + 10.0:
+            time.sleep(0.01)
+    finally:
+        stop.set()
+        thread.join(10.0)
+    assert not thread.is_alive() and outcome == []
+    assert got == [0.0, 1.0, 2.0, 3.0, 4.0]
+    assert len(warnings) == 1 and 'rclpy 7.1.99' in warnings[0]
+    assert 'SingleThreadedExecutor' in warnings[0]

@@ -25,7 +25,9 @@ checked once, and a bad value raises
 :class:`~ballscrew_thermal.core.errors.ParameterError` naming the node and
 the parameter. :func:`updated_params` checks values set while the node runs
 the same way. A value given for a parameter the node does not have (a
-typo in a params file) is logged as a warning, since ROS ignores it.
+typo in a params file) is logged as a warning, since ROS ignores it. A
+text parameter given a bare YAML word that ROS reads as a boolean
+(``-p joint_name:=y``) is an error that says how to quote it.
 """
 
 from __future__ import annotations
@@ -82,7 +84,8 @@ def _ros_default(value: Any) -> Any:
     return list(value) if isinstance(value, tuple) else value
 
 
-def declare_params(node: Node, cls: type[T], dynamic: Collection[str] = ()) -> T:
+def declare_params(node: Node, cls: type[T], dynamic: Collection[str] = (), *,
+                   warn_unknown: bool = True) -> T:
     """
     Declare one parameter per field of ``cls`` and build it.
 
@@ -94,6 +97,10 @@ def declare_params(node: Node, cls: type[T], dynamic: Collection[str] = ()) -> T
         A frozen parameter dataclass whose fields all have defaults.
     dynamic
         Fields that may be set while the node runs; the others are read-only.
+    warn_unknown
+        Warn about values given for parameters the node has not declared
+        (False when more parameter classes follow; then call
+        :func:`warn_unknown_overrides` after the last).
 
     Returns
     -------
@@ -122,12 +129,25 @@ def declare_params(node: Node, cls: type[T], dynamic: Collection[str] = ()) -> T
                     if hints[fld.name] is float
                     and isinstance(err, InvalidParameterTypeException) else '')
             raise ParameterError(f'{where}{fld.name}: {err}{hint}') from None
+        if hints[fld.name] is str and isinstance(value, bool):
+            raise ParameterError(
+                f'{where}{fld.name}: expected text, got the boolean {value}: ROS reads a bare '
+                f"y/n/yes/no/on/off/true/false as a boolean; quote the text, e.g. "
+                f'-p {fld.name}:="\'y\'" on the command line, {fld.name}: \'y\' in a params '
+                'file') from None
         values[fld.name] = _field_value(hints[fld.name], value)
+    if warn_unknown:
+        warn_unknown_overrides(node)
+    return from_mapping(cls, values, where)
+
+
+def warn_unknown_overrides(node: Node) -> None:
+    """Log a warning for every value given for a parameter ``node`` has not declared."""
+    where = f'node {node.get_fully_qualified_name()} parameters: '
     for name in unknown_overrides(node):
         node.get_logger().warning(
             f'{where}{name} is set (params file or -p) but is not a parameter of this '
             'node: ignored. A typo?')
-    return from_mapping(cls, values, where)
 
 
 def unknown_overrides(node: Node) -> list[str]:

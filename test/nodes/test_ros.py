@@ -39,7 +39,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from ballscrew_thermal.cli import main as cli_main
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
-from ballscrew_thermal.core.params import load_conditions, load_machine
+from ballscrew_thermal.core.params import default_config, load_conditions, load_machine
 from ballscrew_thermal.core.solver import simulate
 from ballscrew_thermal.io.bag import BagReader, read_bag
 from ballscrew_thermal.io.dataset import write_dataset
@@ -150,12 +150,30 @@ def test_bad_parameter_is_a_clear_error(ros):
         ThermalModel(parameter_overrides=[Parameter('solver', value='magic')])
     with pytest.raises(ParameterError, match=r'dx_m: .*INTEGER.*needs a decimal point'):
         ThermalModel(parameter_overrides=[Parameter('dx_m', value=1)])
+    # -p joint_name:=y arrives as the boolean true: the error says how to quote it
+    with pytest.raises(ParameterError, match=r'joint_name: expected text, got the boolean '
+                       r'True: .*-p joint_name:="\'y\'"'):
+        ThermalModel(parameter_overrides=[Parameter('joint_name', value=True)])
     # a typo is not an error in ROS (the value is ignored), but the node says so
     node = ThermalModel(parameter_overrides=[Parameter('min_step_sec', value=2.0),
                                              Parameter('min_step_s', value=2.0)])
     try:
         assert unknown_overrides(node) == ['min_step_sec']
         assert node.params.min_step_s == 2.0
+    finally:
+        node.destroy_node()
+
+
+def test_example_y_axis_machine_file_runs_a_second_twin(ros, tmp_path):
+    """The shipped example Y axis: its own screw, joint y, a quoted name."""
+    machine = default_config('example_y_axis.yaml')
+    node = ThermalModel('thermal_model_y', parameter_overrides=[
+        Parameter('machine_file', value=str(machine)), Parameter('joint_name', value='y'),
+        Parameter('checkpoint_file', value=str(tmp_path / 'y.npz'))])
+    try:
+        assert node.twin.machine.screw.length_m == 1.3
+        assert node.twin.model.s_m.size == 1300  # 1 mm cells
+        assert node.params.joint_name == 'y'
     finally:
         node.destroy_node()
 

@@ -39,3 +39,6 @@
     max_offset_m: 0.0003            # [dynamic] published offset magnitude is clamped to this (m)
     max_offset_rate_m_per_s: 0.00005  # [dynamic] and its change per stamp second (slew limit, m/s)
     lean_spin: true                 # false: rclpy's SingleThreadedExecutor (more CPU)
+    # the node's ROS side (NodeParams)
+    input_reliability: best_effort  # best_effort: any publisher feeds the node; reliable: reliable ones only
+    stamped_outputs: true           # offset_stamped, linear_compensation_stamped (JointState + validity)

@@ -67,10 +67,12 @@ def params_help(cls: type, dynamic: Collection[str] = ()) -> str:
     return '\n'.join(lines)
 
 
-def _usage(prog: str, summary: str, cls: type, dynamic: Collection[str], example: str) -> str:
+def _usage(prog: str, summary: str, classes: Sequence[type], dynamic: Collection[str],
+           example: str) -> str:
+    described = '\n'.join(params_help(cls, dynamic) for cls in classes)
     return (f'usage: {prog} [--ros-args --params-file FILE] [--ros-args -p NAME:=VALUE ...]\n\n'
             f'{summary}\n\nparameters (ROS parameters of the node; SI units, temperatures in '
-            f'degC; dynamic ones can be set while it runs):\n{params_help(cls, dynamic)}\n\n'
+            f'degC; dynamic ones can be set while it runs):\n{described}\n\n'
             f'example:\n  {example}\n')
 
 
@@ -88,12 +90,13 @@ def _run(prog: str, argv: Sequence[str] | None, usage: Any, module: str) -> int:
 
 def thermal_model(argv: Sequence[str] | None = None) -> int:
     """Console script ``thermal_model``."""
+    from ballscrew_thermal.nodes.ros_interface import NodeParams
     from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, TwinParams
 
     return _run('thermal_model', argv, lambda: _usage(
         'thermal_model', 'The live thermal twin of the ball-screw axis: JointState and sensor '
         'temperatures in, the positioning offset, profiles and /diagnostics out.',
-        TwinParams, DYNAMIC_PARAMS,
+        (TwinParams, NodeParams), DYNAMIC_PARAMS,
         'thermal_model --ros-args --params-file config/thermal_model.yaml -p dx_m:=0.002'),
         'ballscrew_thermal.nodes.thermal_model')
 
@@ -105,7 +108,7 @@ def duty_cycle_sim(argv: Sequence[str] | None = None) -> int:
     return _run('duty_cycle_sim', argv, lambda: _usage(
         'duty_cycle_sim', 'A working condition played as a running axis: JointState and the '
         'sensor temperatures of the simulated machine (and /clock with publish_clock).',
-        SimParams, (),
+        (SimParams,), (),
         "duty_cycle_sim --ros-args -p condition:=\"'2'\" -p time_scale:=120.0 "
         '-p publish_clock:=true'),
         'ballscrew_thermal.nodes.duty_cycle_sim')

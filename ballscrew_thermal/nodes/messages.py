@@ -27,9 +27,19 @@ Topics (under ``output_prefix``, default ``/axis/thermal/``):
 ``growth_profile``          std_msgs/Float64MultiArray   m per cell centre
 ``cell_positions``          std_msgs/Float64MultiArray   m, cell centres (latched)
 ``offset``                  std_msgs/Float64             m at the current position
+``offset_stamped``          sensor_msgs/JointState       the offset, stamped, validity
 ``linear_compensation``     std_msgs/Float64MultiArray   [m, m/m, m]
+``linear_compensation_      sensor_msgs/JointState       the line, stamped, validity
+stamped``
 ``predicted/<sensor>``      sensor_msgs/Temperature      degC
 =========================== ============================ ==========================
+
+The stamped outputs carry the stamp of the JointState they answer (the
+line: the model time, the stamp of the last sample the model advanced to),
+``name`` (``[joint]``; for the line ``[joint/offset_at_reference_m,
+joint/slope_m_per_m, joint/reference_position_m]``), the values in
+``position`` (empty when withheld) and the validity word in
+``header.frame_id`` (:data:`~ballscrew_thermal.nodes.ros_interface.VALIDITIES`).
 
 The one dimension of the profiles is labelled ``cell``; the label of the
 ``cell_positions`` dimension is ``s_m`` and its data are the screw
@@ -42,7 +52,8 @@ from __future__ import annotations
 import array
 import importlib
 import math
-from typing import Any, Callable, Iterable, NamedTuple, TYPE_CHECKING
+import struct
+from typing import Any, Callable, Iterable, Mapping, NamedTuple, TYPE_CHECKING
 
 import numpy as np
 
@@ -67,6 +78,12 @@ OUTPUT_TYPES = {
     'linear_compensation': FLOAT64_ARRAY,
 }
 COMPENSATION_LABELS = ('offset_at_reference_m', 'slope_m_per_m', 'reference_position_m')
+#: The stamped outputs (under the output prefix), published beside the Float64 ones.
+STAMPED_TYPES = {
+    'offset_stamped': JOINT_STATE,
+    'linear_compensation_stamped': JOINT_STATE,
+}
+_STAMP = struct.Struct('<iI')
 
 
 class MessageKit(NamedTuple):
@@ -110,11 +127,16 @@ def rosbags_kit(typestore: Any) -> MessageKit:
     return MessageKit(new, floats, int)
 
 
+def stamp_parts(t_s: float) -> tuple[int, int]:
+    """Return (sec, nanosec) of seconds since the epoch."""
+    sec = math.floor(t_s)
+    return int(sec), min(int(round((t_s - sec) * 1e9)), 999_999_999)
+
+
 def stamp(kit: MessageKit, t_s: float) -> Any:
     """builtin_interfaces/Time of seconds since the epoch."""
-    sec = math.floor(t_s)
-    nanosec = min(int(round((t_s - sec) * 1e9)), 999_999_999)
-    return kit.new('builtin_interfaces/msg/Time', sec=int(sec), nanosec=nanosec)
+    sec, nanosec = stamp_parts(t_s)
+    return kit.new('builtin_interfaces/msg/Time', sec=sec, nanosec=nanosec)
 
 
 def header(kit: MessageKit, t_s: float, frame_id: str = '') -> Any:
@@ -141,6 +163,36 @@ def temperature(kit: MessageKit, t_s: float, sensor: str, value_c: float,
     """sensor_msgs/Temperature with frame_id = sensor."""
     return kit.new(TEMPERATURE, header=header(kit, t_s, sensor), temperature=float(value_c),
                    variance=float(variance_c2))
+
+
+def cdr_stamp(data: bytes | memoryview) -> tuple[int, int]:
+    """Return ``header.stamp`` (sec, nanosec) of a little-endian CDR message with a header."""
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    return int(sec), int(nanosec)
+
+
+def offset_stamped(kit: MessageKit, sec: int, nanosec: int, joint: str,
+                   offset_m: float | None, validity: str) -> Any:
+    """sensor_msgs/JointState of the offset: position ``[offset]`` (``[]`` when withheld)."""
+    head = kit.new('std_msgs/msg/Header', frame_id=validity, stamp=kit.new(
+        'builtin_interfaces/msg/Time', sec=int(sec), nanosec=int(nanosec)))
+    return kit.new(JOINT_STATE, header=head, name=[joint],
+                   position=kit.floats([] if offset_m is None else [offset_m]),
+                   velocity=kit.floats([]), effort=kit.floats([]))
+
+
+def compensation_names(joint: str) -> list[str]:
+    """``name`` of the stamped line: ``joint/offset_at_reference_m`` and so on."""
+    return [f'{joint}/{label}' for label in COMPENSATION_LABELS]
+
+
+def compensation_stamped(kit: MessageKit, t_s: float, joint: str, line: Any,
+                         validity: str) -> Any:
+    """sensor_msgs/JointState of the line: position ``[offset, slope, reference]``."""
+    return kit.new(JOINT_STATE, header=header(kit, t_s, validity),
+                   name=compensation_names(joint),
+                   position=kit.floats([] if line is None else line),
+                   velocity=kit.floats([]), effort=kit.floats([]))
 
 
 def joint_state(kit: MessageKit, t_s: float, joint: str, position_m: float,
@@ -174,20 +226,25 @@ def diagnostic_array(kit: MessageKit, t_s: float, statuses: Iterable[DiagStatus]
     return kit.new(DIAGNOSTIC_ARRAY, header=header(kit, t_s), status=status)
 
 
-def output_topics(params: TwinParams, sensors: Iterable[str]) -> dict[str, str]:
-    """Every output topic of the twin and its type."""
-    topics = {params.topic(name): typename for name, typename in OUTPUT_TYPES.items()}
+def output_topics(params: TwinParams, sensors: Iterable[str],
+                  stamped: bool = True) -> dict[str, str]:
+    """Every output topic of the twin and its type (``stamped``: with the stamped ones)."""
+    types = {**OUTPUT_TYPES, **STAMPED_TYPES} if stamped else OUTPUT_TYPES
+    topics = {params.topic(name): typename for name, typename in types.items()}
     for sensor in sensors:
         topics[params.topic(f'predicted/{sensor}')] = TEMPERATURE
     return topics
 
 
-def output_messages(kit: MessageKit, params: TwinParams,
-                    outputs: Outputs) -> list[tuple[str, Any]]:
+def output_messages(kit: MessageKit, params: TwinParams, outputs: Outputs,
+                    validity: Mapping[str, str] | None = None) -> list[tuple[str, Any]]:
     """
     Build the periodic output messages of one model state, as (topic, message).
 
-    An offset or compensation the guard withheld (None) gets no message.
+    An offset or compensation the guard withheld (None) gets no Float64
+    message. ``validity`` maps ``'offset'`` and ``'linear_compensation'``
+    to their validity words: each one named gets its stamped message too
+    (a withheld one with an empty ``position``).
     """
     out = [
         (params.topic('temperature_profile'), float_array(kit, outputs.temperature_c, 'cell')),
@@ -198,6 +255,15 @@ def output_messages(kit: MessageKit, params: TwinParams,
     if outputs.compensation is not None:
         out.append((params.topic('linear_compensation'),
                     float_array(kit, outputs.compensation, ','.join(COMPENSATION_LABELS))))
+    validity = validity or {}
+    if 'offset' in validity:
+        sec, nanosec = stamp_parts(outputs.stamp_s)
+        out.append((params.topic('offset_stamped'), offset_stamped(
+            kit, sec, nanosec, params.joint_name, outputs.offset_m, validity['offset'])))
+    if 'linear_compensation' in validity:
+        out.append((params.topic('linear_compensation_stamped'), compensation_stamped(
+            kit, outputs.stamp_s, params.joint_name, outputs.compensation,
+            validity['linear_compensation'])))
     for sensor, value in outputs.predicted_c.items():
         out.append((params.topic(f'predicted/{sensor}'),
                     temperature(kit, outputs.stamp_s, sensor, value)))

@@ -41,6 +41,7 @@ from ballscrew_thermal.core.response import check_positions, check_temperatures
 from ballscrew_thermal.io.bag import BagReader, BagWriter, jazzy_typestore
 from ballscrew_thermal.io.dataset import JOINT_TOPIC, TEMPERATURE_PREFIX
 from ballscrew_thermal.nodes import messages
+from ballscrew_thermal.nodes.ros_interface import validity
 from ballscrew_thermal.twin.health import JOINT_INPUT
 from ballscrew_thermal.twin.twin import predicted_sensors, Twin
 
@@ -109,7 +110,11 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
             if outputs is None:
                 return
             stamp_ns = int(round(outputs.stamp_s * 1e9))
-            batch = messages.output_messages(kit, params, outputs)
+            health = twin.output_health
+            batch = messages.output_messages(kit, params, outputs, {
+                'offset': validity(health['offset'].last_level, outputs.offset_m is not None),
+                'linear_compensation': validity(health['linear_compensation'].last_level,
+                                                outputs.compensation is not None)})
             batch.append(('/diagnostics', messages.diagnostic_array(
                 kit, outputs.stamp_s, twin.diagnostics(outputs.stamp_s, 'replay'))))
             if not counts.get(params.topic('cell_positions')):

@@ -132,7 +132,7 @@ def declare_params(node: Node, cls: type[T], dynamic: Collection[str] = (), *,
         if hints[fld.name] is str and isinstance(value, bool):
             raise ParameterError(
                 f'{where}{fld.name}: expected text, got the boolean {value}: ROS reads a bare '
-                f"y/n/yes/no/on/off/true/false as a boolean; quote the text, e.g. "
+                'y/n/yes/no/on/off/true/false as a boolean; quote the text, e.g. '
                 f'-p {fld.name}:="\'y\'" on the command line, {fld.name}: \'y\' in a params '
                 'file') from None
         values[fld.name] = _field_value(hints[fld.name], value)

@@ -19,8 +19,16 @@ Subscribes to the axis JointState and the sensor temperatures (raw CDR,
 decoded by :class:`~ballscrew_thermal.twin.twin.Twin`), advances the model
 on the message stamps, and publishes the outputs listed in
 :mod:`ballscrew_thermal.nodes.messages` at ``publish_rate_hz`` (wall clock),
-the offset on every JointState, and ``/diagnostics`` once a second. The
-state is checkpointed every ``checkpoint_period_s`` and on shutdown.
+the offset on every JointState (as Float64 and as ``offset_stamped``, with
+the JointState's stamp and a validity word), and ``/diagnostics`` once a
+second. The state is checkpointed every ``checkpoint_period_s`` and on
+shutdown.
+
+The inputs are subscribed best effort by default (``input_reliability``), so
+that reliable and best-effort publishers (``qos_profile_sensor_data``) both
+feed the node; a publisher the subscription cannot match anyway (an
+incompatible-QoS event) is an ERROR in ``/diagnostics`` naming the topic
+and the policy.
 
 What a controller applies (the offset, the linear compensation) is bounded
 by :class:`~ballscrew_thermal.core.guard.OffsetGuard` (``max_offset_m``,
@@ -35,21 +43,27 @@ Run: ``thermal_model --ros-args --params-file config/thermal_model.yaml``
 
 from __future__ import annotations
 
+import array
 import functools
 import sys
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy, qos_check_compatible, QoSCompatibility, QoSPolicyKind, QoSProfile,
+    ReliabilityPolicy)
 from sensor_msgs.msg import JointState, Temperature
 
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.nodes import messages
-from ballscrew_thermal.nodes.ros_params import declare_params, updated_params
+from ballscrew_thermal.nodes.ros_interface import (
+    FRESH, IncompatibleInputs, LIMITED, NodeParams, validity, WITHHELD)
+from ballscrew_thermal.nodes.ros_params import (
+    declare_params, updated_params, warn_unknown_overrides)
 from ballscrew_thermal.nodes.runtime import run_node
 from ballscrew_thermal.twin.checkpoint import default_checkpoint_path
 from ballscrew_thermal.twin.health import JOINT_INPUT
@@ -78,8 +92,10 @@ class ThermalModel(Node):
 
     def __init__(self, node_name: str = 'thermal_model', **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self.params = declare_params(self, TwinParams, DYNAMIC_PARAMS)
-        p = self.params
+        self.params = declare_params(self, TwinParams, DYNAMIC_PARAMS, warn_unknown=False)
+        self.ros_params = declare_params(self, NodeParams, warn_unknown=False)
+        warn_unknown_overrides(self)
+        p, rp = self.params, self.ros_params
         #: ``main()`` spins the node with :func:`~ballscrew_thermal.nodes.runtime.spin_lean`
         self.LEAN_SPIN = p.lean_spin
         path = p.checkpoint_file or default_checkpoint_path(self.get_name())
@@ -89,28 +105,36 @@ class ThermalModel(Node):
                          clock='simulated' if sim_time else '')
         self.kit = messages.rclpy_kit()
         self._pubs: dict[str, Any] = {}
-        for topic, typename in messages.output_topics(p, predicted_sensors()).items():
+        for topic, typename in messages.output_topics(p, predicted_sensors(),
+                                                      rp.stamped_outputs).items():
             # the offset goes out with every JointState: as deep a history as the input's,
             # so that a reliable subscriber (a recorder) that missed some gets them again
             qos = LATCHED if topic == p.topic('cell_positions') else \
-                INPUT_DEPTH if topic == p.topic('offset') else 10
+                INPUT_DEPTH if topic in (p.topic('offset'), p.topic('offset_stamped')) else 10
             self._pubs[topic] = self.create_publisher(
                 messages.rclpy_type(typename), topic, qos, event_callbacks=QUIET_PUB)
         self._offset_pub = self._pubs[p.topic('offset')]
         self._offset_msg = messages.float64(self.kit, 0.0)  # refilled for every JointState
+        self._stamped_pub = self._pubs.get(p.topic('offset_stamped'))
+        self._stamped_msg = messages.offset_stamped(self.kit, 0, 0, p.joint_name, 0.0, FRESH)
+        self._validity: dict[str, str] = {}
         self._outputs: Any = None
         self._output_msgs: list[tuple[Any, Any]] = []
         self._diagnostics = self.create_publisher(
             messages.rclpy_type(messages.DIAGNOSTIC_ARRAY), '/diagnostics', 10,
             event_callbacks=QUIET_PUB)
-        joint = self.create_subscription(JointState, p.joint_topic, self._on_joint_state,
-                                         INPUT_DEPTH, raw=True)
+        #: QoS of the inputs: best effort matches every publisher, reliable only reliable ones
+        self.input_qos = QoSProfile(
+            depth=INPUT_DEPTH, durability=DurabilityPolicy.VOLATILE,
+            reliability=ReliabilityPolicy.RELIABLE if rp.input_reliability == 'reliable'
+            else ReliabilityPolicy.BEST_EFFORT)
+        self.incompatible = IncompatibleInputs()
+        joint = self._input(JointState, JOINT_INPUT, p.joint_topic, self._on_joint_state)
         #: the one input spin_lean waits on; the temperatures wait at most 0.1 s
         self.URGENT_TOPICS = (joint.topic_name,)
         for sensor in p.sensors:
-            self.create_subscription(
-                Temperature, p.temperature_prefix + sensor,
-                functools.partial(self._on_temperature, sensor), INPUT_DEPTH, raw=True)
+            self._input(Temperature, sensor, p.temperature_prefix + sensor,
+                        functools.partial(self._on_temperature, sensor))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._publish_timer = self.create_timer(1.0 / p.publish_rate_hz, self.publish_outputs,
                                                 clock=steady)
@@ -123,8 +147,22 @@ class ThermalModel(Node):
         self.get_logger().info(
             f'{self.twin.model.s_m.size} cells of {self.twin.model.dx_m * 1e3:g} mm, '
             f'solver {p.solver}; axis {p.joint_topic} joint {p.joint_name!r}; sensors '
-            f'{", ".join(p.sensors)}; checkpoint {path}'
+            f'{", ".join(p.sensors)}; inputs {rp.input_reliability}; checkpoint {path}'
             + (' (found, restored if it fits the first stamp)' if self.twin.saved else ''))
+
+    def _input(self, cls: Any, name: str, topic: str, callback: Any) -> Any:
+        """Subscribe to an input (raw CDR); an incompatible publisher is counted and logged."""
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=functools.partial(self._on_incompatible, name, topic))
+        return self.create_subscription(cls, topic, callback, self.input_qos, raw=True,
+                                        event_callbacks=events)
+
+    def _on_incompatible(self, name: str, topic: str, event: Any) -> None:
+        try:
+            policy = QoSPolicyKind(event.last_policy_kind).name
+        except ValueError:
+            policy = str(event.last_policy_kind)
+        self.get_logger().error(self.incompatible.note(name, topic, event.total_count, policy))
 
     def _on_set_parameters(self, changes: list[Parameter]) -> SetParametersResult:
         """Take new values of the dynamic parameters, checked as at start; refuse others."""
@@ -162,6 +200,20 @@ class ThermalModel(Node):
             if value is not None:  # withheld: no offset rather than a wrong one
                 self._offset_msg.data = value
                 self._offset_pub.publish(self._offset_msg)
+            if self._stamped_pub is not None:  # the answered stamp, exactly as it came
+                msg = self._stamped_msg
+                msg.header.stamp.sec, msg.header.stamp.nanosec = messages.cdr_stamp(data)
+                if value is None:
+                    msg.header.frame_id = WITHHELD
+                    msg.position = array.array('d')
+                else:
+                    level = self.twin.output_health['offset'].last_level
+                    msg.header.frame_id = LIMITED if level == 'warn' else FRESH
+                    if len(msg.position) == 1:
+                        msg.position[0] = value
+                    else:
+                        msg.position = array.array('d', (value,))
+                self._stamped_pub.publish(msg)
 
     def _on_temperature(self, sensor: str, data: bytes, info: dict[str, Any]) -> None:
         self.twin.note_sequence(sensor, info.get('publication_sequence_number'))
@@ -173,19 +225,45 @@ class ThermalModel(Node):
         outputs = self.twin.outputs(guard_offset=not self.params.offset_on_joint_state)
         if outputs is None:
             return
-        if outputs is not self._outputs:  # a new state: new messages, else the same again
-            self._outputs = outputs
+        marks = self.output_validity(outputs)
+        if outputs is not self._outputs or marks != self._validity:  # else the same again
+            self._outputs, self._validity = outputs, marks
             self._output_msgs = [(self._pubs[topic], msg) for topic, msg in
-                                 messages.output_messages(self.kit, self.params, outputs)]
+                                 messages.output_messages(self.kit, self.params, outputs,
+                                                          marks)]
         for pub, msg in self._output_msgs:
             if pub.get_subscription_count():  # nobody listens: no copy into DDS
                 pub.publish(msg)
 
+    def output_validity(self, outputs: Any) -> dict[str, str]:
+        """Return the validity words of the periodic stamped outputs ({} without them)."""
+        if not self.ros_params.stamped_outputs:
+            return {}
+        joint = self.twin.inputs[JOINT_INPUT]
+        held = (joint.last_receive_s is None
+                or self._now_s() - joint.last_receive_s > self.params.joint_stale_s)
+        health = self.twin.output_health
+        marks = {'linear_compensation': validity(health['linear_compensation'].last_level,
+                                                 outputs.compensation is not None, held)}
+        if not self.params.offset_on_joint_state:
+            marks['offset'] = validity(health['offset'].last_level,
+                                       outputs.offset_m is not None, held)
+        return marks
+
+    def statuses(self, now_s: float) -> list[Any]:
+        """Return the twin's statuses and one per input with an incompatible publisher."""
+        for name, topic in self.incompatible.topics.items():
+            self.incompatible.look(name, sum(
+                qos_check_compatible(info.qos_profile, self.input_qos)[0]
+                == QoSCompatibility.ERROR
+                for info in self.get_publishers_info_by_topic(topic)))
+        return self.twin.diagnostics(now_s, self.get_name()) + self.incompatible.statuses(
+            self.get_name(), self.ros_params.input_reliability)
+
     def publish_diagnostics(self) -> None:
         """Publish the per-input health and model state."""
         now = self._now_s()
-        self._diagnostics.publish(messages.diagnostic_array(
-            self.kit, now, self.twin.diagnostics(now, self.get_name())))
+        self._diagnostics.publish(messages.diagnostic_array(self.kit, now, self.statuses(now)))
 
     def save_checkpoint(self) -> None:
         """Write the checkpoint; a failure is logged, never fatal."""

@@ -33,6 +33,7 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState, Temperature
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -46,6 +47,7 @@ from ballscrew_thermal.io.dataset import write_dataset
 from ballscrew_thermal.nodes.process import child_env
 from ballscrew_thermal.nodes.ros_params import unknown_overrides
 from ballscrew_thermal.nodes.thermal_model import ThermalModel
+from ballscrew_thermal.twin.health import ERROR, OK
 
 ROOT = Path(__file__).resolve().parents[2]
 #: A SIGKILL loses the 1-s split being written; 2 s more for its thread to get a core.
@@ -113,6 +115,99 @@ def test_thermal_model_node_in_process(ros, tmp_path):
         assert inputs['nut'].rejected == {'non_finite': 1}
         node.close()
         assert (tmp_path / 'c.npz').is_file()
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        src.destroy_node()
+
+
+def joint_state_at(sec: int, nanosec: int, x_m: float) -> JointState:
+    msg = JointState(name=['x'], position=[x_m])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    return msg
+
+
+def test_best_effort_and_reliable_publishers_both_feed_the_node_stamped(ros, tmp_path):
+    """A sensor-data (best-effort) and a reliable publisher: every sample answered, stamped."""
+    node = ThermalModel(parameter_overrides=[
+        Parameter('checkpoint_file', value=str(tmp_path / 'c.npz')),
+        Parameter('publish_rate_hz', value=50.0), Parameter('joint_stale_s', value=0.5)])
+    src = rclpy.create_node('qos_source')
+    stamped: list[JointState] = []
+    offsets: list[float] = []
+    lines: list[JointState] = []
+    src.create_subscription(JointState, '/axis/thermal/offset_stamped', stamped.append, 1000)
+    src.create_subscription(Float64, '/axis/thermal/offset', lambda m: offsets.append(m.data),
+                            1000)
+    src.create_subscription(JointState, '/axis/thermal/linear_compensation_stamped',
+                            lines.append, 100)
+    publishers = {'reliable': src.create_publisher(JointState, '/axis/joint_states', 100),
+                  'best_effort': src.create_publisher(JointState, '/axis/joint_states',
+                                                      qos_profile_sensor_data)}
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    executor.add_node(src)
+    try:
+        assert spin(executor, 20.0, lambda: all(
+            pub.get_subscription_count() for pub in publishers.values()))
+        sent = []
+        t0 = 1_700_000_000
+        for k in range(40):
+            kind = 'best_effort' if k % 2 else 'reliable'
+            msg = joint_state_at(t0 + k // 10, (k % 10) * 100_000_000 + 123, 0.3 + 1e-3 * k)
+            for _ in range(3):  # a best-effort sample may be lost on the way: send it again
+                publishers[kind].publish(msg)
+                if spin(executor, 5.0, lambda: len(stamped) > len(sent)):
+                    break
+            sent.append((msg.header.stamp.sec, msg.header.stamp.nanosec))
+        assert len(stamped) == len(sent) == 40
+        assert [(m.header.stamp.sec, m.header.stamp.nanosec) for m in stamped] == sent
+        assert all(m.name == ['x'] and len(m.position) == 1 and not m.velocity
+                   and not m.effort for m in stamped)
+        assert {m.header.frame_id for m in stamped} <= {'fresh', 'limited'}
+        assert spin(executor, 10.0, lambda: len(offsets) >= 40)
+        assert [m.position[0] for m in stamped] == offsets[:40]
+        assert node.twin.inputs['joint_states'].accepted == 40
+        # the line: joint-prefixed names, the model time as stamp; held once the samples stop
+        assert spin(executor, 10.0, lambda: any(m.header.frame_id == 'fresh' for m in lines))
+        line = lines[-1]
+        assert line.name == ['x/offset_at_reference_m', 'x/slope_m_per_m',
+                             'x/reference_position_m']
+        assert line.position[2] == 0.0 and abs(line.position[0]) < 1e-4
+        assert t0 <= line.header.stamp.sec <= t0 + 3
+        assert spin(executor, 10.0, lambda: lines[-1].header.frame_id == 'held')
+        assert len(lines[-1].position) == 3
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        src.destroy_node()
+
+
+def test_incompatible_publisher_is_an_error_in_diagnostics(ros, tmp_path):
+    """input_reliability: reliable and a best-effort publisher: ERROR naming topic and policy."""
+    node = ThermalModel(parameter_overrides=[
+        Parameter('checkpoint_file', value=str(tmp_path / 'c.npz')),
+        Parameter('input_reliability', value='reliable')])
+    src = rclpy.create_node('incompatible_source')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    executor.add_node(src)
+    try:
+        pub = src.create_publisher(JointState, '/axis/joint_states', qos_profile_sensor_data)
+        assert spin(executor, 20.0, lambda: node.incompatible.inputs)
+        status = next(s for s in node.statuses(0.0) if s.name.endswith('joint_states QoS'))
+        assert status.level == ERROR
+        assert '/axis/joint_states' in status.message and 'RELIABILITY' in status.message
+        assert 'input_reliability: best_effort' in status.message
+        values = dict(status.values)
+        assert values['incompatible_qos_events'] == '1'
+        assert values['incompatible_publishers_now'] == '1'
+        # still in the graph: still an error; gone: OK, the count kept
+        assert next(s for s in node.statuses(0.0) if s.name.endswith('QoS')).level == ERROR
+        src.destroy_publisher(pub)
+        assert spin(executor, 20.0, lambda: not node.count_publishers('/axis/joint_states'))
+        status = next(s for s in node.statuses(0.0) if s.name.endswith('QoS'))
+        assert status.level == OK and dict(status.values)['incompatible_qos_events'] == '1'
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -27,6 +27,7 @@ from ballscrew_thermal.core.params import default_config, load_conditions, load_
 from ballscrew_thermal.core.solver import ScrewModel, sensor_temperatures, simulate
 from ballscrew_thermal.io.bag import jazzy_typestore
 from ballscrew_thermal.nodes import messages
+from ballscrew_thermal.nodes.ros_interface import NodeParams
 from ballscrew_thermal.twin.health import JOINT_INPUT, STALE, WARN
 from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, TwinParams
 from ballscrew_thermal.twin.twin import STEP_SAMPLES, Twin
@@ -278,7 +279,8 @@ def test_config_marks_exactly_the_dynamic_parameters():
             keys.add(key)
             if '[dynamic]' in line:
                 marked.add(key)
-    assert keys == {f.name for f in dataclasses.fields(TwinParams)}
+    assert keys == {f.name for f in dataclasses.fields(TwinParams)} | {
+        f.name for f in dataclasses.fields(NodeParams)}
     assert marked == DYNAMIC_PARAMS
 
 

@@ -17,7 +17,15 @@
 Plots a person reads at a glance, in the form of the paper's Figs. 10-11.
 
 matplotlib is imported lazily with the Agg backend, so nothing here needs a
-display and importing the package stays cheap.
+display and importing the package stays cheap. Figures are saved at
+:data:`DPI` with legends of at least 8 pt; temperature differences are in K.
+
+The nut sensor moves with the nut: a stroke takes seconds, the model's
+output grid is a minute, so a trace sampled on that grid aliases the
+strokes into a slow false oscillation. The sensor plot draws the nut as the
+range and the mean of the shaft temperature under the nut over the
+positions it passed between two grid times (sampled every
+:data:`NUT_SAMPLE_S`), not as grid samples.
 """
 
 from __future__ import annotations
@@ -29,6 +37,15 @@ import numpy as np
 
 if TYPE_CHECKING:
     from ballscrew_thermal.commands.sim import ConditionRun
+    from ballscrew_thermal.core.duty import Trajectory
+    from ballscrew_thermal.core.solver import SimulationResult
+
+#: Resolution of the saved figures [dots per inch].
+DPI = 150
+#: Smallest legend font [pt].
+LEGEND_PT = 9
+#: Sampling of the nut position between two output times [s] (a stroke is several seconds).
+NUT_SAMPLE_S = 0.5
 
 
 def pyplot() -> Any:
@@ -61,18 +78,52 @@ def plot_simulation(run: ConditionRun, targets_m: np.ndarray, out: Path,
              title='(b) positioning deviation (growth at the nut mid-length)')
     for ax in (ax_t, ax_d):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=LEGEND_PT)
     fig.suptitle(title)
-    fig.savefig(out / 'temperature_deviation.png', dpi=110)
+    fig.savefig(out / 'temperature_deviation.png', dpi=DPI)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
-    for name, series in run.sensors_c.items():
-        ax.plot(res.t_s / 3600.0, series, label=name.replace('_', ' '))
+    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    hours = res.t_s / 3600.0
+    for k, (name, series) in enumerate(run.sensors_c.items()):
+        if name == 'nut' and run.trajectory is not None:
+            lo, mean, hi = nut_band(res, run.trajectory)
+            ax.fill_between(hours, lo, hi, color=f'C{k}', alpha=0.25, lw=0,
+                            label='nut: range over the strokes')
+            ax.plot(hours, mean, color=f'C{k}', label='nut: mean over the strokes')
+            continue
+        ax.plot(hours, series, color=f'C{k}', label=name.replace('_', ' '))
     ax.set(xlabel='time [h]', ylabel='model temperature [degC]',
            title='Model sensor readings (shaft under bearing / nut, effects applied)')
     ax.grid(alpha=0.3)
-    ax.legend()
-    fig.savefig(out / 'sensors.png', dpi=110)
+    ax.legend(fontsize=LEGEND_PT)
+    fig.savefig(out / 'sensors.png', dpi=DPI)
     plt.close(fig)
     return ['temperature_deviation.png', 'sensors.png']
+
+
+def nut_band(res: SimulationResult, trajectory: Trajectory,
+             sample_s: float = NUT_SAMPLE_S) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Return the least, mean and greatest shaft temperature under the nut [degC].
+
+    For each output time ``t_i``, over the nut positions from ``t_(i-1)`` to
+    ``t_i`` sampled every ``sample_s`` (the first output: that one time), on
+    the temperature field at ``t_i``: the nut's mean over its length at
+    each position, then their minimum, mean and maximum.
+    """
+    m = res.machine
+    length = m.nut.length_m
+    faces = res.faces_m
+    # integral of the field from the front end to each face: the mean over any interval
+    cumulative = np.concatenate((np.zeros((res.t_s.size, 1)), np.cumsum(
+        res.temperature_c * np.diff(faces), axis=1)), axis=1)
+    lo, mean, hi = (np.empty(res.t_s.size) for _ in range(3))
+    for i, t_end in enumerate(res.t_s):
+        t_start = res.t_s[i - 1] if i else t_end
+        times = np.append(np.arange(t_start, t_end, sample_s), t_end)
+        front = m.screw.travel_start_m + trajectory.position_m(times)
+        reading = (np.interp(front + length, faces, cumulative[i])
+                   - np.interp(front, faces, cumulative[i])) / length
+        lo[i], mean[i], hi[i] = reading.min(), reading.mean(), reading.max()
+    return lo, mean, hi

@@ -113,6 +113,7 @@ class ConditionRun:
     pick: np.ndarray                #: indices of the output times in ``result.t_s``
     sensors_c: dict[str, np.ndarray]  #: sensor readings (``sensor_lag`` applied)
     deviation_um: np.ndarray        #: (times, DEVIATION_TARGETS_M) incl. ``structure_growth``
+    trajectory: Trajectory | None = None  #: the nut motion (the plots sample it densely)
 
 
 def run_condition(machine: MachineModel, cond: Condition, out_times: list[float], *,
@@ -131,7 +132,7 @@ def run_condition(machine: MachineModel, cond: Condition, out_times: list[float]
     sensors, dev = effects.apply_outputs(
         machine, traj, {k: (res.t_s, v) for k, v in res.sensors_c.items()}, res.t_s,
         DEVIATION_TARGETS_M, res.deviation_um(DEVIATION_TARGETS_M))
-    return ConditionRun(res, np.searchsorted(times, out_times), sensors, dev)
+    return ConditionRun(res, np.searchsorted(times, out_times), sensors, dev, traj)
 
 
 def summary_dict(run: ConditionRun, cond: Condition, args: argparse.Namespace

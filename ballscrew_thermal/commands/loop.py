@@ -40,6 +40,7 @@ import yaml
 
 from ballscrew_thermal.commands import add_command
 from ballscrew_thermal.commands.argtypes import positive_float
+from ballscrew_thermal.commands.progress import StageBar
 from ballscrew_thermal.core import calibration as cal
 from ballscrew_thermal.core import diagnosis, plant
 from ballscrew_thermal.core.effects import source_knots
@@ -158,11 +159,13 @@ def register(subparsers: Any) -> None:
 
 # ----------------------------------------------------------------- helpers
 
-def _responses(paths: Sequence[Path], machine: Any, deviation_sigma_um: float | None = None
-               ) -> list[Responses]:
+def _responses(paths: Sequence[Path], machine: Any, deviation_sigma_um: float | None = None,
+               progress: Callable[[str], None] | None = None) -> list[Responses]:
     from ballscrew_thermal.io.dataset import load_dataset
     out = []
     for path in paths:
+        if progress is not None:
+            progress(f'reading {path}')
         obs = observations_from_dataset(load_dataset(path), machine, deviation_sigma_um)
         out.append(Responses(machine, obs, dx_m=MODEL_DX_M, dt_s=MODEL_DT_S))
     return out
@@ -204,13 +207,18 @@ def run_plant(args: argparse.Namespace) -> int:
 def run_calibrate(args: argparse.Namespace) -> int:
     """RSM and direct calibration; writes calibration.json and calibrated.yaml."""
     machine = load_machine(args.machine)
-    resp = _responses(args.datasets, machine)
+    progress = StageBar(len(args.datasets) + 3, 'calibrate')
+    resp = _responses(args.datasets, machine, progress=progress)
     t0 = time.perf_counter()
+    progress('response surface (RSM)')
     rsm = cal.rsm_calibrate(resp)
+    progress('direct fit')
     direct = cal.fit(resp)
+    progress('both optima simulated')
     checked = {name: [cal.simulated_objective(machine, f, r.obs, dx_m=MODEL_DX_M,
                                               dt_s=MODEL_DT_S) for r in resp]
                for name, f in (('rsm', rsm.optimum), ('direct', direct))}
+    progress.close()
     best = rsm.optimum if sum(checked['rsm']) <= sum(checked['direct']) else direct
     out = {
         'datasets': [str(p) for p in args.datasets],
@@ -246,9 +254,12 @@ def _write_model(path: Path, machine: Any) -> None:
 def run_close_loop(args: argparse.Namespace) -> int:
     """Run the loop; write report.json, report.md and model.yaml (the final model)."""
     machine = load_machine(args.machine)
-    train = _responses(args.train, machine, args.deviation_sigma_um)
-    test = _responses(args.test, machine, args.deviation_sigma_um)
+    progress = StageBar(len(args.train) + len(args.test) + 2, 'close-loop')
+    train = _responses(args.train, machine, args.deviation_sigma_um, progress)
+    test = _responses(args.test, machine, args.deviation_sigma_um, progress)
+    progress('calibration, candidate effects, refit')
     report, base, final = diagnosis.close_loop(train, test, args.max_effects, args.workers)
+    progress('report and plots')
     report['train'] = [str(p) for p in args.train]
     report['test'] = [str(p) for p in args.test]
     _note_channels(train + test, report)
@@ -261,6 +272,7 @@ def run_close_loop(args: argparse.Namespace) -> int:
     (args.out / 'report.json').write_text(json.dumps(report, indent=2), encoding='utf8')
     _write_model(args.out / 'model.yaml', final.machine(machine))
     write_report_md(args.out, report, train + test, base, final)
+    progress.close()
     print(f"verdict: {report['verdict']}; effects: "
           f"{', '.join(e['name'] for e in report['effects']) or 'none'}")
     for f in report['findings']:
@@ -617,7 +629,7 @@ def run_bench(args: argparse.Namespace) -> int:
     print(header)
     print('|' + '---|' * 8)
     failures = 0
-    for case in filter(None, args.cases.split(',')):
+    for case in _progress([c for c in args.cases.split(',') if c], True, 'cases'):
         names = [] if case == 'none' else case.split('+')
         effects = plant.parse_effects(','.join(names))
         report, seconds, cpu = bench_case(machine, effects, args.seed, args.in_memory,

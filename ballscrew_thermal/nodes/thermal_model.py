@@ -98,7 +98,7 @@ class ThermalModel(Node):
         p, rp = self.params, self.ros_params
         #: ``main()`` spins the node with :func:`~ballscrew_thermal.nodes.runtime.spin_lean`
         self.LEAN_SPIN = p.lean_spin
-        path = p.checkpoint_file or default_checkpoint_path(self.get_name())
+        path = p.checkpoint_file or default_checkpoint_path(self.checkpoint_name())
         self._where = f'node {self.get_fully_qualified_name()} parameters: '
         sim_time = self.get_parameter('use_sim_time').value
         self.twin = Twin(p, log=self._log, checkpoint_path=path, source=self._where,
@@ -149,6 +149,11 @@ class ThermalModel(Node):
             f'solver {p.solver}; axis {p.joint_topic} joint {p.joint_name!r}; sensors '
             f'{", ".join(p.sensors)}; inputs {rp.input_reliability}; checkpoint {path}'
             + (' (found, restored if it fits the first stamp)' if self.twin.saved else ''))
+
+    def checkpoint_name(self) -> str:
+        """Name of the default checkpoint: the node's, after its namespace (one per axis)."""
+        namespace = self.get_namespace().strip('/').replace('/', '_')
+        return f'{namespace}_{self.get_name()}' if namespace else self.get_name()
 
     def _input(self, cls: Any, name: str, topic: str, callback: Any) -> Any:
         """Subscribe to an input (raw CDR); an incompatible publisher is counted and logged."""

@@ -262,10 +262,11 @@ def test_bad_parameter_is_a_clear_error(ros):
 def test_example_y_axis_machine_file_runs_a_second_twin(ros, tmp_path):
     """The shipped example Y axis: its own screw, joint y, a quoted name."""
     machine = default_config('example_y_axis.yaml')
-    node = ThermalModel('thermal_model_y', parameter_overrides=[
+    node = ThermalModel(namespace='/axis_y', parameter_overrides=[
         Parameter('machine_file', value=str(machine)), Parameter('joint_name', value='y'),
         Parameter('checkpoint_file', value=str(tmp_path / 'y.npz'))])
     try:
+        assert node.checkpoint_name() == 'axis_y_thermal_model'  # the default file's name
         assert node.twin.machine.screw.length_m == 1.3
         assert node.twin.model.s_m.size == 1300  # 1 mm cells
         assert node.params.joint_name == 'y'

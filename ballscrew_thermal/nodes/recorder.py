@@ -32,23 +32,34 @@ numbers interleave and the topic's loss is reported as not counted), in
 :meth:`Recorder.report`, on ``/diagnostics`` once a second, and in the
 bag's ``custom_data`` (:meth:`Recorder.custom_data`).
 
-QoS, as ``ros2 bag record`` on Jazzy: the subscription adapts to the
-publishers found (best effort if any of them is, ``transient_local`` if all
-of them are, so a latched message published before the recorder started is
-recorded), and each topic's ``offered_qos_profiles`` in metadata.yaml (and
-in the MCAP channels) lists the profiles of its publishers, so that
-``play`` can offer them again. Publishers that appear later add their
-profile; one whose QoS the subscription cannot match is logged.
+QoS: the first subscription of a topic adapts to the publishers found, as
+``ros2 bag record`` on Jazzy does (best effort if any of them is,
+``transient_local`` if all of them are, so a latched message published
+before the recorder started is recorded). Every publisher is received,
+whatever it offers and whenever it appears: one that no subscription of
+the topic matches (a best-effort one under a reliable subscription, a
+volatile one under a transient-local one), or a transient-local one with
+only volatile subscriptions (its latched messages would be missed), gets
+a further subscription with its own reliability and durability, at once
+on the incompatible-QoS event or at the next graph poll. A message that
+reaches the recorder through two subscriptions is written once (the same
+source timestamp and publication sequence number). Each topic's
+``offered_qos_profiles`` in metadata.yaml (and in the MCAP channels) lists
+the profiles of all its publishers seen, so that ``play`` can offer them
+again. A publisher no subscription could match would be counted
+(``unmatched``; none is known to exist).
 """
 
 from __future__ import annotations
 
+import collections
 import functools
 import time
 from typing import Any, Iterable, NamedTuple
 
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, LivelinessPolicy, qos_check_compatible, QoSCompatibility,
@@ -149,6 +160,15 @@ def rclpy_qos(qos: Qos) -> QoSProfile:
         raise ValueError(msg) from None
 
 
+def covers(subscription: QoSProfile, publisher: QoSProfile) -> bool:
+    """Return whether a subscription receives everything a publisher offers (latched too)."""
+    compatible, _ = qos_check_compatible(publisher, subscription)
+    if compatible == QoSCompatibility.ERROR:
+        return False
+    return (publisher.durability != DurabilityPolicy.TRANSIENT_LOCAL
+            or subscription.durability == DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 class TopicTally(NamedTuple):
     """What the recorder did with one topic."""
 
@@ -156,6 +176,8 @@ class TopicTally(NamedTuple):
     recorded: int
     lost: int | None       #: None: not counted (several publishers)
     publishers: int        #: most publishers the topic had at a time
+    subscriptions: int = 1  #: subscriptions it took to receive every publisher
+    unmatched: int = 0     #: publishers no subscription matches (their messages are lost)
 
 
 class Recorder(Node):
@@ -178,10 +200,15 @@ class Recorder(Node):
         self.counts: dict[str, int] = {}
         self.lost: dict[str, int] = {}
         self._last_sequence: dict[str, int | None] = {}
-        self._subscription_qos: dict[str, QoSProfile] = {}
+        self._subscription_qos: dict[str, list[QoSProfile]] = {}
+        self._seen: dict[str, tuple[collections.deque[Any], set[Any]]] = {}
+        self.duplicates: dict[str, int] = {}    #: messages that came through two subscriptions
+        self.incompatible_events: dict[str, int] = {}
+        self.unmatched: dict[str, int] = {}
         self._publisher_gids: dict[str, set[bytes]] = {}
         self._most: dict[str, int] = {}  # most publishers a topic had at a time
         self._refused: set[str] = set()
+        self._types: dict[str, Any] = {}
         self._kit = messages.rclpy_kit()
         self._diagnostics = self.create_publisher(
             rclpy_type(messages.DIAGNOSTIC_ARRAY), '/diagnostics', 10)
@@ -215,35 +242,58 @@ class Recorder(Node):
                 self._refused.add(topic)
                 self.get_logger().warning(f'not recording {topic} ({msgtype}): {err}')
                 continue
-            qos = subscription_qos(infos, self.depth)
             self.counts[topic] = 0
             self.lost[topic] = 0
+            self.duplicates[topic] = 0
+            self.incompatible_events[topic] = 0
+            self.unmatched[topic] = 0
             self._last_sequence[topic] = None
-            self._subscription_qos[topic] = qos
+            self._subscription_qos[topic] = []
+            self._seen[topic] = (collections.deque(), set())
+            self._types[topic] = cls
             self._note_publishers(topic, {bytes(i.endpoint_gid) for i in infos})
-            self.create_subscription(cls, topic, functools.partial(self._on_message, topic),
-                                     qos, raw=True)
-            self.get_logger().info(
-                f'recording {topic} ({msgtype}, {qos.reliability.name.lower()}, '
-                f'{qos.durability.name.lower()})')
+            self._subscribe(topic, subscription_qos(infos, self.depth))
+            self._cover(topic, infos)
+
+    def _subscribe(self, topic: str, qos: QoSProfile) -> None:
+        """Add a subscription of ``qos`` to a topic (raw CDR, incompatible events counted)."""
+        again = bool(self._subscription_qos[topic])
+        self._subscription_qos[topic].append(qos)
+        self.create_subscription(
+            self._types[topic], topic, functools.partial(self._on_message, topic), qos,
+            raw=True, event_callbacks=SubscriptionEventCallbacks(
+                incompatible_qos=functools.partial(self._on_incompatible, topic)))
+        self.get_logger().info(
+            f'recording {topic} ({self._types[topic].__name__}, {qos.reliability.name.lower()}, '
+            f'{qos.durability.name.lower()})'
+            + (': a further subscription, for a publisher the others do not fully receive'
+               if again else ''))
+
+    def _cover(self, topic: str, infos: Iterable[Any]) -> None:
+        """Subscribe again for each publisher that no subscription of the topic covers."""
+        for info in infos:
+            if not any(covers(qos, info.qos_profile) for qos in self._subscription_qos[topic]):
+                self._subscribe(topic, subscription_qos([info], self.depth))
+        self.unmatched[topic] = sum(
+            not any(qos_check_compatible(i.qos_profile, qos)[0] != QoSCompatibility.ERROR
+                    for qos in self._subscription_qos[topic])
+            for i in self.get_publishers_info_by_topic(topic))
+
+    def _on_incompatible(self, topic: str, event: Any) -> None:
+        """Take an incompatible-QoS event: subscribe for the publisher at once."""
+        self.incompatible_events[topic] += event.total_count_change or 1
+        self._update_publishers(topic)
 
     def _update_publishers(self, topic: str) -> None:
-        """Record the QoS of publishers that appeared after the subscription."""
+        """Receive and record the QoS of publishers that appeared after the subscription."""
         infos = self.get_publishers_info_by_topic(topic)
         current = {bytes(i.endpoint_gid): i for i in infos}
         new = [info for gid, info in current.items() if gid not in self._publisher_gids[topic]]
         self._note_publishers(topic, set(current))
+        self._cover(topic, new)
         known = self.writer.offered_qos(topic)
         offered = list(known)
-        subscribed = self._subscription_qos[topic]
         for info in new:
-            compatible, reason = qos_check_compatible(info.qos_profile, subscribed)
-            if compatible == QoSCompatibility.ERROR:
-                self.get_logger().warning(
-                    f'a new publisher of {topic} ({info.node_namespace.rstrip("/")}/'
-                    f'{info.node_name}) offers a QoS the recording subscription cannot '
-                    f'match; its messages are not recorded: {reason}')
-                continue
             qos = rosbags_qos(info.qos_profile)
             if qos not in offered:
                 offered.append(qos)
@@ -255,11 +305,27 @@ class Recorder(Node):
         self._most[topic] = max(len(gids), self._most.get(topic, 0))
 
     def _on_message(self, topic: str, data: bytes, info: dict[str, Any]) -> None:
+        if len(self._subscription_qos[topic]) > 1 and self._again(topic, info):
+            self.duplicates[topic] += 1
+            return
         self.writer.write(topic, info.get('received_timestamp') or time.time_ns(), data)
         self.counts[topic] += 1
         sequence = info.get('publication_sequence_number')
         self.lost[topic] += missed(self._last_sequence[topic], sequence)
         self._last_sequence[topic] = sequence
+
+    def _again(self, topic: str, info: dict[str, Any]) -> bool:
+        """Return whether a message already came through another subscription of its topic."""
+        key = (info.get('source_timestamp'), info.get('publication_sequence_number'))
+        order, seen = self._seen[topic]
+        if key in seen:
+            return True
+        seen.add(key)
+        order.append(key)
+        # a copy arrives at most a full queue of every subscription later
+        if len(order) > self.depth * len(self._subscription_qos[topic]):
+            seen.discard(order.popleft())
+        return False
 
     def drain(self) -> int:
         """Record every message already queued (when stopping); return how many."""
@@ -274,7 +340,8 @@ class Recorder(Node):
     def report(self) -> list[TopicTally]:
         """Per topic: recorded, lost on the way (None: not counted), most publishers at once."""
         return [TopicTally(topic, count, None if self._most[topic] > 1 else self.lost[topic],
-                           self._most[topic])
+                           self._most[topic], len(self._subscription_qos[topic]),
+                           self.unmatched[topic])
                 for topic, count in sorted(self.counts.items())]
 
     def custom_data(self) -> dict[str, str]:
@@ -286,6 +353,8 @@ class Recorder(Node):
             'recorder.lost': str(sum(lost.values())),
             'recorder.lost_by_topic': ', '.join(f'{k}: {v}' for k, v in lost.items()),
             'recorder.not_counted': ', '.join(t.topic for t in tallies if t.lost is None),
+            'recorder.unmatched_publishers': ', '.join(
+                f'{t.topic}: {t.unmatched}' for t in tallies if t.unmatched),
         }
 
     def statuses(self) -> list[DiagStatus]:
@@ -293,13 +362,18 @@ class Recorder(Node):
         tallies = self.report()
         lost = sum(t.lost or 0 for t in tallies)
         recorded = sum(t.recorded for t in tallies)
+        unmatched = sum(t.unmatched for t in tallies)
         level, text = (WARN, f'{lost} messages lost of {recorded + lost}') if lost else \
             (OK, f'{recorded} messages recorded, none lost')
+        if unmatched:
+            level, text = WARN, f'{text}; {unmatched} publishers not received (QoS)'
         values = [('bag', str(self.writer.path)), ('recorded', str(recorded)),
-                  ('lost', str(lost))]
+                  ('lost', str(lost)), ('unmatched_publishers', str(unmatched))]
         for t in tallies:
             values.append((f'{t.topic} recorded', str(t.recorded)))
             values.append((f'{t.topic} lost', 'not counted' if t.lost is None else str(t.lost)))
+            if t.subscriptions > 1:
+                values.append((f'{t.topic} subscriptions', str(t.subscriptions)))
         return [DiagStatus(level, f'{self.get_name()}: recording', text, tuple(values))]
 
     def publish_diagnostics(self) -> None:

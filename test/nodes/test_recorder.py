@@ -29,7 +29,7 @@ import time
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosTime
 from std_msgs.msg import Float64
 import yaml
@@ -107,11 +107,12 @@ def test_a_burst_larger_than_the_queue_is_counted_as_lost(tmp_path):
     meta = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())
     assert meta['rosbag2_bagfile_information']['custom_data'] == {
         'recorder.recorded': str(tally.recorded), 'recorder.lost': str(tally.lost),
-        'recorder.lost_by_topic': f'{TOPIC}: {tally.lost}', 'recorder.not_counted': ''}
+        'recorder.lost_by_topic': f'{TOPIC}: {tally.lost}', 'recorder.not_counted': '',
+        'recorder.unmatched_publishers': ''}
 
 
-def test_recorder_adds_the_qos_of_later_publishers(tmp_path, capfd):
-    """A publisher appearing later adds its profile; an incompatible one is reported."""
+def test_recorder_receives_later_publishers_whatever_their_qos(tmp_path):
+    """Publishers appearing later add their profile; a best-effort one is subscribed for."""
     run = InProcess(tmp_path / 'bag', [TOPIC])
     try:
         rec, spin, src = run.rec, run.spin, run.src
@@ -122,18 +123,43 @@ def test_recorder_adds_the_qos_of_later_publishers(tmp_path, capfd):
         third = src.create_publisher(Float64, TOPIC, QoSProfile(
             depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
         assert spin(lambda: second.get_subscription_count() > 0
+                    and third.get_subscription_count() > 0
                     and len(rec._publisher_gids[TOPIC]) == 3)
         for k, pub in enumerate((first, second, third)):
             pub.publish(Float64(data=float(k)))
-        assert spin(lambda: rec.counts[TOPIC] >= 2)
-        spin(lambda: False, 0.3)  # the best-effort one must not come
+        # the reliable ones reach both subscriptions: written once
+        assert spin(lambda: rec.counts[TOPIC] == 3 and rec.duplicates[TOPIC] == 2)
         offered = list(rec.writer.offered_qos(TOPIC))
+        (tally,) = rec.report()
+        custom = rec.custom_data()
+    finally:
+        run.close()
+    assert [q.lifespan for q in offered] == [INFINITE, QosTime(5, 0), INFINITE]
+    assert [q.reliability.name for q in offered] == ['RELIABLE', 'RELIABLE', 'BEST_EFFORT']
+    assert BagReader(tmp_path / 'bag').offered_qos(TOPIC) == tuple(offered)
+    assert sorted(m.data.data for m in read_bag(tmp_path / 'bag')) == [0.0, 1.0, 2.0]
+    assert tally.lost is None and tally.publishers == 3  # several publishers: not counted
+    assert tally.subscriptions == 2 and tally.unmatched == 0
+    assert custom['recorder.unmatched_publishers'] == ''
+
+
+def test_a_latched_publisher_appearing_later_is_recorded_with_its_latched_message(tmp_path):
+    """A transient-local publisher after a volatile one: its message from before is kept."""
+    run = InProcess(tmp_path / 'bag', [TOPIC])
+    try:
+        rec, spin, src = run.rec, run.spin, run.src
+        live = src.create_publisher(Float64, TOPIC, 10)
+        assert spin(lambda: live.get_subscription_count() > 0)
+        latched = src.create_publisher(Float64, TOPIC, QoSProfile(
+            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        latched.publish(Float64(data=7.0))  # before the recorder has seen the publisher
+        assert spin(lambda: rec.counts[TOPIC] == 1)
+        live.publish(Float64(data=8.0))
+        assert spin(lambda: rec.counts[TOPIC] == 2 and len(rec._subscription_qos[TOPIC]) == 2)
         (tally,) = rec.report()
     finally:
         run.close()
-    err = capfd.readouterr().err
-    assert 'offers a QoS the recording subscription cannot match' in err
-    assert [q.lifespan for q in offered] == [INFINITE, QosTime(5, 0)]
-    assert BagReader(tmp_path / 'bag').offered_qos(TOPIC) == tuple(offered)
-    assert sorted(m.data.data for m in read_bag(tmp_path / 'bag')) == [0.0, 1.0]
-    assert tally.lost is None and tally.publishers == 3  # several publishers: not counted
+    # 7.0 came through the transient-local subscription (history) and maybe, when the volatile
+    # one matched before the publication, through that one too: written once either way
+    assert [m.data.data for m in read_bag(tmp_path / 'bag')] == [7.0, 8.0]
+    assert tally.subscriptions == 2 and tally.unmatched == 0

@@ -41,4 +41,5 @@
     lean_spin: true                 # false: rclpy's SingleThreadedExecutor (more CPU)
     # the node's ROS side (NodeParams)
     input_reliability: best_effort  # best_effort: any publisher feeds the node; reliable: reliable ones only
+    offset_mode: per_sample         # per_sample: an offset per JointState; rate: offset + line at publish_rate_hz
     stamped_outputs: true           # offset_stamped, linear_compensation_stamped (JointState + validity)

@@ -33,6 +33,8 @@ from ballscrew_thermal.twin.health import DiagStatus, ERROR, OK
 
 #: ``input_reliability`` values. Best effort matches reliable and best-effort publishers alike.
 RELIABILITIES = ('best_effort', 'reliable')
+#: ``offset_mode`` values.
+OFFSET_MODES = ('per_sample', 'rate')
 
 #: Validity of a stamped output: the model answered this sample within the limits; the guard
 #: clamped or slew-limited the value; no new JointState for ``joint_stale_s`` (the value of the
@@ -49,15 +51,22 @@ class NodeParams:
         "QoS reliability of the input subscriptions: 'best_effort' matches reliable and "
         "best-effort publishers (as ros2 topic echo); 'reliable' matches reliable "
         'publishers only (an incompatible one is an ERROR in /diagnostics)', 'best_effort')
+    offset_mode: str = option(
+        "'per_sample': one offset per accepted JointState, the node woken by each; 'rate': "
+        'the offset at the latest sample and the line at publish_rate_hz, the samples taken '
+        'in batches (a controller that applies offset and slope every cycle)', 'per_sample')
     stamped_outputs: bool = option(
         'also publish offset_stamped and linear_compensation_stamped (sensor_msgs/JointState '
         'with the stamp of the answered sample and the validity in header.frame_id)', True)
 
     def __post_init__(self) -> None:
-        """Check the choice of reliability."""
+        """Check the choices."""
         if self.input_reliability not in RELIABILITIES:
             raise ParameterError(f'input_reliability: {self.input_reliability!r} is not one of '
                                  f'{", ".join(RELIABILITIES)}')
+        if self.offset_mode not in OFFSET_MODES:
+            raise ParameterError(f'offset_mode: {self.offset_mode!r} is not one of '
+                                 f'{", ".join(OFFSET_MODES)}')
 
 
 def validity(guard_level: str, value_published: bool, held: bool = False) -> str:

@@ -61,7 +61,7 @@ from sensor_msgs.msg import JointState, Temperature
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.ros_interface import (
-    FRESH, IncompatibleInputs, LIMITED, NodeParams, validity, WITHHELD)
+    FRESH, HELD, IncompatibleInputs, LIMITED, NodeParams, validity, WITHHELD)
 from ballscrew_thermal.nodes.ros_params import (
     declare_params, updated_params, warn_unknown_overrides)
 from ballscrew_thermal.nodes.runtime import run_node
@@ -130,8 +130,12 @@ class ThermalModel(Node):
             else ReliabilityPolicy.BEST_EFFORT)
         self.incompatible = IncompatibleInputs()
         joint = self._input(JointState, JOINT_INPUT, p.joint_topic, self._on_joint_state)
-        #: the one input spin_lean waits on; the temperatures wait at most 0.1 s
-        self.URGENT_TOPICS = (joint.topic_name,)
+        #: per_sample: the one input spin_lean waits on (the temperatures wait at most 0.1 s);
+        #: rate: none, the queued samples are taken at most every 0.1 s and on the timer
+        self._rate = rp.offset_mode == 'rate'
+        self.URGENT_TOPICS = () if self._rate else (joint.topic_name,)
+        self._per_sample = p.offset_on_joint_state and not self._rate
+        self._last_joint: bytes | None = None  # the latest accepted JointState (rate mode)
         for sensor in p.sensors:
             self._input(Temperature, sensor, p.temperature_prefix + sensor,
                         functools.partial(self._on_temperature, sensor))
@@ -200,25 +204,39 @@ class ThermalModel(Node):
     def _on_joint_state(self, data: bytes, info: dict[str, Any]) -> None:
         self.twin.note_sequence(JOINT_INPUT, info.get('publication_sequence_number'))
         verdict = self.twin.on_joint_state_cdr(data, self._now_s())
-        if verdict.accepted and self.params.offset_on_joint_state:
-            value = self.twin.safe_offset()
-            if value is not None:  # withheld: no offset rather than a wrong one
-                self._offset_msg.data = value
-                self._offset_pub.publish(self._offset_msg)
-            if self._stamped_pub is not None:  # the answered stamp, exactly as it came
-                msg = self._stamped_msg
-                msg.header.stamp.sec, msg.header.stamp.nanosec = messages.cdr_stamp(data)
-                if value is None:
-                    msg.header.frame_id = WITHHELD
-                    msg.position = array.array('d')
-                else:
-                    level = self.twin.output_health['offset'].last_level
-                    msg.header.frame_id = LIMITED if level == 'warn' else FRESH
-                    if len(msg.position) == 1:
-                        msg.position[0] = value
-                    else:
-                        msg.position = array.array('d', (value,))
-                self._stamped_pub.publish(msg)
+        if not verdict.accepted:
+            return
+        if self._per_sample:
+            self._publish_offset(data)
+        elif self._rate:
+            self._last_joint = data
+
+    def _publish_offset(self, joint_cdr: bytes, held: bool = False) -> None:
+        """Publish the offset at the latest position, stamped as that JointState."""
+        value = self.twin.safe_offset()
+        if value is not None:  # withheld: no offset rather than a wrong one
+            self._offset_msg.data = value
+            self._offset_pub.publish(self._offset_msg)
+        if self._stamped_pub is None:
+            return
+        msg = self._stamped_msg  # the answered stamp, exactly as it came
+        msg.header.stamp.sec, msg.header.stamp.nanosec = messages.cdr_stamp(joint_cdr)
+        if value is None:
+            msg.header.frame_id = WITHHELD
+            msg.position = array.array('d')
+        else:
+            level = self.twin.output_health['offset'].last_level
+            msg.header.frame_id = HELD if held else LIMITED if level == 'warn' else FRESH
+            if len(msg.position) == 1:
+                msg.position[0] = value
+            else:
+                msg.position = array.array('d', (value,))
+        self._stamped_pub.publish(msg)
+
+    def _joint_stale(self) -> bool:
+        joint = self.twin.inputs[JOINT_INPUT]
+        return (joint.last_receive_s is None
+                or self._now_s() - joint.last_receive_s > self.params.joint_stale_s)
 
     def _on_temperature(self, sensor: str, data: bytes, info: dict[str, Any]) -> None:
         self.twin.note_sequence(sensor, info.get('publication_sequence_number'))
@@ -227,7 +245,10 @@ class ThermalModel(Node):
     def publish_outputs(self) -> None:
         """Advance the model (every ``min_step_s`` of stamps) and publish the outputs."""
         self.twin.update(self.params.min_step_s)
-        outputs = self.twin.outputs(guard_offset=not self.params.offset_on_joint_state)
+        if self._last_joint is not None:  # rate mode: the offset at the latest sample
+            self._publish_offset(self._last_joint, self._joint_stale())
+        outputs = self.twin.outputs(guard_offset=not self.params.offset_on_joint_state
+                                    and not self._rate)
         if outputs is None:
             return
         marks = self.output_validity(outputs)
@@ -244,13 +265,11 @@ class ThermalModel(Node):
         """Return the validity words of the periodic stamped outputs ({} without them)."""
         if not self.ros_params.stamped_outputs:
             return {}
-        joint = self.twin.inputs[JOINT_INPUT]
-        held = (joint.last_receive_s is None
-                or self._now_s() - joint.last_receive_s > self.params.joint_stale_s)
+        held = self._joint_stale()
         health = self.twin.output_health
         marks = {'linear_compensation': validity(health['linear_compensation'].last_level,
                                                  outputs.compensation is not None, held)}
-        if not self.params.offset_on_joint_state:
+        if not self.params.offset_on_joint_state and not self._rate:
             marks['offset'] = validity(health['offset'].last_level,
                                        outputs.offset_m is not None, held)
         return marks

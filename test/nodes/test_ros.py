@@ -183,6 +183,37 @@ def test_best_effort_and_reliable_publishers_both_feed_the_node_stamped(ros, tmp
         src.destroy_node()
 
 
+def test_rate_mode_publishes_the_latest_sample_offset_at_the_rate(ros, tmp_path):
+    """offset_mode: rate: not woken by each JointState; the offset of the latest, stamped so."""
+    node = ThermalModel(parameter_overrides=[
+        Parameter('checkpoint_file', value=str(tmp_path / 'c.npz')),
+        Parameter('offset_mode', value='rate'), Parameter('publish_rate_hz', value=5.0)])
+    assert node.URGENT_TOPICS == ()  # spin_lean waits on no subscription
+    src = rclpy.create_node('rate_source')
+    stamped: list[JointState] = []
+    src.create_subscription(JointState, '/axis/thermal/offset_stamped', stamped.append, 100)
+    pub = src.create_publisher(JointState, '/axis/joint_states', 1000)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    executor.add_node(src)
+    try:
+        assert spin(executor, 20.0, lambda: pub.get_subscription_count())
+        t0 = 1_700_000_000
+        for k in range(200):  # 2 s of stamps at 100 Hz, at once
+            pub.publish(joint_state_at(t0 + k // 100, (k % 100) * 10_000_000, 0.3 + 1e-4 * k))
+        last = (t0 + 1, 990_000_000)
+        assert spin(executor, 20.0, lambda: stamped and (
+            stamped[-1].header.stamp.sec, stamped[-1].header.stamp.nanosec) == last)
+        assert node.twin.inputs['joint_states'].accepted == 200
+        assert len(stamped) < 200  # one per timer period, not one per sample
+        assert stamped[-1].position[0] == pytest.approx(node.twin.offset_m(0.3 + 0.0199),
+                                                        abs=1e-9)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        src.destroy_node()
+
+
 def test_incompatible_publisher_is_an_error_in_diagnostics(ros, tmp_path):
     """input_reliability: reliable and a best-effort publisher: ERROR naming topic and policy."""
     node = ThermalModel(parameter_overrides=[

@@ -208,7 +208,7 @@ class Recorder(Node):
         self._publisher_gids: dict[str, set[bytes]] = {}
         self._most: dict[str, int] = {}  # most publishers a topic had at a time
         self._refused: set[str] = set()
-        self._types: dict[str, Any] = {}
+        self._types: dict[str, tuple[Any, str]] = {}  # message class and type name
         self._kit = messages.rclpy_kit()
         self._diagnostics = self.create_publisher(
             rclpy_type(messages.DIAGNOSTIC_ARRAY), '/diagnostics', 10)
@@ -250,7 +250,7 @@ class Recorder(Node):
             self._last_sequence[topic] = None
             self._subscription_qos[topic] = []
             self._seen[topic] = (collections.deque(), set())
-            self._types[topic] = cls
+            self._types[topic] = (cls, msgtype)
             self._note_publishers(topic, {bytes(i.endpoint_gid) for i in infos})
             self._subscribe(topic, subscription_qos(infos, self.depth))
             self._cover(topic, infos)
@@ -260,11 +260,11 @@ class Recorder(Node):
         again = bool(self._subscription_qos[topic])
         self._subscription_qos[topic].append(qos)
         self.create_subscription(
-            self._types[topic], topic, functools.partial(self._on_message, topic), qos,
+            self._types[topic][0], topic, functools.partial(self._on_message, topic), qos,
             raw=True, event_callbacks=SubscriptionEventCallbacks(
                 incompatible_qos=functools.partial(self._on_incompatible, topic)))
         self.get_logger().info(
-            f'recording {topic} ({self._types[topic].__name__}, {qos.reliability.name.lower()}, '
+            f'recording {topic} ({self._types[topic][1]}, {qos.reliability.name.lower()}, '
             f'{qos.durability.name.lower()})'
             + (': a further subscription, for a publisher the others do not fully receive'
                if again else ''))

@@ -252,7 +252,9 @@ def spin_lean(node: Any, urgent_topics: Collection[str] | None = None,
     SIGINT guard are waited on; timers on the steady clock set the wait's
     timeout instead of joining the wait set (other timers join it); the
     other subscriptions and the services (parameter requests) are polled
-    at most every ``COLD_PERIOD_NS``, the waitables (QoS events: an
+    every ``COLD_PERIOD_NS`` (up to half a period later or earlier, to
+    share the wake-up of a steady timer, and before that timer's callback,
+    which thus sees what the poll took), the waitables (QoS events: an
     incompatible publisher, a lost message) every ``EVENT_POLLS`` polls.
     Every ready subscription is drained (all its queued messages). The
     entity set is re-read when the node's counts change. Callbacks run in
@@ -375,18 +377,20 @@ def _spin_entities(node: Any, context: Any, sigint: Any,
         while context.ok() and not stopped():
             hot.add_to(hot_set)
             hot_set.add_guard_condition(sigint.handle)
-            timeout = next_cold - time.monotonic_ns()
+            cold_in = timeout = next_cold - time.monotonic_ns()
             for handle, *_ in steady:
                 due = handle.time_until_next_call()
-                if due is not None and due < timeout:
-                    timeout = due
+                if due is not None and (due < timeout or timeout == cold_in
+                                        and due <= cold_in + COLD_PERIOD_NS // 2):
+                    timeout = due  # a timer soon after the poll: both in one wake-up
             hot_set.wait(max(timeout, 0))
             if not context.ok() or stopped():
                 return
             hot.dispatch(hot_set)
-            _fire(steady)
             now = time.monotonic_ns()
-            if now >= next_cold:
+            if now >= next_cold or (now >= next_cold - COLD_PERIOD_NS // 2 and any(
+                    handle.is_timer_ready() for handle, *_ in steady)):
+                # polled before the timers fire, so that they see what it took
                 next_cold = now + COLD_PERIOD_NS
                 cold.poll(cold_set)
                 if polls % EVENT_POLLS == 0:
@@ -394,6 +398,7 @@ def _spin_entities(node: Any, context: Any, sigint: Any,
                 polls += 1
                 if _counts(node) != counts:
                     return
+            _fire(steady)
     finally:
         for waitable in events.waitables:
             waitable.__exit__(None, None, None)

@@ -26,6 +26,7 @@ rclpy is imported only by the subcommands that need it.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 import signal
@@ -500,11 +501,17 @@ def cmd_replay(args: argparse.Namespace) -> int:
     """Run the twin offline over a data set; write inputs and outputs into a new bag."""
     from ballscrew_thermal.io.dataset import load_dataset
     from ballscrew_thermal.nodes.replay import replay_dataset
+    from ballscrew_thermal.core.params import from_mapping
+    from ballscrew_thermal.nodes.ros_interface import NodeParams
     from ballscrew_thermal.twin.params import TwinParams
 
     values = read_params_file(args.params, 'thermal_model') if args.params else {}
+    where = f'{args.params}: ' if args.params else 'defaults: '
     values.pop('use_sim_time', None)
-    params = TwinParams.from_values(values, f'{args.params}: ' if args.params else 'defaults: ')
+    # the node's ROS side (input QoS, offset mode) has no meaning offline: checked, then dropped
+    from_mapping(NodeParams, {f.name: values.pop(f.name) for f in dataclasses.fields(NodeParams)
+                              if f.name in values}, where)
+    params = TwinParams.from_values(values, where)
     if Path(args.out).exists():
         raise BagError(f'{args.out} exists already; a bag is never overwritten.')
     dataset = load_dataset(args.dataset, joint=params.joint_name)

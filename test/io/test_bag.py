@@ -31,6 +31,7 @@ import numpy as np
 import pytest
 from rosbags.interfaces import (
     Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
 import yaml
 
@@ -495,9 +496,86 @@ def test_offered_qos_updated_while_recording_and_kept_by_recover(tmp_path: Path)
     assert len(list(bag.glob('*.mcap'))) == 2
     assert BagReader(bag).offered_qos('/t') == (LATCHED, VOLATILE, VOLATILE._replace(depth=7))
     (bag / 'metadata.yaml').unlink()
-    recover_bag(bag)  # from the storage files: the union of what each split holds
-    assert BagReader(bag).offered_qos('/t') == (LATCHED, VOLATILE)
+    recover_bag(bag)  # every split was rewritten with the last list: recover finds it
+    assert BagReader(bag).offered_qos('/t') == (LATCHED, VOLATILE, VOLATILE._replace(depth=7))
     assert [m.data.temperature for m in read_bag(bag)] == [1.0, 2.0]
+
+
+def read_by_every_reader(bag: Path, topic: str) -> dict[str, list[float]]:
+    """The temperatures of ``topic`` as rosbags' Reader, AnyReader and mcap read them."""
+    out: dict[str, list[float]] = {}
+    with Reader(bag) as reader:
+        out['Reader'] = [TS.deserialize_cdr(d, c.msgtype).temperature
+                         for c, _, d in reader.messages() if c.topic == topic]
+    with AnyReader([bag], default_typestore=TS) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        out['AnyReader'] = [reader.deserialize(d, c.msgtype).temperature
+                            for c, _, d in reader.messages(connections=conns)]
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    out['mcap'] = []
+    for name in info['relative_file_paths']:  # each file standalone, as Foxglove opens it
+        with (bag / name).open('rb') as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            out['mcap'] += [m.temperature for _, c, _, m in
+                            reader.iter_decoded_messages(topics=[topic])]
+    return {k: sorted(v) for k, v in out.items()}
+
+
+@pytest.mark.parametrize('ending', ['open', 'closed', 'killed'])
+def test_a_qos_change_mid_recording_leaves_every_message_to_every_reader(
+        tmp_path: Path, ending: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """
+    A publisher with another QoS halfway: rosbags Reader, AnyReader and mcap read all 20.
+
+    rosbags takes a file's messages of a topic only under the QoS list
+    metadata.yaml gives it, so the files written before the change are
+    rewritten with the new list: while recording (open), after a clean close
+    without consolidation, and after a kill before the rewrite plus recover.
+    """
+    bag = tmp_path / 'bag'
+    if ending == 'killed':  # as if the writer died between the change and the rewrite
+        monkeypatch.setattr(BagWriter, '_requalify', lambda self, topics: None)
+    writer = BagWriter(bag, split_s=0.05, consolidate=False)
+    writer.start()
+
+    def wait_for_files(count: int) -> None:
+        end = time.monotonic() + 20.0
+        while len(writer._files) < count and time.monotonic() < end:
+            time.sleep(0.01)
+        assert len(writer._files) >= count
+
+    writer.add_topic('/t', TEMPERATURE, offered_qos=[VOLATILE])
+    for k in range(10):
+        writer.write('/t', 10**18 + k, temperature_msg(10**18 + k, float(k)))
+    wait_for_files(1)
+    writer.set_offered_qos('/t', [VOLATILE, VOLATILE._replace(
+        reliability=QosReliability.BEST_EFFORT)])
+    for k in range(10, 20):
+        writer.write('/t', 10**18 + k, temperature_msg(10**18 + k, float(k)))
+    wait_for_files(2)
+    if ending == 'open':  # the split thread rewrites the first file after the second
+        end = time.monotonic() + 20.0
+        while time.monotonic() < end and any(
+                f.qos.get('/t') != writer.offered_qos('/t') for f in writer._files):
+            time.sleep(0.01)
+    if ending == 'closed':
+        writer.close()
+    elif ending == 'killed':
+        with writer._cond:  # stop the split thread as a kill would, leaving the files
+            writer._state = 'killed'
+            writer._cond.notify_all()
+        writer._thread.join()
+        assert BagReader(bag).offered_qos('/t')[1].reliability == QosReliability.BEST_EFFORT
+        before = read_by_every_reader(bag, '/t')
+        assert len(before['Reader']) == 10 and len(before['mcap']) == 20  # the defect
+        recover_bag(bag)
+    got = read_by_every_reader(bag, '/t')
+    assert got == {name: [float(k) for k in range(20)] for name in ('Reader', 'AnyReader',
+                                                                     'mcap')}
+    assert [m.data.temperature for m in read_bag(bag)] == [float(k) for k in range(20)]
+    assert len(list(bag.glob('*.mcap'))) == 2
+    if ending == 'open':
+        writer.close()
 
 
 def test_parse_offered_qos_versions_and_errors() -> None:

@@ -49,7 +49,8 @@ from ballscrew_thermal.core.errors import BagError
 from ballscrew_thermal.io.bag.reader import _check_counts, _storage_error
 from ballscrew_thermal.io.bag.writer import (
     _FileInfo, _METADATA, _metadata_dict, _TopicMeta, _write_metadata, BagWriter,
-    jazzy_typestore, STORAGE_SUFFIX, UNREADABLE_DIR, WRITING_DIR)
+    jazzy_typestore, REQUALIFY_DIR, requalify_file, STORAGE_SUFFIX, UNREADABLE_DIR,
+    WRITING_DIR)
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
@@ -308,6 +309,10 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
     candidates: list[tuple[Path, Path]] = []  # (storage file, piece to move aside)
     if writing.is_dir():
         for part in sorted(p for p in writing.iterdir() if p.is_dir()):
+            if part.name == REQUALIFY_DIR:
+                _move_aside(bag, part, report, 'unfinished rewrite with new QoS profiles of '
+                            'files that are still in the bag, complete')
+                continue
             span = _span(bag.name, part.name)
             if span is not None and span[0] != span[1]:
                 _move_aside(bag, part, report, 'unfinished merge of files that still hold '
@@ -338,6 +343,7 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
             logger.debug('%s', err)
             continue
         files.append(info)
+        info.qos = {meta.name: meta.qos for meta in metas}
         for meta in metas:
             _add_topic_meta(topics, meta)
     files = _drop_superseded(bag, files, report)
@@ -354,6 +360,7 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
             why += f', {count} message(s) salvaged into {target.name}'
             info, metas = _scan_complete(target, typestore, decode=False)  # just checked
             files.append(info)
+            info.qos = {meta.name: meta.qos for meta in metas}
             for meta in metas:
                 _add_topic_meta(topics, meta)
         else:
@@ -375,6 +382,14 @@ def recover_bag(path: str | os.PathLike[str], *, typestore: Typestore | None = N
         _write_report(bag, report)
         raise BagError(msg)
     files.sort(key=lambda f: (f.start_ns, f.name))
+    # rosbags reads a file's messages of a topic only under the QoS list metadata.yaml gives
+    # it: a file written before a publisher came carries a shorter list and is rewritten
+    stale = [f for f in files if any(q != topics[t].qos for t, q in f.qos.items())]
+    for info in stale:
+        requalify_file(bag, info.name, storage, topics)
+    if stale:
+        report.append(f'rewrote {len(stale)} storage file(s) with the QoS profiles of every '
+                      'publisher seen, so that every reader takes their messages')
     metadata = _metadata_dict(storage, files, topics.values())
     old = bag / _METADATA
     if old.exists():

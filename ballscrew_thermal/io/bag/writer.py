@@ -52,6 +52,8 @@ STORAGE_SUFFIX = {'mcap': '.mcap', 'sqlite3': '.db3'}
 _PLUGIN = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 #: Directory inside a bag where the split being written lives.
 WRITING_DIR = '.writing'
+#: Under WRITING_DIR: files being rewritten with a topic's new QoS list (same messages).
+REQUALIFY_DIR = 'requalify'
 #: Directory inside a bag where recover_bag() moves what it cannot read.
 UNREADABLE_DIR = 'set_aside'
 _METADATA = 'metadata.yaml'
@@ -101,10 +103,53 @@ class _FileInfo:
     #: indices of the first and last split it holds
     first: int = 0
     last: int = 0
+    #: offered_qos_profiles of each topic's connection in the file
+    qos: dict[str, tuple[Qos, ...]] = dataclasses.field(default_factory=dict)
 
     @property
     def message_count(self) -> int:
         return sum(self.counts.values())
+
+
+def requalify_file(bag: Path, name: str, storage: str, topics: dict[str, _TopicMeta], *,
+                   fsync: bool = True) -> None:
+    """
+    Rewrite storage file ``name`` of ``bag`` with the QoS lists of ``topics``.
+
+    The same messages, connections and types; only the connections'
+    ``offered_qos_profiles`` change (a topic not in ``topics`` keeps its
+    own). Crash-safe: the new file is written under ``.writing/requalify/``
+    and then renamed over the old one; a kill leaves the old file, complete.
+    """
+    stem = name[:-len(STORAGE_SUFFIX[storage])]
+    tmpdir = bag / WRITING_DIR / REQUALIFY_DIR / stem
+    tmpdir.parent.mkdir(parents=True, exist_ok=True)
+    if tmpdir.exists():
+        shutil.rmtree(tmpdir)
+    try:
+        with Reader(bag / name) as reader, \
+                Writer(tmpdir, version=9, storage_plugin=_PLUGIN[storage]) as writer:
+            conns = {}
+            for conn in reader.connections:
+                meta = topics.get(conn.topic)
+                qos = meta.qos if meta is not None else tuple(
+                    getattr(conn.ext, 'offered_qos_profiles', ()) or ())
+                rihs01 = meta.rihs01 if meta is not None else conn.digest
+                conns[conn.id] = writer.add_connection(
+                    conn.topic, conn.msgtype, msgdef=conn.msgdef.data, rihs01=rihs01,
+                    offered_qos_profiles=list(qos))
+            for conn, stamp_ns, data in reader.messages():
+                writer.write(conns[conn.id], stamp_ns, data)
+    except (WriterError, ReaderError, AssertionError) as err:  # rosbags asserts a hash
+        msg = f'Cannot rewrite {bag / name} with the new QoS profiles: {err or type(err)}'
+        raise BagError(msg) from None
+    src = tmpdir / name
+    if fsync:
+        _file_fsync(src)
+    os.replace(src, bag / name)
+    shutil.rmtree(tmpdir)
+    with contextlib.suppress(OSError):
+        tmpdir.parent.rmdir()
 
 
 def _dir_fsync(path: Path) -> None:
@@ -325,8 +370,9 @@ class BagWriter:
             self._flush(self._pending, dict(self._topics))
             self._pending = []
         if self.consolidate and len(self._files) > 1:
-            self._consolidate()
+            self._consolidate()  # one file, written with the current QoS lists
         elif self._indexed != self._topics or self._custom != self._indexed_custom:
+            self._requalify(dict(self._topics))
             self._write_index(dict(self._topics))  # QoS or custom data since the last split
         with contextlib.suppress(OSError):
             (self.path / WRITING_DIR).rmdir()
@@ -513,7 +559,8 @@ class BagWriter:
         name = f'{self.path.name}_{self._index}'
         tmpdir = self.path / WRITING_DIR / name
         info = _FileInfo(name + STORAGE_SUFFIX[self.storage], 2**63 - 1, 0, {},
-                         level=0, first=self._index, last=self._index)
+                         level=0, first=self._index, last=self._index,
+                         qos={t: m.qos for t, m in topics.items()})
         try:
             with self._storage_writer(tmpdir, topics) as (writer, conns):
                 for topic, stamp_ns, data in batch:
@@ -529,6 +576,7 @@ class BagWriter:
         self._index += 1
         self._write_index(topics)
         self._compact(topics)
+        self._requalify(topics)
 
     def _install(self, tmpdir: Path, name: str) -> None:
         """Move a complete storage file from its writing directory into the bag."""
@@ -573,7 +621,8 @@ class BagWriter:
         tmpdir = self.path / WRITING_DIR / stem
         merged = _FileInfo(stem + STORAGE_SUFFIX[self.storage],
                            min(f.start_ns for f in parts), max(f.end_ns for f in parts), {},
-                           level=level, first=parts[0].first, last=parts[-1].last)
+                           level=level, first=parts[0].first, last=parts[-1].last,
+                           qos={t: m.qos for t, m in topics.items()})
         for info in parts:
             for topic, count in info.counts.items():
                 merged.counts[topic] = merged.counts.get(topic, 0) + count
@@ -592,3 +641,18 @@ class BagWriter:
         self._write_index(topics)
         for info in parts:  # every message of these is in the merged file now
             (self.path / info.name).unlink()
+
+    def _requalify(self, topics: dict[str, _TopicMeta]) -> None:
+        """
+        Rewrite the files whose connections carry an older QoS list of a topic.
+
+        rosbags' ``Reader`` (and ``AnyReader``) take a file's messages of a
+        topic only when the file's connection has the QoS list metadata.yaml
+        gives the topic: every file must carry the current one.
+        """
+        for info in self._files:
+            if any(topic in topics and qos != topics[topic].qos
+                   for topic, qos in info.qos.items()):
+                requalify_file(self.path, info.name, self.storage, topics, fsync=self.fsync)
+                info.qos = {t: topics[t].qos if t in topics else q
+                            for t, q in info.qos.items()}

@@ -24,17 +24,27 @@ report, its ``/diagnostics`` status and the bag's ``custom_data``.
 from __future__ import annotations
 
 from pathlib import Path
+import signal
+import subprocess
+import sys
 import time
 
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import pytest
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosTime
+from rosbags.rosbag2 import Reader
 from std_msgs.msg import Float64
 import yaml
 
-from ballscrew_thermal.io.bag import BagReader, BagWriter, read_bag
+from ballscrew_thermal.cli import main as cli_main
+from ballscrew_thermal.io.bag import BagReader, BagWriter, jazzy_typestore, read_bag
+from ballscrew_thermal.nodes.process import child_env
 from ballscrew_thermal.nodes.recorder import Recorder
 from ballscrew_thermal.twin.health import missed
 
@@ -163,3 +173,94 @@ def test_a_latched_publisher_appearing_later_is_recorded_with_its_latched_messag
     # one matched before the publication, through that one too: written once either way
     assert [m.data.data for m in read_bag(tmp_path / 'bag')] == [7.0, 8.0]
     assert tally.subscriptions == 2 and tally.unmatched == 0
+
+
+def bag_message_count(bag: Path) -> int:
+    """Messages metadata.yaml of a bag being written lists (0 before the first split)."""
+    try:
+        info = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    except (OSError, yaml.YAMLError):
+        return 0
+    return int((info or {}).get('rosbag2_bagfile_information', {}).get('message_count', 0))
+
+
+def read_all_ways(bag: Path, topic: str) -> dict[str, list[float]]:
+    """The values of ``topic`` as rosbags' Reader, AnyReader and mcap read the bag."""
+    store = jazzy_typestore()
+    out: dict[str, list[float]] = {}
+    with Reader(bag) as reader:
+        out['Reader'] = [store.deserialize_cdr(d, c.msgtype).data
+                         for c, _, d in reader.messages() if c.topic == topic]
+    with AnyReader([bag], default_typestore=store) as reader:
+        out['AnyReader'] = [reader.deserialize(d, c.msgtype).data for c, _, d in
+                            reader.messages([c for c in reader.connections if c.topic == topic])]
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    out['mcap'] = []
+    for name in info['relative_file_paths']:
+        with (bag / name).open('rb') as stream:
+            out['mcap'] += [m.data for _, _, _, m in make_reader(
+                stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                    topics=[topic])]
+    return {k: sorted(v) for k, v in out.items()}
+
+
+@pytest.mark.parametrize('stop', ['sigint', 'sigkill'])
+def test_record_process_takes_a_best_effort_publisher_appearing_later(tmp_path, stop):
+    """
+    A reliable publisher, then a best-effort one: 20 of 20 in every reader.
+
+    ``ballscrew-thermal record`` as a process, stopped cleanly or killed
+    (then ``recover``); the bag is read with rosbags' Reader and AnyReader
+    and with mcap.
+    """
+    bag = tmp_path / 'bag'
+    topic = '/recorder_qos/data'
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'ballscrew_thermal.cli', 'record', '-o', str(bag), topic,
+         '--split', '0.2'], env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    src = rclpy.create_node('qos_change_source', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(src)
+
+    def spin_until(condition, timeout_s: float = 30.0) -> bool:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and not condition():
+            executor.spin_once(timeout_sec=0.02)
+        return bool(condition())
+
+    try:
+        reliable = src.create_publisher(Float64, topic, 10)
+        assert spin_until(lambda: reliable.get_subscription_count() > 0)
+        for k in range(10):
+            reliable.publish(Float64(data=float(k)))
+        assert spin_until(lambda: bag_message_count(bag) == 10)
+        best_effort = src.create_publisher(Float64, topic, QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        # the recorder subscribes again for it: wait until that subscription matched
+        assert spin_until(lambda: best_effort.get_subscription_count() > 0)
+        for k in range(10, 20):
+            best_effort.publish(Float64(data=float(k)))
+        assert spin_until(lambda: bag_message_count(bag) == 20)
+        if stop == 'sigint':
+            proc.send_signal(signal.SIGINT)
+            out, _ = proc.communicate(timeout=60)
+            assert proc.returncode == 0, out
+            assert 'recorded 20 messages' in out
+        else:
+            proc.kill()
+            proc.communicate(timeout=60)
+            assert cli_main(['recover', str(bag)]) == 0
+    finally:
+        executor.shutdown()
+        src.destroy_node()
+        rclpy.try_shutdown(context=context)
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert read_all_ways(bag, topic) == {
+        name: [float(k) for k in range(20)] for name in ('Reader', 'AnyReader', 'mcap')}
+    reliabilities = [q.reliability.name for q in BagReader(bag).offered_qos(topic)]
+    assert reliabilities == ['RELIABLE', 'BEST_EFFORT']

@@ -29,9 +29,9 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import pytest
+from rosbags.highlevel import AnyReader
 from rosbags.interfaces import (
     Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
-from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
 import yaml
 
@@ -502,7 +502,7 @@ def test_offered_qos_updated_while_recording_and_kept_by_recover(tmp_path: Path)
 
 
 def read_by_every_reader(bag: Path, topic: str) -> dict[str, list[float]]:
-    """The temperatures of ``topic`` as rosbags' Reader, AnyReader and mcap read them."""
+    """Return the temperatures of ``topic`` as rosbags' Reader, AnyReader and mcap read them."""
     out: dict[str, list[float]] = {}
     with Reader(bag) as reader:
         out['Reader'] = [TS.deserialize_cdr(d, c.msgtype).temperature
@@ -570,8 +570,8 @@ def test_a_qos_change_mid_recording_leaves_every_message_to_every_reader(
         assert len(before['Reader']) == 10 and len(before['mcap']) == 20  # the defect
         recover_bag(bag)
     got = read_by_every_reader(bag, '/t')
-    assert got == {name: [float(k) for k in range(20)] for name in ('Reader', 'AnyReader',
-                                                                     'mcap')}
+    every = [float(k) for k in range(20)]
+    assert got == {name: every for name in ('Reader', 'AnyReader', 'mcap')}
     assert [m.data.temperature for m in read_bag(bag)] == [float(k) for k in range(20)]
     assert len(list(bag.glob('*.mcap'))) == 2
     if ending == 'open':

@@ -176,7 +176,7 @@ def test_a_latched_publisher_appearing_later_is_recorded_with_its_latched_messag
 
 
 def bag_message_count(bag: Path) -> int:
-    """Messages metadata.yaml of a bag being written lists (0 before the first split)."""
+    """Return the messages metadata.yaml of a bag being written lists (0 before a split)."""
     try:
         info = yaml.safe_load((bag / 'metadata.yaml').read_text())
     except (OSError, yaml.YAMLError):
@@ -185,7 +185,7 @@ def bag_message_count(bag: Path) -> int:
 
 
 def read_all_ways(bag: Path, topic: str) -> dict[str, list[float]]:
-    """The values of ``topic`` as rosbags' Reader, AnyReader and mcap read the bag."""
+    """Return the values of ``topic`` as rosbags' Reader, AnyReader and mcap read the bag."""
     store = jazzy_typestore()
     out: dict[str, list[float]] = {}
     with Reader(bag) as reader:

@@ -22,3 +22,8 @@
     solver: implicit
     dx_m: 0.001
     dt_s: 60.0
+    # further axes moved in the same JointState (bringup --axes x,y sets them), one
+    # machine file and temperature prefix each; quote joint names YAML reads as booleans:
+    # extra_joints: ['y']
+    # extra_machine_files: [config/example_y_axis.yaml]
+    # extra_temperature_prefixes: [/axis_y/temperature/]

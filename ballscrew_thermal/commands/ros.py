@@ -81,6 +81,13 @@ def register(subparsers: Any) -> None:
                    help='topic remap for every node')
     p.add_argument('--grace', type=positive_float, default=2.0,
                    help='seconds the others run on after the simulator ends (default 2)')
+    p.add_argument('--axes', type=axis_list, default=('x',), metavar='J1,J2,...',
+                   help='joints of the cell (default x: one axis, topics under /axis/); with '
+                   'several, one twin per joint in namespace /axis_<joint> on /joint_states, '
+                   'the simulator moving all of them')
+    p.add_argument('--machine', metavar='JOINT=FILE', action='append', default=[],
+                   help="machine file of a joint of --axes (default: x the package's DK-1200 "
+                   'X axis, y the example Y axis config/example_y_axis.yaml)')
     p.set_defaults(func=cmd_bringup, needs_ros=_always)
 
     p = add_command(
@@ -175,6 +182,46 @@ def record_depth(sim_params: Sequence[str | Path], time_scale: float) -> int:
     return max(RECORD_DEPTH, math.ceil(RECORD_QUEUE_S * rate_hz * time_scale))
 
 
+#: Machine files of the joints of ``bringup --axes`` without ``--machine``.
+AXIS_MACHINES = {'x': '', 'y': 'example_y_axis.yaml'}
+
+
+def axis_list(text: str) -> tuple[str, ...]:
+    """Return the joints of ``--axes`` (argparse type): distinct names, comma separated."""
+    joints = tuple(j.strip() for j in text.split(','))
+    if not all(joints) or len(set(joints)) < len(joints):
+        raise argparse.ArgumentTypeError(f'{text!r}: expected distinct joint names, e.g. x,y')
+    bad = [j for j in joints if not j.replace('_', '').isalnum()]
+    if bad:
+        raise argparse.ArgumentTypeError(f'{bad[0]!r} is not a joint name (letters, digits, _)')
+    return joints
+
+
+def axis_machines(axes: Sequence[str], given: Sequence[str]) -> dict[str, str]:
+    """Return the machine file of each joint: ``--machine JOINT=FILE``, else the defaults."""
+    files: dict[str, str] = {}
+    for item in given:
+        joint, sep, path = item.partition('=')
+        if not sep or joint not in axes:
+            raise ParameterError(f'--machine {item!r}: expected JOINT=FILE with JOINT one of '
+                                 f'--axes {",".join(axes)}')
+        _check_files([path], 'machine file')
+        files[joint] = str(Path(path).resolve())
+    for joint in axes:
+        if joint not in files:
+            if joint not in AXIS_MACHINES:
+                raise ParameterError(f'--axes: no machine file for joint {joint!r}: give '
+                                     f'--machine {joint}=FILE')
+            name = AXIS_MACHINES[joint]
+            files[joint] = str(default_config(name)) if name else ''
+    return files
+
+
+def _yaml_list(items: Sequence[str]) -> str:
+    """Return a ``-p`` value: a YAML list of quoted strings (a bare y would be a boolean)."""
+    return '[' + ', '.join("'" + item.replace("'", "''") + "'" for item in items) + ']'
+
+
 def _check_files(paths: Sequence[str | Path], what: str) -> None:
     for path in paths:
         if not Path(path).is_file():
@@ -191,19 +238,45 @@ def cmd_bringup(args: argparse.Namespace) -> int:
         raise BagError(f'{args.record} exists already; a bag is never overwritten.')
     if args.dataset and not args.record:
         raise ParameterError('--dataset: needs --record DIR (the data set to write)')
+    axes = tuple(args.axes)
+    several = len(axes) > 1 or axes != ('x',)
+    if several and args.dataset:
+        raise ParameterError('--dataset: a data set describes one axis; record several '
+                             'axes without --dataset')
+    machines = axis_machines(axes, args.machine) if several else {}
     sim_clock = args.time_scale != 1.0
-    subscribers = 2 if args.record else 1
-    specs = [
-        # staleness is judged on the node clock (simulated): 1 s / 5 s of wall time
-        ('thermal_model', [default_config('thermal_model.yaml'), *args.params],
-         {'use_sim_time': str(sim_clock).lower(),
-          'joint_stale_s': repr(max(1.0, float(args.time_scale))),
-          'temperature_stale_s': repr(max(5.0, 5.0 * args.time_scale))}),
-        ('duty_cycle_sim', [default_config('duty_cycle_sim.yaml'), *args.params],
-         {'condition': f"'{args.condition}'", 'time_scale': repr(float(args.time_scale)),
-          'publish_clock': str(sim_clock).lower(),
-          'wait_for_subscribers': str(subscribers)}),
-    ]
+    subscribers = len(axes) + (1 if args.record else 0)
+    twin = {'use_sim_time': str(sim_clock).lower(),
+            # staleness is judged on the node clock (simulated): 1 s / 5 s of wall time
+            'joint_stale_s': repr(max(1.0, float(args.time_scale))),
+            'temperature_stale_s': repr(max(5.0, 5.0 * args.time_scale))}
+    sim = {'condition': f"'{args.condition}'", 'time_scale': repr(float(args.time_scale)),
+           'publish_clock': str(sim_clock).lower(), 'wait_for_subscribers': str(subscribers)}
+    twin_params = [default_config('thermal_model.yaml'), *args.params]
+    sim_params = [default_config('duty_cycle_sim.yaml'), *args.params]
+    # (log name, node, params files, -p overrides, remaps)
+    specs: list[tuple[str, str, list[Any], dict[str, str], list[str]]] = []
+    offsets = [OFFSET_TOPIC]
+    if not several:
+        specs.append(('thermal_model', 'thermal_model', twin_params, twin, []))
+    else:
+        offsets = [f'/axis_{j}/thermal/offset' for j in axes]
+        for joint in axes:
+            specs.append((f'thermal_model_{joint}', 'thermal_model', twin_params, {
+                **twin, 'joint_name': f"'{joint}'", 'joint_topic': '/joint_states',
+                'machine_file': f"'{machines[joint]}'",
+                'temperature_prefix': f'/axis_{joint}/temperature/',
+                'output_prefix': f'/axis_{joint}/thermal/'}, [f'__ns:=/axis_{joint}']))
+        sim.update({'joint_name': f"'{axes[0]}'", 'joint_topic': '/joint_states',
+                    'machine_file': f"'{machines[axes[0]]}'",
+                    'temperature_prefix': f'/axis_{axes[0]}/temperature/'})
+        if len(axes) > 1:
+            sim.update({
+                'extra_joints': _yaml_list(axes[1:]),
+                'extra_machine_files': _yaml_list([machines[j] for j in axes[1:]]),
+                'extra_temperature_prefixes': _yaml_list(
+                    [f'/axis_{j}/temperature/' for j in axes[1:]])})
+    specs.append(('duty_cycle_sim', 'duty_cycle_sim', sim_params, sim, []))
     children: list[Child] = []
     stopping = threading.Event()
 
@@ -214,24 +287,26 @@ def cmd_bringup(args: argparse.Namespace) -> int:
     old = {sig: signal.signal(sig, forward) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         if args.record:
-            depth = record_depth(specs[1][1], args.time_scale)
+            depth = record_depth(sim_params, args.time_scale)
             dataset = ['--dataset', '--description',
                        f'ballscrew-thermal bringup of condition {args.condition} at time scale '
                        f'{args.time_scale:g} ({time.strftime("%Y-%m-%d %H:%M:%S")})',
-                       '--machine-file', sim_machine_file(specs[1][1])] if args.dataset else []
+                       '--machine-file', sim_machine_file(sim_params)] if args.dataset else []
             rec = Child('recorder', [sys.executable, '-m', 'ballscrew_thermal.cli', 'record',
                                      '-o', args.record, '--storage', args.storage,
                                      '--queue-depth', str(depth), *dataset],
                         stop_timeout_s=RECORDER_STOP_TIMEOUT_S)
             children.append(rec)
             rec.ready.wait(20.0)
-        for name, params, overrides in specs:
+        for name, node, params, overrides, remaps in specs:
             if stopping.is_set():
                 break
-            if name == 'duty_cycle_sim' and args.record:
-                # the recorder takes the twin's outputs from their first message on
-                children[0].wait_for_line(f'recording {OFFSET_TOPIC} ', 20.0)
-            child = Child(name, node_argv(NODE_MODULES[name], params, overrides, args.remap))
+            if node == 'duty_cycle_sim' and args.record:
+                # the recorder takes the twins' outputs from their first message on
+                for topic in offsets:
+                    children[0].wait_for_line(f'recording {topic} ', 20.0)
+            child = Child(name, node_argv(NODE_MODULES[node], params, overrides,
+                                          [*args.remap, *remaps]))
             children.append(child)
             child.ready.wait(20.0)
         return _supervise(children, stopping, args.grace)

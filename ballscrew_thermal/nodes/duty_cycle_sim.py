@@ -19,7 +19,10 @@ Publishes the axis JointState and the sensor temperatures of a
 :class:`~ballscrew_thermal.twin.axis_sim.Plant` (the same core model, with
 measurement noise), stamped in simulated time, which runs ``time_scale``
 times faster than the wall clock; with ``publish_clock`` it also publishes
-``/clock`` so that nodes with ``use_sim_time`` follow. With ``on_end:
+``/clock`` so that nodes with ``use_sim_time`` follow. With ``extra_joints``
+it moves several axes, each with its own machine file and screw, in one
+JointState naming all joints (as a machine's ``/joint_states`` does), each
+axis's temperatures under its own prefix. With ``on_end:
 exit`` the node exits (code 0) ``linger_s`` after the end of the condition.
 
 Run: ``duty_cycle_sim --ros-args --params-file config/duty_cycle_sim.yaml``.
@@ -40,7 +43,7 @@ from sensor_msgs.msg import JointState, Temperature
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.ros_params import declare_params
 from ballscrew_thermal.nodes.runtime import run_node
-from ballscrew_thermal.twin.axis_sim import JointSample, Plant, SimParams
+from ballscrew_thermal.twin.axis_sim import axis_plants, JointSample, SimParams
 
 
 class DutyCycleSim(Node):
@@ -51,13 +54,14 @@ class DutyCycleSim(Node):
         self.params = p = declare_params(self, SimParams)
         self._wall0: float | None = None
         start = p.start_time_s or time.time()
-        self.plant = Plant(p, start)
+        self.axes = axis_plants(p, start)
+        self.plant = self.axes[0][2]  # the first axis sets the time and the end
         self.kit = messages.rclpy_kit()
         self.done = Future()
         self._end_wall: float | None = None
         self._joint_pub = self.create_publisher(JointState, p.joint_topic, 1000)
-        self._temp_pubs = {s: self.create_publisher(Temperature, p.temperature_prefix + s, 100)
-                           for s in p.sensors}
+        self._temp_pubs = {(k, s): self.create_publisher(Temperature, prefix + s, 100)
+                           for k, (_, prefix, _) in enumerate(self.axes) for s in p.sensors}
         self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if p.publish_clock \
             else None
         self.create_timer(1.0 / p.tick_rate_hz, self.tick,
@@ -66,7 +70,8 @@ class DutyCycleSim(Node):
         self.get_logger().info(
             f'condition {cond.name} ({cond.description or "no description"}): '
             f'{cond.duration_s:g} s simulated, {cond.duration_s / p.time_scale:g} s at time '
-            f'scale {p.time_scale:g}; stamps from {start:.3f} s'
+            f'scale {p.time_scale:g}; stamps from {start:.3f} s; joints '
+            f'{", ".join(j for j, _, _ in self.axes)}'
             + ('; publishing /clock' if p.publish_clock else ''))
 
     def sim_time_s(self) -> float:
@@ -84,17 +89,31 @@ class DutyCycleSim(Node):
                 return
             self._wall0 = time.monotonic()
             if self.params.start_time_s == 0.0:  # stamps start at the wall clock now
-                self.plant.rebase(time.time())
+                start = time.time()
+                for _, _, plant in self.axes:
+                    plant.rebase(start)
         now = self.sim_time_s()
         if self._clock_pub is not None:
             self._clock_pub.publish(messages.clock(self.kit, now))
-        kit, joint = self.kit, self.params.joint_name
-        for sample in self.plant.samples_until(now):
-            if isinstance(sample, JointSample):
+        kit = self.kit
+        joints: list[list[JointSample]] = []
+        due: list[tuple[float, int, int, Any]] = []  # stamp, joints first, order, sample
+        for k, (_, _, plant) in enumerate(self.axes):
+            samples = plant.samples_until(now)
+            joints.append([s for s in samples if isinstance(s, JointSample)])
+            due += [(s[0], 1, len(due), (k, s)) for s in samples
+                    if not isinstance(s, JointSample)]
+        due += [(s.stamp_s, 0, i, None) for i, s in enumerate(joints[0])]
+        names = [joint for joint, _, _ in self.axes]
+        for _, _, i, item in sorted(due, key=lambda d: d[:3]):
+            if item is None:  # the same stamps on every axis: one JointState of all joints
+                at = [axis[i] for axis in joints]
                 self._joint_pub.publish(messages.joint_state(
-                    kit, sample.stamp_s, joint, sample.x_m, sample.velocity_m_per_s))
+                    kit, at[0].stamp_s, names, [s.x_m for s in at],
+                    [s.velocity_m_per_s for s in at]))
             else:
-                self._temp_pubs[sample.sensor].publish(messages.temperature(
+                k, sample = item
+                self._temp_pubs[k, sample.sensor].publish(messages.temperature(
                     kit, sample.stamp_s, sample.sensor, sample.temperature_c,
                     sample.variance_c2))
         if self.plant.finished:

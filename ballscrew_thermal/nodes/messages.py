@@ -195,11 +195,15 @@ def compensation_stamped(kit: MessageKit, t_s: float, joint: str, line: Any,
                    velocity=kit.floats([]), effort=kit.floats([]))
 
 
-def joint_state(kit: MessageKit, t_s: float, joint: str, position_m: float,
-                velocity_m_per_s: float) -> Any:
-    """sensor_msgs/JointState of one joint (no effort)."""
-    return kit.new(JOINT_STATE, header=header(kit, t_s), name=[joint],
-                   position=kit.floats([position_m]), velocity=kit.floats([velocity_m_per_s]),
+def joint_state(kit: MessageKit, t_s: float, joint: str | list[str],
+                position_m: float | list[float], velocity_m_per_s: float | list[float]) -> Any:
+    """sensor_msgs/JointState of one joint, or of several (lists), without effort."""
+    names = [joint] if isinstance(joint, str) else list(joint)
+    positions = [position_m] if isinstance(position_m, (int, float)) else list(position_m)
+    velocities = ([velocity_m_per_s] if isinstance(velocity_m_per_s, (int, float))
+                  else list(velocity_m_per_s))
+    return kit.new(JOINT_STATE, header=header(kit, t_s), name=names,
+                   position=kit.floats(positions), velocity=kit.floats(velocities),
                    effort=kit.floats([]))
 
 

@@ -81,7 +81,9 @@ def descriptor(fld: dataclasses.Field, hint: Any, read_only: bool = True
 
 
 def _ros_default(value: Any) -> Any:
-    return list(value) if isinstance(value, tuple) else value
+    if isinstance(value, tuple):  # rclpy takes an empty list for a byte array: name the type
+        return list(value) if value else Parameter.Type.STRING_ARRAY
+    return value
 
 
 def declare_params(node: Node, cls: type[T], dynamic: Collection[str] = (), *,
@@ -159,6 +161,8 @@ def unknown_overrides(node: Node) -> list[str]:
 
 def _field_value(hint: Any, value: Any) -> Any:
     """Return a ROS parameter value as its dataclass field takes it."""
+    if value is None and typing.get_origin(hint) in (tuple, list):
+        return ()  # an empty list, declared by type
     if isinstance(value, (list, tuple)):
         return tuple(value)
     if hint is str and isinstance(value, (int, float)) and not isinstance(value, bool):

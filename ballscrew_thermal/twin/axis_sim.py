@@ -22,10 +22,14 @@ simulated time) and the sensor temperatures (``temperature_rate_hz``) that a
 real axis would publish, the modelled sensors (bearings, nut) from the
 model plus Gaussian noise, the ambient sensors as the machine's ambient plus
 noise. Sensors the plant does not model (motor, slide, beam) are refused.
+:func:`axis_plants` makes one plant per axis of a multi-axis simulator
+(``extra_joints``): each axis its own machine and screw, all on the same
+condition, seed offset by the axis's place.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 import math
 from typing import NamedTuple
@@ -81,6 +85,13 @@ class SimParams:
     solver: str = option("plant FDM solver: 'implicit' or 'explicit'", 'implicit')
     dx_m: float = quantity(**{**CELL_SIZE_M, 'doc': 'plant cell size'}, default=0.001)
     dt_s: float = quantity('s', 1e-3, 3600.0, 'largest plant time step', default=60.0)
+    extra_joints: tuple[str, ...] = option(
+        'further joints moved in the same JointState as joint_name, each on a screw of its own '
+        '(quote YAML booleans such as y)', ())
+    extra_machine_files: tuple[str, ...] = option(
+        "machine file of each extra joint ('' = the package's DK-1200 X axis)", ())
+    extra_temperature_prefixes: tuple[str, ...] = option(
+        'temperature topic prefix of each extra joint', ())
 
     def __post_init__(self) -> None:
         """Check the non-numeric fields."""
@@ -92,6 +103,16 @@ class SimParams:
             raise ParameterError(f'sensors: {unknown[0]!r} is not modelled by the plant '
                                  f'(modelled: {", ".join(MODELLED_SENSORS)})')
         object.__setattr__(self, 'sensors', sensors)
+        for name in ('extra_joints', 'extra_machine_files', 'extra_temperature_prefixes'):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        joints = (self.joint_name, *self.extra_joints)
+        if len(set(joints)) < len(joints) or not all(joints):
+            raise ParameterError(f'extra_joints: {list(self.extra_joints)} must be distinct, '
+                                 f'non-empty and other than joint_name {self.joint_name!r}')
+        for name in ('extra_machine_files', 'extra_temperature_prefixes'):
+            if len(getattr(self, name)) != len(self.extra_joints):
+                raise ParameterError(f'{name}: one per extra joint {list(self.extra_joints)}, '
+                                     f'got {list(getattr(self, name))}')
         for name in ('seed', 'wait_for_subscribers'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
@@ -194,3 +215,16 @@ class Plant:
                 value += float(self._rng.normal(0.0, std))
             out.append(TemperatureSample(t_s, sensor, value, std * std))
         return out
+
+
+def axis_plants(params: SimParams, start_s: float) -> list[tuple[str, str, Plant]]:
+    """Return (joint, temperature prefix, plant) of every axis: joint_name, then the extras."""
+    axes = [(params.joint_name, params.temperature_prefix, Plant(params, start_s))]
+    for k, (joint, machine, prefix) in enumerate(zip(
+            params.extra_joints, params.extra_machine_files, params.extra_temperature_prefixes)):
+        axis = dataclasses.replace(params, joint_name=joint, machine_file=machine,
+                                   temperature_prefix=prefix, seed=params.seed + k + 1,
+                                   extra_joints=(), extra_machine_files=(),
+                                   extra_temperature_prefixes=())
+        axes.append((joint, prefix, Plant(axis, start_s)))
+    return axes

@@ -385,6 +385,55 @@ def test_bringup_condition_2_matches_simulate(tmp_path, capfd):
     assert (tmp_path / 'home' / 'ballscrew_thermal' / 'thermal_model.checkpoint.npz').is_file()
 
 
+def test_bringup_two_axes_end_to_end(tmp_path):
+    """
+    Run two axes: one JointState of both joints, a twin per axis in its namespace.
+
+    Half an hour of condition 2's strokes at 60x with 2-Hz JointState (30 s,
+    light enough for a loaded machine); each twin's last offset matches
+    simulate of its own machine file at its joint's last position, and the
+    stamped offset answering the last JointState carries its stamp.
+    """
+    bag = tmp_path / 'run'
+    conditions = tmp_path / 'conditions.yaml'
+    conditions.write_text('conditions:\n  short:\n    segments:\n      - {p1_m: 0.0, p2_m: 0.8, '
+                          'feed_m_per_min: 5.4, duration_s: 1800}\n')
+    params = tmp_path / 'short.yaml'
+    params.write_text(f'/**:\n  ros__parameters:\n    joint_rate_hz: 2.0\n'
+                      f'    conditions_file: {conditions}\n')
+    env = child_env()
+    env['ROS_HOME'] = str(tmp_path / 'home')
+    proc = subprocess.run(
+        [sys.executable, '-m', 'ballscrew_thermal.cli', 'bringup', '--axes', 'x,y',
+         '--condition', 'short', '--time-scale', '60', '--params', str(params),
+         '--record', str(bag)], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert '[thermal_model_x]' in proc.stdout and '[thermal_model_y]' in proc.stdout
+    joints = [m.data for m in read_bag(bag, topics=['/joint_states'])]
+    assert len(joints) > 3000 and all(list(j.name) == ['x', 'y'] for j in joints)
+    cond = load_conditions(conditions)['short']
+    traj = Trajectory.from_condition(cond)
+    times = np.arange(0.0, cond.duration_s + 1e-9, 60.0)
+    last = {}
+    for k, (joint, machine_file) in enumerate([
+            ('x', None), ('y', default_config('example_y_axis.yaml'))]):
+        offsets = [m.data.data for m in read_bag(bag, topics=[f'/axis_{joint}/thermal/offset'])]
+        stamped = [m.data for m in read_bag(bag, topics=[
+            f'/axis_{joint}/thermal/offset_stamped'])]
+        ref = simulate(cond.apply(load_machine(machine_file)), traj, times)
+        expected_m = ref.deviation_um([joints[-1].position[k]])[-1, 0] * 1e-6
+        assert abs(offsets[-1] - expected_m) < 1e-6, joint
+        stamp = (joints[-1].header.stamp.sec, joints[-1].header.stamp.nanosec)
+        answer = [m for m in stamped if (m.header.stamp.sec, m.header.stamp.nanosec) == stamp]
+        assert len(answer) == 1 and list(answer[0].name) == [joint]
+        assert abs(answer[0].position[0] - expected_m) < 1e-6
+        assert (tmp_path / 'home' / 'ballscrew_thermal'
+                / f'axis_{joint}_thermal_model.checkpoint.npz').is_file()
+        last[joint] = offsets[-1]
+    # two different screws: the thinner, shorter Y axis's offset differs from the X axis's
+    assert abs(last['x'] - last['y']) > 0.5e-6
+
+
 def test_bringup_fails_when_a_node_fails(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('/**:\n  ros__parameters:\n    dx_m: 7.0\n')

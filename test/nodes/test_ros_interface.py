@@ -96,3 +96,17 @@ def test_incompatible_inputs_error_while_present_ok_once_gone():
     (status,) = inc.statuses('tm', 'reliable')
     assert status.level == ERROR and 'DURABILITY' in status.message
     assert 'input_reliability' not in status.message  # not the fix for durability
+
+
+def test_extra_joints_of_the_simulator_are_checked():
+    """One machine file and temperature prefix per extra joint; joints distinct."""
+    from ballscrew_thermal.twin.axis_sim import SimParams
+
+    ok = SimParams(extra_joints=('y',), extra_machine_files=('',),
+                   extra_temperature_prefixes=('/axis_y/temperature/',))
+    assert ok.extra_joints == ('y',)
+    with pytest.raises(ParameterError, match=r"extra_machine_files: one per extra joint \['y'\]"):
+        SimParams(extra_joints=('y',), extra_temperature_prefixes=('/y/',))
+    with pytest.raises(ParameterError, match='must be distinct'):
+        SimParams(extra_joints=('x',), extra_machine_files=('',),
+                  extra_temperature_prefixes=('/x/',))

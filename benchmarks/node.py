@@ -38,12 +38,21 @@ rclpy/DDS cost of this design. ``compiled``: in C (``floor_responder.c``,
 compiled here against the rcl headers of the ROS install, see
 :func:`build_floor_responder`), from the middleware's thread with no Python
 per message: what answering JointState costs a process at all.
+
+``rate`` runs ``thermal_model`` with ``offset_mode: rate`` (not woken by each
+JointState; offset and line at ``publish_rate_hz``): its latency is from a
+JointState to the stamped offset answering it (``offset_stamped`` carries
+the sample's stamp), over the samples answered. ``--json`` runs the four
+variants a controller chooses between in one run and prints one JSON object
+(:func:`variants_json`) with the targets: rate <= 2.0 % of a core,
+per_sample <= 1.3 times the Python floor of the same run.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import os
 from pathlib import Path
 import signal
@@ -58,12 +67,19 @@ from typing import Any, Sequence
 import numpy as np
 
 from ballscrew_thermal.commands.argtypes import positive_float
+from ballscrew_thermal.commands.progress import bar
 
 from benchmarks import make_parser, run
 
 WARMUP_S = 3.0
-#: What ``--executor`` measures: the node (lean or stock spin) or a floor.
-VARIANTS = ('bare', 'compiled', 'lean', 'stock')
+#: What ``--executor`` measures: the node (lean or stock spin, or rate mode) or a floor.
+VARIANTS = ('bare', 'compiled', 'lean', 'stock', 'rate')
+#: ``--json``: its names of the variants, measured in this order.
+JSON_VARIANTS = {'compiled_floor': 'compiled', 'python_floor': 'bare', 'per_sample': 'lean',
+                 'rate': 'rate'}
+#: Targets of ``--json``: rate mode's CPU [% of a core]; per_sample over the Python floor.
+RATE_CPU_TARGET = 2.0
+PER_SAMPLE_OVER_FLOOR_TARGET = 1.3
 FLOOR_SOURCE = Path(__file__).with_name('floor_responder.c')
 
 
@@ -241,11 +257,18 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
     elif bare:
         proc = node_process('benchmarks.node', {'floor': 'python'}, log)
     else:
+        mode = {'offset_mode': 'rate'} if variant == 'rate' else {}
         proc = thermal_model_process({'checkpoint_file': f'{tmp}/bench.npz',
-                                      'lean_spin': variant == 'lean', **(node_params or {})},
-                                     log)
+                                      'lean_spin': variant != 'stock', **mode,
+                                      **(node_params or {})}, log)
     counters = _offset_counters if bare else _settled_counters
     feeder = Feeder('node_bench')
+    answers: list[tuple[float, float]] = []  # (wall, stamp of the answered JointState)
+    if variant == 'rate':
+        from sensor_msgs.msg import JointState
+        feeder.node.create_subscription(
+            JointState, '/axis/thermal/offset_stamped', lambda m: answers.append((
+                time.perf_counter(), m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)), 100)
     try:
         if not feeder.wait_for_node(proc):
             raise RuntimeError('thermal_model did not come up')
@@ -293,7 +316,23 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
     if bare:
         for key in ('temperatures_accepted_by_node', 'temperatures_lost'):
             figures[key] = f'not counted ({variant})'
-    if figures['joint_states_lost'] == 0:
+    if variant == 'rate':  # from each answered JointState to its stamped offset
+        sent_at = {round(stamp, 6): wall for wall, stamp, _ in feeder.sent_joint[n0:n1]}
+        first: dict[float, float] = {}  # the first answer; later ones repeat it (held)
+        for wall, stamp in answers:
+            first.setdefault(round(stamp, 6), wall)
+        latency_ms = 1e3 * np.array([wall - sent_at[key] for key, wall in first.items()
+                                     if key in sent_at])
+        figures['offsets_received'] = int(latency_ms.size)
+        if latency_ms.size:
+            figures.update({
+                'latency_samples': int(latency_ms.size),
+                'latency_ms_median': round(float(np.median(latency_ms)), 3),
+                'latency_ms_p99': round(float(np.percentile(latency_ms, 99)), 3),
+                'latency_ms_max': round(float(latency_ms.max()), 3)})
+        else:
+            figures['latency_ms_median'] = 'no stamped offset received'
+    elif figures['joint_states_lost'] == 0:
         # The node publishes its q-th offset for the q-th JointState it accepted (none are
         # withheld here); the offsets' publication sequence numbers give q even when some
         # offsets were lost between the node and here.
@@ -362,22 +401,69 @@ def build_parser() -> argparse.ArgumentParser:
                    help='seconds measured (30)')
     p.add_argument('--joint-rate', type=positive_float, default=100.0,
                    help='JointState rate [Hz] (100)')
-    p.add_argument('--executor', choices=('lean', 'stock', 'bare', 'compiled', 'both', 'all'),
-                   default='lean',
+    p.add_argument('--executor', choices=(*VARIANTS, 'both', 'all'), default='lean',
                    help="the node's lean spin loop, rclpy's SingleThreadedExecutor, the bare "
                    'floor (same inputs and loop, no model), the compiled floor (same inputs, '
-                   'answered in C, no Python per message), both = lean + stock, all = '
-                   'compiled + bare + lean + stock, one after the other')
+                   'answered in C, no Python per message), rate (offset_mode: rate), both = '
+                   'lean + stock, all = compiled + bare + lean + stock + rate, one after the '
+                   'other')
+    p.add_argument('--json', action='store_true',
+                   help='run compiled_floor, python_floor, per_sample and rate in one run and '
+                   'print one JSON object with their figures and the targets')
     p.add_argument('--temperature-rate', type=positive_float, default=1.0,
                    help='Hz per temperature sensor (8 sensors)')
     return p
 
 
+def variants_json(figures: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """
+    Return ``{"variants": {name: {cpu_percent, latency_ms, sent, accepted}}, "targets": ...}``.
+
+    ``figures``: :func:`run_bench`'s figures by ``--json`` name
+    (:data:`JSON_VARIANTS`); a variant not measured keeps its reason.
+    """
+    out: dict[str, Any] = {}
+    for name, f in figures.items():
+        if 'not measured' in f:
+            out[name] = {'not_measured': f['not measured']}
+            continue
+        latency = {key: f.get(f'latency_ms_{key}') for key in ('median', 'p99', 'max')}
+        out[name] = {'cpu_percent': f['cpu_percent_of_one_core'],
+                     'latency_ms': {'p50': latency['median'], 'p99': latency['p99'],
+                                    'max': latency['max']},
+                     'sent': f['joint_states_sent'],
+                     'accepted': f['joint_states_accepted_by_node'],
+                     'offsets_received': f['offsets_received'],
+                     'machine_load_average_1min': f['machine_load_average_1min']}
+    cpu = {name: v.get('cpu_percent') for name, v in out.items()}
+    ratio = (cpu['per_sample'] / cpu['python_floor']
+             if cpu.get('per_sample') is not None and cpu.get('python_floor') else None)
+    return {'variants': out, 'targets': {
+        'rate_cpu_percent_max': RATE_CPU_TARGET,
+        'rate_met': cpu.get('rate') is not None and cpu['rate'] <= RATE_CPU_TARGET,
+        'per_sample_over_python_floor_max': PER_SAMPLE_OVER_FLOOR_TARGET,
+        'per_sample_over_python_floor': None if ratio is None else round(ratio, 3),
+        'per_sample_met': ratio is not None and ratio <= PER_SAMPLE_OVER_FLOOR_TARGET}}
+
+
 def cmd_node_bench(args: argparse.Namespace) -> int:
     """Measure thermal_model's CPU share and JointState -> offset latency; print them."""
-    variants = {'both': ['lean', 'stock'], 'all': ['compiled', 'bare', 'lean', 'stock']}.get(
+    if args.json:
+        measured: dict[str, dict[str, Any]] = {}
+        for name in bar(list(JSON_VARIANTS), 'variant'):
+            try:
+                measured[name] = run_bench(args.duration, args.joint_rate,
+                                           args.temperature_rate, variant=JSON_VARIANTS[name])
+            except RuntimeError as err:  # the compiled floor needs a compiler and rcl headers
+                if name != 'compiled_floor':
+                    raise
+                measured[name] = {'not measured': str(err)}
+        print(json.dumps(variants_json(measured)))
+        return 0
+    variants = {'both': ['lean', 'stock'],
+                'all': ['compiled', 'bare', 'lean', 'stock', 'rate']}.get(
         args.executor, [args.executor])
-    for variant in variants:
+    for variant in bar(variants, 'variant'):
         try:
             figures = run_bench(args.duration, args.joint_rate, args.temperature_rate,
                                 variant=variant)

@@ -31,6 +31,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ballscrew_thermal.commands.progress import bar
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.params import load_conditions, load_machine
 from ballscrew_thermal.core.solver import (
@@ -73,7 +74,7 @@ def bench_figures(quick: bool = False) -> dict[str, Any]:
     imp_dt, imp_de = _errors(imp, ref)
     exp_dt, exp_de = _errors(exp, ref)
     cells, cell_cost = [], []
-    for dx in (0.004, 0.002, 0.001, 0.0005, 0.00025):
+    for dx in bar([0.004, 0.002, 0.001, 0.0005, 0.00025], 'cell size'):
         t, _ = _best_time(lambda: simulate(machine, traj, [duration], dx_m=dx), 3)
         cells.append(int(round(machine.screw.length_m / dx)))
         cell_cost.append(t)

@@ -35,6 +35,7 @@ import sys
 from typing import Any, Sequence
 
 from ballscrew_thermal.commands.argtypes import positive_float
+from ballscrew_thermal.commands.progress import bar
 
 from benchmarks import make_parser, run
 
@@ -154,7 +155,7 @@ def _run_nodes(args: argparse.Namespace) -> bool:
             ('read-only disk (recorder and checkpoint)',
              lambda w: faults.run_full_disk(w, read_only=True)),
         ]
-        for title, scenario in scenarios:
+        for title, scenario in bar(scenarios, 'scenario'):
             with tempfile.TemporaryDirectory(prefix='stress-') as workdir:
                 try:
                     figures = scenario(Path(workdir))

@@ -21,8 +21,9 @@ on the message stamps, and publishes the outputs listed in
 :mod:`ballscrew_thermal.nodes.messages` at ``publish_rate_hz`` (wall clock),
 the offset on every JointState (as Float64 and as ``offset_stamped``, with
 the JointState's stamp and a validity word), and ``/diagnostics`` once a
-second. The state is checkpointed every ``checkpoint_period_s`` and on
-shutdown.
+second; with ``offset_mode: rate`` the JointStates are taken in batches and
+the offset of the latest goes out at ``publish_rate_hz`` instead. The state
+is checkpointed every ``checkpoint_period_s`` and on shutdown.
 
 The inputs are subscribed best effort by default (``input_reliability``), so
 that reliable and best-effort publishers (``qos_profile_sensor_data``) both
@@ -33,7 +34,8 @@ and the policy.
 What a controller applies (the offset, the linear compensation) is bounded
 by :class:`~ballscrew_thermal.core.guard.OffsetGuard` (``max_offset_m``,
 ``max_offset_rate_m_per_s``) and not published at all while the model state
-is not finite or implausible; ``/diagnostics`` says why (status
+is not finite or implausible (the stamped outputs then say ``withheld``,
+with no value); ``/diagnostics`` says why (status
 ``<node>: output offset``). Messages lost on the way in are counted from
 the publishers' sequence numbers (``lost`` in each input's status).
 

@@ -121,7 +121,7 @@ class IncompatibleInputs:
 
     @property
     def topics(self) -> dict[str, str]:
-        """Inputs with an event so far and their topics."""
+        """Return the inputs with an event so far and their topics."""
         return {name: e.topic for name, e in self.inputs.items()}
 
     def statuses(self, prefix: str, reliability: str) -> list[DiagStatus]:

@@ -21,6 +21,7 @@ condition 2 for real at the default time scale (about 95 s).
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 import signal
@@ -127,27 +128,39 @@ def joint_state_at(sec: int, nanosec: int, x_m: float) -> JointState:
     return msg
 
 
-def test_best_effort_and_reliable_publishers_both_feed_the_node_stamped(ros, tmp_path):
-    """A sensor-data (best-effort) and a reliable publisher: every sample answered, stamped."""
+@contextlib.contextmanager
+def twin_and_source(tmp_path, source: str, **params):
+    """Yield a ThermalModel (checkpoint in tmp_path, ``params``), a source node, an executor."""
     node = ThermalModel(parameter_overrides=[
         Parameter('checkpoint_file', value=str(tmp_path / 'c.npz')),
-        Parameter('publish_rate_hz', value=50.0), Parameter('joint_stale_s', value=0.5)])
-    src = rclpy.create_node('qos_source')
-    stamped: list[JointState] = []
-    offsets: list[float] = []
-    lines: list[JointState] = []
-    src.create_subscription(JointState, '/axis/thermal/offset_stamped', stamped.append, 1000)
-    src.create_subscription(Float64, '/axis/thermal/offset', lambda m: offsets.append(m.data),
-                            1000)
-    src.create_subscription(JointState, '/axis/thermal/linear_compensation_stamped',
-                            lines.append, 100)
-    publishers = {'reliable': src.create_publisher(JointState, '/axis/joint_states', 100),
-                  'best_effort': src.create_publisher(JointState, '/axis/joint_states',
-                                                      qos_profile_sensor_data)}
+        *(Parameter(k, value=v) for k, v in params.items())])
+    src = rclpy.create_node(source)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     executor.add_node(src)
-    try:
+    try:  # a failure must not leave the node's subscriptions to the next tests
+        yield node, src, executor
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        src.destroy_node()
+
+
+def test_best_effort_and_reliable_publishers_both_feed_the_node_stamped(ros, tmp_path):
+    """A sensor-data (best-effort) and a reliable publisher: every sample answered, stamped."""
+    with twin_and_source(tmp_path, 'qos_source', publish_rate_hz=50.0,
+                         joint_stale_s=0.5) as (node, src, executor):
+        stamped: list[JointState] = []
+        offsets: list[float] = []
+        lines: list[JointState] = []
+        src.create_subscription(JointState, '/axis/thermal/offset_stamped', stamped.append, 1000)
+        src.create_subscription(Float64, '/axis/thermal/offset', lambda m: offsets.append(m.data),
+                                1000)
+        src.create_subscription(JointState, '/axis/thermal/linear_compensation_stamped',
+                                lines.append, 100)
+        publishers = {'reliable': src.create_publisher(JointState, '/axis/joint_states', 100),
+                      'best_effort': src.create_publisher(JointState, '/axis/joint_states',
+                                                          qos_profile_sensor_data)}
         assert spin(executor, 20.0, lambda: all(
             pub.get_subscription_count() for pub in publishers.values()))
         sent = []
@@ -177,26 +190,16 @@ def test_best_effort_and_reliable_publishers_both_feed_the_node_stamped(ros, tmp
         assert t0 <= line.header.stamp.sec <= t0 + 3
         assert spin(executor, 10.0, lambda: lines[-1].header.frame_id == 'held')
         assert len(lines[-1].position) == 3
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        src.destroy_node()
 
 
 def test_rate_mode_publishes_the_latest_sample_offset_at_the_rate(ros, tmp_path):
     """offset_mode: rate: not woken by each JointState; the offset of the latest, stamped so."""
-    node = ThermalModel(parameter_overrides=[
-        Parameter('checkpoint_file', value=str(tmp_path / 'c.npz')),
-        Parameter('offset_mode', value='rate'), Parameter('publish_rate_hz', value=5.0)])
-    assert node.URGENT_TOPICS == ()  # spin_lean waits on no subscription
-    src = rclpy.create_node('rate_source')
-    stamped: list[JointState] = []
-    src.create_subscription(JointState, '/axis/thermal/offset_stamped', stamped.append, 100)
-    pub = src.create_publisher(JointState, '/axis/joint_states', 1000)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    executor.add_node(src)
-    try:
+    with twin_and_source(tmp_path, 'rate_source', offset_mode='rate',
+                         publish_rate_hz=5.0) as (node, src, executor):
+        assert node.URGENT_TOPICS == ()  # spin_lean waits on no subscription
+        stamped: list[JointState] = []
+        src.create_subscription(JointState, '/axis/thermal/offset_stamped', stamped.append, 100)
+        pub = src.create_publisher(JointState, '/axis/joint_states', 1000)
         assert spin(executor, 20.0, lambda: pub.get_subscription_count())
         t0 = 1_700_000_000
         for k in range(200):  # 2 s of stamps at 100 Hz, at once
@@ -208,22 +211,12 @@ def test_rate_mode_publishes_the_latest_sample_offset_at_the_rate(ros, tmp_path)
         assert len(stamped) < 200  # one per timer period, not one per sample
         assert stamped[-1].position[0] == pytest.approx(node.twin.offset_m(0.3 + 0.0199),
                                                         abs=1e-9)
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        src.destroy_node()
 
 
 def test_incompatible_publisher_is_an_error_in_diagnostics(ros, tmp_path):
     """input_reliability: reliable and a best-effort publisher: ERROR naming topic and policy."""
-    node = ThermalModel(parameter_overrides=[
-        Parameter('checkpoint_file', value=str(tmp_path / 'c.npz')),
-        Parameter('input_reliability', value='reliable')])
-    src = rclpy.create_node('incompatible_source')
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    executor.add_node(src)
-    try:
+    with twin_and_source(tmp_path, 'incompatible_source',
+                         input_reliability='reliable') as (node, src, executor):
         pub = src.create_publisher(JointState, '/axis/joint_states', qos_profile_sensor_data)
         assert spin(executor, 20.0, lambda: node.incompatible.inputs)
         status = next(s for s in node.statuses(0.0) if s.name.endswith('joint_states QoS'))
@@ -239,10 +232,6 @@ def test_incompatible_publisher_is_an_error_in_diagnostics(ros, tmp_path):
         assert spin(executor, 20.0, lambda: not node.count_publishers('/axis/joint_states'))
         status = next(s for s in node.statuses(0.0) if s.name.endswith('QoS'))
         assert status.level == OK and dict(status.values)['incompatible_qos_events'] == '1'
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        src.destroy_node()
 
 
 def test_dynamic_parameters_are_checked_and_taken_while_running(ros, tmp_path):

@@ -49,8 +49,10 @@ FORBIDDEN = {
     # the harness builds on the package's layers, not on its command line
     'benchmarks': (f'{PACKAGE}.cli',),
 }
-#: What the benchmarks take from the command line's package: its argument types.
-HARNESS_COMMANDS = {f'{PACKAGE}.commands', f'{PACKAGE}.commands.argtypes'}
+#: What the benchmarks take from the command line's package: its argument types, its progress
+#: bars.
+HARNESS_COMMANDS = {f'{PACKAGE}.commands', f'{PACKAGE}.commands.argtypes',
+                    f'{PACKAGE}.commands.progress'}
 
 #: Run in one process: preload what no rule is about, then fork once per module.
 DRIVER = r"""

@@ -42,6 +42,7 @@ from ballscrew_thermal.core.params import (
     CELL_SIZE_M, check_condition, default_config, load_conditions, load_machine, option,
     quantity)
 from ballscrew_thermal.core.solver import ScrewModel, SENSORS
+from ballscrew_thermal.twin.params import machine_path
 
 #: Sensors whose reading is the ambient temperature.
 AMBIENT_SENSORS = ('ambient_1', 'ambient_2')
@@ -157,7 +158,7 @@ class Plant:
             raise ParameterError(f'{conditions_file}: conditions.{params.condition}: no such '
                                  f'condition (known: {", ".join(conditions)})')
         self.condition = conditions[params.condition]
-        machine = load_machine(params.machine_file or None)
+        machine = load_machine(machine_path(params.machine_file))
         check_condition(self.condition, machine, f'{conditions_file}: ')
         self.machine = self.condition.apply(machine)
         self.start_s = float(start_s)

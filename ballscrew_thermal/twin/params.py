@@ -17,12 +17,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
 from ballscrew_thermal.core.errors import ParameterError
-from ballscrew_thermal.core.params import CELL_SIZE_M, from_mapping, option, quantity
+from ballscrew_thermal.core.params import (
+    CELL_SIZE_M, default_config, from_mapping, option, quantity)
 from ballscrew_thermal.core.response import TRAVEL_MARGIN_M
 from ballscrew_thermal.core.solver import SOLVERS
 from ballscrew_thermal.io.dataset import KNOWN_SENSORS
@@ -40,6 +42,23 @@ DYNAMIC_PARAMS = frozenset({
     'travel_margin_m', 'joint_stale_s', 'temperature_stale_s', 'max_gap_s',
     'max_backward_jump_s', 'max_forward_jump_s', 'checkpoint_max_age_s', 'restart_bridge_s',
     'reference_position_m', 'log_period_s', 'max_offset_m', 'max_offset_rate_m_per_s'})
+
+
+def machine_path(name: str) -> str | None:
+    """
+    Return the machine file a ``machine_file`` parameter names (None: the package's default).
+
+    A path is taken as it is (relative to the working directory); a bare
+    file name that is not there is looked up among the package's config
+    files (``example_y_axis.yaml``), since a node started by ``ros2 run`` or
+    a launch file has no predictable working directory.
+    """
+    if not name:
+        return None
+    path = Path(name)
+    if not path.exists() and path.name == name and default_config(name).is_file():
+        return str(default_config(name))
+    return name
 
 
 @dataclass(frozen=True)

@@ -74,7 +74,7 @@ from ballscrew_thermal.twin.checkpoint import (
     Checkpoint, load_checkpoint, model_fingerprint, save_checkpoint)
 from ballscrew_thermal.twin.health import (
     DiagStatus, ERROR, InputHealth, JOINT_INPUT, missed, OK, OutputHealth, STALE, Verdict, WARN)
-from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, TwinParams
+from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, machine_path, TwinParams
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -152,7 +152,7 @@ class Twin:
         #: the node clock the ages of inputs are told in ('simulated': sim time)
         self.clock_note = f' of {clock} time' if clock else ''
         self.machine = machine if machine is not None else load_machine(
-            params.machine_file or None)
+            machine_path(params.machine_file))
         try:
             faces = Grid.from_dx(self.machine.screw.length_m, params.dx_m).faces_m
             #: the machine file's effects, carried from update to update

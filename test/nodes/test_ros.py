@@ -281,9 +281,9 @@ def test_bad_parameter_is_a_clear_error(ros):
 
 def test_example_y_axis_machine_file_runs_a_second_twin(ros, tmp_path):
     """The shipped example Y axis: its own screw, joint y, a quoted name."""
-    machine = default_config('example_y_axis.yaml')
+    # a bare name of a package config file is found wherever the node runs
     node = ThermalModel(namespace='/axis_y', parameter_overrides=[
-        Parameter('machine_file', value=str(machine)), Parameter('joint_name', value='y'),
+        Parameter('machine_file', value='example_y_axis.yaml'), Parameter('joint_name', value='y'),
         Parameter('checkpoint_file', value=str(tmp_path / 'y.npz'))])
     try:
         assert node.checkpoint_name() == 'axis_y_thermal_model'  # the default file's name

@@ -21,6 +21,7 @@ condition 2 for real at the default time scale (about 95 s).
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 import signal
@@ -33,19 +34,21 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState, Temperature
 from std_msgs.msg import Float64, Float64MultiArray
 
 from ballscrew_thermal.cli import main as cli_main
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
-from ballscrew_thermal.core.params import load_conditions, load_machine
+from ballscrew_thermal.core.params import default_config, load_conditions, load_machine
 from ballscrew_thermal.core.solver import simulate
 from ballscrew_thermal.io.bag import BagReader, read_bag
 from ballscrew_thermal.io.dataset import write_dataset
 from ballscrew_thermal.nodes.process import child_env
 from ballscrew_thermal.nodes.ros_params import unknown_overrides
 from ballscrew_thermal.nodes.thermal_model import ThermalModel
+from ballscrew_thermal.twin.health import ERROR, OK
 
 ROOT = Path(__file__).resolve().parents[2]
 #: A SIGKILL loses the 1-s split being written; 2 s more for its thread to get a core.
@@ -119,6 +122,118 @@ def test_thermal_model_node_in_process(ros, tmp_path):
         src.destroy_node()
 
 
+def joint_state_at(sec: int, nanosec: int, x_m: float) -> JointState:
+    msg = JointState(name=['x'], position=[x_m])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    return msg
+
+
+@contextlib.contextmanager
+def twin_and_source(tmp_path, source: str, **params):
+    """Yield a ThermalModel (checkpoint in tmp_path, ``params``), a source node, an executor."""
+    node = ThermalModel(parameter_overrides=[
+        Parameter('checkpoint_file', value=str(tmp_path / 'c.npz')),
+        *(Parameter(k, value=v) for k, v in params.items())])
+    src = rclpy.create_node(source)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    executor.add_node(src)
+    try:  # a failure must not leave the node's subscriptions to the next tests
+        yield node, src, executor
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        src.destroy_node()
+
+
+def test_best_effort_and_reliable_publishers_both_feed_the_node_stamped(ros, tmp_path):
+    """A sensor-data (best-effort) and a reliable publisher: every sample answered, stamped."""
+    with twin_and_source(tmp_path, 'qos_source', publish_rate_hz=50.0,
+                         joint_stale_s=0.5) as (node, src, executor):
+        stamped: list[JointState] = []
+        offsets: list[float] = []
+        lines: list[JointState] = []
+        src.create_subscription(JointState, '/axis/thermal/offset_stamped', stamped.append, 1000)
+        src.create_subscription(Float64, '/axis/thermal/offset', lambda m: offsets.append(m.data),
+                                1000)
+        src.create_subscription(JointState, '/axis/thermal/linear_compensation_stamped',
+                                lines.append, 100)
+        publishers = {'reliable': src.create_publisher(JointState, '/axis/joint_states', 100),
+                      'best_effort': src.create_publisher(JointState, '/axis/joint_states',
+                                                          qos_profile_sensor_data)}
+        assert spin(executor, 20.0, lambda: all(
+            pub.get_subscription_count() for pub in publishers.values()))
+        sent = []
+        t0 = 1_700_000_000
+        for k in range(40):
+            kind = 'best_effort' if k % 2 else 'reliable'
+            msg = joint_state_at(t0 + k // 10, (k % 10) * 100_000_000 + 123, 0.3 + 1e-3 * k)
+            for _ in range(3):  # a best-effort sample may be lost on the way: send it again
+                publishers[kind].publish(msg)
+                if spin(executor, 5.0, lambda: len(stamped) > len(sent)):
+                    break
+            sent.append((msg.header.stamp.sec, msg.header.stamp.nanosec))
+        assert len(stamped) == len(sent) == 40
+        assert [(m.header.stamp.sec, m.header.stamp.nanosec) for m in stamped] == sent
+        assert all(m.name == ['x'] and len(m.position) == 1 and not m.velocity
+                   and not m.effort for m in stamped)
+        assert {m.header.frame_id for m in stamped} <= {'fresh', 'limited'}
+        assert spin(executor, 10.0, lambda: len(offsets) >= 40)
+        assert [m.position[0] for m in stamped] == offsets[:40]
+        assert node.twin.inputs['joint_states'].accepted == 40
+        # the line: joint-prefixed names, the model time as stamp; held once the samples stop
+        assert spin(executor, 10.0, lambda: any(m.header.frame_id == 'fresh' for m in lines))
+        line = lines[-1]
+        assert line.name == ['x/offset_at_reference_m', 'x/slope_m_per_m',
+                             'x/reference_position_m']
+        assert line.position[2] == 0.0 and abs(line.position[0]) < 1e-4
+        assert t0 <= line.header.stamp.sec <= t0 + 3
+        assert spin(executor, 10.0, lambda: lines[-1].header.frame_id == 'held')
+        assert len(lines[-1].position) == 3
+
+
+def test_rate_mode_publishes_the_latest_sample_offset_at_the_rate(ros, tmp_path):
+    """offset_mode: rate: not woken by each JointState; the offset of the latest, stamped so."""
+    with twin_and_source(tmp_path, 'rate_source', offset_mode='rate',
+                         publish_rate_hz=5.0) as (node, src, executor):
+        assert node.URGENT_TOPICS == ()  # spin_lean waits on no subscription
+        stamped: list[JointState] = []
+        src.create_subscription(JointState, '/axis/thermal/offset_stamped', stamped.append, 100)
+        pub = src.create_publisher(JointState, '/axis/joint_states', 1000)
+        assert spin(executor, 20.0, lambda: pub.get_subscription_count())
+        t0 = 1_700_000_000
+        for k in range(200):  # 2 s of stamps at 100 Hz, at once
+            pub.publish(joint_state_at(t0 + k // 100, (k % 100) * 10_000_000, 0.3 + 1e-4 * k))
+        last = (t0 + 1, 990_000_000)
+        assert spin(executor, 20.0, lambda: stamped and (
+            stamped[-1].header.stamp.sec, stamped[-1].header.stamp.nanosec) == last)
+        assert node.twin.inputs['joint_states'].accepted == 200
+        assert len(stamped) < 200  # one per timer period, not one per sample
+        assert stamped[-1].position[0] == pytest.approx(node.twin.offset_m(0.3 + 0.0199),
+                                                        abs=1e-9)
+
+
+def test_incompatible_publisher_is_an_error_in_diagnostics(ros, tmp_path):
+    """input_reliability: reliable and a best-effort publisher: ERROR naming topic and policy."""
+    with twin_and_source(tmp_path, 'incompatible_source',
+                         input_reliability='reliable') as (node, src, executor):
+        pub = src.create_publisher(JointState, '/axis/joint_states', qos_profile_sensor_data)
+        assert spin(executor, 20.0, lambda: node.incompatible.inputs)
+        status = next(s for s in node.statuses(0.0) if s.name.endswith('joint_states QoS'))
+        assert status.level == ERROR
+        assert '/axis/joint_states' in status.message and 'RELIABILITY' in status.message
+        assert 'input_reliability: best_effort' in status.message
+        values = dict(status.values)
+        assert values['incompatible_qos_events'] == '1'
+        assert values['incompatible_publishers_now'] == '1'
+        # still in the graph: still an error; gone: OK, the count kept
+        assert next(s for s in node.statuses(0.0) if s.name.endswith('QoS')).level == ERROR
+        src.destroy_publisher(pub)
+        assert spin(executor, 20.0, lambda: not node.count_publishers('/axis/joint_states'))
+        status = next(s for s in node.statuses(0.0) if s.name.endswith('QoS'))
+        assert status.level == OK and dict(status.values)['incompatible_qos_events'] == '1'
+
+
 def test_dynamic_parameters_are_checked_and_taken_while_running(ros, tmp_path):
     """``ros2 param set`` on a running node: limits and rates change, the model does not."""
     node = ThermalModel(parameter_overrides=[
@@ -150,12 +265,31 @@ def test_bad_parameter_is_a_clear_error(ros):
         ThermalModel(parameter_overrides=[Parameter('solver', value='magic')])
     with pytest.raises(ParameterError, match=r'dx_m: .*INTEGER.*needs a decimal point'):
         ThermalModel(parameter_overrides=[Parameter('dx_m', value=1)])
+    # -p joint_name:=y arrives as the boolean true: the error says how to quote it
+    with pytest.raises(ParameterError, match=r'joint_name: expected text, got the boolean '
+                       r'True: .*-p joint_name:="\'y\'"'):
+        ThermalModel(parameter_overrides=[Parameter('joint_name', value=True)])
     # a typo is not an error in ROS (the value is ignored), but the node says so
     node = ThermalModel(parameter_overrides=[Parameter('min_step_sec', value=2.0),
                                              Parameter('min_step_s', value=2.0)])
     try:
         assert unknown_overrides(node) == ['min_step_sec']
         assert node.params.min_step_s == 2.0
+    finally:
+        node.destroy_node()
+
+
+def test_example_y_axis_machine_file_runs_a_second_twin(ros, tmp_path):
+    """The shipped example Y axis: its own screw, joint y, a quoted name."""
+    # a bare name of a package config file is found wherever the node runs
+    node = ThermalModel(namespace='/axis_y', parameter_overrides=[
+        Parameter('machine_file', value='example_y_axis.yaml'), Parameter('joint_name', value='y'),
+        Parameter('checkpoint_file', value=str(tmp_path / 'y.npz'))])
+    try:
+        assert node.checkpoint_name() == 'axis_y_thermal_model'  # the default file's name
+        assert node.twin.machine.screw.length_m == 1.3
+        assert node.twin.model.s_m.size == 1300  # 1 mm cells
+        assert node.params.joint_name == 'y'
     finally:
         node.destroy_node()
 
@@ -239,6 +373,55 @@ def test_bringup_condition_2_matches_simulate(tmp_path, capfd):
     expected_m = ref.deviation_um([joints[-1].position[0]])[-1, 0] * 1e-6
     assert abs(offsets[-1] - expected_m) < 1e-6
     assert (tmp_path / 'home' / 'ballscrew_thermal' / 'thermal_model.checkpoint.npz').is_file()
+
+
+def test_bringup_two_axes_end_to_end(tmp_path):
+    """
+    Run two axes: one JointState of both joints, a twin per axis in its namespace.
+
+    Half an hour of condition 2's strokes at 60x with 2-Hz JointState (30 s,
+    light enough for a loaded machine); each twin's last offset matches
+    simulate of its own machine file at its joint's last position, and the
+    stamped offset answering the last JointState carries its stamp.
+    """
+    bag = tmp_path / 'run'
+    conditions = tmp_path / 'conditions.yaml'
+    conditions.write_text('conditions:\n  short:\n    segments:\n      - {p1_m: 0.0, p2_m: 0.8, '
+                          'feed_m_per_min: 5.4, duration_s: 1800}\n')
+    params = tmp_path / 'short.yaml'
+    params.write_text(f'/**:\n  ros__parameters:\n    joint_rate_hz: 2.0\n'
+                      f'    conditions_file: {conditions}\n')
+    env = child_env()
+    env['ROS_HOME'] = str(tmp_path / 'home')
+    proc = subprocess.run(
+        [sys.executable, '-m', 'ballscrew_thermal.cli', 'bringup', '--axes', 'x,y',
+         '--condition', 'short', '--time-scale', '60', '--params', str(params),
+         '--record', str(bag)], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert '[thermal_model_x]' in proc.stdout and '[thermal_model_y]' in proc.stdout
+    joints = [m.data for m in read_bag(bag, topics=['/joint_states'])]
+    assert len(joints) > 3000 and all(list(j.name) == ['x', 'y'] for j in joints)
+    cond = load_conditions(conditions)['short']
+    traj = Trajectory.from_condition(cond)
+    times = np.arange(0.0, cond.duration_s + 1e-9, 60.0)
+    last = {}
+    for k, (joint, machine_file) in enumerate([
+            ('x', None), ('y', default_config('example_y_axis.yaml'))]):
+        offsets = [m.data.data for m in read_bag(bag, topics=[f'/axis_{joint}/thermal/offset'])]
+        stamped = [m.data for m in read_bag(bag, topics=[
+            f'/axis_{joint}/thermal/offset_stamped'])]
+        ref = simulate(cond.apply(load_machine(machine_file)), traj, times)
+        expected_m = ref.deviation_um([joints[-1].position[k]])[-1, 0] * 1e-6
+        assert abs(offsets[-1] - expected_m) < 1e-6, joint
+        stamp = (joints[-1].header.stamp.sec, joints[-1].header.stamp.nanosec)
+        answer = [m for m in stamped if (m.header.stamp.sec, m.header.stamp.nanosec) == stamp]
+        assert len(answer) == 1 and list(answer[0].name) == [joint]
+        assert abs(answer[0].position[0] - expected_m) < 1e-6
+        assert (tmp_path / 'home' / 'ballscrew_thermal'
+                / f'axis_{joint}_thermal_model.checkpoint.npz').is_file()
+        last[joint] = offsets[-1]
+    # two different screws: the thinner, shorter Y axis's offset differs from the X axis's
+    assert abs(last['x'] - last['y']) > 0.5e-6
 
 
 def test_bringup_fails_when_a_node_fails(tmp_path):

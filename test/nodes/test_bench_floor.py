@@ -57,7 +57,9 @@ def test_compiled_floor_answers_each_message_with_its_value(tmp_path) -> None:
     try:
         joint = floor.create_subscription(JointState, '/j', lambda m: None, 100, raw=True)
         temp = floor.create_subscription(Temperature, '/t', lambda m: None, 100, raw=True)
-        offset = floor.create_publisher(Float64, '/o', 10)
+        # a history as deep as the burst: a reliable writer that keeps the last 10 drops
+        # older answers the loaded reader has not acknowledged yet
+        offset = floor.create_publisher(Float64, '/o', 100)
         responder.attach(joint.handle.pointer, offset.handle.pointer, VALUE)
         responder.attach(temp.handle.pointer)
         joint_pub = peer.create_publisher(JointState, '/j', 100)

@@ -209,7 +209,7 @@ class Design:
         # the other channels and everything before the lag as they were
         self._pre_key: tuple[Any, ...] | None = None
         self._pre: tuple[FloatArray, FloatArray] | None = None
-        self._memo: dict[tuple[Any, ...], Any] = {}
+        self._memo: dict[tuple[str, str], tuple[tuple[Any, ...], Any]] = {}  # latest only
 
     def set_friction(self, hist: FloatArray) -> None:
         """Linearise the friction feedback about the lubricant rise ``hist`` (steps, 3)."""
@@ -233,11 +233,11 @@ class Design:
             return (ch,), a[sl]
         taus, gain = lag_of(nl['sensor_lag'], ch)
         key = (ch, taus, gain)
-        hit = self._memo.get(('rows',) + key)
-        if hit is None:
-            hit = _lagged(self.rows, sl, a[sl], off[sl], taus, gain)
-            self._memo[('rows',) + key] = hit
-        return key, hit
+        last = self._memo.get(('rows', ch))
+        if last is None or last[0] != key:
+            last = (key, _lagged(self.rows, sl, a[sl], off[sl], taus, gain))
+            self._memo[('rows', ch)] = last
+        return key, last[1]
 
     def columns(self, h: float, nl: Mapping[str, Mapping[str, float]]
                 ) -> tuple[FloatArray, FloatArray]:
@@ -261,12 +261,13 @@ class Design:
         c = self.const
         for ch, sl in self.rows.slices.items():
             key, rows = self._channel(ch, sl, nl)
-            part = self._memo.get(('normal',) + key)
-            if part is None:
+            last = self._memo.get(('normal', ch))
+            if last is None or last[0] != key:
                 wa = rows[:, :-1] * self.w[sl, None]
                 wy = (self.y[sl] - rows[:, -1]) * self.w[sl]
-                part = (wa.T @ wa, wa.T @ wy, float(wy @ wy))
-                self._memo[('normal',) + key] = part
+                last = (key, (wa.T @ wa, wa.T @ wy, float(wy @ wy)))
+                self._memo[('normal', ch)] = last
+            part = last[1]
             g, b, c = g + part[0], b + part[1], c + part[2]
         return Normal(np.asarray(g), np.asarray(b), c)
 

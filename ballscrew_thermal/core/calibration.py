@@ -44,6 +44,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 from dataclasses import dataclass, field
+import hashlib
 import itertools
 import math
 from typing import Any, Mapping, Sequence
@@ -53,12 +54,13 @@ import numpy.typing as npt
 from scipy import optimize
 
 from ballscrew_thermal.core.effects import (
-    Activity, form_name, HOUSINGS, lag_of, lowpass, lowpass_chain, REGISTRY, simulate_effects,
-    source_params, STRUCTURE_SENSORS, STRUCTURE_TERMS)
+    Activity, form_name, friction_factor, friction_shape, friction_weights, HOUSINGS, lag_of,
+    lowpass, lowpass_chain, REGISTRY, simulate_effects, source_params, STRUCTURE_SENSORS,
+    STRUCTURE_TERMS)
 from ballscrew_thermal.core.errors import CalibrationError
 from ballscrew_thermal.core.params import MachineModel
 from ballscrew_thermal.core.response import (
-    BOUNDARY_KEYS, EQ35_BOUNDS, Observations, Responses, RowSet)
+    BOUNDARY_KEYS, EQ35_BOUNDS, lagrange, Observations, Responses, RowSet, TAU_NODES)
 from ballscrew_thermal.core.solver import SENSORS
 
 FloatArray = npt.NDArray[np.float64]
@@ -83,12 +85,19 @@ NONLINEAR = {('sensor_lag', 'basic'): (('tau_s', True), ('gain', False)),
                                                    for h in HOUSINGS.values()
                                                    for p in ('tau_s', 'tau2_s', 'gain')),
              ('friction_temperature', 'basic'): (('coeff_per_k', False),),
+             ('friction_temperature', 'saturating'): (('coeff_per_k', False),
+                                                      ('decay_per_k', False)),
+             ('friction_temperature', 'lagged'): (('coeff_per_k', False), ('tau_s', True)),
              ('unexplained_source', 'switched'): (('on_s', False),),
              ('ambient_drift', 'smooth'): (('tau_s', True),),
              ('ambient_drift', 'running'): (('tau_s', True),),
              **{('motor_heat', f): (('tau_s', True),)
                 for f in ('warm_up', 'idle', 'driven', 'coupled')},
              **{('structure_growth', f): (('tau_s', True),) for f in ('warm_up', 'driven')}}
+#: Degree of the polynomial in the lubricant rise that carries the friction shape.
+FRICTION_DEGREE = 4
+#: Lags of the lubricant whose responses the ``lagged`` friction is interpolated in [s].
+FRICTION_TAU_NODES = TAU_NODES[(TAU_NODES > 20.0) & (TAU_NODES < 15000.0)]
 #: Effects with linear amplitudes, in the order of their design columns.
 LINEAR_ORDER = ('ambient_drift', 'motor_heat', 'structure_growth')
 #: Knots of the unexplained source along the screw [m] and its smoothing.
@@ -204,6 +213,7 @@ class Design:
         self.w, self.const = _weights(resp, which)
         self.y = self.rows.values
         self.fric_hist: FloatArray | None = None
+        self._fric_key = ''
         # the design before the sensor lag at the last (h, nl), and per channel its
         # lagged rows and normal-equation terms: a search that moves one lag leaves
         # the other channels and everything before the lag as they were
@@ -214,6 +224,8 @@ class Design:
     def set_friction(self, hist: FloatArray) -> None:
         """Linearise the friction feedback about the lubricant rise ``hist`` (steps, 3)."""
         self.fric_hist = hist
+        # by content: a cached response must never be taken for another history
+        self._fric_key = hashlib.sha1(np.ascontiguousarray(hist).tobytes()).hexdigest()
         self._pre_key = None
 
     def _pre_lag(self, h: float, nl: Mapping[str, Mapping[str, float]]
@@ -279,8 +291,13 @@ class Design:
         cols = [r.component('sources', h, which)]
         offsets = [np.zeros((rs.n_rows, 3))]
         if 'friction_temperature' in self.effects and self.fric_hist is not None:
-            coeff = nl['friction_temperature']['coeff_per_k']
-            cols[0] = cols[0] - coeff * self._fric(h)
+            fr = nl['friction_temperature']
+            if 'tau_s' in fr:
+                cols[0] = cols[0] - fr['coeff_per_k'] * self._fric_lagged(h, fr['tau_s'])
+            else:
+                for power, a in enumerate(self._fric_poly(fr.get('decay_per_k', 0.0)), 1):
+                    if a != 0.0:
+                        cols[0] = cols[0] - fr['coeff_per_k'] * a * self._fric(h, power)
         for name in LINEAR_ORDER:
             if name not in self.effects:
                 continue
@@ -342,15 +359,46 @@ class Design:
                 cols.append(col)
         return cols
 
-    def _fric(self, h: float) -> FloatArray:
-        """Response to the sources' heat times their rise (friction feedback), (rows, 3)."""
-        r, hist = self.resp, self.fric_hist
+    def _fric_poly(self, decay_per_k: float) -> FloatArray:
+        """
+        Coefficients ``a`` of the friction shape as ``sum_k a_k dT^k`` (k = 1..4).
+
+        Fitted by least squares at the lubricant rises of the linearisation
+        (the only rises the design evaluates it at), so that the feedback of
+        any decay is a sum of four cached responses.
+        """
+        if decay_per_k <= 0.0:
+            return np.array([1.0])
+        r = np.concatenate(([0.0], np.asarray(self.fric_hist).ravel()))
+        basis = r[:, None] ** np.arange(1, FRICTION_DEGREE + 1)[None, :]
+        return np.linalg.lstsq(basis, friction_shape(decay_per_k, r), rcond=None)[0]
+
+    def _fric_lagged(self, h: float, tau_s: float) -> FloatArray:
+        """Response to the sources' heat times their lagged rise (``lagged``), (rows, 3)."""
+        r = self.resp
+        nodes = FRICTION_TAU_NODES
+        j, lag = lagrange(np.log(nodes), math.log(tau_s))
+
+        def build(hh: float) -> FloatArray:
+            hist = np.asarray(self.fric_hist)
+            lagged = np.concatenate([lowpass(r.edges[1:], hist, tau) for tau in nodes], axis=1)
+            return r.rows_from_field(r.march(hh, lambda s: np.tile(
+                r.heat[:, s].T, (1, nodes.size)) * lagged[s][None, :]), self.which)
+
+        return r.interpolated(('fric_lag', self._fric_key, self.which), h, build,
+                              lambda node: sum(w * node[:, 3 * (j + i):3 * (j + i + 1)]
+                                               for i, w in enumerate(lag)))
+
+    def _fric(self, h: float, power: int) -> FloatArray:
+        """Response to the sources' heat times their rise to ``power`` (friction), (rows, 3)."""
+        r = self.resp
+        hist = np.asarray(self.fric_hist) ** power
 
         def build(hh: float) -> FloatArray:
             return r.rows_from_field(r.march(hh, lambda s: r.heat[:, s].T * hist[s][None, :]),
                                      self.which)
 
-        return r.interpolated(('fric', id(hist), self.which), h, build)
+        return r.interpolated(('fric', self._fric_key, power, self.which), h, build)
 
 
 def _lagged(rs: RowSet, sl: slice, a: FloatArray, off: FloatArray, taus_s: Sequence[float],
@@ -543,8 +591,8 @@ class Fitter:
         for d in self.designs:
             r = d.resp
             q = [fit.boundary[k] for k in BOUNDARY_KEYS[:3]]
-            coeff = fit.effects.get('friction_temperature', {}).get('coeff_per_k', 0.0)
-            hist = _friction_scale_history(r, fit.boundary['h_forced_w_per_m2_k'], q, coeff)
+            fr = fit.effects.get('friction_temperature', {'coeff_per_k': 0.0})
+            hist = _friction_scale_history(r, fit.boundary['h_forced_w_per_m2_k'], q, fr)
             d.set_friction(hist)
 
     def run(self, start: Fit | None = None, maxfev: int | None = None, rounds: int = 2,
@@ -686,7 +734,11 @@ class Fitter:
         chi-square where that exceeds 1 (misfit beyond the noise widens the
         intervals). Parameters at a bound keep the interval of the
         unconstrained problem. Returns ``{'boundary': {...}, effect: {...}}``.
+        With ``friction_temperature`` the designs keep the feedback
+        linearised at ``fit``.
         """
+        if 'friction_temperature' in self.effects:
+            self._friction_history(fit)  # the feedback linearised at this fit
         h = fit.boundary['h_forced_w_per_m2_k']
         nl = _nl_of(fit)
         theta = linear_vector(fit)
@@ -756,29 +808,31 @@ def _nl_of(result: Fit) -> dict[str, dict[str, float]]:
     return out
 
 
-def _friction_scale_history(r: Responses, h: float, q: Sequence[float], coeff: float
-                            ) -> FloatArray:
-    """Rise of each source's lubricant per step, (steps, 3), for the feedback columns."""
-    from ballscrew_thermal.core.duty import overlap_m
-    mdl, m = r.model, r.machine
-    a, b = mdl.faces_m[:-1], mdl.faces_m[1:]
-    sc = m.screw
-    travel = overlap_m(sc.travel_start_m, sc.travel_m + m.nut.length_m, a, b) > 0.0
+def _friction_scale_history(r: Responses, h: float, q: Sequence[float],
+                            friction: Mapping[str, float]) -> FloatArray:
+    """Rise of each source's lubricant per step (before a lag), (steps, 3), for the feedback."""
+    weights = friction_weights(r.machine, r.model.faces_m)
     qv = np.asarray(q, dtype=float)
     rises = []
+    tau = friction.get('tau_s')
+    lub = np.zeros(3)
 
     def heat(s: int, rise: FloatArray | None) -> FloatArray:
+        nonlocal lub
         base = (r.heat[:, s].T * qv[None, :]).sum(axis=1, keepdims=True)
         if rise is None:
             return base
-        total = rise[:, 0]
-        rr = np.array((r.weights['front_bearing'] @ total, r.weights['rear_bearing'] @ total,
-                       float(np.max(total[travel]))))
-        rises.append(rr)
-        f = np.maximum(0.0, 1.0 - coeff * rr)
+        rr = weights @ rise[:, 0]
+        rises.append(rr)  # before the lag: the design lags it at each node
+        if tau is not None:  # the lubricant's own lag, as FrictionScale steps it
+            lub = lub + (rr - lub) * -math.expm1(-(r.edges[s + 1] - r.edges[s]) / tau)
+            rr = lub
+        f = friction_factor(friction, rr)
         return (r.heat[:, s].T * (qv * f)[None, :]).sum(axis=1, keepdims=True)
 
-    r.march(h, lambda s: None, scale=heat)
+    # the lubricant's rise above the cold start, the measured ambient's part with it
+    amb = None if r.ambient_rise is None else r.ambient_rise[:, None]
+    r.march(h, lambda s: None, ambient=amb, scale=heat)
     return np.array(rises)
 
 

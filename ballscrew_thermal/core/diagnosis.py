@@ -63,17 +63,21 @@ NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',
 #: Forms the loop tries for each effect, beside its driven forms where the channel is.
 PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'), 'motor_heat': ('warm_up', 'idle'),
               'structure_growth': ('warm_up',),
-              'sensor_lag': ('basic', 'housing', 'second_order')}
-#: Richer form of a chosen form, tried from its fit instead of screened from scratch:
-#: (effect, form) -> the form that nests it.
-REFINE = {('sensor_lag', 'basic'): 'housing', ('sensor_lag', 'housing'): 'second_order',
-          ('ambient_drift', 'ramp'): 'smooth', ('motor_heat', 'warm_up'): 'idle'}
+              'sensor_lag': ('basic', 'housing', 'second_order'),
+              'friction_temperature': ('basic', 'saturating', 'lagged')}
+#: Richer forms of a chosen form, tried from its fit instead of screened from scratch:
+#: (effect, form) -> the forms that nest it.
+REFINE = {('sensor_lag', 'basic'): ('housing',), ('sensor_lag', 'housing'): ('second_order',),
+          ('ambient_drift', 'ramp'): ('smooth',), ('motor_heat', 'warm_up'): ('idle',),
+          ('friction_temperature', 'basic'): ('saturating', 'lagged')}
 PENALTY = 0.02
 #: Search evaluations of a screening fit, and how many screened candidates get a full fit.
 SCREEN_MAXFEV = 40
 SCREEN_KEEP = 3
 MIN_GAIN = 0.10
 NOISE_CHI2 = 1.5
+#: Amplitudes of effects without linear ones: zero is the model without the effect.
+AMPLITUDES = {'friction_temperature': ('coeff_per_k',)}
 #: What an effect must move some channel by, in its noise (RMS), to be kept.
 BELOW_NOISE = 0.5
 #: Two standard errors: the coverage of +-2 sigma of one normal parameter.
@@ -149,6 +153,11 @@ def choose_forms(sets: Sequence[Responses]) -> tuple[dict[str, tuple[str, ...]],
     return options, notes
 
 
+def richer_forms(name: str, form: str, setup: Setup) -> tuple[str, ...]:
+    """Forms of effect ``name`` that nest ``form`` (REFINE) and the data allow."""
+    return tuple(f for f in REFINE.get((name, form), ()) if f in setup.options.get(name, ()))
+
+
 def refined_start(fit: cal.Fit, name: str, form: str) -> cal.Fit:
     """``fit`` with effect ``name`` in the richer ``form``, at the same model (REFINE)."""
     p = dict(fit.effects[name])
@@ -158,6 +167,8 @@ def refined_start(fit: cal.Fit, name: str, form: str) -> cal.Fit:
         for h in HOUSINGS.values():
             tau = p[f'{h}_tau_s']
             p[f'{h}_tau_s'], p[f'{h}_tau2_s'] = 0.8 * tau, max(10.0, 0.2 * tau)
+    elif name == 'friction_temperature' and form == 'lagged':  # the shortest lag
+        p['tau_s'] = REGISTRY[name].form(form).bounds[1][0]
     # other forms nest by name: the new parameters start at their form's default
     return dataclasses.replace(fit, effects={**fit.effects, name: p})
 
@@ -265,7 +276,8 @@ def insignificant(train: Sequence[Responses], cand: Candidate, setup: Setup
     """
     Effects that change nothing beyond the noise: effect -> why.
 
-    An effect is dropped when its linear amplitudes ``a`` are within two
+    An effect is dropped when its amplitudes ``a`` (the linear ones, else
+    ``AMPLITUDES``) are within two
     standard errors of zero (Wald statistic ``a' C^-1 a``, C their sandwich
     covariance, below the chi-square quantile of two standard errors), or
     when what they add moves no channel of any data set by more than
@@ -281,7 +293,7 @@ def insignificant(train: Sequence[Responses], cand: Candidate, setup: Setup
     columns = [d.columns(h, nl)[0] for d in fitter.designs]
     out = {}
     for name in cand.effects:
-        keys = cal.LINEAR.get((name, cand.forms[name]))
+        keys = cal.LINEAR.get((name, cand.forms[name])) or AMPLITUDES.get(name)
         if not keys:
             continue
         idx = [names.index((name, k)) for k in keys]
@@ -292,7 +304,11 @@ def insignificant(train: Sequence[Responses], cand: Candidate, setup: Setup
             continue
         moved = 0.0
         for d, cols in zip(fitter.designs, columns):
-            added = cols[:, idx] @ theta[idx]
+            if name in AMPLITUDES:  # a nonlinear amplitude: the rows without it
+                off = {**nl, name: {**nl[name], **dict.fromkeys(keys, 0.0)}}
+                added = (cols - d.columns(h, off)[0]) @ theta
+            else:
+                added = cols[:, idx] @ theta[idx]
             for ch, sl in d.rows.slices.items():
                 value = d.rows.slope_of[sl] < 0
                 rms = float(np.sqrt(np.mean(added[sl][value] ** 2)))
@@ -350,11 +366,14 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
         one kept only if it still beats that by ``MIN_GAIN``.
         """
         for name in cur.effects:
-            form = REFINE.get((name, cur.forms[name]))
-            while form is not None and form in setup.options.get(name, ()):
-                cand = evaluate(train, cur.effects, refined_start(cur.fit, name, form), setup,
-                                {**cur.forms, name: form})
-                record([cand])
+            richer = richer_forms(name, cur.forms[name], setup)
+            while richer:
+                tried_ = evaluate_all(train, [(cur.effects, refined_start(cur.fit, name, form),
+                                               {**cur.forms, name: form}) for form in richer],
+                                      workers, setup)
+                record(tried_)
+                cand = min(tried_, key=lambda c: c.score)
+                form = cand.forms[name]
                 if cand.score >= cur.score * (1.0 - MIN_GAIN):
                     break
                 again = evaluate(train, cur.effects, nested_start(cand.fit, name, cur.forms[name]),
@@ -367,11 +386,12 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
                     break
                 log.append(f'{name}: the {form} form refines the {cur.forms[name]} form')
                 cur = cand
-                form = REFINE.get((name, form))
+                richer = richer_forms(name, form, setup)
         return cur
 
     # a richer form is screened only where the form it refines is not an option
-    refined = {(e, r) for (e, simple), r in REFINE.items() if simple in setup.options.get(e, ())}
+    refined = {(e, r) for (e, simple), rs in REFINE.items() for r in rs
+               if simple in setup.options.get(e, ())}
     for _ in range(max_effects):
         if current.fit.objective / len(train) < NOISE_CHI2:
             log.append('within noise: stop')

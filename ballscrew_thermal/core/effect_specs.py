@@ -88,6 +88,9 @@ class EffectSpec:
         raise ParameterError(f'{missing[0]}: missing parameter (forms: {_forms_text(self)})')
 
 
+#: Largest decay of the ``saturating`` friction law [1/K] (the fit's polynomial in the
+#: rise holds it to 1e-3 up to 20 K).
+DECAY_MAX_PER_K = 0.1
 #: Latest switch-on of the ``switched`` unexplained source [s].
 SOURCE_ON_MAX_S = 7200.0
 #: Sensors of the structure (slide, bed) that drive ``structure_growth``.
@@ -141,7 +144,11 @@ REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
                      ('motor_gap',))),
                'warm_up'),
     EffectSpec('friction_temperature', ('coeff_per_k',), ((-0.05, 0.2),), (0.03,), 'scale',
-               'friction heat falls as the lubricant warms'),
+               'friction heat falls as the lubricant warms',
+               (Form('saturating', ('coeff_per_k', 'decay_per_k'),
+                     ((-0.05, 0.2), (0.0, DECAY_MAX_PER_K)), (0.03, 0.0)),
+                Form('lagged', ('coeff_per_k', 'tau_s'), ((-0.05, 0.2), (60.0, 7200.0)),
+                     (0.03, 600.0)))),
     EffectSpec('structure_growth', ('coeff_um_per_m', 'tau_s'),
                ((-100.0, 100.0), (60.0, 30000.0)), (15.0, 3600.0), 'output',
                'bed and slide growth, a deviation linear in position',

@@ -48,11 +48,18 @@ sensors), else the machine's ``ambient_c``.
     ``P = G L_tau[T_motor - T_front]``, a conductance across the coupling from
     the motor to the shaft's end, whose temperature the front bearing sensor
     reads.
-``friction_temperature`` {coeff_per_k}
+``friction_temperature``
     Friction heat falls as the lubricant warms: each source (Eqs 1-9) is
-    scaled by ``max(0, 1 - coeff (T_source - T_init))``; T_source is the mean
-    shaft temperature under the bearing, and the hottest cell of the travel
-    for the nut.
+    scaled by ``f(dT)``, dT = T_source - T_init, T_source the mean shaft
+    temperature under the bearing, and over the range the nut sweeps (its
+    travel and its length) for the nut, the ambient's change included.
+    ``basic`` {coeff_per_k}: ``f = max(0, 1 - coeff dT)``; ``saturating``
+    {coeff_per_k, decay_per_k}: ``f = max(0, 1 - coeff (1 - exp(-decay dT))
+    / decay)``, a viscosity that falls exponentially, a share of the
+    friction viscous (``phi exp(-b dT) + 1 - phi`` is coeff = phi b, decay =
+    b); decay 0 is the basic form; ``lagged`` {coeff_per_k, tau_s}: ``f =
+    max(0, 1 - coeff L_tau[dT])``, a lubricant (grease, rings) of its own
+    heat capacity.
 ``structure_growth``
     The bed and slide grow too (Section 5: measured curves are near-linear
     in position). ``warm_up`` {coeff_um_per_m, tau_s}: a deviation
@@ -377,24 +384,62 @@ def front_end_cells(faces_m: FloatArray, depth_m: float = 0.005) -> FloatArray:
     return w / w.sum()
 
 
-def friction_factors(machine: MachineModel, faces_m: FloatArray, coeff_per_k: float
-                     ) -> Callable[[FloatArray], tuple[float, float, float]]:
-    """Heat-scale callable of ``friction_temperature`` (see module notes)."""
+def friction_factor(params: Mapping[str, float], rise_k: npt.ArrayLike) -> FloatArray:
+    """Scale of a source's friction heat at its lubricant rise [K] (``friction_temperature``)."""
+    return np.maximum(0.0, 1.0 - params['coeff_per_k'] * friction_shape(
+        params.get('decay_per_k', 0.0), rise_k))
+
+
+def friction_shape(decay_per_k: float, rise_k: npt.ArrayLike) -> FloatArray:
+    """``(1 - exp(-decay dT)) / decay`` [K], ``dT`` at decay 0 (``friction_temperature``)."""
+    r = np.asarray(rise_k, dtype=float)
+    if decay_per_k <= 0.0:
+        return r
+    return -np.expm1(-decay_per_k * r) / decay_per_k
+
+
+def friction_weights(machine: MachineModel, faces_m: FloatArray) -> FloatArray:
+    """
+    Weights (3, cells) of each source's lubricant temperature (``friction_temperature``).
+
+    The mean shaft temperature under each bearing seat, and over the range
+    the nut sweeps (its travel and its length) for the nut.
+    """
     a, b = faces_m[:-1], faces_m[1:]
     sc = machine.screw
-    wf = overlap_m(0.0, machine.front_bearing.width_m, a, b)
-    wr = overlap_m(sc.length_m - machine.rear_bearing.width_m, machine.rear_bearing.width_m,
-                   a, b)
-    wf, wr = wf / wf.sum(), wr / wr.sum()
-    travel = overlap_m(sc.travel_start_m, sc.travel_m + machine.nut.length_m, a, b) > 0.0
-    t_init = machine.initial_temperature_c
+    w = np.array([overlap_m(0.0, machine.front_bearing.width_m, a, b),
+                  overlap_m(sc.length_m - machine.rear_bearing.width_m,
+                            machine.rear_bearing.width_m, a, b),
+                  overlap_m(sc.travel_start_m, sc.travel_m + machine.nut.length_m, a, b)])
+    return w / w.sum(axis=1, keepdims=True)
 
-    def scale(temperature_c: FloatArray) -> tuple[float, float, float]:
-        rise = (float(wf @ temperature_c) - t_init, float(wr @ temperature_c) - t_init,
-                float(np.max(temperature_c[travel])) - t_init)
-        return tuple(max(0.0, 1.0 - coeff_per_k * r) for r in rise)  # type: ignore
 
-    return scale
+class FrictionScale:
+    """
+    Heat-scale callable of ``friction_temperature``: ``f`` of each source's lubricant rise.
+
+    Called once per model step with the field at the step's start and the
+    step [s]; the ``lagged`` form carries its lubricant rise from step to
+    step (:attr:`lubricant`, the exact first-order step).
+    """
+
+    def __init__(self, machine: MachineModel, faces_m: FloatArray,
+                 params: Mapping[str, float]) -> None:
+        self.params = dict(params)
+        self.weights = friction_weights(machine, faces_m)
+        self.t_init = machine.initial_temperature_c
+        self.tau_s = params.get('tau_s')
+        #: lagged rise of each source's lubricant [K] (front, rear, nut)
+        self.lubricant = np.zeros(3)
+
+    def __call__(self, temperature_c: FloatArray, dt_s: float) -> tuple[float, float, float]:
+        """Return the scale of the front, rear and nut friction heat over the next step."""
+        rise = self.weights @ temperature_c - self.t_init
+        if self.tau_s is not None:
+            self.lubricant = self.lubricant + (rise - self.lubricant) * -math.expm1(
+                -dt_s / self.tau_s)
+            rise = self.lubricant
+        return tuple(friction_factor(self.params, rise).tolist())  # type: ignore[return-value]
 
 
 # ----------------------------------------------------------------- model assembly
@@ -457,9 +502,10 @@ class LiveEffects:
         if heat_terms:
             self.model_kwargs['extra_heat_fn'] = lambda ta, tb: sum(f(ta, tb)
                                                                     for f in heat_terms)
+        self._friction: FrictionScale | None = None
         if 'friction_temperature' in eff:
-            self.model_kwargs['heat_scale'] = friction_factors(
-                machine, faces_m, eff['friction_temperature']['coeff_per_k'])
+            self._friction = FrictionScale(machine, faces_m, eff['friction_temperature'])
+            self.model_kwargs['heat_scale'] = self._friction
 
     def needs(self) -> tuple[str, ...]:
         """Sensors (contract names) whose readings the effects are driven by."""
@@ -479,10 +525,13 @@ class LiveEffects:
 
     def state(self) -> dict[str, Any]:
         """Return what is carried between updates (activities, lagged drivers and sensors)."""
-        return {'activity': dict(self.activity),
-                'lag': {name: list(value) for name, value in self._lag.items()},
-                'driven': {name: list(value) for name, value in self.lag_state.items()},
-                'start_s': self.start_s, 'reference': dict(self.reference)}
+        out = {'activity': dict(self.activity),
+               'lag': {name: list(value) for name, value in self._lag.items()},
+               'driven': {name: list(value) for name, value in self.lag_state.items()},
+               'start_s': self.start_s, 'reference': dict(self.reference)}
+        if self._friction is not None and self._friction.tau_s is not None:
+            out['lubricant'] = self._friction.lubricant.tolist()
+        return out
 
     def restore(self, state: Mapping[str, Any] | None = None) -> None:
         """Set the carried state from :meth:`state` (None: the cold one, nothing warmed up)."""
@@ -491,6 +540,8 @@ class LiveEffects:
         self.lag_state = {}
         self.start_s = None
         self.reference = {}
+        if self._friction is not None:
+            self._friction.lubricant = np.zeros(3)
         if state:
             self.activity.update({k: float(v) for k, v in state.get('activity', {}).items()
                                   if k in self.activity})
@@ -500,6 +551,8 @@ class LiveEffects:
             start = state.get('start_s')
             self.start_s = None if start is None else float(start)
             self.reference = {k: float(v) for k, v in state.get('reference', {}).items()}
+            if self._friction is not None and 'lubricant' in state:
+                self._friction.lubricant = np.array([float(x) for x in state['lubricant']])
 
     def bind(self, trajectory: Trajectory, *, from_rest: bool = False) -> None:
         """Make ``trajectory`` the motion of the next advance (``from_rest``: a(0) = 0)."""

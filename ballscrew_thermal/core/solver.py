@@ -128,6 +128,10 @@ class StepForcing:
     ambient_c: float            #: mean ambient temperature [degC]
 
 
+#: Multipliers of the three heat sources from the field and the step [s].
+HeatScale = Callable[[FloatArray, float], tuple[float, float, float]]
+
+
 class ScrewModel:
     """
     Temperature field of one screw, advanced in time along a trajectory.
@@ -145,8 +149,9 @@ class ScrewModel:
         Implicitness of the implicit solver (0.5 Crank-Nicolson, 1 backward
         Euler).
     heat_scale
-        Optional ``f(temperature_c) -> (front, rear, nut)`` multipliers of the
-        three heat sources, evaluated at the start of each step (effects).
+        Optional ``f(temperature_c, dt_s) -> (front, rear, nut)`` multipliers
+        of the three heat sources, called once at the start of each step of
+        ``dt_s`` (effects).
     extra_heat_fn
         Optional ``f(ta_s, tb_s) -> heat per cell [W]``, the mean over the
         step (effects).
@@ -156,7 +161,7 @@ class ScrewModel:
     def __init__(self, machine: MachineModel, *, solver: str = 'implicit',
                  dx_m: float = DEFAULT_DX_M, dt_s: float | None = None,
                  theta: float = DEFAULT_THETA,
-                 heat_scale: Callable[[FloatArray], tuple[float, float, float]] | None = None,
+                 heat_scale: HeatScale | None = None,
                  extra_heat_fn: Callable[[float, float], FloatArray] | None = None
                  ) -> None:
         if solver not in SOLVERS:
@@ -312,7 +317,7 @@ class ScrewModel:
         f_front, f_rear, f_nut, h = self._interval_terms(trajectory)[:, pcs.interval + 1]
         w = pcs.duration_s / dt
         scale = (1.0, 1.0, 1.0) if self.heat_scale is None else self.heat_scale(
-            self.temperature_c)
+            self.temperature_c, dt)
         pdx = self.perimeter_m * self.dx_m
         h_mean = float(w @ h)
         heat_w = pdx * (float(w @ f_front) * scale[0] * bc.q_front_w_per_m2 * self.front_frac
@@ -418,7 +423,7 @@ class ScrewModel:
             lo = np.ceil((start + pos) / self.dx_m - 0.5).astype(int)
             hi = np.floor((start + pos + ln) / self.dx_m - 0.5).astype(int) + 1
             for j in range(times.size):
-                scale = (1.0, 1.0, 1.0) if self.heat_scale is None else self.heat_scale(t)
+                scale = (1.0, 1.0, 1.0) if self.heat_scale is None else self.heat_scale(t, dt)
                 q = (f_front[j] * scale[0] * bc.q_front_w_per_m2) * self.front_frac \
                     + (f_rear[j] * scale[1] * bc.q_rear_w_per_m2) * self.rear_frac
                 lat = self.free_frac.copy()

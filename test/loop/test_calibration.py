@@ -16,11 +16,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from ballscrew_thermal.core import calibration as cal
-from ballscrew_thermal.core.effects import simulate_effects
+from ballscrew_thermal.core.effect_specs import DECAY_MAX_PER_K
+from ballscrew_thermal.core.effects import friction_factor, friction_shape, simulate_effects
 from ballscrew_thermal.core.response import BOUNDARY_KEYS
 from ballscrew_thermal.io.dataset import dataset_in_memory
 
@@ -38,7 +41,6 @@ def test_superposition_matches_the_solver(machine, clean):  # noqa: ANN001
     r = clean[0]
     rows = r.component('sources', 67.2, 'full') @ np.array(TABLE3[:3])
     m = machine.with_boundary(**dict(zip(BOUNDARY_KEYS, TABLE3)))
-    import dataclasses
     m = dataclasses.replace(m, ambient_c=r.obs.initial_c)
     sensors = {k: v[0] for k, v in r.obs.sensors.items()}
     read, dev = simulate_effects(m, r.obs.trajectory, sensors, r.obs.sweep_t_s,
@@ -83,3 +85,70 @@ def test_rsm_moves_with_the_truth(machine, make_responses, plant_tools):  # noqa
     assert res.r2[-1] > 0.99
     got_d = [cal.fit(resp).boundary[k] for k in BOUNDARY_KEYS]
     assert np.allclose(got_d, (2200.0, 1300.0, 800.0, 85.0), rtol=RTOL), got_d
+
+
+def test_saturating_friction_is_an_exponential_viscosity_and_nests_the_basic_law():
+    rise = np.linspace(0.0, 20.0, 41)
+    b, phi = 0.05, 0.7
+    # coeff = decay = b: exp(-b dT); coeff = phi b: a viscous share phi
+    assert friction_factor({'coeff_per_k': b, 'decay_per_k': b}, rise) == pytest.approx(
+        np.exp(-b * rise), rel=1e-12)
+    assert friction_factor({'coeff_per_k': phi * b, 'decay_per_k': b}, rise) == \
+        pytest.approx(1.0 - phi + phi * np.exp(-b * rise), rel=1e-12)
+    # decay 0 is the basic law, and the law is continuous there
+    basic = friction_factor({'coeff_per_k': 0.02}, rise)
+    assert friction_factor({'coeff_per_k': 0.02, 'decay_per_k': 0.0}, rise) == \
+        pytest.approx(basic, abs=0.0)
+    assert friction_factor({'coeff_per_k': 0.02, 'decay_per_k': 1e-7}, rise) == \
+        pytest.approx(basic, abs=0.02 * 1e-7 * 20.0 ** 2 / 2.0 * 1.01)  # c d dT^2 / 2
+    assert friction_factor({'coeff_per_k': 0.2}, [2.0, 10.0]) == pytest.approx([0.6, 0.0])
+
+
+def test_the_fit_carries_any_decay_as_a_polynomial_in_the_rise(clean):  # noqa: ANN001
+    fitter = cal.Fitter(clean[:1], ('friction_temperature',),
+                        forms={'friction_temperature': 'saturating'})
+    d = fitter.designs[0]
+    rng = np.random.default_rng(4)
+    d.set_friction(np.sort(rng.uniform(0.0, 20.0, (300, 3)), axis=0))
+    r = np.concatenate(([0.0], d.fric_hist.ravel()))
+    for decay in (0.0, 0.01, 0.05, DECAY_MAX_PER_K):
+        a = d._fric_poly(decay)  # noqa: SLF001
+        approx = sum(ak * r ** (k + 1) for k, ak in enumerate(a))
+        # within 1e-3 of the shape's value at 20 K at every rise of the linearisation
+        assert np.max(np.abs(approx - friction_shape(decay, r))) < 1e-3 * friction_shape(
+            decay, 20.0), decay
+
+
+@pytest.mark.parametrize('form, truth', [
+    ('saturating', {'coeff_per_k': 0.05, 'decay_per_k': 0.05}),  # exp(-0.05 dT)
+    ('lagged', {'coeff_per_k': 0.04, 'tau_s': 900.0})])
+def test_friction_fit_is_the_solver(machine, make_responses, form, truth):  # noqa: ANN001
+    train = make_responses({'friction_temperature': truth}, ('1', '2'), seed=83)
+    fitter = cal.Fitter(train, ('friction_temperature',),
+                        forms={'friction_temperature': form})
+    fit = fitter.run()
+    assert fit.objective < 1.3 * len(train)  # at the noise (about 1 per data set)
+    # a fresh fitter (as the report's) linearises the feedback at the fit for the errors
+    err = cal.Fitter(train, ('friction_temperature',), forms=fitter.forms).standard_errors(
+        fit)['friction_temperature']
+    assert all(v > 0.0 for v in err.values()), err
+    got = fit.effects['friction_temperature']
+    if form == 'lagged':
+        assert got['tau_s'] == pytest.approx(truth['tau_s'], rel=0.25), (got, err)
+        assert got['coeff_per_k'] == pytest.approx(truth['coeff_per_k'], rel=0.15), got
+    else:
+        # what the data fix is the heat over the rises they reach, q f(dT) (the law's
+        # two coefficients trade against each other and against x1 within the noise)
+        rises = np.linspace(0.0, max(float(d.fric_hist[:, 0].max())
+                                     for d in fitter.designs), 50)
+        assert rises[-1] > 5.0
+        heat = fit.boundary['q_front_w_per_m2'] * friction_factor(got, rises)
+        assert np.max(np.abs(heat / (TABLE3[0] * friction_factor(truth, rises)) - 1.0)) < 0.03
+    # the fit's linearised feedback is the nonlinear model's: simulate the fit itself
+    r = train[0]
+    rows = cal.predict_rows(r, fit)
+    m = dataclasses.replace(fit.machine(machine), ambient_c=r.obs.initial_c)
+    read, _ = simulate_effects(m, r.obs.trajectory, {k: v[0] for k, v in r.obs.sensors.items()},
+                               r.obs.sweep_t_s, r.obs.targets_m[0], dx_m=0.005, dt_s=30.0)
+    for ch in ('front_bearing', 'nut'):
+        assert np.max(np.abs(rows[r.full.slices[ch]] - (read[ch] - r.obs.initial_c))) < 0.01

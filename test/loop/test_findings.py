@@ -98,6 +98,10 @@ def test_a_near_zero_effect_is_pruned(machine, plant_tools):  # noqa: ANN001
     real = diagnosis.evaluate(heated, ('motor_heat',), None, setup, forms)
     assert real.fit.effects['motor_heat']['power_w'] == pytest.approx(4.0, rel=0.15)
     assert diagnosis.insignificant(heated, real, setup) == {}
+    # an amplitude the search carries (friction's coefficient): the same test on it
+    fric = diagnosis.evaluate(clean, ('friction_temperature',), None, setup)
+    why = diagnosis.insignificant(clean, fric, setup)
+    assert set(why) == {'friction_temperature'}, (fric.fit.effects, why)
 
 
 def test_forms_follow_the_channels_of_the_data(machine, make_responses):  # noqa: ANN001

@@ -114,3 +114,26 @@ def test_live_second_order_lag_follows_the_batch_cascade():
     nxt = 3600.0
     assert again.sensor_c('nut', nxt, 26.0, 20.0) == pytest.approx(
         live.sensor_c('nut', nxt, 26.0, 20.0), abs=1e-12)
+
+
+def test_lagged_friction_steps_its_lubricant_and_resumes_from_the_state():
+    machine = dataclasses.replace(load_machine(), effects={
+        'friction_temperature': {'coeff_per_k': 0.04, 'tau_s': 600.0}})
+    faces = ScrewModel(machine, dx_m=0.004).faces_m
+    live = effects.LiveEffects(machine, faces)
+    scale = live.model_kwargs['heat_scale']
+    rng = np.random.default_rng(2)
+    dt = rng.uniform(5.0, 90.0, 80)
+    rise = np.concatenate(([0.0], np.cumsum(rng.uniform(0.0, 0.4, dt.size - 1))))
+    t0 = machine.initial_temperature_c
+    got = [scale(np.full(faces.size - 1, t0 + r), d) for r, d in zip(rise, dt)]
+    # the exact first-order step of each rise: the lag of the samples at the steps' ends
+    lub = effects.lowpass(np.cumsum(dt), rise, 600.0)
+    assert np.array(got)[:, 0] == pytest.approx(1.0 - 0.04 * lub, rel=1e-12)
+    assert 1.0 - got[-1][0] < 0.04 * rise[-1] * 0.9  # the lag holds the fall back
+    # a twin restored from the state goes on where this one is
+    again = effects.LiveEffects(machine, faces)
+    again.restore(live.state())
+    hot = np.full(faces.size - 1, t0 + 20.0)
+    resumed = again.model_kwargs['heat_scale'](hot, 30.0)
+    assert resumed == pytest.approx(scale(hot, 30.0), rel=1e-15)

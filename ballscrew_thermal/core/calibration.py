@@ -406,15 +406,17 @@ def _lagged(rs: RowSet, sl: slice, a: FloatArray, off: FloatArray, taus_s: Seque
     """
     Rows of a housing sensor (``sensor_lag``) from the shaft's rows of one channel.
 
-    Value rows: ``off + gain * lowpass(a - off)`` (a cascade for several
-    time constants) from a cold start (rise 0 at t = 0), held between samples
-    (one per second) or linear between the bin means of a binned set. Slope
-    rows: the last stage's slope ``(u - y) / tau`` at the bin's mean time.
+    Value rows: ``lowpass(off) + gain * lowpass(a - off)`` (a cascade for
+    several time constants; ``off`` is the air's part) from a cold start
+    (rise 0 at t = 0), held between samples (one per second) or linear
+    between the bin means of a binned set. Slope rows: the last stage's
+    slope ``(u - y) / tau`` at the bin's mean time.
     """
     slope_of = rs.slope_of[sl]
     val = slope_of < 0
     t = rs.times_s[sl][val]
-    u = a[val] - off[val]
+    k_cols = a.shape[1]
+    u = np.hstack((a[val] - off[val], off[val]))  # the rise above the air, and the air
     hold = 'zero' if rs.agg is None else 'linear'
     tt = np.concatenate(([0.0], t))
     inp = np.vstack((np.zeros((1,) + u.shape[1:]), u))
@@ -424,12 +426,13 @@ def _lagged(rs: RowSet, sl: slice, a: FloatArray, off: FloatArray, taus_s: Seque
     y = lowpass(tt, inp, taus_s[-1], hold)[1:]
     u = inp[1:]
     out = np.empty_like(a)
-    out[val] = off[val] + gain * y
+    out[val] = y[:, k_cols:] + gain * y[:, :k_cols]
     if not np.all(val):
         pos = np.full(slope_of.size, -1)
         pos[val] = np.arange(int(val.sum()))
         k = pos[slope_of[~val] - sl.start]
-        out[~val] = off[~val] + gain * (u[k] - y[k]) / taus_s[-1]
+        slope = (u[k] - y[k]) / taus_s[-1]
+        out[~val] = slope[:, k_cols:] + gain * slope[:, :k_cols]
     return out
 
 

@@ -33,11 +33,14 @@ sensors), else the machine's ``ambient_c``.
     ``d = amp a(t)``, air that warms while the axis runs and cools at rest.
 ``sensor_lag``
     The sensors sit on the housings (Section 5): each housing sensor reads
-    ``T0 + gain * L_tau[T_shaft - T0]``; ``basic`` {tau_s, gain} for all,
+    ``L_tau[T0 + gain (T_shaft - T0)]``, a housing between the shaft and the
+    air (``tau dT_h/dt = gain T_shaft + (1 - gain) T0 - T_h``: the air
+    reaches the sensor through the housing's lag too); ``basic`` {tau_s,
+    gain} for all,
     ``housing`` {front_tau_s, front_gain, rear_tau_s, rear_gain, nut_tau_s,
     nut_gain} each housing its own coupling; ``second_order`` {front_tau_s,
-    front_tau2_s, front_gain, ...}: ``T0 + gain L_tau2[L_tau[T_shaft - T0]]``,
-    a housing and a sensor of their own heat capacity in series.
+    front_tau2_s, front_gain, ...}: ``L_tau2[L_tau[T0 + gain (T_shaft -
+    T0)]]``, a housing and a sensor of their own heat capacity in series.
 ``motor_heat``
     Heat through the coupling into the front end face (none in the paper,
     Section 2.1). ``warm_up`` {power_w, tau_s}: ``P = power a(t)``;
@@ -672,20 +675,27 @@ class LiveEffects:
             return shaft_c
         ambient_c = ambient_c + float(self.drift_c(t_s, t_s))
         taus, gain = lag_of(p, name)
-        rise = shaft_c - ambient_c
+        n = len(taus)
+        inputs = (shaft_c - ambient_c, ambient_c)  # the rise above the air, and the air
         last = self._lag.get(name)
-        if last is None or len(last) != 1 + len(taus):  # cold (or another form): settled
-            stages = [rise] * len(taus)
+        if last is not None and len(last) == 1 + n:  # before the air was lagged: settled
+            last = (*last, *[ambient_c] * n)
+        if last is None or len(last) != 1 + 2 * n:  # cold (or another form): settled
+            stages = [u for u in inputs for _ in taus]
         elif t_s <= last[0]:
             stages = list(last[1:])
         else:
             dt = t_s - last[0]
-            stages = [float(lowpass(np.array([last[0], t_s]), np.array([last[1], rise]),
-                                    taus[0])[-1])]
-            for k in range(1, len(taus)):  # later stages: input linear over the step
-                stages.append(lag_step(last[k + 1], last[k], stages[k - 1], dt, taus[k]))
+            stages = []
+            for j, u in enumerate(inputs):
+                prev = last[1 + j * n:1 + (j + 1) * n]
+                out = [float(lowpass(np.array([last[0], t_s]), np.array([prev[0], u]),
+                                     taus[0])[-1])]
+                for k in range(1, n):  # later stages: input linear over the step
+                    out.append(lag_step(prev[k], prev[k - 1], out[k - 1], dt, taus[k]))
+                stages += out
         self._lag[name] = (t_s, *stages)
-        return ambient_c + gain * stages[-1]
+        return stages[2 * n - 1] + gain * stages[n - 1]
 
     def _structure(self) -> dict[str, float]:
         """Per channel: lagged rise [K] of the driven ``structure_growth`` (else the activity)."""
@@ -850,7 +860,7 @@ def apply_outputs(machine: MachineModel, trajectory: Trajectory,
         if 'sensor_lag' in eff:
             taus, gain = lag_of(eff['sensor_lag'], name)
             amb = ambient_at(machine, t, measured, trajectory)
-            temp = amb + gain * lowpass_chain(t, temp - amb, taus)
+            temp = lowpass_chain(t, amb, taus) + gain * lowpass_chain(t, temp - amb, taus)
         out[name] = temp
     dev = np.array(deviation_um, dtype=float)
     if 'structure_growth' in eff:

@@ -137,3 +137,24 @@ def test_lagged_friction_steps_its_lubricant_and_resumes_from_the_state():
     hot = np.full(faces.size - 1, t0 + 20.0)
     resumed = again.model_kwargs['heat_scale'](hot, 30.0)
     assert resumed == pytest.approx(scale(hot, 30.0), rel=1e-15)
+
+
+def test_the_air_reaches_a_housing_sensor_through_the_housing():
+    # tau dT_h/dt = g T_shaft + (1 - g) T0 - T_h, the shaft held at the cold start and the
+    # air ramped: T_h = T_c + (1 - g) r (t - tau (1 - exp(-t / tau)))
+    tau, g, r = 900.0, 0.7, 1.0 / 3600.0
+    machine = dataclasses.replace(load_machine(), effects={
+        'sensor_lag': {'tau_s': tau, 'gain': g}})
+    live = effects.LiveEffects(machine, ScrewModel(machine, dx_m=0.004).faces_m)
+    cold = machine.initial_temperature_c
+    t = np.arange(0.0, 7200.0 + 1e-9, 2.0)
+    got = np.array([live.sensor_c('front_bearing', tt, cold, cold + r * tt) for tt in t])
+    want = cold + (1.0 - g) * r * (t - tau * -np.expm1(-t / tau))
+    assert np.max(np.abs(got - want)) < 2e-4  # the steps' hold: r dt / 2 at most
+    assert got[-1] - cold < 0.9 * r * t[-1]  # behind the air: it lags, and by 1 - g less
+    # the batch form of the same housing (the plant's outputs, the node's replay)
+    measured = effects.Measured.from_series(t[-1], {'ambient_1': (t, cold + r * t)}, cold)
+    traj = Trajectory(np.array([0.0, t[-1]]), np.zeros(2))
+    read, _ = effects.apply_outputs(machine, traj, {'front_bearing': (t, np.full(t.size, cold))},
+                                    np.zeros(0), np.zeros(1), np.zeros((0, 1)), measured)
+    assert np.max(np.abs(read['front_bearing'] - want)) < 2e-4

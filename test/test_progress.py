@@ -26,9 +26,12 @@ def test_stage_bar_counts_the_stages_and_names_the_running_one():
     with StageBar(3, 'calibrate', enabled=True, stream=stream) as progress:
         progress('reading ds1')
         progress('direct fit')
+        progress.note('7 candidates, last motor_heat(idle): cv 1.2')
+        assert progress.steps == 2  # a note names what the stage does, it ends nothing
         progress('both optima simulated')
         assert progress.steps == 3
     text = stream.getvalue()
+    assert '7 candidates, last motor_heat(idle)' in text
     assert 'calibrate: 0/3 stages' in text and 'reading ds1' in text
     assert '2/3 stages' in text and 'both optima simulated' in text
     assert '3/3 stages' in text and 'done' in text
@@ -39,4 +42,5 @@ def test_stage_bar_is_silent_when_stderr_is_not_a_terminal():
     with StageBar(2, 'close-loop', stream=stream) as progress:
         progress('reading ds1')
         progress('calibration, candidate effects, refit')
+        progress.note('3 candidates')
     assert stream.getvalue() == '' and progress.steps == 2

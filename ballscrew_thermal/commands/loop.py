@@ -258,7 +258,8 @@ def run_close_loop(args: argparse.Namespace) -> int:
     train = _responses(args.train, machine, args.deviation_sigma_um, progress)
     test = _responses(args.test, machine, args.deviation_sigma_um, progress)
     progress('calibration, candidate effects, refit')
-    report, base, final = diagnosis.close_loop(train, test, args.max_effects, args.workers)
+    report, base, final = diagnosis.close_loop(train, test, args.max_effects, args.workers,
+                                               progress.note)
     progress('report and plots')
     report['train'] = [str(p) for p in args.train]
     report['test'] = [str(p) for p in args.test]

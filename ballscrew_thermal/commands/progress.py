@@ -62,6 +62,11 @@ class StageBar:
         if self._bar is not None:
             self._bar.set_postfix_str(what)
 
+    def note(self, what: str) -> None:
+        """Say what the running stage is doing now (it does not end the stage)."""
+        if self._bar is not None:
+            self._bar.set_postfix_str(what)
+
     def close(self) -> None:
         """End the running stage, stop the clock and close the bar."""
         self._stop.set()

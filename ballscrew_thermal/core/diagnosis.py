@@ -49,7 +49,7 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing
 import os
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from scipy import stats
@@ -320,9 +320,13 @@ def insignificant(train: Sequence[Responses], cand: Candidate, setup: Setup
 
 def trace(train: Sequence[Responses], max_effects: int = 2,
           log: list[str] | None = None, workers: int | None = None,
-          setup: Setup | None = None, findings: list[dict[str, Any]] | None = None
+          setup: Setup | None = None, findings: list[dict[str, Any]] | None = None,
+          progress: Callable[[str], None] | None = None
           ) -> tuple[Candidate, Candidate, list[dict[str, Any]], Setup]:
-    """Baseline and chosen model with the evidence of every candidate tried."""
+    """Baseline and chosen model with the evidence of every candidate tried.
+
+    ``progress(text)``, if given, hears of the baseline and each candidate as scored.
+    """
     log = [] if log is None else log
     findings = [] if findings is None else findings
     workers = default_workers() if workers is None else workers
@@ -335,9 +339,13 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
             tried.append({'effects': list(c.effects), 'forms': c.forms, 'cv': c.cv,
                           'score': c.score})
             log.append(f'{c.label}: cv {c.cv:.3g}, score {c.score:.3g}')
+            if progress is not None:
+                progress(f'{len(tried)} candidates, last {log[-1]}')
 
     base = evaluate(train, (), None, setup)
     log.append(f'baseline: cv {base.cv:.3g}, train {base.fit.objective / len(train):.3g}')
+    if progress is not None:
+        progress(log[-1])
     if base.fit.at_bounds():
         wide = dataclasses.replace(setup, box=cal.widened_box(machine))
         wider = evaluate(train, (), base.fit, wide)
@@ -545,15 +553,20 @@ def _param_findings(fit: cal.Fit, forms: Mapping[str, str]) -> list[dict[str, An
 
 
 def close_loop(train: Sequence[Responses], test: Sequence[Responses],
-               max_effects: int = 2, workers: int | None = None
+               max_effects: int = 2, workers: int | None = None,
+               progress: Callable[[str], None] | None = None
                ) -> tuple[dict[str, Any], cal.Fit, cal.Fit]:
-    """Run the loop; returns the report (schema in docs), baseline and final fits."""
+    """Run the loop; returns the report (schema in docs), baseline and final fits.
+
+    ``progress(text)``, if given, hears of the baseline and each candidate as scored.
+    """
     log: list[str] = []
     findings: list[dict[str, Any]] = []
     options, form_notes = choose_forms(list(train) + list(test))
     machine = train[0].machine
     setup = Setup(options, cal.calibration_box(machine))
-    base, final, tried, setup = trace(train, max_effects, log, workers, setup, findings)
+    base, final, tried, setup = trace(train, max_effects, log, workers, setup, findings,
+                                      progress)
     fitter = cal.Fitter(train, final.effects, forms=final.forms, box=setup.box)
     err = fitter.standard_errors(final.fit)
     findings += _param_findings(final.fit, final.forms)

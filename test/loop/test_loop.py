@@ -66,8 +66,13 @@ def _sensor_after(report):  # noqa: ANN001, ANN202
 
 
 def test_clean_data_verdict_none(make_responses):  # noqa: ANN001
-    report = _run(make_responses, {}, 3)
+    resp = make_responses({}, ('1', '2', '4', '3'), seed=3)
+    heard: list[str] = []
+    report = diagnosis.close_loop(resp[:3], resp[3:], progress=heard.append)[0]
     assert report['verdict'] == 'none' and report['effects'] == []
+    # the progress callback hears of the baseline and of every candidate scored
+    assert heard[0].startswith('baseline: cv ')
+    assert len(heard) == 1 + len(report['candidates'])
     assert report['baseline_within_noise']
     got = [report['after']['params'][k] for k in sorted(report['after']['params'])]
     # h, q_front, q_nut, q_rear of Table 3 (sorted keys)

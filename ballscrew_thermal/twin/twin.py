@@ -50,6 +50,7 @@ Times are seconds (float): message stamps for the model, the node's clock
 
 from __future__ import annotations
 
+from bisect import bisect_right
 import dataclasses
 from dataclasses import dataclass
 import math
@@ -114,7 +115,8 @@ class _StateView(NamedTuple):
     """Per model state: what every offset of it needs."""
 
     temperature_c: FloatArray       #: the state it belongs to (the model's own array)
-    growth_faces_m: FloatArray      #: growth at the cell faces [m]
+    #: growth at the cell faces [m], as floats (an offset then costs no array calls)
+    growth_faces_m: list[float]
     state_error: str                #: why the state is unfit to publish ('' = fit)
     #: the deviation the effects add: at x = 0 [m], per x [m/m], per x^2 [m/m^2]
     deviation_terms: tuple[float, float, float]
@@ -190,6 +192,7 @@ class Twin:
         self._targets_m = np.linspace(0.0, self.machine.screw.travel_m, COMPENSATION_POINTS)
         #: screw coordinate of the deviation at axis position 0 (it moves with x one to one)
         self._s_at_x0 = float(deviation_positions_m(self.machine, 0.0))
+        self._faces: list[float] = self.model.faces_m.tolist()
         self._apply_limits()
         for sensor in params.sensors:  # allowed by the data contract, but maybe a typo
             if sensor not in KNOWN_SENSORS:
@@ -448,7 +451,7 @@ class Twin:
         view = self._view
         if view is None or view.temperature_c is not temperature:
             view = self._view = _StateView(
-                temperature, self.model.growth_faces_m(),
+                temperature, self.model.growth_faces_m().tolist(),
                 self.guards['offset'].state_error(temperature), self.effects.deviation_terms())
         return view
 
@@ -457,7 +460,7 @@ class Twin:
         x = self.x_m if x_m is None else x_m
         view = self.state_view()
         lever, slope, bend = view.deviation_terms
-        return float(np.interp(self._s_at_x0 + x, self.model.faces_m, view.growth_faces_m)
+        return float(interp(self._s_at_x0 + x, self._faces, view.growth_faces_m)
                      + lever + (slope + bend * x) * x)
 
     def compensation(self) -> FloatArray:
@@ -681,6 +684,28 @@ class Twin:
                       'belongs to another machine or model configuration')
             return None
         return ckpt
+
+
+def interp(x: float, xp: list[float], fp: list[float]) -> float:
+    """
+    ``np.interp`` of one value, with its arithmetic, on lists (no array overhead).
+
+    ``xp`` increasing; below and above it the end values of ``fp``.
+    """
+    if x != x:  # NaN
+        return x
+    j = bisect_right(xp, x) - 1
+    if j < 0:
+        return fp[0]
+    if j == len(xp) - 1 or xp[j] == x:  # at or above the last point, or on a point
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    y = slope * (x - xp[j]) + fp[j]
+    if y != y:  # as numpy: try from the other end, then the flat value
+        y = slope * (x - xp[j + 1]) + fp[j + 1]
+        if y != y and fp[j] == fp[j + 1]:
+            y = fp[j]
+    return y
 
 
 def predicted_sensors() -> tuple[str, ...]:

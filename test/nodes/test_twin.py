@@ -30,7 +30,7 @@ from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.ros_interface import NodeParams
 from ballscrew_thermal.twin.health import JOINT_INPUT, STALE, WARN
 from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, TwinParams
-from ballscrew_thermal.twin.twin import STEP_SAMPLES, Twin
+from ballscrew_thermal.twin.twin import interp, STEP_SAMPLES, Twin
 
 T0 = 1.7e9
 KIT = messages.rosbags_kit(jazzy_typestore())
@@ -460,3 +460,15 @@ def test_the_twin_drives_effects_by_the_measured_motor_and_structure(tmp_path):
         make_twin(dx_m=0.004, machine_file=str(model_file),
                   sensors=('front_bearing', 'rear_bearing', 'nut', 'ambient_1', 'ambient_2',
                            'beam'))
+
+
+def test_interp_of_one_value_is_numpys():
+    """The per-sample offset's interpolation gives np.interp's value bit for bit."""
+    rng = np.random.default_rng(3)
+    xp = np.linspace(0.0, 1.2, 1801)
+    fp = rng.normal(0.0, 1e-5, xp.size)
+    xs = [*rng.uniform(-0.1, 1.3, 5000).tolist(), *xp.tolist(), -1e-12, 1.2 + 1e-12]
+    for values in (fp, np.where(np.arange(xp.size) % 97 == 5, np.inf, fp)):
+        got = np.array([interp(x, xp.tolist(), values.tolist()) for x in xs])
+        np.testing.assert_array_equal(got, np.interp(xs, xp, values))
+    assert np.isnan(interp(float('nan'), xp.tolist(), fp.tolist()))

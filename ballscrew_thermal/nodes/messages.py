@@ -181,6 +181,63 @@ def offset_stamped(kit: MessageKit, sec: int, nanosec: int, joint: str,
                    velocity=kit.floats([]), effort=kit.floats([]))
 
 
+#: Stands in for the offset in the CDR templates of :class:`OffsetCdr` (found in the bytes).
+_MARK_VALUE = -1.2345678901234567e-300
+_F64 = struct.Struct('<d')
+
+
+class OffsetCdr:
+    """
+    The offset's messages as CDR bytes cut from templates: no message object per sample.
+
+    ``typestore``: a rosbags typestore (``jazzy_typestore()``), whose CDR
+    has the exact length and zero padding. :meth:`float64` and
+    :meth:`stamped` return the bytes it gives for :func:`float64` and
+    :func:`offset_stamped`.
+    """
+
+    def __init__(self, typestore: Any, joint: str, validities: Iterable[str]) -> None:
+        self._kit, self._store, self._joint = rosbags_kit(typestore), typestore, joint
+        self._float64 = _cut(self._cdr(self._kit.new(FLOAT64, data=_MARK_VALUE)))
+        #: per validity word: (encapsulation, from after the stamp to the value, after it)
+        self._stamped = {}
+        for word in validities:
+            head, tail = _cut(self._cdr(offset_stamped(self._kit, 0, 0, joint, _MARK_VALUE,
+                                                       word)))
+            self._stamped[word] = (head[:4], head[12:], tail)
+
+    def _cdr(self, msg: Any) -> bytes:
+        return bytes(self._store.serialize_cdr(msg, msg.__msgtype__))
+
+    def float64(self, value: float) -> bytes:
+        """Return the CDR of std_msgs/Float64 ``value``."""
+        head, tail = self._float64
+        return head + _F64.pack(value) + tail
+
+    def stamped(self, joint_cdr: bytes, validity: str, value: float | None) -> bytes:
+        """
+        Return the CDR of :func:`offset_stamped` with the stamp of ``joint_cdr``.
+
+        ``joint_cdr``: a little-endian CDR message with a header (the
+        JointState answered); its stamp is copied as it came. ``value``
+        None: withheld (``position`` empty).
+        """
+        if value is None:
+            return self._cdr(offset_stamped(self._kit, *cdr_stamp(joint_cdr), self._joint,
+                                            None, validity))
+        encapsulation, middle, tail = self._stamped[validity]
+        return b''.join((encapsulation, joint_cdr[4:12], middle, _F64.pack(value), tail))
+
+
+def _cut(template: bytes) -> tuple[bytes, bytes]:
+    """Split CDR bytes around the one value :data:`_MARK_VALUE` in them."""
+    mark = _F64.pack(_MARK_VALUE)
+    at = template.find(mark)
+    if at < 4 or template.count(mark) != 1:
+        raise ValueError('the template has no single marked value')
+    return template[:at], template[at + 8:]
+
+
 def compensation_names(joint: str) -> list[str]:
     """``name`` of the stamped line: ``joint/offset_at_reference_m`` and so on."""
     return [f'{joint}/{label}' for label in COMPENSATION_LABELS]

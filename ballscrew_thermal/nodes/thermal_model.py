@@ -45,7 +45,6 @@ Run: ``thermal_model --ros-args --params-file config/thermal_model.yaml``
 
 from __future__ import annotations
 
-import array
 import functools
 import sys
 from typing import Any
@@ -61,9 +60,10 @@ from rclpy.qos import (
 from sensor_msgs.msg import JointState, Temperature
 
 from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.io.bag import jazzy_typestore
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.ros_interface import (
-    FRESH, HELD, IncompatibleInputs, LIMITED, NodeParams, validity, WITHHELD)
+    FRESH, HELD, IncompatibleInputs, LIMITED, NodeParams, VALIDITIES, validity, WITHHELD)
 from ballscrew_thermal.nodes.ros_params import (
     declare_params, updated_params, warn_unknown_overrides)
 from ballscrew_thermal.nodes.runtime import run_node
@@ -116,9 +116,11 @@ class ThermalModel(Node):
             self._pubs[topic] = self.create_publisher(
                 messages.rclpy_type(typename), topic, qos, event_callbacks=QUIET_PUB)
         self._offset_pub = self._pubs[p.topic('offset')]
-        self._offset_msg = messages.float64(self.kit, 0.0)  # refilled for every JointState
         self._stamped_pub = self._pubs.get(p.topic('offset_stamped'))
-        self._stamped_msg = messages.offset_stamped(self.kit, 0, 0, p.joint_name, 0.0, FRESH)
+        #: the offset per JointState goes out as CDR bytes cut from templates
+        self._offset_cdr = messages.OffsetCdr(jazzy_typestore(), p.joint_name, VALIDITIES)
+        #: the node clock's rcl handle: its time without a Time object per message
+        self._clock_handle = self.get_clock().handle
         self._validity: dict[str, str] = {}
         self._outputs: Any = None
         self._output_msgs: list[tuple[Any, Any]] = []
@@ -201,7 +203,7 @@ class ThermalModel(Node):
             logger.error(text)
 
     def _now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self._clock_handle.get_now().nanoseconds * 1e-9
 
     def _on_joint_state(self, data: bytes, info: dict[str, Any]) -> None:
         self.twin.note_sequence(JOINT_INPUT, info.get('publication_sequence_number'))
@@ -214,26 +216,25 @@ class ThermalModel(Node):
             self._last_joint = data
 
     def _publish_offset(self, joint_cdr: bytes, held: bool = False) -> None:
-        """Publish the offset at the latest position, stamped as that JointState."""
+        """
+        Publish the offset at the latest position, stamped as that JointState.
+
+        The stamped offset is built only when a subscriber is matched (its
+        history is volatile: nobody could receive it later).
+        """
         value = self.twin.safe_offset()
+        cdr = self._offset_cdr
         if value is not None:  # withheld: no offset rather than a wrong one
-            self._offset_msg.data = value
-            self._offset_pub.publish(self._offset_msg)
-        if self._stamped_pub is None:
+            self._offset_pub.publish(cdr.float64(value))
+        stamped = self._stamped_pub
+        if stamped is None or not stamped.get_subscription_count():
             return
-        msg = self._stamped_msg  # the answered stamp, exactly as it came
-        msg.header.stamp.sec, msg.header.stamp.nanosec = messages.cdr_stamp(joint_cdr)
         if value is None:
-            msg.header.frame_id = WITHHELD
-            msg.position = array.array('d')
+            word = WITHHELD
         else:
             level = self.twin.output_health['offset'].last_level
-            msg.header.frame_id = HELD if held else LIMITED if level == 'warn' else FRESH
-            if len(msg.position) == 1:
-                msg.position[0] = value
-            else:
-                msg.position = array.array('d', (value,))
-        self._stamped_pub.publish(msg)
+            word = HELD if held else LIMITED if level == 'warn' else FRESH
+        stamped.publish(cdr.stamped(joint_cdr, word, value))
 
     def _joint_stale(self) -> bool:
         joint = self.twin.inputs[JOINT_INPUT]

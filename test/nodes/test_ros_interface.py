@@ -23,7 +23,7 @@ from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.io.bag import jazzy_typestore
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.ros_interface import (
-    FRESH, HELD, IncompatibleInputs, LIMITED, NodeParams, validity, WITHHELD)
+    FRESH, HELD, IncompatibleInputs, LIMITED, NodeParams, VALIDITIES, validity, WITHHELD)
 from ballscrew_thermal.twin.health import ERROR, OK
 from ballscrew_thermal.twin.params import TwinParams
 from ballscrew_thermal.twin.twin import Twin
@@ -57,6 +57,28 @@ def test_stamped_messages_round_trip_through_cdr():
     withheld = store.deserialize_cdr(store.serialize_cdr(messages.offset_stamped(
         kit, 1, 2, 'y', None, WITHHELD), messages.JOINT_STATE), messages.JOINT_STATE)
     assert withheld.position.size == 0 and withheld.header.frame_id == 'withheld'
+
+
+def test_offset_cdr_is_the_typestores_cdr_with_the_answered_stamp():
+    """The per-sample offsets cut from templates: byte for byte what the typestore writes."""
+    store = jazzy_typestore()
+    kit = messages.rosbags_kit(store)
+    rng = np.random.default_rng(7)
+    for joint in ('x', 'axis_long_name', ''):
+        cdr = messages.OffsetCdr(store, joint, VALIDITIES)
+        for _ in range(20):
+            t_s = float(rng.uniform(0.0, 2e9))
+            answered = bytes(store.serialize_cdr(messages.joint_state(
+                kit, t_s, ['a', 'x'], [0.1, 0.2], [0.0, 0.0]), messages.JOINT_STATE))
+            sec, nanosec = messages.stamp_parts(t_s)
+            value = float(rng.normal(0.0, 1e-5))
+            assert cdr.float64(value) == bytes(store.serialize_cdr(
+                messages.float64(kit, value), messages.FLOAT64))
+            for word in VALIDITIES:
+                for offset in (value, None):
+                    assert cdr.stamped(answered, word, offset) == bytes(store.serialize_cdr(
+                        messages.offset_stamped(kit, sec, nanosec, joint, offset, word),
+                        messages.JOINT_STATE))
 
 
 def test_periodic_outputs_carry_the_stamped_line_with_the_model_time():

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import inspect
+import math
 import signal
 import sys
 import threading
@@ -257,8 +258,11 @@ def spin_lean(node: Any, urgent_topics: Collection[str] | None = None,
     which thus sees what the poll took), the waitables (QoS events: an
     incompatible publisher, a lost message) every ``EVENT_POLLS`` polls.
     Every ready subscription is drained (all its queued messages). The
-    entity set is re-read when the node's counts change. Callbacks run in
-    this thread, one at a time (callback groups are moot). Not supported:
+    steady timers' deadlines are read after each poll and each timer
+    callback (a timer that an urgent subscription's callback resets or
+    changes keeps its old deadline until then). The entity set is re-read
+    when the node's counts change. Callbacks run in this thread, one at a
+    time (callback groups are moot). Not supported:
     clients, guard conditions, coroutine callbacks that await. Returns when
     ``stopped()`` turns true (looked at least every ``COLD_PERIOD_NS``);
     raises ``ExternalShutdownException`` when the context is shut down, like
@@ -346,6 +350,14 @@ def _fire(timers: list[tuple[Any, Any, Callable[[], Any]]]) -> None:
             _run(callback())
 
 
+def _next_due_ns(timers: list[tuple[Any, Any, Callable[[], Any]]]) -> float:
+    """Return when the first of the steady ``timers`` is due [monotonic ns] (inf: none)."""
+    now = time.monotonic_ns()
+    dues = [due for handle, *_ in timers
+            if (due := handle.time_until_next_call()) is not None]
+    return now + min(dues) if dues else math.inf
+
+
 def _spin_entities(node: Any, context: Any, sigint: Any,
                    urgent_topics: Collection[str] | None, stopped: Callable[[], bool]) -> None:
     """Spin until the node's entity counts change (then the caller starts over)."""
@@ -374,22 +386,21 @@ def _spin_entities(node: Any, context: Any, sigint: Any,
         hot_set, cold_set = hot.wait_set(context, guards=1), cold.wait_set(context)
         event_set = events.wait_set(context)
         next_cold = polls = 0
+        next_due = _next_due_ns(steady)
         while context.ok() and not stopped():
             hot.add_to(hot_set)
             hot_set.add_guard_condition(sigint.handle)
-            cold_in = timeout = next_cold - time.monotonic_ns()
-            for handle, *_ in steady:
-                due = handle.time_until_next_call()
-                if due is not None and (due < timeout or timeout == cold_in
-                                        and due <= cold_in + COLD_PERIOD_NS // 2):
-                    timeout = due  # a timer soon after the poll: both in one wake-up
+            now = time.monotonic_ns()
+            timeout = next_cold - now
+            if next_due - now <= timeout + COLD_PERIOD_NS // 2:
+                # a timer before the poll or soon after it: both in one wake-up
+                timeout = int(next_due - now)
             hot_set.wait(max(timeout, 0))
             if not context.ok() or stopped():
                 return
             hot.dispatch(hot_set)
             now = time.monotonic_ns()
-            if now >= next_cold or (now >= next_cold - COLD_PERIOD_NS // 2 and any(
-                    handle.is_timer_ready() for handle, *_ in steady)):
+            if now >= next_cold or now >= max(next_due, next_cold - COLD_PERIOD_NS // 2):
                 # polled before the timers fire, so that they see what it took
                 next_cold = now + COLD_PERIOD_NS
                 cold.poll(cold_set)
@@ -398,7 +409,10 @@ def _spin_entities(node: Any, context: Any, sigint: Any,
                 polls += 1
                 if _counts(node) != counts:
                     return
-            _fire(steady)
+                next_due = _next_due_ns(steady)  # a service may have set a new period
+            if now >= next_due:
+                _fire(steady)
+                next_due = _next_due_ns(steady)
     finally:
         for waitable in events.waitables:
             waitable.__exit__(None, None, None)

@@ -26,7 +26,8 @@ process (a :class:`~benchmarks.faults.Feeder`), and measures
 over ``duration_s``: the messages sent and those the node accepted and lost
 (its ``/diagnostics`` counters, losses from the publisher's sequence
 numbers), the node's CPU time (utime + stime of ``/proc/<pid>/stat``) per
-wall second, its resident memory once a second, and the latency from
+wall second, that of its main thread alone (the spin loop; the rest is the
+middleware's threads), its resident memory once a second, and the latency from
 publishing each JointState to receiving the offset the node publishes for
 it (both clocks are this process's, so no clock offset enters).
 
@@ -83,8 +84,10 @@ PER_SAMPLE_OVER_FLOOR_TARGET = 1.3
 FLOOR_SOURCE = Path(__file__).with_name('floor_responder.c')
 
 
-def _cpu_s(pid: int) -> float:
-    with open(f'/proc/{pid}/stat', encoding='ascii') as stream:
+def _cpu_s(pid: int, thread: bool = False) -> float:
+    """CPU time of process ``pid`` [s] (``thread``: of its main thread only)."""
+    path = f'/proc/{pid}/task/{pid}/stat' if thread else f'/proc/{pid}/stat'
+    with open(path, encoding='ascii') as stream:
         fields = stream.read().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
@@ -280,11 +283,13 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
         temps0 = len(feeder.sent_temps)
         rss = [rss_mb(proc.pid)]
         cpu0, wall0 = _cpu_s(proc.pid), time.monotonic()
+        spin0 = _cpu_s(proc.pid, thread=True)
         start = stamp0 + WARMUP_S + 1.0
         _feed(feeder, duration_s, joint_rate_hz, temperature_rate_hz, start,
               every_second=lambda: rss.append(rss_mb(proc.pid)))
         feeder.joint(start + duration_s + 1.0, 0.4)  # a loss at the very end shows as a gap
         cpu1, wall1 = _cpu_s(proc.pid), time.monotonic()
+        spin1 = _cpu_s(proc.pid, thread=True)
         rss.append(rss_mb(proc.pid))
         feeder.spin(1.0)
         after = counters(feeder)
@@ -306,6 +311,8 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
         'temperatures_lost': after['temperature_lost'] - before['temperature_lost'],
         'offsets_received': received,
         'cpu_percent_of_one_core': round(100.0 * (cpu1 - cpu0) / (wall1 - wall0), 2),
+        # the Python thread that spins (the rest: the middleware's threads)
+        'cpu_percent_spin_thread': round(100.0 * (spin1 - spin0) / (wall1 - wall0), 2),
         'rss_mb_start': round(rss[0], 1),
         'rss_mb_end': round(rss[-1], 1),
         'rss_mb_max': round(max(rss), 1),
@@ -435,6 +442,8 @@ def variants_json(figures: dict[str, dict[str, Any]]) -> dict[str, Any]:
                      'accepted': f['joint_states_accepted_by_node'],
                      'offsets_received': f['offsets_received'],
                      'machine_load_average_1min': f['machine_load_average_1min']}
+        if 'cpu_percent_spin_thread' in f:
+            out[name]['spin_thread_cpu_percent'] = f['cpu_percent_spin_thread']
     cpu = {name: v.get('cpu_percent') for name, v in out.items()}
     ratio = (cpu['per_sample'] / cpu['python_floor']
              if cpu.get('per_sample') is not None and cpu.get('python_floor') else None)

@@ -94,6 +94,8 @@ STEP_SAMPLES = 100
 #: Outputs a controller applies: bounded by the guard, withheld when the model is bad.
 OUTPUT_GUARDED = ('offset', 'linear_compensation')
 _GUARD_RANK = {'ok': 0, 'warn': 1, 'error': 2}
+#: The verdict on every message taken (one object for all).
+ACCEPTED = Verdict(True)
 
 Log = Callable[[str, str], None]
 
@@ -306,7 +308,7 @@ class Twin:
         health.last_receive_s = receive_s
         health.last_stamp_s = stamp_s
         health.last_value = x_m
-        return Verdict(True)
+        return ACCEPTED
 
     def on_temperature_cdr(self, sensor: str, data: bytes | memoryview,
                            receive_s: float) -> Verdict:
@@ -341,7 +343,7 @@ class Twin:
         health.last_receive_s = receive_s
         health.last_stamp_s = stamp_s
         health.last_value = value_c
-        return Verdict(True)
+        return ACCEPTED
 
     def note_sequence(self, name: str, sequence: int | None) -> None:
         """
@@ -356,6 +358,9 @@ class Twin:
             return
         health = self.inputs[name]
         last = health.last_sequence
+        if last is not None and sequence == last + 1:  # the usual case: none missed
+            health.last_sequence = sequence
+            return
         gap = missed(last, sequence)
         if gap:
             health.lost += gap

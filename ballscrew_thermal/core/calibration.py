@@ -54,7 +54,8 @@ import numpy.typing as npt
 from scipy import optimize
 
 from ballscrew_thermal.core.effects import (
-    Activity, form_name, friction_factor, friction_shape, friction_weights, HOUSINGS, lag_of,
+    Activity, air_share_of, form_name, friction_factor, friction_shape, friction_weights,
+    HOUSINGS, lag_of,
     lowpass, lowpass_chain, REGISTRY, simulate_effects, source_params, STRUCTURE_SENSORS,
     STRUCTURE_TERMS)
 from ballscrew_thermal.core.errors import CalibrationError
@@ -84,6 +85,10 @@ NONLINEAR = {('sensor_lag', 'basic'): (('tau_s', True), ('gain', False)),
              ('sensor_lag', 'second_order'): tuple((f'{h}_{p}', p != 'gain')
                                                    for h in HOUSINGS.values()
                                                    for p in ('tau_s', 'tau2_s', 'gain')),
+             ('sensor_lag', 'housing_air'): tuple((f'{h}_{p}', p == 'tau_s')
+                                                  for h in HOUSINGS.values()
+                                                  for p in ('tau_s', 'gain'))
+             + (('air_share', False),),
              ('friction_temperature', 'basic'): (('coeff_per_k', False),),
              ('friction_temperature', 'saturating'): (('coeff_per_k', False),
                                                       ('decay_per_k', False)),
@@ -244,10 +249,11 @@ class Design:
         if 'sensor_lag' not in self.effects or ch == 'deviation':
             return (ch,), a[sl]
         taus, gain = lag_of(nl['sensor_lag'], ch)
-        key = (ch, taus, gain)
+        share = air_share_of(nl['sensor_lag'])
+        key = (ch, taus, gain, share)
         last = self._memo.get(('rows', ch))
         if last is None or last[0] != key:
-            last = (key, _lagged(self.rows, sl, a[sl], off[sl], taus, gain))
+            last = (key, _lagged(self.rows, sl, a[sl], off[sl], taus, gain, share))
             self._memo[('rows', ch)] = last
         return key, last[1]
 
@@ -402,15 +408,15 @@ class Design:
 
 
 def _lagged(rs: RowSet, sl: slice, a: FloatArray, off: FloatArray, taus_s: Sequence[float],
-            gain: float) -> FloatArray:
+            gain: float, air_share: float = 0.0) -> FloatArray:
     """
     Rows of a housing sensor (``sensor_lag``) from the shaft's rows of one channel.
 
-    Value rows: ``lowpass(off) + gain * lowpass(a - off)`` (a cascade for
-    several time constants; ``off`` is the air's part) from a cold start
-    (rise 0 at t = 0), held between samples (one per second) or linear
-    between the bin means of a binned set. Slope rows: the last stage's
-    slope ``(u - y) / tau`` at the bin's mean time.
+    Value rows: ``off + gain * lowpass(a - off) + air_share * (lowpass(off) -
+    off)`` (a cascade for several time constants; ``off`` is the air's part)
+    from a cold start (rise 0 at t = 0), held between samples (one per
+    second) or linear between the bin means of a binned set. Slope rows: the
+    last stage's slope ``(u - y) / tau`` at the bin's mean time.
     """
     slope_of = rs.slope_of[sl]
     val = slope_of < 0
@@ -426,13 +432,14 @@ def _lagged(rs: RowSet, sl: slice, a: FloatArray, off: FloatArray, taus_s: Seque
     y = lowpass(tt, inp, taus_s[-1], hold)[1:]
     u = inp[1:]
     out = np.empty_like(a)
-    out[val] = y[:, k_cols:] + gain * y[:, :k_cols]
+    out[val] = off[val] + air_share * (y[:, k_cols:] - off[val]) + gain * y[:, :k_cols]
     if not np.all(val):
         pos = np.full(slope_of.size, -1)
         pos[val] = np.arange(int(val.sum()))
         k = pos[slope_of[~val] - sl.start]
         slope = (u[k] - y[k]) / taus_s[-1]
-        out[~val] = slope[:, k_cols:] + gain * slope[:, :k_cols]
+        out[~val] = (off[~val] + air_share * (slope[:, k_cols:] - off[~val])
+                     + gain * slope[:, :k_cols])
     return out
 
 

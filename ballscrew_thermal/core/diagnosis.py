@@ -63,11 +63,12 @@ NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',
 #: Forms the loop tries for each effect, beside its driven forms where the channel is.
 PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'), 'motor_heat': ('warm_up', 'idle'),
               'structure_growth': ('warm_up',),
-              'sensor_lag': ('basic', 'housing', 'second_order'),
+              'sensor_lag': ('basic', 'housing', 'second_order', 'housing_air'),
               'friction_temperature': ('basic', 'saturating', 'lagged')}
 #: Richer forms of a chosen form, tried from its fit instead of screened from scratch:
 #: (effect, form) -> the forms that nest it.
-REFINE = {('sensor_lag', 'basic'): ('housing',), ('sensor_lag', 'housing'): ('second_order',),
+REFINE = {('sensor_lag', 'basic'): ('housing',),
+          ('sensor_lag', 'housing'): ('second_order', 'housing_air'),
           ('ambient_drift', 'ramp'): ('smooth',), ('motor_heat', 'warm_up'): ('idle',),
           ('friction_temperature', 'basic'): ('saturating', 'lagged')}
 PENALTY = 0.02

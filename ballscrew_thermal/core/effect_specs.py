@@ -101,6 +101,11 @@ STRUCTURE_TERMS = ('um_per_m_k', 'um_per_k', 'um_per_m2_k')
 HOUSINGS = {'front_bearing': 'front', 'rear_bearing': 'rear', 'nut': 'nut'}
 
 
+def air_share_of(params: Mapping[str, float]) -> float:
+    """Share of the air's course that reaches a housing sensor through the lag (``sensor_lag``)."""
+    return float(params.get('air_share', 0.0))
+
+
 def lag_of(params: Mapping[str, float], sensor: str) -> tuple[tuple[float, ...], float]:
     """(time constants of the cascade [s], gain) of ``sensor_lag`` for one housing sensor."""
     if 'tau_s' in params:
@@ -132,7 +137,11 @@ REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
                 Form('second_order', tuple(f'{h}_{p}' for h in HOUSINGS.values()
                                            for p in ('tau_s', 'tau2_s', 'gain')),
                      ((10.0, 7200.0), (10.0, 3600.0), (0.2, 1.2)) * 3,
-                     (900.0, 120.0, 0.7) * 3))),
+                     (900.0, 120.0, 0.7) * 3),
+                Form('housing_air', tuple(f'{h}_{p}' for h in HOUSINGS.values()
+                                          for p in ('tau_s', 'gain')) + ('air_share',),
+                     ((10.0, 7200.0), (0.2, 1.2)) * 3 + ((0.0, 1.0),),
+                     (900.0, 0.7) * 3 + (0.0,)))),
     EffectSpec('motor_heat', ('power_w', 'tau_s'), ((-50.0, 50.0), (60.0, 30000.0)),
                (4.0, 1800.0), 'heat', 'heat from the motor through the coupling',
                (Form('idle', ('power_w', 'idle_power_w', 'tau_s'),

@@ -33,14 +33,15 @@ sensors), else the machine's ``ambient_c``.
     ``d = amp a(t)``, air that warms while the axis runs and cools at rest.
 ``sensor_lag``
     The sensors sit on the housings (Section 5): each housing sensor reads
-    ``L_tau[T0 + gain (T_shaft - T0)]``, a housing between the shaft and the
-    air (``tau dT_h/dt = gain T_shaft + (1 - gain) T0 - T_h``: the air
-    reaches the sensor through the housing's lag too); ``basic`` {tau_s,
-    gain} for all,
+    ``T0 + gain * L_tau[T_shaft - T0]``; ``basic`` {tau_s, gain} for all,
     ``housing`` {front_tau_s, front_gain, rear_tau_s, rear_gain, nut_tau_s,
     nut_gain} each housing its own coupling; ``second_order`` {front_tau_s,
-    front_tau2_s, front_gain, ...}: ``L_tau2[L_tau[T0 + gain (T_shaft -
-    T0)]]``, a housing and a sensor of their own heat capacity in series.
+    front_tau2_s, front_gain, ...}: ``T0 + gain L_tau2[L_tau[T_shaft - T0]]``,
+    a housing and a sensor of their own heat capacity in series;
+    ``housing_air`` {front_tau_s, front_gain, ..., air_share}: ``T0 + gain
+    L_tau[T_shaft - T0] + share (L_tau[T0] - T0)``, the air reaching the
+    sensor through the housing too (share 1: a housing node between shaft
+    and air, ``tau dT_h/dt = gain T_shaft + (1 - gain) T0 - T_h``).
 ``motor_heat``
     Heat through the coupling into the front end face (none in the paper,
     Section 2.1). ``warm_up`` {power_w, tau_s}: ``P = power a(t)``;
@@ -95,7 +96,8 @@ import numpy.typing as npt
 
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
 from ballscrew_thermal.core.effect_specs import (  # noqa: F401  (re-exported)
-    check_effects, EffectSpec, Form, form_name, HOUSINGS, lag_of, REGISTRY, SOURCE_ON_MAX_S,
+    air_share_of, check_effects, EffectSpec, Form, form_name, HOUSINGS, lag_of, REGISTRY,
+    SOURCE_ON_MAX_S,
     STRUCTURE_SENSORS, STRUCTURE_TERMS)
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
@@ -695,7 +697,8 @@ class LiveEffects:
                     out.append(lag_step(prev[k], prev[k - 1], out[k - 1], dt, taus[k]))
                 stages += out
         self._lag[name] = (t_s, *stages)
-        return stages[2 * n - 1] + gain * stages[n - 1]
+        share = air_share_of(p)
+        return ambient_c + share * (stages[2 * n - 1] - ambient_c) + gain * stages[n - 1]
 
     def _structure(self) -> dict[str, float]:
         """Per channel: lagged rise [K] of the driven ``structure_growth`` (else the activity)."""
@@ -860,7 +863,9 @@ def apply_outputs(machine: MachineModel, trajectory: Trajectory,
         if 'sensor_lag' in eff:
             taus, gain = lag_of(eff['sensor_lag'], name)
             amb = ambient_at(machine, t, measured, trajectory)
-            temp = lowpass_chain(t, amb, taus) + gain * lowpass_chain(t, temp - amb, taus)
+            share = air_share_of(eff['sensor_lag'])
+            air = amb if share == 0.0 else amb + share * (lowpass_chain(t, amb, taus) - amb)
+            temp = air + gain * lowpass_chain(t, temp - amb, taus)
         out[name] = temp
     dev = np.array(deviation_um, dtype=float)
     if 'structure_growth' in eff:

@@ -139,19 +139,23 @@ def test_lagged_friction_steps_its_lubricant_and_resumes_from_the_state():
     assert resumed == pytest.approx(scale(hot, 30.0), rel=1e-15)
 
 
-def test_the_air_reaches_a_housing_sensor_through_the_housing():
-    # tau dT_h/dt = g T_shaft + (1 - g) T0 - T_h, the shaft held at the cold start and the
-    # air ramped: T_h = T_c + (1 - g) r (t - tau (1 - exp(-t / tau)))
+@pytest.mark.parametrize('share', [0.0, 0.4, 1.0])
+def test_the_air_reaches_a_housing_sensor_by_its_share_of_the_lag(share):
+    # the shaft held at the cold start T_c, the air ramped T0 = T_c + r t: the sensor reads
+    # T0 + g L[T_c - T0] + share (L[T0] - T0), L[r t] = r (t - tau (1 - exp(-t / tau)));
+    # share 1 is a housing node, tau dT_h/dt = g T_shaft + (1 - g) T0 - T_h
     tau, g, r = 900.0, 0.7, 1.0 / 3600.0
+    params = {f'{h}_{k}': v for h in ('front', 'rear', 'nut')
+              for k, v in (('tau_s', tau), ('gain', g))}
     machine = dataclasses.replace(load_machine(), effects={
-        'sensor_lag': {'tau_s': tau, 'gain': g}})
+        'sensor_lag': {**params, 'air_share': share}})
     live = effects.LiveEffects(machine, ScrewModel(machine, dx_m=0.004).faces_m)
     cold = machine.initial_temperature_c
     t = np.arange(0.0, 7200.0 + 1e-9, 2.0)
+    lag = r * (t - tau * -np.expm1(-t / tau))
+    want = cold + r * t - g * lag + share * (lag - r * t)
     got = np.array([live.sensor_c('front_bearing', tt, cold, cold + r * tt) for tt in t])
-    want = cold + (1.0 - g) * r * (t - tau * -np.expm1(-t / tau))
     assert np.max(np.abs(got - want)) < 2e-4  # the steps' hold: r dt / 2 at most
-    assert got[-1] - cold < 0.9 * r * t[-1]  # behind the air: it lags, and by 1 - g less
     # the batch form of the same housing (the plant's outputs, the node's replay)
     measured = effects.Measured.from_series(t[-1], {'ambient_1': (t, cold + r * t)}, cold)
     traj = Trajectory(np.array([0.0, t[-1]]), np.zeros(2))

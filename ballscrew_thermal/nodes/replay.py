@@ -38,7 +38,7 @@ import numpy as np
 
 from ballscrew_thermal.core.errors import DatasetError
 from ballscrew_thermal.core.response import check_positions, check_temperatures
-from ballscrew_thermal.io.bag import BagReader, BagWriter, jazzy_typestore
+from ballscrew_thermal.io.bag import BagReader, BagWriter, cdr
 from ballscrew_thermal.io.dataset import JOINT_TOPIC, TEMPERATURE_PREFIX
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.ros_interface import validity
@@ -49,6 +49,7 @@ if TYPE_CHECKING:
     from ballscrew_thermal.core.params import MachineModel
     from ballscrew_thermal.io.dataset import Dataset
     from ballscrew_thermal.twin.params import TwinParams
+    from ballscrew_thermal.twin.twin import Outputs
 
 
 def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[str], *,
@@ -69,7 +70,8 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
         Machine model; default from ``params.machine_file``.
     period_s, profile_period_s
         Stamp seconds between the small outputs (offset, compensation,
-        predicted sensors, diagnostics) and between the profiles.
+        predicted sensors, diagnostics) and between the profiles; profiles
+        go out with the small outputs, so at most one per ``period_s``.
     storage
         ``'mcap'`` or ``'sqlite3'``.
 
@@ -85,55 +87,37 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
 
     """
     twin = Twin(params, machine)
-    kit = messages.rosbags_kit(jazzy_typestore())
     sensors = [s for s in dataset.sensors if s in twin.inputs]
     stamps = [dataset.joint_stamp_s] + [dataset.temperatures[s].stamp_s for s in sensors]
     kinds = np.concatenate([np.full(a.size, k, dtype=np.int64) for k, a in enumerate(stamps)])
     index = np.concatenate([np.arange(a.size) for a in stamps])
     order = np.argsort(np.concatenate(stamps), kind='stable')
     counts: dict[str, int] = {}
-    profiles = {params.topic('temperature_profile'), params.topic('growth_profile')}
     with BagWriter(out, storage=storage, split_s=1e9) as writer:
         source = BagReader(dataset.path / 'bag')
         for topic, msgtype in source.topics.items():
             writer.add_topic(topic, msgtype)
-        for msg in source.messages(raw=True):
-            writer.write(msg.topic, msg.stamp_ns, msg.data)
-            counts[msg.topic] = counts.get(msg.topic, 0) + 1
+        writer.write_many((msg.topic, msg.stamp_ns, msg.data)
+                          for msg in source.messages(raw=True))
         for topic, msgtype in messages.output_topics(params, predicted_sensors()).items():
             writer.add_topic(topic, msgtype)
         writer.add_topic('/diagnostics', messages.DIAGNOSTIC_ARRAY)
+        encode = _OutputEncoder(params, twin.model.s_m)
 
         def emit(with_profiles: bool) -> None:
             twin.update()
             outputs = twin.outputs()
-            if outputs is None:
-                return
-            stamp_ns = int(round(outputs.stamp_s * 1e9))
-            health = twin.output_health
-            batch = messages.output_messages(kit, params, outputs, {
-                'offset': validity(health['offset'].last_level, outputs.offset_m is not None),
-                'linear_compensation': validity(health['linear_compensation'].last_level,
-                                                outputs.compensation is not None)})
-            batch.append(('/diagnostics', messages.diagnostic_array(
-                kit, outputs.stamp_s, twin.diagnostics(outputs.stamp_s, 'replay'))))
-            if not counts.get(params.topic('cell_positions')):
-                batch.append((params.topic('cell_positions'),
-                              messages.cell_positions(kit, twin.model.s_m)))
-            for topic, msg in batch:
-                if topic in profiles and not with_profiles:
-                    continue
-                writer.write(topic, stamp_ns, msg)
-                counts[topic] = counts.get(topic, 0) + 1
+            if outputs is not None:
+                writer.write_many(encode(twin, outputs, with_profiles))
 
-        joint = dataset.joint_stamp_s, dataset.position_m
-        series = [dataset.temperatures[s] for s in sensors]
+        joint_t, joint_x = dataset.joint_stamp_s.tolist(), dataset.position_m.tolist()
+        series = [(s, dataset.temperatures[s].stamp_s.tolist(),
+                   dataset.temperatures[s].temperature_c.tolist()) for s in sensors]
         next_out = next_profile = -np.inf
-        for k in order:
-            kind, i = int(kinds[k]), int(index[k])
+        for kind, i in zip(kinds[order].tolist(), index[order].tolist()):
             if kind == 0:
-                stamp = float(joint[0][i])
-                twin.on_joint_sample(stamp, float(joint[1][i]), stamp)
+                stamp = joint_t[i]
+                twin.on_joint_sample(stamp, joint_x[i], stamp)
                 if stamp >= next_out:
                     profile = stamp >= next_profile
                     emit(profile)
@@ -141,17 +125,72 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
                     if profile:
                         next_profile = stamp + profile_period_s
             else:
-                ts = series[kind - 1]
-                stamp = float(ts.stamp_s[i])
-                twin.on_temperature(sensors[kind - 1], sensors[kind - 1], stamp,
-                                    float(ts.temperature_c[i]), stamp)
+                sensor, ts, values = series[kind - 1]
+                stamp = ts[i]
+                twin.on_temperature(sensor, sensor, stamp, values[i], stamp)
         emit(True)
+        counts = writer.counts()
     try:
         _check_rejections(twin, dataset, sensors)
     except DatasetError:
         shutil.rmtree(out, ignore_errors=True)  # made by BagWriter: out did not exist
         raise
     return counts
+
+
+class _OutputEncoder:
+    """
+    The CDR bytes of the outputs of one model state, as :func:`messages.output_messages`.
+
+    Byte for byte what the typestore makes of the node's messages (checked by
+    the tests), built directly: building message objects cost more than the model.
+    """
+
+    def __init__(self, params: TwinParams, s_m: np.ndarray) -> None:
+        topic = params.topic
+        self.joint = params.joint_name
+        self.profiles = (topic('temperature_profile'), topic('growth_profile'))
+        self.offset, self.offset_stamped = topic('offset'), topic('offset_stamped')
+        self.line, self.line_stamped = (topic('linear_compensation'),
+                                        topic('linear_compensation_stamped'))
+        self.line_label = ','.join(messages.COMPENSATION_LABELS)
+        self.line_names = messages.compensation_names(self.joint)
+        self.predicted = {s: topic(f'predicted/{s}') for s in predicted_sensors()}
+        self.cells: tuple[str, int, bytes] | None = (
+            topic('cell_positions'), 0, cdr.float_array(s_m, 's_m'))
+
+    def __call__(self, twin: Twin, outputs: Outputs,
+                 with_profiles: bool) -> list[tuple[str, int, bytes]]:
+        """Return ``(topic, stamp_ns, cdr)`` of every output due (profiles when asked)."""
+        stamp_ns = int(round(outputs.stamp_s * 1e9))
+        sec, nanosec = messages.stamp_parts(outputs.stamp_s)
+        health = twin.output_health
+        offset, line = outputs.offset_m, outputs.compensation
+        batch = []
+        if with_profiles:
+            batch += [(self.profiles[0], stamp_ns, cdr.float_array(outputs.temperature_c, 'cell')),
+                      (self.profiles[1], stamp_ns, cdr.float_array(outputs.growth_m, 'cell'))]
+        if offset is not None:
+            batch.append((self.offset, stamp_ns, cdr.float64(offset)))
+        if line is not None:
+            batch.append((self.line, stamp_ns, cdr.float_array(line, self.line_label)))
+        batch += [
+            (self.offset_stamped, stamp_ns, cdr.joint_state(
+                sec, nanosec, validity(health['offset'].last_level, offset is not None),
+                [self.joint], [] if offset is None else [offset])),
+            (self.line_stamped, stamp_ns, cdr.joint_state(
+                sec, nanosec, validity(health['linear_compensation'].last_level,
+                                       line is not None),
+                self.line_names, [] if line is None else line.tolist()))]
+        for sensor, value in outputs.predicted_c.items():
+            batch.append((self.predicted[sensor], stamp_ns,
+                          cdr.temperature(sec, nanosec, sensor, value)))
+        batch.append(('/diagnostics', stamp_ns, cdr.diagnostic_array(
+            sec, nanosec, twin.diagnostics(outputs.stamp_s, 'replay'), 'ballscrew')))
+        if self.cells is not None:  # latched: once, with the first outputs
+            batch.append(self.cells[:1] + (stamp_ns,) + self.cells[2:])
+            self.cells = None
+        return batch
 
 
 def _check_rejections(twin: Twin, dataset: Dataset, sensors: list[str]) -> None:

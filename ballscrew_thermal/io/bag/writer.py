@@ -318,6 +318,7 @@ class BagWriter:
         self._files: list[_FileInfo] = []
         self._index = 0
         self._pending: list[tuple[str, int, bytes]] = []
+        self._written: dict[str, int] = {}
         self._deadline = 0.0
         self._cond = threading.Condition()
         self._thread: threading.Thread | None = None
@@ -512,6 +513,48 @@ class BagWriter:
                 self._deadline = time.monotonic() + 0.9 * self.split_s
                 self._cond.notify_all()
             self._pending.append((topic, stamp_ns, data))
+            self._written[topic] = self._written.get(topic, 0) + 1
+
+    def write_many(self, items: Iterable[tuple[str, int, bytes | bytearray | memoryview]]
+                   ) -> None:
+        """
+        Write CDR messages ``(topic, stamp_ns, data)``, as :meth:`write` does one by one.
+
+        For bulk writers (an offline replay): one lock and one check per
+        topic for the lot; stamps must be integer nanoseconds.
+        """
+        batch = []
+        known: set[str] = set()
+        for topic, stamp_ns, data in items:
+            if topic not in known:
+                if topic not in self._topics:
+                    msg = f'Topic {topic} was not added to bag {self.path}; call add_topic() first.'
+                    raise BagError(msg)
+                known.add(topic)
+            if type(stamp_ns) is not int:
+                if isinstance(stamp_ns, bool) or not hasattr(stamp_ns, '__index__'):
+                    msg = f'stamp_ns must be integer nanoseconds, got {stamp_ns!r}.'
+                    raise TypeError(msg)
+                stamp_ns = int(stamp_ns.__index__())
+            batch.append((topic, stamp_ns, data if type(data) is bytes else bytes(data)))
+        if not batch:
+            return
+        with self._cond:
+            self._raise_failure()
+            if self._state != 'open':
+                msg = f'Bag {self.path} is not open for writing.'
+                raise BagError(msg)
+            if not self._pending:
+                self._deadline = time.monotonic() + 0.9 * self.split_s
+                self._cond.notify_all()
+            self._pending += batch
+            for topic, _, _ in batch:
+                self._written[topic] = self._written.get(topic, 0) + 1
+
+    def counts(self) -> dict[str, int]:
+        """Return the messages written so far per topic."""
+        with self._cond:
+            return dict(self._written)
 
     # -- splits ---------------------------------------------------------------
 

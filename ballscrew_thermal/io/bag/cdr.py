@@ -1,0 +1,157 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Direct little-endian CDR encoding of the few message types the twin writes.
+
+The same bytes as the typestore's ``serialize_cdr`` of the same message
+(checked by the tests), without building message objects: an offline replay
+writes hundreds of thousands of small messages, and building and
+serialising objects cost more than the model. Types: ``std_msgs/Float64``,
+``std_msgs/Float64MultiArray`` (one dimension), ``sensor_msgs/Temperature``,
+``sensor_msgs/JointState`` and ``diagnostic_msgs/DiagnosticArray``.
+Stamps are ``(sec, nanosec)``.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Iterable, Sequence, TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+#: Encapsulation header: CDR, little endian.
+HEADER = b'\x00\x01\x00\x00'
+_PAD = tuple(b'\0' * n for n in range(8))
+_U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+_F64 = struct.Struct('<d')
+_F64X2 = struct.Struct('<dd')
+_U32X2 = struct.Struct('<II')
+#: Encoded strings by value: names, keys and validity words repeat from message to message.
+_STRINGS: dict[str, bytes] = {}
+_STRINGS_MAX = 4096
+
+
+def _string(text: str) -> bytes:
+    """Length (with the NUL), UTF-8 bytes, NUL: a CDR string (4-byte aligned by the caller)."""
+    enc = _STRINGS.get(text)
+    if enc is None:
+        raw = text.encode()
+        enc = _U32.pack(len(raw) + 1) + raw + b'\0'
+        if len(_STRINGS) < _STRINGS_MAX:
+            _STRINGS[text] = enc
+    return enc
+
+
+def _align4(buf: bytearray) -> None:
+    buf += _PAD[-len(buf) & 3]  # the 4-byte header keeps 4-alignment as is
+
+
+def _align8(buf: bytearray) -> None:
+    buf += _PAD[(4 - len(buf)) & 7]  # offsets count from the end of the header
+
+
+def _header(buf: bytearray, sec: int, nanosec: int, frame_id: str) -> None:
+    buf += _STAMP.pack(sec, nanosec)
+    buf += _string(frame_id)
+
+
+def _f64_seq(buf: bytearray, values: npt.ArrayLike) -> None:
+    if isinstance(values, np.ndarray):
+        raw = np.ascontiguousarray(values, dtype='<f8').reshape(-1).tobytes()
+    else:  # a short list: struct is faster than an array
+        seq = [float(v) for v in values]  # type: ignore[union-attr]
+        raw = struct.pack(f'<{len(seq)}d', *seq)
+    buf += _PAD[-len(buf) & 3]
+    buf += _U32.pack(len(raw) // 8)
+    if raw:
+        buf += _PAD[(4 - len(buf)) & 7]
+        buf += raw
+
+
+def float64(value: float) -> bytes:
+    """``std_msgs/Float64``."""
+    return HEADER + _F64.pack(value)
+
+
+def temperature(sec: int, nanosec: int, frame_id: str, value_c: float,
+                variance_c2: float = 0.0) -> bytes:
+    """``sensor_msgs/Temperature``."""
+    buf = bytearray(HEADER)
+    _header(buf, sec, nanosec, frame_id)
+    _align8(buf)
+    buf += _F64X2.pack(value_c, variance_c2)
+    return bytes(buf)
+
+
+def joint_state(sec: int, nanosec: int, frame_id: str, names: Sequence[str],
+                position: npt.ArrayLike, velocity: npt.ArrayLike = (),
+                effort: npt.ArrayLike = ()) -> bytes:
+    """``sensor_msgs/JointState``."""
+    buf = bytearray(HEADER)
+    _header(buf, sec, nanosec, frame_id)
+    _align4(buf)
+    buf += _U32.pack(len(names))
+    for name in names:
+        _align4(buf)
+        buf += _string(name)
+    for values in (position, velocity, effort):
+        _f64_seq(buf, values)
+    return bytes(buf)
+
+
+def float_array(values: npt.ArrayLike, label: str) -> bytes:
+    """``std_msgs/Float64MultiArray`` with one dimension (size = stride = the length)."""
+    data = np.ascontiguousarray(values, dtype='<f8').reshape(-1)
+    buf = bytearray(HEADER)
+    buf += _U32.pack(1)
+    buf += _string(label)
+    _align4(buf)
+    buf += _U32X2.pack(data.size, data.size)  # size, stride
+    buf += _U32.pack(0)                     # data_offset
+    _f64_seq(buf, data)
+    return bytes(buf)
+
+
+def diagnostic_array(sec: int, nanosec: int,
+                     statuses: Iterable[tuple[int, str, str, Sequence[tuple[str, str]]]],
+                     hardware_id: str) -> bytes:
+    """``diagnostic_msgs/DiagnosticArray`` of ``(level, name, message, values)`` statuses."""
+    statuses = list(statuses)
+    buf = bytearray(HEADER)
+    _header(buf, sec, nanosec, '')
+    _align4(buf)
+    buf += _U32.pack(len(statuses))
+    hardware = _string(hardware_id)
+    pad = _PAD
+    for level, name, message, values in statuses:
+        buf.append(level)                   # byte: no alignment
+        buf += pad[-len(buf) & 3]
+        buf += _string(name)
+        buf += pad[-len(buf) & 3]
+        buf += _string(message)
+        buf += pad[-len(buf) & 3]
+        buf += hardware
+        buf += pad[-len(buf) & 3]
+        buf += _U32.pack(len(values))
+        for key, value in values:
+            buf += pad[-len(buf) & 3]
+            buf += _string(key)
+            buf += pad[-len(buf) & 3]
+            buf += _string(value)
+    return bytes(buf)

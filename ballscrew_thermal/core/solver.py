@@ -187,6 +187,10 @@ class ScrewModel:
             self.front_frac = (self.s_m <= lf).astype(float)
             self.rear_frac = (self.s_m >= sc.length_m - lr).astype(float)
         self.free_frac = np.clip(1.0 - self.front_frac - self.rear_frac, 0.0, 1.0)
+        #: weights of the cells in the mean temperature under each bearing (sensors T1, T2)
+        self.bearing_weights = {name: w / w.sum() for name, w in (
+            ('front_bearing', overlap_m(0.0, lf, a, b)),
+            ('rear_bearing', overlap_m(sc.length_m - lr, lr, a, b)))}
         self.rpm_ref = heat.screw_speed_rpm(machine.boundary.reference_feed_m_per_min,
                                             sc.lead_m)
         self.heat_scale = heat_scale
@@ -470,13 +474,9 @@ def sensor_temperatures(model: ScrewModel, temperature_c: FloatArray,
     """Mean temperature under the front bearing, the rear bearing and the nut [degC]."""
     m = model.machine
     a, b = model.faces_m[:-1], model.faces_m[1:]
-    lf, lr = m.front_bearing.width_m, m.rear_bearing.width_m
-    out = {}
-    for name, u, length in (('front_bearing', 0.0, lf),
-                            ('rear_bearing', m.screw.length_m - lr, lr),
-                            ('nut', m.screw.travel_start_m + nut_x_m, m.nut.length_m)):
-        w = overlap_m(u, length, a, b)
-        out[name] = float(w @ temperature_c / w.sum())
+    out = {name: float(w @ temperature_c) for name, w in model.bearing_weights.items()}
+    w = overlap_m(m.screw.travel_start_m + nut_x_m, m.nut.length_m, a, b)
+    out['nut'] = float(w @ temperature_c / w.sum())
     return out
 
 

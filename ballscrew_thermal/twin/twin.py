@@ -64,7 +64,7 @@ import numpy as np
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.effects import LiveEffects
 from ballscrew_thermal.core.errors import ParameterError
-from ballscrew_thermal.core.growth import deviation_positions_m
+from ballscrew_thermal.core.growth import deviation_positions_m, growth_at_m
 from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
 from ballscrew_thermal.core.params import load_machine, MachineModel
 from ballscrew_thermal.core.solver import Grid, ScrewModel, SENSORS
@@ -188,6 +188,7 @@ class Twin:
         self.guards = {name: OffsetGuard() for name in OUTPUT_GUARDED}
         self.output_health = {name: OutputHealth(name) for name in OUTPUT_GUARDED}
         self._targets_m = np.linspace(0.0, self.machine.screw.travel_m, COMPENSATION_POINTS)
+        self._target_s_m = deviation_positions_m(self.machine, self._targets_m)
         #: screw coordinate of the deviation at axis position 0 (it moves with x one to one)
         self._s_at_x0 = float(deviation_positions_m(self.machine, 0.0))
         self._apply_limits()
@@ -463,10 +464,13 @@ class Twin:
     def compensation(self) -> FloatArray:
         """Straight-line fit of the deviation over the travel: offset at ref, slope, ref."""
         ref = self.params.reference_position_m
-        dev = self.model.deviation_m(self._targets_m) + self.effects.deviation_extra_m(
-            self._targets_m)
-        slope, offset = np.polyfit(self._targets_m - ref, dev, 1)
-        return np.array([offset, slope, ref])
+        dev = np.interp(self._target_s_m, self.model.faces_m, self.state_view().growth_faces_m
+                        ) + self.effects.deviation_extra_m(self._targets_m)
+        # least squares in closed form (np.polyfit's result, a tenth of its cost)
+        u = self._targets_m - ref
+        du = u - u.mean()
+        slope = float(du @ (dev - dev.mean()) / (du @ du))
+        return np.array([dev.mean() - slope * u.mean(), slope, ref])
 
     def outputs(self, *, guard_offset: bool = True) -> Outputs | None:
         """
@@ -486,7 +490,8 @@ class Twin:
                 and cached[0][1:] == key):
             return cached[1]
         out = Outputs(self.model.time_s, x, self.model.temperature_c.copy(),
-                      self.model.growth_m(),
+                      growth_at_m(self.state_view().growth_faces_m, self.model.faces_m,
+                                  self.model.s_m),
                       self.safe_offset(self.offset_m(x)) if guard_offset else None,
                       self.safe_compensation(self.compensation()),
                       self.predicted_sensors_c(x))

@@ -201,6 +201,7 @@ class ScrewModel:
         self.energy = EnergyAccount()
         self._terms_cache: tuple[Trajectory, FloatArray] | None = None
         self._overlap_cache: dict[tuple[float, float], tuple[int, int, FloatArray]] = {}
+        self._cache_lookups = self._cache_hits = 0
         self._laplace_diag = np.full(n, 2.0 * self.conductance_w_per_k)
         self._laplace_diag[0] = self._laplace_diag[-1] = self.conductance_w_per_k
         self.dt_s = self._check_dt(dt_s)
@@ -293,6 +294,8 @@ class ScrewModel:
         """
         wanted = list(dict.fromkeys(keys))
         missing = [key for key in wanted if key not in self._overlap_cache]
+        self._cache_lookups += len(wanted)
+        self._cache_hits += len(wanted) - len(missing)
         if not missing:
             return
         if len(self._overlap_cache) + len(missing) > 512:
@@ -328,7 +331,11 @@ class ScrewModel:
         q_nut = self.perimeter_m * bc.q_nut_w_per_m2 * scale[2]
         w_heat, w_conv = q_nut * w * f_nut, self.perimeter_m * w * h
         full = np.flatnonzero(pcs.full)
-        if full.size:
+        # measured positions never repeat: once the cache has shown that (fewer than a
+        # quarter hits), all pieces go through one call, as the partial ones do
+        caching = self._cache_lookups < 512 or 4 * self._cache_hits >= self._cache_lookups
+        part = np.flatnonzero(~pcs.full) if caching else np.arange(pcs.full.size)
+        if full.size and caching:
             groups: dict[tuple[float, float], list[float]] = {}
             for j in full:
                 acc = groups.setdefault((pcs.x0_m[j], pcs.x1_m[j]), [0.0, 0.0])
@@ -339,7 +346,6 @@ class ScrewModel:
                 lo, hi, mo = self._overlap_cache[key]
                 heat_w[lo:hi] += wh * mo
                 cond[lo:hi] -= wc * mo
-        part = np.flatnonzero(~pcs.full)
         if part.size:
             start = self.machine.screw.travel_start_m
             lo, hi, mo = self._mean_overlap(start + pcs.x0_m[part], start + pcs.x1_m[part])

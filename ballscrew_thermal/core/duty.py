@@ -271,13 +271,14 @@ def swept_overlap_m(u0_m: FloatArray, u1_m: FloatArray, nut_length_m: float,
     """
     u0 = np.asarray(u0_m, dtype=float)[:, None]
     u1 = np.asarray(u1_m, dtype=float)[:, None]
-
-    def q(z: FloatArray) -> FloatArray:
-        return _ramp2(z - a_m) - _ramp2(z - b_m)
-
     du = u1 - u0
     moving = np.abs(du) > 1e-9
     safe = np.where(moving, du, 1.0)
-    mean = 0.5 * (q(u1 + nut_length_m) - q(u0 + nut_length_m) - q(u1) + q(u0)) / safe
+    # Q at the four ends in one pass: (u1 + L, u0 + L, u1, u0)
+    z = np.stack((u1 + nut_length_m, u0 + nut_length_m, u1, u0))
+    q = _ramp2(z - a_m) - _ramp2(z - b_m)
+    mean = 0.5 * (q[0] - q[1] - q[2] + q[3]) / safe
+    if moving.all():
+        return mean
     static = overlap_m(0.5 * (u0[:, 0] + u1[:, 0]), nut_length_m, a_m, b_m)
     return np.where(moving, mean, static)

@@ -116,9 +116,15 @@ def computed_fluxes(machine: MachineModel, feed_m_per_min: float) -> dict[str, f
     }
 
 
-def bearing_speed_factor(bearing: Bearing, speed_rpm: ArrayLike, reference_rpm: float) -> Any:
-    """Bearing heat at ``speed_rpm`` relative to the reference speed (Eqs 1-4)."""
-    ref = float(bearing_heat_w(bearing, reference_rpm))
+def bearing_speed_factor(bearing: Bearing, speed_rpm: ArrayLike, reference_rpm: float,
+                         reference_w: float | None = None) -> Any:
+    """
+    Bearing heat at ``speed_rpm`` relative to the reference speed (Eqs 1-4).
+
+    ``reference_w``: the bearing's heat at ``reference_rpm`` when the caller
+    keeps it (a model asks at every step).
+    """
+    ref = float(bearing_heat_w(bearing, reference_rpm)) if reference_w is None else reference_w
     if ref <= 0.0:
         return nut_speed_factor(speed_rpm, reference_rpm)
     return bearing_heat_w(bearing, speed_rpm) / ref

@@ -193,6 +193,9 @@ class ScrewModel:
             ('rear_bearing', overlap_m(sc.length_m - lr, lr, a, b)))}
         self.rpm_ref = heat.screw_speed_rpm(machine.boundary.reference_feed_m_per_min,
                                             sc.lead_m)
+        #: the bearings' heat at the reference speed, which every step's speed factors divide by
+        self._ref_heat_w = tuple(float(heat.bearing_heat_w(b, self.rpm_ref))
+                                 for b in (machine.front_bearing, machine.rear_bearing))
         self.heat_scale = heat_scale
         self.extra_heat_fn = extra_heat_fn
         self.temperature_c = np.full(n, machine.initial_temperature_c)
@@ -259,8 +262,8 @@ class ScrewModel:
         """Front, rear and nut heat factors and convection coefficient at some speeds."""
         m = self.machine
         rpm = np.abs(speed_m_per_s) * 60.0 / m.screw.lead_m
-        front = heat.bearing_speed_factor(m.front_bearing, rpm, self.rpm_ref)
-        rear = heat.bearing_speed_factor(m.rear_bearing, rpm, self.rpm_ref)
+        front = heat.bearing_speed_factor(m.front_bearing, rpm, self.rpm_ref, self._ref_heat_w[0])
+        rear = heat.bearing_speed_factor(m.rear_bearing, rpm, self.rpm_ref, self._ref_heat_w[1])
         nut = heat.nut_speed_factor(rpm, self.rpm_ref)
         bc = m.boundary
         forced = bc.h_forced_w_per_m2_k * convection.forced_speed_scale(rpm, self.rpm_ref)

@@ -255,3 +255,28 @@ def test_stroke_cache_overflow_keeps_every_key_of_the_step():
     assert np.array_equal(got.heat_w, want.heat_w)
     assert np.array_equal(got.conductance_w_per_k, want.conductance_w_per_k)
     assert len(full._overlap_cache) < 60
+
+
+def test_measured_positions_stop_the_stroke_cache_and_agree_with_it():
+    """Positions that never repeat end the caching; the forcing is the cached one to 1e-12."""
+    rng = np.random.default_rng(1)
+    t = np.arange(0.0, 200.0, 0.2)
+    x = 0.4 + 0.35 * np.sin(t / 3.0) + rng.normal(0.0, 1e-5, t.size)
+    traj = Trajectory(t, x)
+    live = ScrewModel(M, dx_m=0.002)
+    cached = ScrewModel(M, dx_m=0.002)
+    for k in range(199):  # 1-s steps of 5 samples, as a live update makes them
+        got = live.forcing(traj, float(k), float(k + 1), 20.0)
+        cached._cache_lookups = 0  # keeps caching
+        want = cached.forcing(traj, float(k), float(k + 1), 20.0)
+        for a, b in ((got.heat_w, want.heat_w),
+                     (got.conductance_w_per_k, want.conductance_w_per_k)):
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
+    assert live._cache_hits == 0 and 512 <= live._cache_lookups < 520
+    assert len(cached._overlap_cache) > 0
+    # a triangle wave repeats its strokes: it keeps the cache
+    wave = ScrewModel(M, dx_m=0.002)
+    tri = Trajectory(np.arange(0.0, 400.0, 2.0), np.tile([0.1, 0.5], 100))
+    for k in range(39):  # 10 strokes a step
+        wave.forcing(tri, 10.0 * k, 10.0 * k + 20.0, 20.0)
+    assert wave._cache_hits == wave._cache_lookups - 2 > 0  # only the first two strokes miss

@@ -150,10 +150,15 @@ def register(subparsers: Any) -> None:
     p.add_argument('dataset', metavar='DATASET', help='data-set directory (or a bag directory)')
     p.add_argument('--out', required=True, metavar='DIR', help='new bag: inputs and outputs')
     p.add_argument('--params', metavar='FILE', help='thermal_model params file')
-    p.add_argument('--period', type=positive_float, default=1.0,
-                   help='stamp seconds between offset/compensation/predicted outputs (1)')
-    p.add_argument('--profile-period', type=positive_float, default=10.0,
-                   help='stamp seconds between temperature/growth profiles (10)')
+    p.add_argument('--period-s', '--period', dest='period', type=positive_float,
+                   default=1.0, metavar='S', help='stamp seconds between the offset, '
+                   'compensation, predicted sensors and /diagnostics (default 1)')
+    rate = p.add_mutually_exclusive_group()
+    rate.add_argument('--profile-rate-hz', type=positive_float, metavar='HZ',
+                      help='temperature and growth profiles per stamp second, at most one '
+                      'per --period-s (default 0.1: one every 10 s; 16 bytes per cell each)')
+    rate.add_argument('--profile-period', type=positive_float, metavar='S',
+                      help='instead: stamp seconds between profiles (default 10)')
     p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
                    help='storage format (default mcap)')
     p.set_defaults(func=cmd_replay)
@@ -572,6 +577,35 @@ def _play_once(reader: Any, topics: dict[str, str], pubs: dict[str, Any], clock_
 # -- replay ------------------------------------------------------------------------------
 
 
+#: Stamp seconds between the profiles of ``replay`` by default.
+REPLAY_PROFILE_PERIOD_S = 10.0
+
+
+def replay_profile_period_s(args: argparse.Namespace) -> float:
+    """
+    Return the stamp seconds between the profiles of ``replay`` from its options.
+
+    Raises
+    ------
+    ParameterError
+        The rate asked for is above that of the other outputs, which the
+        profiles go out with.
+
+    """
+    if args.profile_rate_hz is not None:
+        period_s, asked = 1.0 / args.profile_rate_hz, f'--profile-rate-hz {args.profile_rate_hz:g}'
+    elif args.profile_period is not None:
+        period_s, asked = args.profile_period, f'--profile-period {args.profile_period:g}'
+    else:
+        return max(REPLAY_PROFILE_PERIOD_S, args.period)
+    if period_s < args.period * (1.0 - 1e-9):
+        raise ParameterError(
+            f'{asked}: more profiles than outputs; profiles go out with the outputs, one '
+            f'every --period-s {args.period:g} s at most (--profile-rate-hz '
+            f'{1.0 / args.period:g} or lower)')
+    return period_s
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     """Run the twin offline over a data set; write inputs and outputs into a new bag."""
     from ballscrew_thermal.io.dataset import load_dataset
@@ -580,6 +614,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from ballscrew_thermal.nodes.ros_interface import NodeParams
     from ballscrew_thermal.twin.params import TwinParams
 
+    profile_period_s = replay_profile_period_s(args)
     values = read_params_file(args.params, 'thermal_model') if args.params else {}
     where = f'{args.params}: ' if args.params else 'defaults: '
     values.pop('use_sim_time', None)
@@ -597,7 +632,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         machine = load_machine(candidate if candidate.is_file()
                                else default_config(Path(dataset.machine_file).name))
     summary = replay_dataset(dataset, params, args.out, machine=machine,
-                             period_s=args.period, profile_period_s=args.profile_period,
+                             period_s=args.period, profile_period_s=profile_period_s,
                              storage=args.storage)
     for topic, count in sorted(summary.items()):
         print(f'{topic}: {count}')

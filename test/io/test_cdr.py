@@ -1,0 +1,95 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The direct CDR encoders give the typestore's bytes; BagWriter.write_many as write."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ballscrew_thermal.core.errors import BagError
+from ballscrew_thermal.io.bag import BagWriter, cdr, jazzy_typestore, read_bag
+from ballscrew_thermal.nodes import messages
+from ballscrew_thermal.twin.health import DiagStatus
+
+TS = jazzy_typestore()
+KIT = messages.rosbags_kit(TS)
+#: lengths 0..5 move every field after them through each padding case; and non-ASCII
+TEXTS = ('', 'a', 'ok', 'nut', 'warn', 'x/abc', 'ambient_1', 'Temperatur \u00b0C')
+
+
+def serialized(msg, msgtype):  # noqa: ANN001, ANN201
+    return bytes(TS.serialize_cdr(msg, msgtype))
+
+
+def test_float64_and_temperature():
+    for value in (0.0, -1.5e-6, 1e300, float('nan')):
+        assert cdr.float64(value) == serialized(messages.float64(KIT, value), messages.FLOAT64)
+    for text in TEXTS:
+        want = serialized(messages.temperature(KIT, 1.7e9 + 0.25, text, 21.5, 0.25),
+                          messages.TEMPERATURE)
+        assert cdr.temperature(1_700_000_000, 250_000_000, text, 21.5, 0.25) == want
+
+
+@pytest.mark.parametrize('frame_id', TEXTS)
+def test_joint_state(frame_id):
+    for names in (['x'], messages.compensation_names('x_axis'), []):
+        for position in ([], [1e-6], [1.0, -2.0, 3.0], np.arange(4.0)):
+            msg = KIT.new(messages.JOINT_STATE, header=messages.header(KIT, 12.5, frame_id),
+                          name=list(names), position=KIT.floats(position),
+                          velocity=KIT.floats([]), effort=KIT.floats([0.5]))
+            got = cdr.joint_state(12, 500_000_000, frame_id, names, position, [], [0.5])
+            assert got == serialized(msg, messages.JOINT_STATE), (names, position)
+
+
+@pytest.mark.parametrize('label', TEXTS)
+def test_float_array(label):
+    for n in (0, 1, 2, 3, 1801):
+        values = np.linspace(-1.0, 1.0, n)
+        want = serialized(messages.float_array(KIT, values, label), messages.FLOAT64_ARRAY)
+        assert cdr.float_array(values, label) == want
+        assert cdr.float_array(values.tolist(), label) == want
+
+
+def test_diagnostic_array():
+    statuses = [(level, f'replay: input {text}', text, tuple(
+        (f'k{k}{text}', text * k) for k in range(level + 2))) for level, text in
+        zip([0, 1, 2, 3, 0, 1, 2, 3], TEXTS)]
+    for hardware_id in ('ballscrew', 'hw'):
+        for sub in (statuses, statuses[:1], []):
+            want = serialized(messages.diagnostic_array(
+                KIT, 99.000000001, [DiagStatus(*s) for s in sub], hardware_id),
+                messages.DIAGNOSTIC_ARRAY)
+            assert cdr.diagnostic_array(99, 1, sub, hardware_id) == want
+
+
+def test_write_many_is_write_one_by_one(tmp_path):
+    items = [('/a', 10**18 + k, cdr.float64(k)) for k in range(5)] + [
+        ('/b', 10**18 + 9, bytearray(cdr.float64(9.0)))]
+    with BagWriter(tmp_path / 'bag', split_s=1e9) as writer:
+        writer.add_topic('/a', messages.FLOAT64)
+        writer.add_topic('/b', messages.FLOAT64)
+        writer.write('/a', 10**18 - 1, messages.float64(KIT, -1.0))
+        writer.write_many(iter(items))
+        writer.write_many([])
+        with pytest.raises(BagError, match='Topic /c was not added'):
+            writer.write_many([('/c', 1, b'')])
+        with pytest.raises(TypeError, match='integer nanoseconds'):
+            writer.write_many([('/a', 1.5, b'')])
+        assert writer.counts() == {'/a': 6, '/b': 1}
+    back = [(m.topic, m.stamp_ns, m.data.data) for m in read_bag(tmp_path / 'bag')]
+    assert back == [('/a', 10**18 - 1, -1.0)] + [(t, s, float(k)) for k, (t, s, _) in
+                                                    enumerate(items[:5])] + [
+        ('/b', 10**18 + 9, 9.0)]

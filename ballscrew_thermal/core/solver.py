@@ -484,8 +484,11 @@ def sensor_temperatures(model: ScrewModel, temperature_c: FloatArray,
     m = model.machine
     a, b = model.faces_m[:-1], model.faces_m[1:]
     out = {name: float(w @ temperature_c) for name, w in model.bearing_weights.items()}
-    w = overlap_m(m.screw.travel_start_m + nut_x_m, m.nut.length_m, a, b)
-    out['nut'] = float(w @ temperature_c / w.sum())
+    u, ln = m.screw.travel_start_m + nut_x_m, m.nut.length_m
+    lo = max(0, int(np.searchsorted(model.faces_m, u)) - 1)  # the cells under the nut
+    hi = int(np.searchsorted(model.faces_m, u + ln)) + 1
+    w = overlap_m(u, ln, a[lo:hi], b[lo:hi])
+    out['nut'] = float(w @ temperature_c[lo:hi] / w.sum())
     return out
 
 

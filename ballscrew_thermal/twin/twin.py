@@ -367,7 +367,7 @@ class Twin:
         """Boundary temperature: mean of the ambient sensors heard from, else the machine's."""
         values = [self.inputs[s].last_value for s in self.params.ambient_sensors
                   if self.inputs[s].accepted]
-        return float(np.mean(values)) if values else self.machine.ambient_c
+        return sum(values) / len(values) if values else self.machine.ambient_c  # np.mean's
 
     def _advance(self, trajectory: Trajectory, t_end_s: float) -> None:
         """Advance the model and its effects along ``trajectory`` to ``t_end_s``."""
@@ -576,8 +576,9 @@ class Twin:
             elif not stale and health.stale and health.went_stale:
                 self._log('info', f'{health.name}/fresh', f'{health.name}: receiving again')
             health.stale = stale
-            new_rejects = health.rejected_total - health.reported_rejected
-            health.reported_rejected = health.rejected_total
+            rejected = health.rejected_total
+            new_rejects = rejected - health.reported_rejected
+            health.reported_rejected = rejected
             new_lost = health.lost - health.reported_lost
             health.reported_lost = health.lost
             if stale:
@@ -592,7 +593,7 @@ class Twin:
                 level, message = OK, 'ok'
             values = [('accepted', str(health.accepted)),
                       ('lost', str(health.lost)),
-                      ('rejected', str(health.rejected_total)),
+                      ('rejected', str(rejected)),
                       *((f'rejected_{k}', str(v)) for k, v in sorted(health.rejected.items())),
                       ('last_value', f'{health.last_value:.6g}'),
                       ('age_s', 'never' if age is None else f'{age:.3f}')]

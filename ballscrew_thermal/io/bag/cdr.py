@@ -138,20 +138,20 @@ def diagnostic_array(sec: int, nanosec: int,
     _align4(buf)
     buf += _U32.pack(len(statuses))
     hardware = _string(hardware_id)
-    pad = _PAD
+    pad, known = _PAD, _STRINGS
     for level, name, message, values in statuses:
         buf.append(level)                   # byte: no alignment
         buf += pad[-len(buf) & 3]
-        buf += _string(name)
+        buf += known.get(name) or _string(name)
         buf += pad[-len(buf) & 3]
-        buf += _string(message)
+        buf += known.get(message) or _string(message)
         buf += pad[-len(buf) & 3]
         buf += hardware
         buf += pad[-len(buf) & 3]
         buf += _U32.pack(len(values))
         for key, value in values:
             buf += pad[-len(buf) & 3]
-            buf += _string(key)
+            buf += known.get(key) or _string(key)
             buf += pad[-len(buf) & 3]
-            buf += _string(value)
+            buf += known.get(value) or _string(value)
     return bytes(buf)

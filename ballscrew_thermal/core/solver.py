@@ -128,6 +128,23 @@ class StepForcing:
     ambient_c: float            #: mean ambient temperature [degC]
 
 
+@dataclass(frozen=True)
+class _Ahead:
+    """What the motion gives one step, computed ahead (:meth:`ScrewModel.prepare`)."""
+
+    t_s: bytes                  #: the step's knots, as the trajectory must hold them
+    x_m: bytes
+    means: tuple[float, float, float]  #: mean front, rear heat factor; mean h [W/m2K]
+    lo: int                     #: the cells the nut touches: lo:hi
+    hi: int
+    nut_heat: FloatArray        #: mean overlap weighted by the nut's heat factor [m]
+    nut_conv: FloatArray        #: mean overlap weighted by h [m W/m2K]
+
+    def fits(self, trajectory: Trajectory) -> bool:
+        """Whether ``trajectory`` is the step's own motion (knot for knot)."""
+        return trajectory.t_s.tobytes() == self.t_s and trajectory.x_m.tobytes() == self.x_m
+
+
 class ScrewModel:
     """
     Temperature field of one screw, advanced in time along a trajectory.
@@ -205,6 +222,7 @@ class ScrewModel:
         self._terms_cache: tuple[Trajectory, FloatArray] | None = None
         self._overlap_cache: dict[tuple[float, float], tuple[int, int, FloatArray]] = {}
         self._cache_lookups = self._cache_hits = 0
+        self._prepared: dict[tuple[float, float], _Ahead] = {}
         self._laplace_diag = np.full(n, 2.0 * self.conductance_w_per_k)
         self._laplace_diag[0] = self._laplace_diag[-1] = self.conductance_w_per_k
         self.dt_s = self._check_dt(dt_s)
@@ -318,20 +336,33 @@ class ScrewModel:
         """Heat and convection over ``[ta, tb]``, exactly averaged over the motion."""
         dt = tb_s - ta_s
         bc = self.machine.boundary
-        pcs = trajectory.pieces(ta_s, tb_s)
-        f_front, f_rear, f_nut, h = self._interval_terms(trajectory)[:, pcs.interval + 1]
-        w = pcs.duration_s / dt
+        ahead = self._prepared.pop((ta_s, tb_s), None) if self._prepared else None
+        if ahead is not None and not ahead.fits(trajectory):
+            ahead = None
+        if ahead is None:
+            pcs = trajectory.pieces(ta_s, tb_s)
+            f_front, f_rear, f_nut, h = self._interval_terms(trajectory)[:, pcs.interval + 1]
+            w = pcs.duration_s / dt
+            means = (float(w @ f_front), float(w @ f_rear), float(w @ h))
+        else:
+            means = ahead.means
         scale = (1.0, 1.0, 1.0) if self.heat_scale is None else self.heat_scale(
             self.temperature_c)
         pdx = self.perimeter_m * self.dx_m
-        h_mean = float(w @ h)
-        heat_w = pdx * (float(w @ f_front) * scale[0] * bc.q_front_w_per_m2 * self.front_frac
-                        + float(w @ f_rear) * scale[1] * bc.q_rear_w_per_m2 * self.rear_frac)
+        h_mean = means[2]
+        heat_w = pdx * (means[0] * scale[0] * bc.q_front_w_per_m2 * self.front_frac
+                        + means[1] * scale[1] * bc.q_rear_w_per_m2 * self.rear_frac)
         if self.extra_heat_fn is not None:
             heat_w += self.extra_heat_fn(ta_s, tb_s)
         cond = pdx * h_mean * self.free_frac
         # the nut: exact mean overlap of each cell over each linear piece
         q_nut = self.perimeter_m * bc.q_nut_w_per_m2 * scale[2]
+        if ahead is not None:
+            heat_w[ahead.lo:ahead.hi] += q_nut * ahead.nut_heat
+            cond[ahead.lo:ahead.hi] -= self.perimeter_m * ahead.nut_conv
+            cond[-1] += h_mean * self.area_m2  # rear end face, Eq 27
+            amb = ambient(ta_s, tb_s) if callable(ambient) else float(ambient)
+            return StepForcing(heat_w, np.maximum(cond, 0.0), amb)
         w_heat, w_conv = q_nut * w * f_nut, self.perimeter_m * w * h
         full = np.flatnonzero(pcs.full)
         # measured positions never repeat: once the cache has shown that (fewer than a
@@ -357,6 +388,56 @@ class ScrewModel:
         cond[-1] += h_mean * self.area_m2  # rear end face, Eq 27
         amb = ambient(ta_s, tb_s) if callable(ambient) else float(ambient)
         return StepForcing(heat_w, np.maximum(cond, 0.0), amb)
+
+    def prepare(self, trajectory: Trajectory, edges_s: npt.ArrayLike) -> None:
+        """
+        Compute ahead what the motion gives the steps between consecutive ``edges_s``.
+
+        The edges are knots of ``trajectory``, strictly increasing. The speed
+        terms and the nut's mean overlaps of all those steps are computed in
+        a few array passes instead of a few dozen per step; :meth:`forcing`
+        takes a step's share once, when it is asked for exactly that step
+        along a trajectory of exactly its knots (a live update of the twin),
+        and computes anything else as before. Replaces what an earlier call
+        prepared.
+        """
+        self._prepared = {}
+        t, x = trajectory.t_s, trajectory.x_m
+        edges = np.asarray(edges_s, dtype=float)
+        knots = np.searchsorted(t, edges)
+        if (self.solver != 'implicit' or edges.size < 2 or knots[-1] >= t.size
+                or not np.array_equal(t[knots], edges) or np.any(np.diff(knots) < 1)):
+            return
+        for k0 in range(0, edges.size - 1, 256):  # bounded temporaries
+            self._prepare_steps(t, x, knots[k0:k0 + 257])
+
+    def _prepare_steps(self, t: FloatArray, x: FloatArray, knots: npt.NDArray[np.int_]
+                       ) -> None:
+        """:meth:`prepare` for the steps between the knots of indices ``knots``."""
+        j = np.arange(knots[0], knots[-1])                   # the intervals
+        starts = knots[:-1] - knots[0]
+        step = np.searchsorted(knots, j, side='right') - 1   # the step of each interval
+        dur = t[j + 1] - t[j]
+        dt = np.diff(t[knots])
+        w = dur / dt[step]
+        f_front, f_rear, f_nut, h = self._speed_terms((x[j + 1] - x[j]) / dur)
+        means = [np.add.reduceat(w * f, starts) for f in (f_front, f_rear, h)]
+        start, ln, n = self.machine.screw.travel_start_m, self.machine.nut.length_m, self.s_m.size
+        u0, u1 = start + x[j], start + x[j + 1]
+        lo = np.maximum(0, np.floor(np.minimum(u0, u1) / self.dx_m).astype(int) - 1)
+        hi = np.minimum(n, np.ceil((np.maximum(u0, u1) + ln) / self.dx_m).astype(int) + 1)
+        lo_k, hi_k = np.minimum.reduceat(lo, starts), np.maximum.reduceat(hi, starts)
+        cells = np.minimum(lo_k[step][:, None] + np.arange(int(np.max(hi_k - lo_k))), n - 1)
+        mo = swept_overlap_m(u0, u1, ln, self.faces_m[cells], self.faces_m[cells + 1])
+        heat = np.add.reduceat((w * f_nut)[:, None] * mo, starts, axis=0)
+        conv = np.add.reduceat((w * h)[:, None] * mo, starts, axis=0)
+        for k in range(starts.size):
+            a, b = knots[k], knots[k + 1] + 1
+            width = hi_k[k] - lo_k[k]
+            self._prepared[(float(t[a]), float(t[b - 1]))] = _Ahead(
+                t[a:b].tobytes(), x[a:b].tobytes(),
+                (float(means[0][k]), float(means[1][k]), float(means[2][k])),
+                int(lo_k[k]), int(hi_k[k]), heat[k, :width].copy(), conv[k, :width].copy())
 
     # ------------------------------------------------------------ stepping
     def advance(self, trajectory: Trajectory, t_end_s: float,

@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import DatasetError
 from ballscrew_thermal.core.response import check_positions, check_temperatures
 from ballscrew_thermal.io.bag import BagReader, BagWriter, cdr
@@ -111,6 +112,7 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
                 writer.write_many(encode(twin, outputs, with_profiles))
 
         joint_t, joint_x = dataset.joint_stamp_s.tolist(), dataset.position_m.tolist()
+        ahead = _Ahead(twin, dataset, period_s)
         series = [(s, dataset.temperatures[s].stamp_s.tolist(),
                    dataset.temperatures[s].temperature_c.tolist()) for s in sensors]
         next_out = next_profile = -np.inf
@@ -120,6 +122,7 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
                 twin.on_joint_sample(stamp, joint_x[i], stamp)
                 if stamp >= next_out:
                     profile = stamp >= next_profile
+                    ahead.before_update(stamp)
                     emit(profile)
                     next_out = stamp + period_s
                     if profile:
@@ -136,6 +139,41 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
         shutil.rmtree(out, ignore_errors=True)  # made by BagWriter: out did not exist
         raise
     return counts
+
+
+class _Ahead:
+    """
+    Prepare the model's steps between the outputs some hundred at a time.
+
+    The twin steps at every output, over the axis samples since the last one;
+    :meth:`~ballscrew_thermal.core.solver.ScrewModel.prepare` computes what
+    the motion gives those steps in a few array passes. A step whose samples
+    the twin did not all take (rejected, a gap) is computed as usual.
+    """
+
+    def __init__(self, twin: Twin, dataset: Dataset, period_s: float, steps: int = 500) -> None:
+        t = dataset.joint_stamp_s
+        self.model, self.steps = twin.model, steps
+        order = np.all(np.diff(t) > 0.0) and np.all(np.isfinite(dataset.position_m))
+        self.trajectory = Trajectory(t, dataset.position_m) if order and t.size else None
+        edges, due = [], -np.inf
+        for stamp in t.tolist():  # the stamps the outputs are due at, as replay_dataset's
+            if stamp >= due:
+                edges.append(stamp)
+                due = stamp + period_s
+        if t.size and edges[-1] != t[-1]:
+            edges.append(float(t[-1]))  # the last output, after the last sample
+        self.edges = np.array(edges)
+        self.done = 0                   # edges prepared up to (index)
+
+    def before_update(self, stamp_s: float) -> None:
+        """Prepare the next steps when the output at ``stamp_s`` is the last one prepared."""
+        if self.trajectory is None or self.done >= self.edges.size - 1 or \
+                stamp_s < self.edges[self.done]:
+            return
+        k = int(np.searchsorted(self.edges, stamp_s))
+        self.model.prepare(self.trajectory, self.edges[max(k - 1, 0):k + self.steps + 1])
+        self.done = k + self.steps
 
 
 class _OutputEncoder:

@@ -280,3 +280,26 @@ def test_measured_positions_stop_the_stroke_cache_and_agree_with_it():
     for k in range(39):  # 10 strokes a step
         wave.forcing(tri, 10.0 * k, 10.0 * k + 20.0, 20.0)
     assert wave._cache_hits == wave._cache_lookups - 2 > 0  # only the first two strokes miss
+
+
+def test_steps_prepared_ahead_give_the_forcing_of_each_step():
+    """prepare(): each step's forcing as computed alone, to 1e-12; other steps as before."""
+    rng = np.random.default_rng(2)
+    t = 50.0 + np.arange(0.0, 300.0, 0.2)
+    x = np.clip(0.4 + 0.35 * np.sin(t / 3.0) + rng.normal(0.0, 1e-5, t.size), 0.0, 0.8)
+    x[500:540] = 0.3  # resting
+    edges = t[::5]
+    ahead, alone = ScrewModel(M, dx_m=0.002), ScrewModel(M, dx_m=0.002)
+    ahead.prepare(Trajectory(t, x), edges)
+    assert len(ahead._prepared) == edges.size - 1
+    for k in range(edges.size - 1):
+        i = slice(5 * k, 5 * k + 6)
+        step = Trajectory(t[i], x[i] + (1e-6 if k == 7 else 0.0))  # step 7: other motion
+        got = ahead.forcing(step, float(edges[k]), float(edges[k + 1]), 20.0)
+        want = alone.forcing(step, float(edges[k]), float(edges[k + 1]), 20.0)
+        for a, b in ((got.heat_w, want.heat_w),
+                     (got.conductance_w_per_k, want.conductance_w_per_k)):
+            assert np.allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())
+    assert not ahead._prepared  # each taken once (step 7's dropped)
+    ahead.prepare(Trajectory(t, x), edges + 0.1)  # not at knots: nothing prepared
+    assert not ahead._prepared

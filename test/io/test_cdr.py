@@ -90,6 +90,5 @@ def test_write_many_is_write_one_by_one(tmp_path):
             writer.write_many([('/a', 1.5, b'')])
         assert writer.counts() == {'/a': 6, '/b': 1}
     back = [(m.topic, m.stamp_ns, m.data.data) for m in read_bag(tmp_path / 'bag')]
-    assert back == [('/a', 10**18 - 1, -1.0)] + [(t, s, float(k)) for k, (t, s, _) in
-                                                    enumerate(items[:5])] + [
-        ('/b', 10**18 + 9, 9.0)]
+    first = [(t, s, float(k)) for k, (t, s, _) in enumerate(items[:5])]
+    assert back == [('/a', 10**18 - 1, -1.0)] + first + [('/b', 10**18 + 9, 9.0)]

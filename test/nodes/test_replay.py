@@ -22,10 +22,9 @@ import numpy as np
 import pytest
 
 from ballscrew_thermal.cli import main
-from ballscrew_thermal.core.duty import Trajectory
+from ballscrew_thermal.core.duty import overlap_m, Trajectory
 from ballscrew_thermal.core.errors import DatasetError
 from ballscrew_thermal.core.params import load_conditions
-from ballscrew_thermal.core.duty import overlap_m
 from ballscrew_thermal.io.bag import jazzy_typestore, read_bag
 from ballscrew_thermal.io.dataset import load_dataset, write_dataset
 from ballscrew_thermal.nodes import messages
@@ -143,8 +142,8 @@ def test_outputs_are_the_per_sample_messages_of_the_node(tmp_path):
     ts = jazzy_typestore()
     kit = messages.rosbags_kit(ts)
     twin = Twin(params)
-    events = sorted([(t, 0, x) for t, x in zip(ds.joint_stamp_s.tolist(),
-                                                ds.position_m.tolist())]
+    joints = zip(ds.joint_stamp_s.tolist(), ds.position_m.tolist())
+    events = sorted([(t, 0, x) for t, x in joints]
                     + [(t, 1 + k, (s, v)) for k, s in enumerate(ds.sensors)
                        for t, v in zip(ds.temperatures[s].stamp_s.tolist(),
                                        ds.temperatures[s].temperature_c.tolist())],
@@ -199,7 +198,7 @@ def test_outputs_are_the_per_sample_messages_of_the_node(tmp_path):
 
 
 def _values(msg):  # noqa: ANN001, ANN202
-    """The numbers of an output message (data, temperature or position) and its words."""
+    """Return the numbers of an output message (data, temperature or position), its words."""
     for field in ('data', 'temperature', 'position'):
         if hasattr(msg, field):
             words = (msg.header.frame_id,) if hasattr(msg, 'header') else ()

@@ -34,6 +34,9 @@ import numpy as np
 if TYPE_CHECKING:
     import numpy.typing as npt
 
+    #: float64[] values: an array, or a short sequence of numbers
+    Floats = npt.NDArray[np.float64] | Sequence[float]
+
 #: Encapsulation header: CDR, little endian.
 HEADER = b'\x00\x01\x00\x00'
 _PAD = tuple(b'\0' * n for n in range(8))
@@ -71,11 +74,11 @@ def _header(buf: bytearray, sec: int, nanosec: int, frame_id: str) -> None:
     buf += _string(frame_id)
 
 
-def _f64_seq(buf: bytearray, values: npt.ArrayLike) -> None:
+def _f64_seq(buf: bytearray, values: Floats) -> None:
     if isinstance(values, np.ndarray):
         raw = np.ascontiguousarray(values, dtype='<f8').reshape(-1).tobytes()
     else:  # a short list: struct is faster than an array
-        seq = [float(v) for v in values]  # type: ignore[union-attr]
+        seq = [float(v) for v in values]
         raw = struct.pack(f'<{len(seq)}d', *seq)
     buf += _PAD[-len(buf) & 3]
     buf += _U32.pack(len(raw) // 8)
@@ -100,8 +103,7 @@ def temperature(sec: int, nanosec: int, frame_id: str, value_c: float,
 
 
 def joint_state(sec: int, nanosec: int, frame_id: str, names: Sequence[str],
-                position: npt.ArrayLike, velocity: npt.ArrayLike = (),
-                effort: npt.ArrayLike = ()) -> bytes:
+                position: Floats, velocity: Floats = (), effort: Floats = ()) -> bytes:
     """``sensor_msgs/JointState``."""
     buf = bytearray(HEADER)
     _header(buf, sec, nanosec, frame_id)
@@ -115,7 +117,7 @@ def joint_state(sec: int, nanosec: int, frame_id: str, names: Sequence[str],
     return bytes(buf)
 
 
-def float_array(values: npt.ArrayLike, label: str) -> bytes:
+def float_array(values: Floats, label: str) -> bytes:
     """``std_msgs/Float64MultiArray`` with one dimension (size = stride = the length)."""
     data = np.ascontiguousarray(values, dtype='<f8').reshape(-1)
     buf = bytearray(HEADER)

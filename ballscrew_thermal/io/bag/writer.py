@@ -527,9 +527,7 @@ class BagWriter:
         known: set[str] = set()
         for topic, stamp_ns, data in items:
             if topic not in known:
-                if topic not in self._topics:
-                    msg = f'Topic {topic} was not added to bag {self.path}; call add_topic() first.'
-                    raise BagError(msg)
+                self._registered(topic)
                 known.add(topic)
             if type(stamp_ns) is not int:
                 if isinstance(stamp_ns, bool) or not hasattr(stamp_ns, '__index__'):

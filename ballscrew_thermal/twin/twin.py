@@ -189,6 +189,9 @@ class Twin:
         self.output_health = {name: OutputHealth(name) for name in OUTPUT_GUARDED}
         self._targets_m = np.linspace(0.0, self.machine.screw.travel_m, COMPENSATION_POINTS)
         self._target_s_m = deviation_positions_m(self.machine, self._targets_m)
+        self._targets_mean_m = float(np.mean(self._targets_m))
+        centred = self._targets_m - self._targets_mean_m
+        self._fit_weights = centred / (centred @ centred)
         #: screw coordinate of the deviation at axis position 0 (it moves with x one to one)
         self._s_at_x0 = float(deviation_positions_m(self.machine, 0.0))
         self._apply_limits()
@@ -466,11 +469,10 @@ class Twin:
         ref = self.params.reference_position_m
         dev = np.interp(self._target_s_m, self.model.faces_m, self.state_view().growth_faces_m
                         ) + self.effects.deviation_extra_m(self._targets_m)
-        # least squares in closed form (np.polyfit's result, a tenth of its cost)
-        u = self._targets_m - ref
-        du = u - u.mean()
-        slope = float(du @ (dev - dev.mean()) / (du @ du))
-        return np.array([dev.mean() - slope * u.mean(), slope, ref])
+        # least squares in closed form (np.polyfit's result, a tenth of its cost): the
+        # slope is dev's projection on the centred targets, which do not depend on ref
+        slope = float(self._fit_weights @ dev)
+        return np.array([float(np.mean(dev)) - slope * (self._targets_mean_m - ref), slope, ref])
 
     def outputs(self, *, guard_offset: bool = True) -> Outputs | None:
         """

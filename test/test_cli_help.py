@@ -24,7 +24,7 @@ from ballscrew_thermal.cli import build_parser, main as cli_main
 from ballscrew_thermal.commands.argtypes import time_list
 from ballscrew_thermal.core import plant
 
-from benchmarks import node, recover, solver, stress
+from benchmarks import node, recover, replay, solver, stress
 
 
 def subcommands() -> dict[str, argparse.ArgumentParser]:
@@ -47,7 +47,8 @@ def test_every_command_and_option_has_help_and_an_example(name, capsys):
     assert '\nexample' in out and f'\n  ballscrew-thermal {name} ' in out
 
 
-@pytest.mark.parametrize('bench', [node, recover, solver, stress], ids=lambda m: m.__name__)
+@pytest.mark.parametrize('bench', [node, recover, replay, solver, stress],
+                         ids=lambda m: m.__name__)
 def test_every_benchmark_and_option_has_help_and_an_example(bench, capsys):
     parser = bench.build_parser()
     undocumented = [a.dest for a in parser._actions

@@ -204,3 +204,17 @@ def _values(msg):  # noqa: ANN001, ANN202
             words = (msg.header.frame_id,) if hasattr(msg, 'header') else ()
             return np.atleast_1d(getattr(msg, field)), words
     raise AssertionError(msg)
+
+
+def test_the_benchmark_counts_what_replay_wrote(tmp_path):
+    """benchmarks.replay: a run's counts are replay's, its figures follow from them."""
+    from benchmarks.replay import summary, time_replay
+    _write(tmp_path / 'ds')
+    run = time_replay(tmp_path / 'ds', tmp_path / 'out', ['--profile-period', '20'])
+    assert not (tmp_path / 'out').exists()  # removed after the count
+    assert run['counts']['/axis/thermal/temperature_profile'] == 16
+    assert run['counts']['/axis/joint_states'] == 1500
+    figures = summary(run, 300.0, '/axis/thermal/temperature_profile')
+    assert figures['messages_written'] == sum(run['counts'].values())
+    assert figures['profile_messages'] == 16 and figures['topics'] == len(run['counts'])
+    assert figures['realtime_factor'] == round(300.0 / run['wall_s'])

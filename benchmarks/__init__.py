@@ -19,9 +19,10 @@ Run from the repository root, each as a module: ``python -m benchmarks.node``
 (CPU share and latency of thermal_model), ``python -m benchmarks.stress``
 (bad input, load, faults, stops), ``python -m benchmarks.solver`` (the
 solvers side by side), ``python -m benchmarks.recover`` (a cut MCAP file
-recovered), ``python -m benchmarks.replay`` (``replay`` of a 3.5-h data set). :mod:`benchmarks.faults` and :mod:`benchmarks.badinput`
-are the scenarios the reliability tests run too. The harness imports the
-package; the package never imports the harness.
+recovered), ``python -m benchmarks.replay`` (``replay`` of a 3.5-h data set).
+:mod:`benchmarks.faults` and :mod:`benchmarks.badinput` are the scenarios the
+reliability tests run too. The harness imports the package; the package never
+imports the harness.
 """
 
 from __future__ import annotations

@@ -129,7 +129,7 @@ class StepForcing:
 
 
 @dataclass(frozen=True)
-class _Ahead:
+class _StepMotion:
     """What the motion gives one step, computed ahead (:meth:`ScrewModel.prepare`)."""
 
     t_s: bytes                  #: the step's knots, as the trajectory must hold them
@@ -222,7 +222,7 @@ class ScrewModel:
         self._terms_cache: tuple[Trajectory, FloatArray] | None = None
         self._overlap_cache: dict[tuple[float, float], tuple[int, int, FloatArray]] = {}
         self._cache_lookups = self._cache_hits = 0
-        self._prepared: dict[tuple[float, float], _Ahead] = {}
+        self._prepared: dict[tuple[float, float], _StepMotion] = {}
         self._laplace_diag = np.full(n, 2.0 * self.conductance_w_per_k)
         self._laplace_diag[0] = self._laplace_diag[-1] = self.conductance_w_per_k
         self.dt_s = self._check_dt(dt_s)
@@ -434,7 +434,7 @@ class ScrewModel:
         for k in range(starts.size):
             a, b = knots[k], knots[k + 1] + 1
             width = hi_k[k] - lo_k[k]
-            self._prepared[(float(t[a]), float(t[b - 1]))] = _Ahead(
+            self._prepared[(float(t[a]), float(t[b - 1]))] = _StepMotion(
                 t[a:b].tobytes(), x[a:b].tobytes(),
                 (float(means[0][k]), float(means[1][k]), float(means[2][k])),
                 int(lo_k[k]), int(hi_k[k]), heat[k, :width].copy(), conv[k, :width].copy())

@@ -93,7 +93,6 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
     kinds = np.concatenate([np.full(a.size, k, dtype=np.int64) for k, a in enumerate(stamps)])
     index = np.concatenate([np.arange(a.size) for a in stamps])
     order = np.argsort(np.concatenate(stamps), kind='stable')
-    counts: dict[str, int] = {}
     with BagWriter(out, storage=storage, split_s=1e9) as writer:
         source = BagReader(dataset.path / 'bag')
         for topic, msgtype in source.topics.items():

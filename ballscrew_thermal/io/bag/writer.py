@@ -503,17 +503,7 @@ class BagWriter:
                 msg = f'Message of type {msgtype} written to {topic} ({meta.msgtype}).'
                 raise BagError(msg)
             data = bytes(self.typestore.serialize_cdr(message, meta.msgtype))
-        with self._cond:
-            self._raise_failure()
-            if self._state != 'open':
-                msg = f'Bag {self.path} is not open for writing.'
-                raise BagError(msg)
-            if not self._pending:
-                # Close a little before split_s so that writing fits in it.
-                self._deadline = time.monotonic() + 0.9 * self.split_s
-                self._cond.notify_all()
-            self._pending.append((topic, stamp_ns, data))
-            self._written[topic] = self._written.get(topic, 0) + 1
+        self._append([(topic, stamp_ns, data)])
 
     def write_many(self, items: Iterable[tuple[str, int, bytes | bytearray | memoryview]]
                    ) -> None:
@@ -535,14 +525,18 @@ class BagWriter:
                     raise TypeError(msg)
                 stamp_ns = int(stamp_ns.__index__())
             batch.append((topic, stamp_ns, data if type(data) is bytes else bytes(data)))
-        if not batch:
-            return
+        if batch:
+            self._append(batch)
+
+    def _append(self, batch: list[tuple[str, int, bytes]]) -> None:
+        """Queue checked messages for the next split."""
         with self._cond:
             self._raise_failure()
             if self._state != 'open':
                 msg = f'Bag {self.path} is not open for writing.'
                 raise BagError(msg)
             if not self._pending:
+                # Close a little before split_s so that writing fits in it.
                 self._deadline = time.monotonic() + 0.9 * self.split_s
                 self._cond.notify_all()
             self._pending += batch

@@ -132,6 +132,23 @@ class StepForcing:
 HeatScale = Callable[[FloatArray, float], tuple[float, float, float]]
 
 
+@dataclass(frozen=True)
+class _StepMotion:
+    """What the motion gives one step, computed ahead (:meth:`ScrewModel.prepare`)."""
+
+    t_s: bytes                  #: the step's knots, as the trajectory must hold them
+    x_m: bytes
+    means: tuple[float, float, float]  #: mean front, rear heat factor; mean h [W/m2K]
+    lo: int                     #: the cells the nut touches: lo:hi
+    hi: int
+    nut_heat: FloatArray        #: mean overlap weighted by the nut's heat factor [m]
+    nut_conv: FloatArray        #: mean overlap weighted by h [m W/m2K]
+
+    def fits(self, trajectory: Trajectory) -> bool:
+        """Whether ``trajectory`` is the step's own motion (knot for knot)."""
+        return trajectory.t_s.tobytes() == self.t_s and trajectory.x_m.tobytes() == self.x_m
+
+
 class ScrewModel:
     """
     Temperature field of one screw, advanced in time along a trajectory.
@@ -192,8 +209,15 @@ class ScrewModel:
             self.front_frac = (self.s_m <= lf).astype(float)
             self.rear_frac = (self.s_m >= sc.length_m - lr).astype(float)
         self.free_frac = np.clip(1.0 - self.front_frac - self.rear_frac, 0.0, 1.0)
+        #: weights of the cells in the mean temperature under each bearing (sensors T1, T2)
+        self.bearing_weights = {name: w / w.sum() for name, w in (
+            ('front_bearing', overlap_m(0.0, lf, a, b)),
+            ('rear_bearing', overlap_m(sc.length_m - lr, lr, a, b)))}
         self.rpm_ref = heat.screw_speed_rpm(machine.boundary.reference_feed_m_per_min,
                                             sc.lead_m)
+        #: the bearings' heat at the reference speed, which every step's speed factors divide by
+        self._ref_heat_w = tuple(float(heat.bearing_heat_w(b, self.rpm_ref))
+                                 for b in (machine.front_bearing, machine.rear_bearing))
         self.heat_scale = heat_scale
         self.extra_heat_fn = extra_heat_fn
         self.temperature_c = np.full(n, machine.initial_temperature_c)
@@ -202,6 +226,8 @@ class ScrewModel:
         self.energy = EnergyAccount()
         self._terms_cache: tuple[Trajectory, FloatArray] | None = None
         self._overlap_cache: dict[tuple[float, float], tuple[int, int, FloatArray]] = {}
+        self._cache_lookups = self._cache_hits = 0
+        self._prepared: dict[tuple[float, float], _StepMotion] = {}
         self._laplace_diag = np.full(n, 2.0 * self.conductance_w_per_k)
         self._laplace_diag[0] = self._laplace_diag[-1] = self.conductance_w_per_k
         self.dt_s = self._check_dt(dt_s)
@@ -259,8 +285,8 @@ class ScrewModel:
         """Front, rear and nut heat factors and convection coefficient at some speeds."""
         m = self.machine
         rpm = np.abs(speed_m_per_s) * 60.0 / m.screw.lead_m
-        front = heat.bearing_speed_factor(m.front_bearing, rpm, self.rpm_ref)
-        rear = heat.bearing_speed_factor(m.rear_bearing, rpm, self.rpm_ref)
+        front = heat.bearing_speed_factor(m.front_bearing, rpm, self.rpm_ref, self._ref_heat_w[0])
+        rear = heat.bearing_speed_factor(m.rear_bearing, rpm, self.rpm_ref, self._ref_heat_w[1])
         nut = heat.nut_speed_factor(rpm, self.rpm_ref)
         bc = m.boundary
         forced = bc.h_forced_w_per_m2_k * convection.forced_speed_scale(rpm, self.rpm_ref)
@@ -294,6 +320,8 @@ class ScrewModel:
         """
         wanted = list(dict.fromkeys(keys))
         missing = [key for key in wanted if key not in self._overlap_cache]
+        self._cache_lookups += len(wanted)
+        self._cache_hits += len(wanted) - len(missing)
         if not missing:
             return
         if len(self._overlap_cache) + len(missing) > 512:
@@ -313,23 +341,40 @@ class ScrewModel:
         """Heat and convection over ``[ta, tb]``, exactly averaged over the motion."""
         dt = tb_s - ta_s
         bc = self.machine.boundary
-        pcs = trajectory.pieces(ta_s, tb_s)
-        f_front, f_rear, f_nut, h = self._interval_terms(trajectory)[:, pcs.interval + 1]
-        w = pcs.duration_s / dt
+        ahead = self._prepared.pop((ta_s, tb_s), None) if self._prepared else None
+        if ahead is not None and not ahead.fits(trajectory):
+            ahead = None
+        if ahead is None:
+            pcs = trajectory.pieces(ta_s, tb_s)
+            f_front, f_rear, f_nut, h = self._interval_terms(trajectory)[:, pcs.interval + 1]
+            w = pcs.duration_s / dt
+            means = (float(w @ f_front), float(w @ f_rear), float(w @ h))
+        else:
+            means = ahead.means
         scale = (1.0, 1.0, 1.0) if self.heat_scale is None else self.heat_scale(
             self.temperature_c, dt)
         pdx = self.perimeter_m * self.dx_m
-        h_mean = float(w @ h)
-        heat_w = pdx * (float(w @ f_front) * scale[0] * bc.q_front_w_per_m2 * self.front_frac
-                        + float(w @ f_rear) * scale[1] * bc.q_rear_w_per_m2 * self.rear_frac)
+        h_mean = means[2]
+        heat_w = pdx * (means[0] * scale[0] * bc.q_front_w_per_m2 * self.front_frac
+                        + means[1] * scale[1] * bc.q_rear_w_per_m2 * self.rear_frac)
         if self.extra_heat_fn is not None:
             heat_w += self.extra_heat_fn(ta_s, tb_s)
         cond = pdx * h_mean * self.free_frac
         # the nut: exact mean overlap of each cell over each linear piece
         q_nut = self.perimeter_m * bc.q_nut_w_per_m2 * scale[2]
+        if ahead is not None:
+            heat_w[ahead.lo:ahead.hi] += q_nut * ahead.nut_heat
+            cond[ahead.lo:ahead.hi] -= self.perimeter_m * ahead.nut_conv
+            cond[-1] += h_mean * self.area_m2  # rear end face, Eq 27
+            amb = ambient(ta_s, tb_s) if callable(ambient) else float(ambient)
+            return StepForcing(heat_w, np.maximum(cond, 0.0), amb)
         w_heat, w_conv = q_nut * w * f_nut, self.perimeter_m * w * h
         full = np.flatnonzero(pcs.full)
-        if full.size:
+        # measured positions never repeat: once the cache has shown that (fewer than a
+        # quarter hits), all pieces go through one call, as the partial ones do
+        caching = self._cache_lookups < 512 or 4 * self._cache_hits >= self._cache_lookups
+        part = np.flatnonzero(~pcs.full) if caching else np.arange(pcs.full.size)
+        if full.size and caching:
             groups: dict[tuple[float, float], list[float]] = {}
             for j in full:
                 acc = groups.setdefault((pcs.x0_m[j], pcs.x1_m[j]), [0.0, 0.0])
@@ -340,7 +385,6 @@ class ScrewModel:
                 lo, hi, mo = self._overlap_cache[key]
                 heat_w[lo:hi] += wh * mo
                 cond[lo:hi] -= wc * mo
-        part = np.flatnonzero(~pcs.full)
         if part.size:
             start = self.machine.screw.travel_start_m
             lo, hi, mo = self._mean_overlap(start + pcs.x0_m[part], start + pcs.x1_m[part])
@@ -349,6 +393,56 @@ class ScrewModel:
         cond[-1] += h_mean * self.area_m2  # rear end face, Eq 27
         amb = ambient(ta_s, tb_s) if callable(ambient) else float(ambient)
         return StepForcing(heat_w, np.maximum(cond, 0.0), amb)
+
+    def prepare(self, trajectory: Trajectory, edges_s: npt.ArrayLike) -> None:
+        """
+        Compute ahead what the motion gives the steps between consecutive ``edges_s``.
+
+        The edges are knots of ``trajectory``, strictly increasing. The speed
+        terms and the nut's mean overlaps of all those steps are computed in
+        a few array passes instead of a few dozen per step; :meth:`forcing`
+        takes a step's share once, when it is asked for exactly that step
+        along a trajectory of exactly its knots (a live update of the twin),
+        and computes anything else as before. Replaces what an earlier call
+        prepared.
+        """
+        self._prepared = {}
+        t, x = trajectory.t_s, trajectory.x_m
+        edges = np.asarray(edges_s, dtype=float)
+        knots = np.searchsorted(t, edges)
+        if (self.solver != 'implicit' or edges.size < 2 or knots[-1] >= t.size
+                or not np.array_equal(t[knots], edges) or np.any(np.diff(knots) < 1)):
+            return
+        for k0 in range(0, edges.size - 1, 256):  # bounded temporaries
+            self._prepare_steps(t, x, knots[k0:k0 + 257])
+
+    def _prepare_steps(self, t: FloatArray, x: FloatArray, knots: npt.NDArray[np.int_]
+                       ) -> None:
+        """:meth:`prepare` for the steps between the knots of indices ``knots``."""
+        j = np.arange(knots[0], knots[-1])                   # the intervals
+        starts = knots[:-1] - knots[0]
+        step = np.searchsorted(knots, j, side='right') - 1   # the step of each interval
+        dur = t[j + 1] - t[j]
+        dt = np.diff(t[knots])
+        w = dur / dt[step]
+        f_front, f_rear, f_nut, h = self._speed_terms((x[j + 1] - x[j]) / dur)
+        means = [np.add.reduceat(w * f, starts) for f in (f_front, f_rear, h)]
+        start, ln, n = self.machine.screw.travel_start_m, self.machine.nut.length_m, self.s_m.size
+        u0, u1 = start + x[j], start + x[j + 1]
+        lo = np.maximum(0, np.floor(np.minimum(u0, u1) / self.dx_m).astype(int) - 1)
+        hi = np.minimum(n, np.ceil((np.maximum(u0, u1) + ln) / self.dx_m).astype(int) + 1)
+        lo_k, hi_k = np.minimum.reduceat(lo, starts), np.maximum.reduceat(hi, starts)
+        cells = np.minimum(lo_k[step][:, None] + np.arange(int(np.max(hi_k - lo_k))), n - 1)
+        mo = swept_overlap_m(u0, u1, ln, self.faces_m[cells], self.faces_m[cells + 1])
+        heat = np.add.reduceat((w * f_nut)[:, None] * mo, starts, axis=0)
+        conv = np.add.reduceat((w * h)[:, None] * mo, starts, axis=0)
+        for k in range(starts.size):
+            a, b = knots[k], knots[k + 1] + 1
+            width = hi_k[k] - lo_k[k]
+            self._prepared[(float(t[a]), float(t[b - 1]))] = _StepMotion(
+                t[a:b].tobytes(), x[a:b].tobytes(),
+                (float(means[0][k]), float(means[1][k]), float(means[2][k])),
+                int(lo_k[k]), int(hi_k[k]), heat[k, :width].copy(), conv[k, :width].copy())
 
     # ------------------------------------------------------------ stepping
     def advance(self, trajectory: Trajectory, t_end_s: float,
@@ -475,13 +569,12 @@ def sensor_temperatures(model: ScrewModel, temperature_c: FloatArray,
     """Mean temperature under the front bearing, the rear bearing and the nut [degC]."""
     m = model.machine
     a, b = model.faces_m[:-1], model.faces_m[1:]
-    lf, lr = m.front_bearing.width_m, m.rear_bearing.width_m
-    out = {}
-    for name, u, length in (('front_bearing', 0.0, lf),
-                            ('rear_bearing', m.screw.length_m - lr, lr),
-                            ('nut', m.screw.travel_start_m + nut_x_m, m.nut.length_m)):
-        w = overlap_m(u, length, a, b)
-        out[name] = float(w @ temperature_c / w.sum())
+    out = {name: float(w @ temperature_c) for name, w in model.bearing_weights.items()}
+    u, ln = m.screw.travel_start_m + nut_x_m, m.nut.length_m
+    lo = max(0, int(np.searchsorted(model.faces_m, u)) - 1)  # the cells under the nut
+    hi = int(np.searchsorted(model.faces_m, u + ln)) + 1
+    w = overlap_m(u, ln, a[lo:hi], b[lo:hi])
+    out['nut'] = float(w @ temperature_c[lo:hi] / w.sum())
     return out
 
 

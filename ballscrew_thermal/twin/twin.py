@@ -65,7 +65,7 @@ import numpy as np
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.effects import LiveEffects
 from ballscrew_thermal.core.errors import ParameterError
-from ballscrew_thermal.core.growth import deviation_positions_m
+from ballscrew_thermal.core.growth import deviation_positions_m, growth_at_m
 from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
 from ballscrew_thermal.core.params import load_machine, MachineModel
 from ballscrew_thermal.core.solver import Grid, ScrewModel, SENSORS
@@ -192,6 +192,10 @@ class Twin:
         self.guards = {name: OffsetGuard() for name in OUTPUT_GUARDED}
         self.output_health = {name: OutputHealth(name) for name in OUTPUT_GUARDED}
         self._targets_m = np.linspace(0.0, self.machine.screw.travel_m, COMPENSATION_POINTS)
+        self._target_s_m = deviation_positions_m(self.machine, self._targets_m)
+        self._targets_mean_m = float(np.mean(self._targets_m))
+        centred = self._targets_m - self._targets_mean_m
+        self._fit_weights = centred / (centred @ centred)
         #: screw coordinate of the deviation at axis position 0 (it moves with x one to one)
         self._s_at_x0 = float(deviation_positions_m(self.machine, 0.0))
         self._faces: list[float] = self.model.faces_m.tolist()
@@ -374,7 +378,7 @@ class Twin:
         """Boundary temperature: mean of the ambient sensors heard from, else the machine's."""
         values = [self.inputs[s].last_value for s in self.params.ambient_sensors
                   if self.inputs[s].accepted]
-        return float(np.mean(values)) if values else self.machine.ambient_c
+        return sum(values) / len(values) if values else self.machine.ambient_c  # np.mean's
 
     def _advance(self, trajectory: Trajectory, t_end_s: float) -> None:
         """Advance the model and its effects along ``trajectory`` to ``t_end_s``."""
@@ -471,10 +475,12 @@ class Twin:
     def compensation(self) -> FloatArray:
         """Straight-line fit of the deviation over the travel: offset at ref, slope, ref."""
         ref = self.params.reference_position_m
-        dev = self.model.deviation_m(self._targets_m) + self.effects.deviation_extra_m(
-            self._targets_m)
-        slope, offset = np.polyfit(self._targets_m - ref, dev, 1)
-        return np.array([offset, slope, ref])
+        dev = np.interp(self._target_s_m, self.model.faces_m, self.state_view().growth_faces_m
+                        ) + self.effects.deviation_extra_m(self._targets_m)
+        # least squares in closed form (np.polyfit's result, a tenth of its cost): the
+        # slope is dev's projection on the centred targets, which do not depend on ref
+        slope = float(self._fit_weights @ dev)
+        return np.array([float(np.mean(dev)) - slope * (self._targets_mean_m - ref), slope, ref])
 
     def outputs(self, *, guard_offset: bool = True) -> Outputs | None:
         """
@@ -494,7 +500,8 @@ class Twin:
                 and cached[0][1:] == key):
             return cached[1]
         out = Outputs(self.model.time_s, x, self.model.temperature_c.copy(),
-                      self.model.growth_m(),
+                      growth_at_m(self.state_view().growth_faces_m, self.model.faces_m,
+                                  self.model.s_m),
                       self.safe_offset(self.offset_m(x)) if guard_offset else None,
                       self.safe_compensation(self.compensation()),
                       self.predicted_sensors_c(x))
@@ -579,8 +586,9 @@ class Twin:
             elif not stale and health.stale and health.went_stale:
                 self._log('info', f'{health.name}/fresh', f'{health.name}: receiving again')
             health.stale = stale
-            new_rejects = health.rejected_total - health.reported_rejected
-            health.reported_rejected = health.rejected_total
+            rejected = health.rejected_total
+            new_rejects = rejected - health.reported_rejected
+            health.reported_rejected = rejected
             new_lost = health.lost - health.reported_lost
             health.reported_lost = health.lost
             if stale:
@@ -595,7 +603,7 @@ class Twin:
                 level, message = OK, 'ok'
             values = [('accepted', str(health.accepted)),
                       ('lost', str(health.lost)),
-                      ('rejected', str(health.rejected_total)),
+                      ('rejected', str(rejected)),
                       *((f'rejected_{k}', str(v)) for k, v in sorted(health.rejected.items())),
                       ('last_value', f'{health.last_value:.6g}'),
                       ('age_s', 'never' if age is None else f'{age:.3f}')]

@@ -21,15 +21,28 @@ from setuptools import find_packages, setup
 package_name = 'ballscrew_thermal'
 
 
-def config_tree():
-    """data_files entries for config/ and its subdirectories (data sets), kept as a tree."""
-    entries = []
-    for root, dirs, files in os.walk('config'):
+#: The shipped config files (machine, conditions, params files, layouts, the paper's data
+#: sets): package data, so that importlib.resources finds them in every install.
+CONFIG = os.path.join(package_name, 'config')
+
+
+def config_dirs():
+    """(directory, its files) under ``ballscrew_thermal/config``, in a stable order."""
+    for root, dirs, files in os.walk(CONFIG):
         dirs[:] = sorted(d for d in dirs if d != '__pycache__')
         if files:
-            entries.append((os.path.join('share', package_name, root),
-                            sorted(os.path.join(root, f) for f in files)))
-    return entries
+            yield root, sorted(os.path.join(root, f) for f in files)
+
+
+def config_files():
+    """package_data: every config file, relative to the package."""
+    return [os.path.relpath(f, package_name) for _, files in config_dirs() for f in files]
+
+
+def config_tree():
+    """data_files: the same files under ``share/ballscrew_thermal/config``, for ROS tools."""
+    return [(os.path.join('share', package_name, os.path.relpath(root, package_name)), files)
+            for root, files in config_dirs()]
 
 
 # ROS 2 Jazzy from PyPI wheels, for machines without a ROS install. A real ROS
@@ -50,6 +63,7 @@ setup(
     version='0.1.0',
     # benchmarks/ is the repository's harness, run from a clone: not installed
     packages=find_packages(include=[package_name, package_name + '.*']),
+    package_data={package_name: config_files()},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -88,7 +102,7 @@ setup(
             'grimp>=3.4',
         ],
     },
-    zip_safe=False,  # reads its config files beside the modules
+    zip_safe=False,  # the config files are read as files (paths for YAML and bags)
     maintainer='ballscrew_thermal maintainers',
     maintainer_email='maintainers@ballscrew-thermal.invalid',
     description='Live thermal twin of a machine-tool ball-screw axis (ROS 2 Jazzy).',

@@ -16,7 +16,7 @@
 Every source file carries the Apache-2.0 header.
 
 The check is made here, not by ament_copyright, which is not on PyPI: each
-``.py`` and ``.c`` file of the package, the tests, the config tree and
+``.py`` and ``.c`` file of the package (its config tree too), the benchmarks, the tests and
 ``setup.py`` starts with the copyright line and the license notice of this
 file (as ``#`` or C comments).
 """
@@ -44,7 +44,7 @@ COPYRIGHT = re.compile(r'^Copyright (\d{4})(-\d{4})? \S.*$')
 def source_files() -> list[Path]:
     """Return the .py and .c files that must carry the header."""
     files = [ROOT / 'setup.py']
-    for top in ('ballscrew_thermal', 'benchmarks', 'test', 'config'):
+    for top in ('ballscrew_thermal', 'benchmarks', 'test'):
         for pattern in ('*.py', '*.c'):
             files += sorted((ROOT / top).rglob(pattern))
     return [f for f in files if '__pycache__' not in f.parts]

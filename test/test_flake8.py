@@ -28,7 +28,6 @@ def test_flake8(required_module):
     rc, errors = main_with_errors(argv=[
         '--config', str(ROOT / 'test' / 'flake8.ini'),
         str(ROOT / 'ballscrew_thermal'), str(ROOT / 'benchmarks'), str(ROOT / 'test'),
-        str(ROOT / 'config'),
         str(ROOT / 'setup.py')])
     assert rc == 0, 'Found %d code style errors / warnings:\n' % len(errors) + \
         '\n'.join(errors)

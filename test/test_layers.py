@@ -17,9 +17,10 @@ The layers point one way: core <- io <- twin <- nodes <- commands, cli; the benc
 
 Each module is imported alone in a fresh process (forked from one that has
 loaded only numpy, scipy and PyYAML, which no rule is about) and what it
-loaded is checked: core loads neither rclpy nor io, twin, nodes or commands;
-io no rclpy and nothing above it; twin no rclpy, no nodes or commands; nodes
-no commands; nothing of the package the benchmarks. grimp's import graph
+loaded is checked: core, io and twin load neither rclpy nor the ament index
+(the config files are package data); core nothing of io, twin, nodes or
+commands; io nothing above it; twin no nodes or commands; nodes no commands;
+nothing of the package the benchmarks. grimp's import graph
 (every import statement, also those inside functions) checks the same order
 statically and that no modules import each other in a cycle.
 """
@@ -39,11 +40,13 @@ PACKAGE = 'ballscrew_thermal'
 LAYERS = tuple(f'{PACKAGE}.{name}' for name in ('cli', 'commands', 'nodes', 'twin', 'io', 'core'))
 #: What importing a module of each layer must not load (prefixes of module names).
 FORBIDDEN = {
-    f'{PACKAGE}.core': ('rclpy', f'{PACKAGE}.io', f'{PACKAGE}.twin', f'{PACKAGE}.nodes',
+    # the config files are package data (importlib.resources): no ament index below nodes
+    f'{PACKAGE}.core': ('rclpy', 'ament_index_python', f'{PACKAGE}.io', f'{PACKAGE}.twin',
+                        f'{PACKAGE}.nodes', f'{PACKAGE}.commands', f'{PACKAGE}.cli'),
+    f'{PACKAGE}.io': ('rclpy', 'ament_index_python', f'{PACKAGE}.twin', f'{PACKAGE}.nodes',
+                      f'{PACKAGE}.commands', f'{PACKAGE}.cli'),
+    f'{PACKAGE}.twin': ('rclpy', 'ament_index_python', f'{PACKAGE}.nodes',
                         f'{PACKAGE}.commands', f'{PACKAGE}.cli'),
-    f'{PACKAGE}.io': ('rclpy', f'{PACKAGE}.twin', f'{PACKAGE}.nodes', f'{PACKAGE}.commands',
-                      f'{PACKAGE}.cli'),
-    f'{PACKAGE}.twin': ('rclpy', f'{PACKAGE}.nodes', f'{PACKAGE}.commands', f'{PACKAGE}.cli'),
     f'{PACKAGE}.nodes': (f'{PACKAGE}.commands', f'{PACKAGE}.cli'),
     PACKAGE: ('benchmarks',),
     # the harness builds on the package's layers, not on its command line
@@ -66,8 +69,8 @@ for module in sys.argv[1:]:
         os.close(read)
         try:
             importlib.import_module(module)
-            loaded = sorted(m for m in sys.modules
-                            if m.split('.')[0] in ('rclpy', 'ballscrew_thermal', 'benchmarks'))
+            loaded = sorted(m for m in sys.modules if m.split('.')[0] in (
+                'rclpy', 'ament_index_python', 'ballscrew_thermal', 'benchmarks'))
             out = {'module': module, 'loaded': loaded}
         except BaseException as err:
             out = {'module': module, 'error': f'{type(err).__name__}: {err}'}

@@ -25,6 +25,5 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.pep257
 def test_pep257(required_module):
     main = required_module('ament_pep257.main').main
-    rc = main(argv=[str(ROOT / top) for top in ('ballscrew_thermal', 'benchmarks', 'test',
-                                                'config')])
+    rc = main(argv=[str(ROOT / top) for top in ('ballscrew_thermal', 'benchmarks', 'test')])
     assert rc == 0, 'Found code style errors / warnings'

@@ -39,7 +39,7 @@ from typing import Any, Callable, Sequence
 from ballscrew_thermal.commands import add_command
 from ballscrew_thermal.commands.argtypes import positive_float, positive_int
 from ballscrew_thermal.core.errors import BagError, ParameterError
-from ballscrew_thermal.core.params import default_config, load_machine
+from ballscrew_thermal.core.params import default_config, load_machine, shipped_config_dir
 from ballscrew_thermal.io.bag import RECORD_DEPTH
 from ballscrew_thermal.nodes.process import Child, node_argv, read_params_file
 
@@ -66,7 +66,7 @@ def register(subparsers: Any) -> None:
         '--condition 2 --time-scale 120 --record run1   # 3 h in 90 s',
         '--record run1 --dataset   # run1/bag/ and run1/dataset.yaml: a data set')
     p.add_argument('--condition', default='2',
-                   help='working condition of config/working_conditions.yaml (default 2)')
+                   help='working condition of the shipped working_conditions.yaml (default 2)')
     p.add_argument('--time-scale', type=positive_float, default=120.0,
                    help='simulated seconds per wall second (default 120)')
     p.add_argument('--record', metavar='DIR', help='record every topic into this new bag')
@@ -87,7 +87,7 @@ def register(subparsers: Any) -> None:
                    'the simulator moving all of them')
     p.add_argument('--machine', metavar='JOINT=FILE', action='append', default=[],
                    help="machine file of a joint of --axes (default: x the package's DK-1200 "
-                   'X axis, y the example Y axis config/example_y_axis.yaml)')
+                   'X axis, y the shipped example Y axis example_y_axis.yaml)')
     p.set_defaults(func=cmd_bringup, needs_ros=_always)
 
     p = add_command(
@@ -146,7 +146,7 @@ def register(subparsers: Any) -> None:
         subparsers, 'replay', 'run the model over a data set into a new bag',
         'Run the twin offline (no DDS) over a data set: its inputs and every output of '
         'thermal_model, stamped as the node would, into a new bag.',
-        'ds2 --out replay2 --params config/thermal_model.yaml')
+        'ds2 --out replay2 --params ballscrew_thermal/config/thermal_model.yaml')
     p.add_argument('dataset', metavar='DATASET', help='data-set directory (or a bag directory)')
     p.add_argument('--out', required=True, metavar='DIR', help='new bag: inputs and outputs')
     p.add_argument('--params', metavar='FILE', help='thermal_model params file')
@@ -592,10 +592,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
     dataset = load_dataset(args.dataset, joint=params.joint_name)
     machine = None
     if not params.machine_file and dataset.machine_file:
-        # beside the data set, else a file of the package's config/ by its name
+        # beside the data set, else a shipped config file by its name
         candidate = Path(args.dataset) / dataset.machine_file
-        machine = load_machine(candidate if candidate.is_file()
-                               else default_config(Path(dataset.machine_file).name))
+        shipped = shipped_config_dir() / Path(dataset.machine_file).name
+        if not candidate.is_file() and not shipped.is_file():
+            raise ParameterError(f'{dataset.machine_file}: no such machine file (looked in '
+                                 f'{candidate.parent} and {shipped.parent})')
+        machine = load_machine(candidate if candidate.is_file() else shipped)
     summary = replay_dataset(dataset, params, args.out, machine=machine,
                              period_s=args.period, profile_period_s=args.profile_period,
                              storage=args.storage)

@@ -38,7 +38,8 @@ from ballscrew_thermal.core import effects
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import (
-    check_cell_size, check_condition, Condition, load_conditions, load_machine, MachineModel)
+    check_cell_size, check_condition, Condition, default_config, load_conditions, load_machine,
+    MachineModel)
 from ballscrew_thermal.core.solver import (
     DEFAULT_DT_S, DEFAULT_DX_M, Grid, ScrewModel, simulate, SimulationResult)
 
@@ -73,9 +74,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _add_model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument('--config', type=Path, default=None,
-                   help='machine parameter file (default: config/dk1200_x_axis.yaml)')
+                   help='machine parameter file (default: the shipped dk1200_x_axis.yaml)')
     p.add_argument('--conditions', type=Path, default=None,
-                   help='working conditions file (default: config/working_conditions.yaml)')
+                   help='working conditions file (default: the shipped working_conditions.yaml)')
     p.add_argument('--solver', choices=('implicit', 'explicit'), default='implicit',
                    help='implicit: Crank-Nicolson, any step (default); explicit: Eq 28 '
                    'literally, steps up to the stability limit')
@@ -94,7 +95,7 @@ def resolve_condition(args: argparse.Namespace) -> tuple[MachineModel, Condition
     if args.condition not in conditions:
         raise ParameterError(
             f'--condition: {args.condition!r} is not in '
-            f'{args.conditions or "config/working_conditions.yaml"} '
+            f'{args.conditions or default_config("working_conditions.yaml")} '
             f'(known: {", ".join(conditions)})')
     cond = conditions[args.condition]
     if getattr(args, 'boundary', 'after') == 'before':

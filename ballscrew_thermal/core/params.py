@@ -34,10 +34,9 @@ from __future__ import annotations
 import collections.abc
 import dataclasses
 from dataclasses import dataclass, field
+import importlib.resources
 import math
-import os
 from pathlib import Path
-import sys
 import typing
 from typing import Any, Mapping
 
@@ -46,7 +45,8 @@ import yaml
 from ballscrew_thermal.core.effect_specs import check_effects
 from ballscrew_thermal.core.errors import ParameterError
 
-PACKAGE_CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
+#: The package whose data holds the shipped config files.
+PACKAGE = 'ballscrew_thermal'
 #: Plausible cell size of the FDM grid (``quantity(**CELL_SIZE_M, default=...)``).
 CELL_SIZE_M = {'unit': 'm', 'lo': 1e-4, 'hi': 0.2, 'doc': 'cell size of the FDM grid'}
 #: Most cells of a grid: the run time grows faster than the cell count.
@@ -427,7 +427,8 @@ def _read_yaml(path: Path) -> Any:
     try:
         text = Path(path).read_text(encoding='utf-8')
     except FileNotFoundError:
-        raise ParameterError(f'{path}: no such file') from None
+        raise ParameterError(f'{path}: no such file (looked for {Path(path).absolute()})') \
+            from None
     except IsADirectoryError:
         raise ParameterError(f'{path}: is a directory, expected a YAML file') from None
     except UnicodeDecodeError as exc:
@@ -445,25 +446,28 @@ def _read_yaml(path: Path) -> Any:
     return data
 
 
-def config_dirs() -> list[Path]:
-    """Where the package's ``config/`` may be: source tree, then install prefixes."""
-    share = Path('share') / 'ballscrew_thermal' / 'config'
-    here = Path(__file__).resolve()
-    dirs = [PACKAGE_CONFIG_DIR]
-    if len(here.parents) > 5:  # <prefix>/lib/pythonX.Y/site-packages/ballscrew_thermal/core
-        dirs.append(here.parents[5] / share)
-    dirs.append(Path(sys.prefix) / share)
-    dirs += [Path(p) / share for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
-             if p]
-    return dirs
+def shipped_config_dir() -> Path:
+    """
+    Return the directory of the config files shipped with the package.
+
+    They are package data (``ballscrew_thermal/config``), found through
+    :mod:`importlib.resources` wherever the package is imported from: a
+    source tree, an editable or a regular pip install, or a colcon install.
+    """
+    root = importlib.resources.files(PACKAGE) / 'config'
+    if not isinstance(root, Path):
+        raise ParameterError(f'{PACKAGE}: its config files are not on the file system '
+                             f'({root}); install the package unzipped')
+    return root
 
 
 def default_config(name: str) -> Path:
-    """Path of a file in the package's ``config/`` directory (source tree or install)."""
-    for base in config_dirs():
-        if (base / name).exists():
-            return base / name
-    return PACKAGE_CONFIG_DIR / name
+    """Return the path of a shipped config file (machine, conditions, params file, data set)."""
+    path = shipped_config_dir() / name
+    if not path.exists():
+        raise ParameterError(f'{name}: no such file shipped with {PACKAGE} '
+                             f'(looked in {path.parent})')
+    return path
 
 
 def load_machine(path: str | Path | None = None) -> MachineModel:

@@ -25,7 +25,7 @@ JointState naming all joints (as a machine's ``/joint_states`` does), each
 axis's temperatures under its own prefix. With ``on_end:
 exit`` the node exits (code 0) ``linger_s`` after the end of the condition.
 
-Run: ``duty_cycle_sim --ros-args --params-file config/duty_cycle_sim.yaml``.
+Run: ``duty_cycle_sim --ros-args --params-file ballscrew_thermal/config/duty_cycle_sim.yaml``.
 """
 
 from __future__ import annotations

@@ -39,7 +39,7 @@ with no value); ``/diagnostics`` says why (status
 ``<node>: output offset``). Messages lost on the way in are counted from
 the publishers' sequence numbers (``lost`` in each input's status).
 
-Run: ``thermal_model --ros-args --params-file config/thermal_model.yaml``
+Run: ``thermal_model --ros-args --params-file ballscrew_thermal/config/thermal_model.yaml``
 (or ``ros2 run ballscrew_thermal thermal_model ...`` on a ROS install).
 """
 

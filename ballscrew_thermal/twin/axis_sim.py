@@ -15,7 +15,7 @@
 """
 The plant of the duty-cycle simulator, without ROS.
 
-:class:`Plant` plays a working condition (``config/working_conditions.yaml``,
+:class:`Plant` plays a working condition (``ballscrew_thermal/config/working_conditions.yaml``,
 paper Tables 4-5) as axis motion and runs the same core model as the twin
 as the "machine": it yields the JointState samples (``joint_rate_hz`` in
 simulated time) and the sensor temperatures (``temperature_rate_hz``) that a

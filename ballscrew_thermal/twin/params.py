@@ -24,7 +24,7 @@ import numpy as np
 
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import (
-    CELL_SIZE_M, default_config, from_mapping, option, quantity)
+    CELL_SIZE_M, from_mapping, option, quantity, shipped_config_dir)
 from ballscrew_thermal.core.response import TRAVEL_MARGIN_M
 from ballscrew_thermal.core.solver import SOLVERS
 from ballscrew_thermal.io.dataset import KNOWN_SENSORS
@@ -56,8 +56,9 @@ def machine_path(name: str) -> str | None:
     if not name:
         return None
     path = Path(name)
-    if not path.exists() and path.name == name and default_config(name).is_file():
-        return str(default_config(name))
+    shipped = shipped_config_dir() / name
+    if not path.exists() and path.name == name and shipped.is_file():
+        return str(shipped)
     return name
 
 

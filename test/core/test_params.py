@@ -27,7 +27,7 @@ import yaml
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import (
     check_cell_size, check_condition, default_config, load_conditions, load_machine,
-    machine_from_mapping, machine_to_mapping, MAX_CELLS)
+    machine_from_mapping, machine_to_mapping, MAX_CELLS, shipped_config_dir)
 
 
 def test_bundled_machine_holds_the_paper_tables():
@@ -102,9 +102,14 @@ def test_bad_machine_file_is_refused_naming_file_and_key(tmp_path, edit, match):
     assert str(path) in str(err.value)
 
 
-def test_missing_and_invalid_yaml_files(tmp_path):
+def test_missing_and_invalid_yaml_files(tmp_path, monkeypatch):
     with pytest.raises(ParameterError, match='no such file'):
         load_machine(tmp_path / 'nope.yaml')
+    # a relative path is the working directory's, and the error says where it looked
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ParameterError, match=re.escape(f'nope.yaml: no such file (looked for '
+                                                       f'{tmp_path / "nope.yaml"})')):
+        load_machine('nope.yaml')
     bad = tmp_path / 'bad.yaml'
     bad.write_text('screw: [1, 2\n')
     with pytest.raises(ParameterError, match=r'bad\.yaml: not valid YAML at line'):
@@ -243,3 +248,17 @@ def test_machine_file_effects_are_checked_at_load_naming_the_file(tmp_path, effe
     path.write_text(yaml.safe_dump({**data, 'effects': effects}))
     with pytest.raises(ParameterError, match=re.escape(str(path)) + '.*' + message):
         load_machine(path)
+
+
+def test_shipped_config_files_are_package_data(tmp_path, monkeypatch):
+    """The shipped files are found beside the package's modules, from any working directory."""
+    import ballscrew_thermal
+    monkeypatch.chdir(tmp_path)
+    root = shipped_config_dir()
+    assert root == Path(ballscrew_thermal.__file__).parent / 'config'
+    assert default_config('dk1200_x_axis.yaml') == root / 'dk1200_x_axis.yaml'
+    assert (default_config('paper_measured') / 'cond2' / 'dataset.yaml').is_file()
+    assert load_machine().screw.travel_m > 0.0 and '2' in load_conditions()
+    with pytest.raises(ParameterError, match=re.escape(
+            f'nope.yaml: no such file shipped with ballscrew_thermal (looked in {root})')):
+        default_config('nope.yaml')

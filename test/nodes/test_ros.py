@@ -446,7 +446,7 @@ def test_replay_writes_all_outputs(tmp_path, capsys):
                   temperatures=temps, sweeps=([t0 + 600.0] * 2, [0.0, 0.8], [1.0, 2.0]))
     out = tmp_path / 'out'
     assert cli_main(['replay', str(tmp_path / 'ds'), '--out', str(out), '--params',
-                     str(ROOT / 'config' / 'thermal_model.yaml')]) == 0
+                     str(default_config('thermal_model.yaml'))]) == 0
     from rosbags.rosbag2 import Reader
     with Reader(out) as reader:
         topics = {c.topic for c in reader.connections}

@@ -18,8 +18,8 @@ Write the paper's measured figures (Li et al., Sections 4.2 and 5) as data sets.
 The paper gives no time series, only these figures (PAPER below); the
 shapes in time and the values between them are assumptions (the constants after
 PAPER), said
-again in each ``dataset.yaml``. Run from the package root:
-``PYTHONPATH=. python config/paper_measured/reconstruct.py``.
+again in each ``dataset.yaml``. Run from the repository root:
+``python -m benchmarks.paper_measured`` (writes ``ballscrew_thermal/config/paper_measured``).
 """
 
 from __future__ import annotations
@@ -104,4 +104,4 @@ def write(root: Path) -> None:
 
 
 if __name__ == '__main__':
-    write(Path(__file__).resolve().parent)
+    write(Path(__file__).resolve().parents[1] / 'ballscrew_thermal' / 'config' / 'paper_measured')

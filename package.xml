@@ -26,7 +26,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
+  <!-- mcap: no rosdep key installs it alone; mcap-ros2-support (pip) requires it -->
+  <exec_depend>mcap-ros2-support</exec_depend>
 
   <!-- the [test] extra of setup.py -->
   <test_depend>ament_flake8</test_depend>
@@ -34,11 +35,10 @@
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-xdist</test_depend>
   <test_depend>python3-hypothesis</test_depend>
-  <test_depend>mcap-ros2-support</test_depend>
   <test_depend>python3-mypy</test_depend>
   <test_depend>python3-types-pyyaml</test_depend>
   <test_depend>python3-catkin-pkg</test_depend>
-  <test_depend>python3-grimp-pip</test_depend>
+  <!-- grimp (test_layers.py): no rosdep key; pip install grimp, or the [test] extra -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -78,7 +78,8 @@ def test_thermal_model_help_lists_parameters_with_units_and_ranges(no_ros, capsy
     assert '  dx_m (float, default 0.001, range 0.0001..0.2 m; read-only)\n' \
            '      cell size of the FDM grid\n' in out
     assert '  max_offset_m (float, default 0.0003, range 1e-06..0.01 m; dynamic)\n' in out
-    assert 'example:\n  thermal_model --ros-args --params-file config/thermal_model.yaml' in out
+    assert ('example:\n  thermal_model --ros-args --params-file '
+            'ballscrew_thermal/config/thermal_model.yaml') in out
 
 
 def test_duty_cycle_sim_help_lists_parameters(no_ros, capsys):

@@ -97,7 +97,8 @@ def thermal_model(argv: Sequence[str] | None = None) -> int:
         'thermal_model', 'The live thermal twin of the ball-screw axis: JointState and sensor '
         'temperatures in, the positioning offset, profiles and /diagnostics out.',
         (TwinParams, NodeParams), DYNAMIC_PARAMS,
-        'thermal_model --ros-args --params-file ballscrew_thermal/config/thermal_model.yaml -p dx_m:=0.002'),
+        'thermal_model --ros-args --params-file ballscrew_thermal/config/thermal_model.yaml '
+        '-p dx_m:=0.002'),
         'ballscrew_thermal.nodes.thermal_model')
 
 

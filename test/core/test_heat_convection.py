@@ -73,7 +73,7 @@ def _eqs_1_4_w(f1, load_n, dm_mm, f0, nu_cst, rows, n):
     return 1.047e-4 * n * (m1 + m2) * rows  # Eqs 1-2
 
 
-# bearing data of config/dk1200_x_axis.yaml: f1, P [N], dm [mm], f0, v [cSt], rows
+# bearing data of the shipped dk1200_x_axis.yaml: f1, P [N], dm [mm], f0, v [cSt], rows
 FRONT = (0.00027, 150.0, 42.5, 2.0, 30.0, 2.0)
 REAR = (0.0002, 100.0, 38.5, 1.5, 30.0, 1.0)
 

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The paper's measured figures as a data set (config/paper_measured) and what Table 3 misses."""
+"""The paper's measured figures as a data set (paper_measured/) and what Table 3 misses."""
 
 from __future__ import annotations
 

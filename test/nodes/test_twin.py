@@ -270,7 +270,7 @@ def test_reconfigure_takes_limits_and_refuses_the_model_parameters():
 
 
 def test_config_marks_exactly_the_dynamic_parameters():
-    """config/thermal_model.yaml says which parameters are [dynamic]: the same as the code."""
+    """The shipped thermal_model.yaml says which parameters are [dynamic]: the same as the code."""
     marked = set()
     keys = set()
     for line in default_config('thermal_model.yaml').read_text().splitlines():

@@ -13,14 +13,20 @@
 # limitations under the License.
 
 """
-Shared fixtures: the tools a check needs (skipped locally, required under CI); timing alone.
+Shared fixtures: the tools a check needs (skipped locally, required under CI); scheduling.
 
 Tests marked ``timing`` assert how soon or how often something happens (a
 latency, a rate held, what a SIGKILL loses within a window). Under
 pytest-xdist (``-n 2``) each runs alone: it waits until the other workers'
 running tests end, and they start none until it ends (file locks shared by
 the workers of one run), so another test's load never enters its figures.
-They are collected first, so that the wait for them costs least.
+
+The order of a run under xdist: the ``timing`` tests first (the wait for
+them costs least there), then the long tests of :data:`EXPECTED_S`, longest
+first, then the rest; the workers take one test at a time in that order
+(xdist's ``loadgroup`` scheduler), so the short tests fill in at the end.
+The tests of a module that share a module-scoped fixture go to one worker
+(an ``xdist_group``), so that the fixture is built once, not once per worker.
 """
 
 from __future__ import annotations
@@ -62,15 +68,67 @@ def required_module() -> Callable[[str], ModuleType]:
     return load
 
 
+#: Seconds the longest tests take on an idle machine (node id, or a prefix of it, e.g. a
+#: module whose tests share a fixture), from ``pytest -n 2 --durations=40``; for the order
+#: only, so a stale figure costs time, never a result.
+EXPECTED_S = {
+    'test/loop/test_loop.py::test_hot_spot_is_located': 116.0,
+    'test/loop/test_cli_loop.py': 110.0,
+    'test/nodes/test_ros.py::test_bringup_condition_2_matches_simulate': 100.0,
+    'test/loop/test_loop.py::test_two_effects_are_both_found': 90.0,
+    'test/reliability/test_stops.py::test_every_command_stops_cleanly_at_random_instants': 70.0,
+    'test/nodes/test_ros.py::test_bringup_two_axes_end_to_end': 55.0,
+    'test/test_flake8.py': 35.0,
+    'test/loop/test_loop.py::test_named_effect_is_identified': 25.0,
+    'test/loop/test_recording_dataset.py': 25.0,
+    'test/loop/test_calibration.py': 25.0,
+    'test/reliability/test_faults.py': 20.0,
+    'test/loop/test_findings.py': 15.0,
+    'test/test_mypy.py': 15.0,
+    'test/test_layers.py': 15.0,
+    'test/test_pep257.py': 10.0,
+}
+
+
+def expected_s(item: pytest.Item) -> float:
+    """Return the expected seconds of a test (0 for one not in :data:`EXPECTED_S`)."""
+    return max((s for key, s in EXPECTED_S.items()
+                if item.nodeid == key or item.nodeid.startswith(key + '::')
+                or item.nodeid.startswith(key + '[')), default=0.0)
+
+
+def _shares_a_module_fixture(item: pytest.Item) -> bool:
+    info = getattr(item, '_fixtureinfo', None)
+    defs = getattr(info, 'name2fixturedefs', {})
+    return any(d[-1].scope == 'module' for d in defs.values() if d)
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """
-    Run the ``timing`` tests first.
+    Order the run: ``timing`` tests, then the long ones, longest first; group shared fixtures.
 
-    A worker waiting to run one alone idles while the other finishes its
-    current test; at the start that is another timing test (seconds), at the
-    end it would be one of the long loop or bringup tests (minutes).
+    A worker waiting to run a timing test alone idles while the other
+    finishes its current test; at the start that is another timing test
+    (seconds), at the end it would be one of the long loop or bringup tests
+    (minutes). The longest start next, so that the short ones balance the
+    workers at the end instead of one long test running alone.
     """
-    items.sort(key=lambda item: item.get_closest_marker('timing') is None)
+    for item in items:
+        if _shares_a_module_fixture(item) and item.get_closest_marker('xdist_group') is None:
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split('::')[0]))
+    items.sort(key=lambda item: (item.get_closest_marker('timing') is None, -expected_s(item)))
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Under xdist, schedule with ``loadgroup`` where no ``--dist`` was asked for."""
+    if any(arg.startswith('--dist') or arg == '-d' for arg in config.invocation_params.args):
+        return
+    if hasattr(config, 'workerinput'):
+        # a worker parses the command line itself: tell it to send the xdist_group names
+        config.option.loadgroup = True
+    elif getattr(config.option, 'dist', 'no') == 'load':  # what -n alone means
+        config.option.dist = 'loadgroup'
+        config.option.loadscopereorder = False  # keep the order above, not largest group first
 
 
 @pytest.fixture(autouse=True)

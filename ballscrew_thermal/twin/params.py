@@ -51,15 +51,19 @@ def machine_path(name: str) -> str | None:
     A path is taken as it is (relative to the working directory); a bare
     file name that is not there is looked up among the package's config
     files (``example_y_axis.yaml``), since a node started by ``ros2 run`` or
-    a launch file has no predictable working directory.
+    a launch file has no predictable working directory; one in neither place
+    is an error that names both.
     """
     if not name:
         return None
     path = Path(name)
+    if path.exists() or path.name != name:
+        return name
     shipped = shipped_config_dir() / name
-    if not path.exists() and path.name == name and shipped.is_file():
-        return str(shipped)
-    return name
+    if not shipped.is_file():
+        raise ParameterError(f'{name}: no such file (looked for {path.absolute()} and in '
+                             f'{shipped.parent})')
+    return str(shipped)
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from ballscrew_thermal.io.bag import jazzy_typestore
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.ros_interface import NodeParams
 from ballscrew_thermal.twin.health import JOINT_INPUT, STALE, WARN
-from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, TwinParams
+from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, machine_path, TwinParams
 from ballscrew_thermal.twin.twin import STEP_SAMPLES, Twin
 
 T0 = 1.7e9
@@ -460,3 +460,17 @@ def test_the_twin_drives_effects_by_the_measured_motor_and_structure(tmp_path):
         make_twin(dx_m=0.004, machine_file=str(model_file),
                   sensors=('front_bearing', 'rear_bearing', 'nut', 'ambient_1', 'ambient_2',
                            'beam'))
+
+
+def test_machine_file_is_a_path_or_a_shipped_name(tmp_path, monkeypatch):
+    """A path as given; a bare name not there is a shipped file; neither names both places."""
+    monkeypatch.chdir(tmp_path)
+    assert machine_path('') is None
+    assert machine_path('example_y_axis.yaml') == str(default_config('example_y_axis.yaml'))
+    (tmp_path / 'example_y_axis.yaml').write_text('mine')
+    assert machine_path('example_y_axis.yaml') == 'example_y_axis.yaml'  # the user's own
+    assert machine_path('sub/my.yaml') == 'sub/my.yaml'  # a path: load_machine says if missing
+    with pytest.raises(ParameterError) as err:
+        machine_path('nope.yaml')
+    assert str(err.value) == (f'nope.yaml: no such file (looked for {tmp_path / "nope.yaml"} '
+                              f'and in {default_config("dk1200_x_axis.yaml").parent})')

@@ -41,6 +41,7 @@ def check(figures):
     assert figures['failed'] == []
 
 
+@pytest.mark.timing  # the profile's rate at the return is taken from wall-clock arrivals
 def test_inputs_fail_and_return_on_sim_time(tmp_path):
     figures = faults.run_input_faults(tmp_path, silence_s=300.0, time_scale=60.0,
                                       phase_wall_s=3.0)

@@ -29,7 +29,7 @@ from ballscrew_thermal.io.bag import jazzy_typestore
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.ros_interface import NodeParams
 from ballscrew_thermal.twin.health import JOINT_INPUT, STALE, WARN
-from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, TwinParams
+from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, machine_path, TwinParams
 from ballscrew_thermal.twin.twin import interp, STEP_SAMPLES, Twin
 
 T0 = 1.7e9
@@ -270,7 +270,7 @@ def test_reconfigure_takes_limits_and_refuses_the_model_parameters():
 
 
 def test_config_marks_exactly_the_dynamic_parameters():
-    """config/thermal_model.yaml says which parameters are [dynamic]: the same as the code."""
+    """The shipped thermal_model.yaml says which parameters are [dynamic]: the same as the code."""
     marked = set()
     keys = set()
     for line in default_config('thermal_model.yaml').read_text().splitlines():
@@ -472,3 +472,17 @@ def test_interp_of_one_value_is_numpys():
         got = np.array([interp(x, xp.tolist(), values.tolist()) for x in xs])
         np.testing.assert_array_equal(got, np.interp(xs, xp, values))
     assert np.isnan(interp(float('nan'), xp.tolist(), fp.tolist()))
+
+
+def test_machine_file_is_a_path_or_a_shipped_name(tmp_path, monkeypatch):
+    """A path as given; a bare name not there is a shipped file; neither names both places."""
+    monkeypatch.chdir(tmp_path)
+    assert machine_path('') is None
+    assert machine_path('example_y_axis.yaml') == str(default_config('example_y_axis.yaml'))
+    (tmp_path / 'example_y_axis.yaml').write_text('mine')
+    assert machine_path('example_y_axis.yaml') == 'example_y_axis.yaml'  # the user's own
+    assert machine_path('sub/my.yaml') == 'sub/my.yaml'  # a path: load_machine says if missing
+    with pytest.raises(ParameterError) as err:
+        machine_path('nope.yaml')
+    assert str(err.value) == (f'nope.yaml: no such file (looked for {tmp_path / "nope.yaml"} '
+                              f'and in {default_config("dk1200_x_axis.yaml").parent})')

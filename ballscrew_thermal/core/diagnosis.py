@@ -170,7 +170,10 @@ def refined_start(fit: cal.Fit, name: str, form: str) -> cal.Fit:
             p[f'{h}_tau_s'], p[f'{h}_tau2_s'] = 0.8 * tau, max(10.0, 0.2 * tau)
     elif name == 'friction_temperature' and form == 'lagged':  # the shortest lag
         p['tau_s'] = REGISTRY[name].form(form).bounds[1][0]
-    # other forms nest by name: the new parameters start at their form's default
+    # other forms nest by name: the new parameters start at their form's default (the
+    # amplitudes are solved again in any case)
+    f = REGISTRY[name].form(form)
+    p = {**dict(zip(f.params, f.default)), **p}
     return dataclasses.replace(fit, effects={**fit.effects, name: p})
 
 
@@ -181,7 +184,7 @@ def nested_start(fit: cal.Fit, name: str, form: str) -> cal.Fit:
         taus = [p[f'{h}_tau_s'] + p.get(f'{h}_tau2_s', 0.0) for h in HOUSINGS.values()]
         p = {'tau_s': float(np.exp(np.mean(np.log(taus)))),
              'gain': float(np.mean([p[f'{h}_gain'] for h in HOUSINGS.values()]))}
-    elif name == 'sensor_lag' and form == 'housing':  # one lag of the two stages' sum
+    elif name == 'sensor_lag' and form == 'housing' and 'front_tau2_s' in p:  # one lag of two
         p = {f'{h}_{k}': p[f'{h}_tau_s'] + p[f'{h}_tau2_s'] if k == 'tau_s' else p[f'{h}_gain']
              for h in HOUSINGS.values() for k in ('tau_s', 'gain')}
     else:

@@ -177,6 +177,13 @@ def test_a_richer_form_starts_where_the_simpler_fit_ended(machine, make_response
     assert back == pytest.approx(housing.effects['sensor_lag'], rel=1e-12)
     basic_again = diagnosis.nested_start(housing, 'sensor_lag', 'basic').effects['sensor_lag']
     assert basic_again == pytest.approx(basic.effects['sensor_lag'], rel=1e-12)
+    # housing -> housing_air: the air's share 0 is the same model, and back
+    air = diagnosis.refined_start(housing, 'sensor_lag', 'housing_air')
+    assert air.forms['sensor_lag'] == 'housing_air'
+    assert _objective(train, air, {'sensor_lag': 'housing_air'}) == pytest.approx(
+        basic.objective, rel=1e-9)
+    back = diagnosis.nested_start(air, 'sensor_lag', 'housing').effects['sensor_lag']
+    assert back == pytest.approx(housing.effects['sensor_lag'], rel=1e-12)
     # a second stage of 10 s is the first-order model, to its share of the lag
     short_ = dataclasses.replace(second, effects={'sensor_lag': {
         **p, **{f'{h}_{k}': housing.effects['sensor_lag'][f'{h}_{k}']

@@ -370,8 +370,15 @@ def test_bringup_condition_2_matches_simulate(tmp_path, capfd):
     machine = cond.apply(load_machine())
     traj = Trajectory.from_condition(cond)
     ref = simulate(machine, traj, np.arange(0.0, cond.duration_s + 1e-9, 60.0))
-    expected_m = ref.deviation_um([joints[-1].position[0]])[-1, 0] * 1e-6
-    assert abs(offsets[-1] - expected_m) < 1e-6
+    # the last offset against the simulation at the position of the JointState it answers
+    # (by its stamp: under load the last offsets answer samples before the last recorded)
+    last = [m.data for m in read_bag(bag, topics=['/axis/thermal/offset_stamped'])][-1]
+    stamp = (last.header.stamp.sec, last.header.stamp.nanosec)
+    answered = next(j for j in reversed(joints)
+                    if (j.header.stamp.sec, j.header.stamp.nanosec) == stamp)
+    assert end - (stamp[0] + stamp[1] * 1e-9) < 5.0  # the run's end: the profile of its end
+    expected_m = ref.deviation_um([answered.position[0]])[-1, 0] * 1e-6
+    assert abs(last.position[0] - expected_m) < 1e-6
     assert (tmp_path / 'home' / 'ballscrew_thermal' / 'thermal_model.checkpoint.npz').is_file()
 
 

@@ -77,6 +77,8 @@ SCREEN_MAXFEV = 40
 SCREEN_KEEP = 3
 MIN_GAIN = 0.10
 NOISE_CHI2 = 1.5
+#: Parameters whose range is physical (a share, a decay), not a plausibility box.
+PHYSICAL_LIMITS = ('air_share', 'decay_per_k')
 #: Amplitudes of effects without linear ones: zero is the model without the effect.
 AMPLITUDES = {'friction_temperature': ('coeff_per_k',)}
 #: What an effect must move some channel by, in its noise (RMS), to be kept.
@@ -550,6 +552,8 @@ def _param_findings(fit: cal.Fit, forms: Mapping[str, str]) -> list[dict[str, An
                 else None
             if side == 'lower' and key.endswith('tau_s'):
                 continue  # a lag at its shortest: the data show no lag, nothing beyond a bound
+            if key in PHYSICAL_LIMITS:
+                continue  # a share of 0 or 1, no decay: the form's physical ends, not a prior
             if side:
                 out.append({'kind': 'at_bound', 'param': f'{name}.{key}', 'side': side,
                             'bound': lo if side == 'lower' else hi, 'value': v})

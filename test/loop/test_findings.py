@@ -193,3 +193,15 @@ def test_a_richer_form_starts_where_the_simpler_fit_ended(machine, make_response
     # (objective ~2 for two data sets at the noise: a 10-s stage adds less than 10 %)
     assert _objective(train, short_, {'sensor_lag': 'second_order'}) == pytest.approx(
         first, rel=0.1)
+
+
+def test_a_parameter_on_its_plausible_range_is_a_finding_a_physical_end_is_not():
+    lag = {**{f'{h}_tau_s': 600.0 for h in ('front', 'rear', 'nut')},
+           **{f'{h}_gain': 0.7 for h in ('front', 'rear', 'nut')}}
+    lag['rear_gain'] = 1.2  # the top of the plausible gains
+    fit = cal.Fit({}, {'sensor_lag': {**lag, 'air_share': 1.0},
+                       'friction_temperature': {'coeff_per_k': 0.03, 'decay_per_k': 0.0}})
+    found = diagnosis._param_findings(fit, fit.forms)  # noqa: SLF001
+    # a share of 1 (a housing node) and no decay (the basic law) are ends of the physics
+    assert [(f['param'], f['side'], f['bound']) for f in found] == [
+        ('sensor_lag.rear_gain', 'upper', 1.2)]

@@ -329,7 +329,8 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
           setup: Setup | None = None, findings: list[dict[str, Any]] | None = None,
           progress: Callable[[str], None] | None = None
           ) -> tuple[Candidate, Candidate, list[dict[str, Any]], Setup]:
-    """Baseline and chosen model with the evidence of every candidate tried.
+    """
+    Baseline and chosen model with the evidence of every candidate tried.
 
     ``progress(text)``, if given, hears of the baseline and each candidate as scored.
     """
@@ -564,7 +565,8 @@ def close_loop(train: Sequence[Responses], test: Sequence[Responses],
                max_effects: int = 2, workers: int | None = None,
                progress: Callable[[str], None] | None = None
                ) -> tuple[dict[str, Any], cal.Fit, cal.Fit]:
-    """Run the loop; returns the report (schema in docs), baseline and final fits.
+    """
+    Run the loop; returns the report (schema in docs), baseline and final fits.
 
     ``progress(text)``, if given, hears of the baseline and each candidate as scored.
     """

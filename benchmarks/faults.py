@@ -178,6 +178,10 @@ class Feeder:
                 return True
         return bool(until and until())
 
+    def subscribers(self) -> int:
+        """Count the subscriptions matched to the JointState publisher (node, recorders)."""
+        return self._joint.get_subscription_count()
+
     def wait_for_node(self, proc: subprocess.Popen | None = None, timeout_s: float = 30.0,
                       probe_s: float = T0 - 1.0) -> bool:
         """
@@ -840,6 +844,10 @@ def run_full_disk(workdir: Path, *, read_only: bool = False) -> dict[str, Any]:
         feeder = Feeder()
         if not feeder.wait_for_node(node):
             raise RuntimeError('thermal_model did not come up')
+        # the recorder must be recording when the disk fills: on a loaded machine it can
+        # take longer to start than the feed lasts, and then it has nothing to keep
+        if not feeder.spin(30.0, lambda: feeder.subscribers() >= 2 or rec.poll() is not None):
+            raise RuntimeError('the recorder did not subscribe to /axis/joint_states')
         wall0 = time.perf_counter()
         k = 0
         while time.perf_counter() - wall0 < 6.0:

@@ -54,8 +54,7 @@ import numpy.typing as npt
 from scipy import optimize
 
 from ballscrew_thermal.core.effects import (
-    Activity, air_share_of, form_name, friction_factor, friction_shape, friction_weights,
-    HOUSINGS, lag_of,
+    Activity, air_share_of, form_name, friction_shape, FrictionScale, HOUSINGS, lag_of,
     lowpass, lowpass_chain, REGISTRY, simulate_effects, source_params, STRUCTURE_SENSORS,
     STRUCTURE_TERMS)
 from ballscrew_thermal.core.errors import CalibrationError
@@ -821,23 +820,17 @@ def _nl_of(result: Fit) -> dict[str, dict[str, float]]:
 def _friction_scale_history(r: Responses, h: float, q: Sequence[float],
                             friction: Mapping[str, float]) -> FloatArray:
     """Rise of each source's lubricant per step (before a lag), (steps, 3), for the feedback."""
-    weights = friction_weights(r.machine, r.model.faces_m)
+    law = FrictionScale(r.machine, r.model.faces_m, friction)  # the live model's law
     qv = np.asarray(q, dtype=float)
     rises = []
-    tau = friction.get('tau_s')
-    lub = np.zeros(3)
 
     def heat(s: int, rise: FloatArray | None) -> FloatArray:
-        nonlocal lub
         base = (r.heat[:, s].T * qv[None, :]).sum(axis=1, keepdims=True)
         if rise is None:
             return base
-        rr = weights @ rise[:, 0]
+        rr = law.weights @ rise[:, 0]
         rises.append(rr)  # before the lag: the design lags it at each node
-        if tau is not None:  # the lubricant's own lag, as FrictionScale steps it
-            lub = lub + (rr - lub) * -math.expm1(-(r.edges[s + 1] - r.edges[s]) / tau)
-            rr = lub
-        f = friction_factor(friction, rr)
+        f = law.of_rise(rr, float(r.edges[s + 1] - r.edges[s]))
         return (r.heat[:, s].T * (qv * f)[None, :]).sum(axis=1, keepdims=True)
 
     # the lubricant's rise above the cold start, the measured ambient's part with it

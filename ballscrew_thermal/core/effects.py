@@ -439,12 +439,16 @@ class FrictionScale:
 
     def __call__(self, temperature_c: FloatArray, dt_s: float) -> tuple[float, float, float]:
         """Return the scale of the front, rear and nut friction heat over the next step."""
-        rise = self.weights @ temperature_c - self.t_init
+        factors = self.of_rise(self.weights @ temperature_c - self.t_init, dt_s)
+        return tuple(factors.tolist())  # type: ignore[return-value]
+
+    def of_rise(self, rise_k: FloatArray, dt_s: float) -> FloatArray:
+        """Scale of each source's heat from its lubricant's rise [K] (stepped by ``dt_s``)."""
         if self.tau_s is not None:
-            self.lubricant = self.lubricant + (rise - self.lubricant) * -math.expm1(
+            self.lubricant = self.lubricant + (rise_k - self.lubricant) * -math.expm1(
                 -dt_s / self.tau_s)
-            rise = self.lubricant
-        return tuple(friction_factor(self.params, rise).tolist())  # type: ignore[return-value]
+            rise_k = self.lubricant
+        return friction_factor(self.params, rise_k)
 
 
 # ----------------------------------------------------------------- model assembly

@@ -792,6 +792,21 @@ def unmount(path: Path) -> None:
     subprocess.run(['umount', str(path)], capture_output=True)
 
 
+#: JointState messages per second fed to the recorder on the small tmpfs.
+FULL_DISK_RATE_HZ = 1000.0
+
+
+def _messages_indexed(bag: Path) -> int:
+    """Messages in the complete splits that ``bag/metadata.yaml`` lists (0 before any)."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    except (OSError, TypeError, KeyError, yaml.YAMLError):
+        return 0
+    return int(info.get('message_count', 0))
+
+
 def fill(path: Path, leave_bytes: int = 0) -> None:
     """Fill the file system of ``path`` until at most ``leave_bytes`` are free."""
     free = os.statvfs(path).f_bavail * os.statvfs(path).f_frsize
@@ -806,8 +821,9 @@ def run_full_disk(workdir: Path, *, read_only: bool = False) -> dict[str, Any]:
     """
     Put the recorder and the checkpoint on a 1 MB tmpfs that fills up (or is read-only).
 
-    The recorder must stop with a clear error and a non-zero exit, and what
-    it wrote before stays readable (after ``recover`` once there is space);
+    The disk is filled once the recorder's first split is on it. The recorder
+    must stop with a clear error and a non-zero exit, and every message it
+    had on disk stays readable (after ``recover`` once there is space);
     thermal_model must say in ``/diagnostics`` that the checkpoint is not
     written and keep publishing offsets. Needs root (mount); the caller
     skips when :func:`mount_tmpfs` fails.
@@ -832,8 +848,6 @@ def run_full_disk(workdir: Path, *, read_only: bool = False) -> dict[str, Any]:
             remount(disk, read_only=True)
         elif read_only:  # not root: permissions stop us (they do not stop root)
             disk.chmod(0o555)
-        else:
-            fill(disk, leave_bytes=256 * 1024)
         rec = subprocess.Popen(
             [sys.executable, '-m', 'ballscrew_thermal.cli', 'record', '-o', str(bag),
              '--split', '0.2', '/axis/joint_states'], env=child_env(), stdout=subprocess.PIPE,
@@ -848,15 +862,29 @@ def run_full_disk(workdir: Path, *, read_only: bool = False) -> dict[str, Any]:
         # take longer to start than the feed lasts, and then it has nothing to keep
         if not feeder.spin(30.0, lambda: feeder.subscribers() >= 2 or rec.poll() is not None):
             raise RuntimeError('the recorder did not subscribe to /axis/joint_states')
-        wall0 = time.perf_counter()
+        # A paced feed (FULL_DISK_RATE_HZ): the disk is filled only once a split is on
+        # it, so that "what was written before" is never empty by a race between the
+        # recorder's first split and the checkpoint for the last free bytes.
+        written_before_fill = 0
+        wall0 = wall_filled = time.perf_counter()
         k = 0
-        while time.perf_counter() - wall0 < 6.0:
+        while time.perf_counter() - wall0 < 12.0:
             feeder.joint(T0 + k * 1e-3, 0.4)
             k += 1
-            if k % 100 == 0:
-                feeder.spin(0.001)
-            if rec.poll() is not None and time.perf_counter() - wall0 > 3.0:
+            if k % 20 == 0:
+                feeder.spin(20 / FULL_DISK_RATE_HZ)
+            if not read_only and not written_before_fill:
+                written_before_fill = _messages_indexed(bag)
+                if written_before_fill:
+                    fill(disk)
+                    wall_filled = time.perf_counter()
+            if (rec.poll() is not None and (read_only or written_before_fill)
+                    and time.perf_counter() - wall_filled > 3.0):
                 break
+        if not read_only:
+            figures['messages_on_disk_when_it_filled'] = written_before_fill
+            if not written_before_fill:
+                failed.append('the recorder wrote no split to the disk in 12 s')
         feeder.spin(1.5)
         count_before = len(feeder.offsets)
         for j in range(100):
@@ -893,7 +921,10 @@ def run_full_disk(workdir: Path, *, read_only: bool = False) -> dict[str, Any]:
         if not read_only:
             try:
                 recover_bag(bag)
-                figures['recorded_messages_readable_after_recover'] = len(list(read_bag(bag)))
+                readable = len(list(read_bag(bag)))
+                figures['recorded_messages_readable_after_recover'] = readable
+                if readable < figures.get('messages_on_disk_when_it_filled', 0):
+                    failed.append('messages on disk before it filled were lost')
             except BagError as err:
                 figures['recorded_messages_readable_after_recover'] = f'none: {err}'
                 failed.append('nothing the recorder wrote before the disk filled is readable')

@@ -577,26 +577,28 @@ class Responses:
         k0 = heat(0) if scale is None else scale(0, None)
         ncol = k0.shape[1]
         n = mdl.s_m.size
+        # The theta step (C/dt + th K) t1 = (C/dt - (1 - th) K) t0 + q is marched as
+        # A y = C/dt t0 / th + q, t1 = y - (1 - th) / th t0 with A = C/dt + th K: the
+        # same scheme without forming K t0 (K's diagonal holds the convection cond).
+        cdt = mdl.capacity_j_per_k / np.diff(self.edges)  # (steps,) the cells are equal
+        diag = cdt[:, None] + th * (mdl._laplace_diag[None, :] + cond)
+        cdt /= th
+        off = np.full(n - 1, -th * g)
+        back = (1.0 - th) / th
         t = np.zeros((n, ncol))
         out = np.empty((self.edges.size, n, ncol))
         out[0] = t
         for s in range(self.edges.size - 1):
-            dt = self.edges[s + 1] - self.edges[s]
-            cdt = mdl.capacity_j_per_k / dt
-            kd = mdl._laplace_diag + cond[s]
             q = heat(s) if scale is None else scale(s, t)
-            rhs = cdt * t + q
+            rhs = cdt[s] * t + q
             if ambient is not None:
-                rhs = rhs + cond[s][:, None] * ambient[s][None, :]
-            if th < 1.0:
-                kt = kd[:, None] * t
-                kt[1:] -= g * t[:-1]
-                kt[:-1] -= g * t[1:]
-                rhs -= (1.0 - th) * kt
-            _, _, t, info = lapack.dptsv(cdt + th * kd, np.full(n - 1, -th * g), rhs)
+                rhs += cond[s][:, None] * ambient[s][None, :]
+            _, _, y, info = lapack.dptsv(diag[s], off, rhs)
             if info != 0:  # pragma: no cover - SPD by construction
                 raise CalibrationError(f'tridiagonal solve failed (info {info})')
-            out[s + 1] = t
+            if back:
+                y -= back * t
+            out[s + 1] = t = y
         return out
 
     # ------------------------------------------------------------ components

@@ -828,7 +828,7 @@ def _friction_scale_history(r: Responses, h: float, q: Sequence[float],
         base = (r.heat[:, s].T * qv[None, :]).sum(axis=1, keepdims=True)
         if rise is None:
             return base
-        rr = law.weights @ rise[:, 0]
+        rr = law.rise_k(rise[:, 0], r.heat[2, s])
         rises.append(rr)  # before the lag: the design lags it at each node
         f = law.of_rise(rr, float(r.edges[s + 1] - r.edges[s]))
         return (r.heat[:, s].T * (qv * f)[None, :]).sum(axis=1, keepdims=True)

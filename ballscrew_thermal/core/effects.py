@@ -55,8 +55,9 @@ sensors), else the machine's ``ambient_c``.
 ``friction_temperature``
     Friction heat falls as the lubricant warms: each source (Eqs 1-9) is
     scaled by ``f(dT)``, dT = T_source - T_init, T_source the mean shaft
-    temperature under the bearing, and over the range the nut sweeps (its
-    travel and its length) for the nut, the ambient's change included.
+    temperature under the bearing, and for the nut the mean under the nut
+    over the step, weighted as its heat enters the shaft (the whole travel
+    at rest), the ambient's change included.
     ``basic`` {coeff_per_k}: ``f = max(0, 1 - coeff dT)``; ``saturating``
     {coeff_per_k, decay_per_k}: ``f = max(0, 1 - coeff (1 - exp(-decay dT))
     / decay)``, a viscosity that falls exponentially, a share of the
@@ -408,7 +409,8 @@ def friction_weights(machine: MachineModel, faces_m: FloatArray) -> FloatArray:
     Weights (3, cells) of each source's lubricant temperature (``friction_temperature``).
 
     The mean shaft temperature under each bearing seat, and over the range
-    the nut sweeps (its travel and its length) for the nut.
+    the nut can sweep (its travel and its length) for the nut at rest
+    (:meth:`FrictionScale.rise_k` takes the step's own range when it moves).
     """
     a, b = faces_m[:-1], faces_m[1:]
     sc = machine.screw
@@ -437,10 +439,24 @@ class FrictionScale:
         #: lagged rise of each source's lubricant [K] (front, rear, nut)
         self.lubricant = np.zeros(3)
 
-    def __call__(self, temperature_c: FloatArray, dt_s: float) -> tuple[float, float, float]:
+    def __call__(self, temperature_c: FloatArray, dt_s: float,
+                 nut_heat: FloatArray | None = None) -> tuple[float, float, float]:
         """Return the scale of the front, rear and nut friction heat over the next step."""
-        factors = self.of_rise(self.weights @ temperature_c - self.t_init, dt_s)
+        factors = self.of_rise(self.rise_k(temperature_c, nut_heat) - self.t_init, dt_s)
         return tuple(factors.tolist())  # type: ignore[return-value]
+
+    def rise_k(self, field: FloatArray, nut_heat: FloatArray | None) -> FloatArray:
+        """
+        Mean of ``field`` under each source: the seats, and the nut where its heat goes.
+
+        ``nut_heat`` (cells) is the nut's heat of the step in any unit, or
+        None; without any (at rest) the nut's weights are the whole travel.
+        """
+        out = self.weights @ field
+        total = 0.0 if nut_heat is None else float(nut_heat.sum())
+        if total > 0.0:
+            out[2] = float(nut_heat @ field) / total
+        return out
 
     def of_rise(self, rise_k: FloatArray, dt_s: float) -> FloatArray:
         """Scale of each source's heat from its lubricant's rise [K] (stepped by ``dt_s``)."""

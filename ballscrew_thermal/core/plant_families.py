@@ -467,7 +467,7 @@ def simulate_draw(machine: MachineModel, condition: Condition, d: Draw, *, seed:
     model.extra_heat_fn = lambda ta, tb: extra
     scale = [1.0, 1.0, 1.0]
     if 'friction_temperature' in eff:
-        model.heat_scale = lambda temperature_c, dt_s: (scale[0], scale[1], scale[2])
+        model.heat_scale = lambda temperature_c, dt_s, nut_heat: (scale[0], scale[1], scale[2])
     fr = eff.get('friction_temperature')
     lub = np.zeros(3)
     mh = eff.get('motor_heat')

@@ -56,7 +56,7 @@ from scipy.linalg import lapack
 
 from ballscrew_thermal.core import convection, heat
 from ballscrew_thermal.core.contract import MODEL_SENSORS
-from ballscrew_thermal.core.duty import overlap_m, swept_overlap_m, Trajectory
+from ballscrew_thermal.core.duty import overlap_m, Pieces, swept_overlap_m, Trajectory
 from ballscrew_thermal.core.errors import ParameterError, StabilityError
 from ballscrew_thermal.core.growth import (
     deviation_positions_m, free_growth_faces_m, growth_at_m, installed_growth_faces_m)
@@ -129,7 +129,7 @@ class StepForcing:
 
 
 #: Multipliers of the three heat sources from the field and the step [s].
-HeatScale = Callable[[FloatArray, float], tuple[float, float, float]]
+HeatScale = Callable[[FloatArray, float, FloatArray], tuple[float, float, float]]
 
 
 @dataclass(frozen=True)
@@ -166,9 +166,10 @@ class ScrewModel:
         Implicitness of the implicit solver (0.5 Crank-Nicolson, 1 backward
         Euler).
     heat_scale
-        Optional ``f(temperature_c, dt_s) -> (front, rear, nut)`` multipliers
-        of the three heat sources, called once at the start of each step of
-        ``dt_s`` (effects).
+        Optional ``f(temperature_c, dt_s, nut_heat) -> (front, rear, nut)``
+        multipliers of the three heat sources, called once at the start of
+        each step of ``dt_s`` (effects); ``nut_heat`` (cells) is where the
+        nut's heat of the step goes, per unit flux.
     extra_heat_fn
         Optional ``f(ta_s, tb_s) -> heat per cell [W]``, the mean over the
         step (effects).
@@ -351,24 +352,30 @@ class ScrewModel:
             means = (float(w @ f_front), float(w @ f_rear), float(w @ h))
         else:
             means = ahead.means
-        scale = (1.0, 1.0, 1.0) if self.heat_scale is None else self.heat_scale(
-            self.temperature_c, dt)
         pdx = self.perimeter_m * self.dx_m
         h_mean = means[2]
+        cond = pdx * h_mean * self.free_frac
+        # the nut per unit flux: exact mean overlap of each cell over each linear piece
+        nut = np.zeros(self.s_m.size)
+        if ahead is not None:
+            nut[ahead.lo:ahead.hi] = ahead.nut_heat
+            cond[ahead.lo:ahead.hi] -= self.perimeter_m * ahead.nut_conv
+        else:
+            self._add_nut(pcs, w * f_nut, self.perimeter_m * w * h, nut, cond)
+        scale = (1.0, 1.0, 1.0) if self.heat_scale is None else self.heat_scale(
+            self.temperature_c, dt, nut)
         heat_w = pdx * (means[0] * scale[0] * bc.q_front_w_per_m2 * self.front_frac
                         + means[1] * scale[1] * bc.q_rear_w_per_m2 * self.rear_frac)
         if self.extra_heat_fn is not None:
             heat_w += self.extra_heat_fn(ta_s, tb_s)
-        cond = pdx * h_mean * self.free_frac
-        # the nut: exact mean overlap of each cell over each linear piece
-        q_nut = self.perimeter_m * bc.q_nut_w_per_m2 * scale[2]
-        if ahead is not None:
-            heat_w[ahead.lo:ahead.hi] += q_nut * ahead.nut_heat
-            cond[ahead.lo:ahead.hi] -= self.perimeter_m * ahead.nut_conv
-            cond[-1] += h_mean * self.area_m2  # rear end face, Eq 27
-            amb = ambient(ta_s, tb_s) if callable(ambient) else float(ambient)
-            return StepForcing(heat_w, np.maximum(cond, 0.0), amb)
-        w_heat, w_conv = q_nut * w * f_nut, self.perimeter_m * w * h
+        heat_w += (self.perimeter_m * bc.q_nut_w_per_m2 * scale[2]) * nut
+        cond[-1] += h_mean * self.area_m2  # rear end face, Eq 27
+        amb = ambient(ta_s, tb_s) if callable(ambient) else float(ambient)
+        return StepForcing(heat_w, np.maximum(cond, 0.0), amb)
+
+    def _add_nut(self, pcs: Pieces, w_heat: FloatArray, w_conv: FloatArray,
+                 heat: FloatArray, cond: FloatArray) -> None:
+        """Add the nut's share of the pieces (weights per piece) to ``heat`` and ``cond``."""
         full = np.flatnonzero(pcs.full)
         # measured positions never repeat: once the cache has shown that (fewer than a
         # quarter hits), all pieces go through one call, as the partial ones do
@@ -383,16 +390,13 @@ class ScrewModel:
             self._cache_full_pieces(groups)
             for key, (wh, wc) in groups.items():
                 lo, hi, mo = self._overlap_cache[key]
-                heat_w[lo:hi] += wh * mo
+                heat[lo:hi] += wh * mo
                 cond[lo:hi] -= wc * mo
         if part.size:
             start = self.machine.screw.travel_start_m
             lo, hi, mo = self._mean_overlap(start + pcs.x0_m[part], start + pcs.x1_m[part])
-            heat_w[lo:hi] += w_heat[part] @ mo
+            heat[lo:hi] += w_heat[part] @ mo
             cond[lo:hi] -= w_conv[part] @ mo
-        cond[-1] += h_mean * self.area_m2  # rear end face, Eq 27
-        amb = ambient(ta_s, tb_s) if callable(ambient) else float(ambient)
-        return StepForcing(heat_w, np.maximum(cond, 0.0), amb)
 
     def prepare(self, trajectory: Trajectory, edges_s: npt.ArrayLike) -> None:
         """
@@ -517,11 +521,15 @@ class ScrewModel:
             lo = np.ceil((start + pos) / self.dx_m - 0.5).astype(int)
             hi = np.floor((start + pos + ln) / self.dx_m - 0.5).astype(int) + 1
             for j in range(times.size):
-                scale = (1.0, 1.0, 1.0) if self.heat_scale is None else self.heat_scale(t, dt)
+                i0, i1 = max(lo[j], 0), min(hi[j], n)
+                scale = (1.0, 1.0, 1.0)
+                if self.heat_scale is not None:
+                    nut = np.zeros(n)
+                    nut[i0:i1] = f_nut[j]
+                    scale = self.heat_scale(t, dt, nut)
                 q = (f_front[j] * scale[0] * bc.q_front_w_per_m2) * self.front_frac \
                     + (f_rear[j] * scale[1] * bc.q_rear_w_per_m2) * self.rear_frac
                 lat = self.free_frac.copy()
-                i0, i1 = max(lo[j], 0), min(hi[j], n)
                 lat[i0:i1] = 0.0
                 q[i0:i1] += f_nut[j] * scale[2] * bc.q_nut_w_per_m2
                 if self.extra_heat_fn is not None:

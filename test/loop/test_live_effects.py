@@ -139,6 +139,44 @@ def test_lagged_friction_steps_its_lubricant_and_resumes_from_the_state():
     assert resumed == pytest.approx(scale(hot, 30.0), rel=1e-15)
 
 
+@pytest.mark.parametrize('solver', ['implicit', 'explicit'])
+def test_the_nut_lubricant_is_the_shaft_where_the_nut_heats_it(solver):
+    # a short stroke at the travel's start: the nut's lubricant reads the shaft it runs
+    # over, not the whole travel; at rest (no nut heat) it is the whole travel's mean
+    machine = dataclasses.replace(load_machine(), effects={
+        'friction_temperature': {'coeff_per_k': 0.04}})
+    model = ScrewModel(machine, dx_m=0.004, dt_s=0.25, solver=solver)
+    law = effects.LiveEffects(machine, model.faces_m).model_kwargs['heat_scale']
+    t0 = machine.initial_temperature_c
+    rise = 10.0 * model.s_m / machine.screw.length_m  # a field rising along the shaft
+    seen = []
+
+    def heat_scale(temperature_c, dt_s, nut_heat):  # noqa: ANN001, ANN202
+        seen.append(nut_heat.copy())
+        return law(temperature_c, dt_s, nut_heat)
+
+    model.heat_scale = heat_scale
+    model.temperature_c = t0 + rise
+    x0, x1 = 0.05, 0.15  # the stroke [m], from the travel's start
+    model.advance(Trajectory(np.array([0.0, 0.25]), np.array([x0, x1])), 0.25, t0)  # 24 m/min
+    nut = seen[0]
+    lo = machine.screw.travel_start_m + x0
+    # the implicit step sweeps the stroke; the explicit solver's first step starts at x0
+    hi = machine.screw.travel_start_m + (x1 if solver == 'implicit' else x0) + machine.nut.length_m
+    inside = (model.s_m > lo + 0.004) & (model.s_m < hi - 0.004)
+    outside = (model.s_m < lo - 0.004) | (model.s_m > hi + 0.004)
+    assert np.all(nut[inside] > 0.0) and np.all(nut[outside] == 0.0)
+    got = law(t0 + rise, 1.0, nut)[2]
+    mean_under = float(nut @ rise / nut.sum())
+    assert got == pytest.approx(1.0 - 0.04 * mean_under, rel=1e-12)
+    # hand check: a uniform sweep's mean lies at the swept band's middle, within a cell
+    assert mean_under == pytest.approx(10.0 * 0.5 * (lo + hi) / machine.screw.length_m,
+                                       abs=10.0 * 0.004 / machine.screw.length_m)
+    travel = effects.friction_weights(machine, model.faces_m)[2] @ rise
+    assert law(t0 + rise, 1.0, np.zeros_like(nut))[2] == pytest.approx(1.0 - 0.04 * travel)
+    assert law(t0 + rise, 1.0, None)[2] == pytest.approx(1.0 - 0.04 * travel)
+
+
 @pytest.mark.parametrize('share', [0.0, 0.4, 1.0])
 def test_the_air_reaches_a_housing_sensor_by_its_share_of_the_lag(share):
     # the shaft held at the cold start T_c, the air ramped T0 = T_c + r t: the sensor reads

@@ -67,7 +67,7 @@ PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'), 'motor_heat': ('wa
               'friction_temperature': ('basic', 'saturating', 'lagged')}
 #: Richer forms of a chosen form, tried from its fit instead of screened from scratch:
 #: (effect, form) -> the forms that nest it.
-REFINE = {('sensor_lag', 'basic'): ('housing',),
+REFINE = {('sensor_lag', 'basic'): ('housing', 'housing_air'),
           ('sensor_lag', 'housing'): ('second_order', 'housing_air'),
           ('ambient_drift', 'ramp'): ('smooth',), ('motor_heat', 'warm_up'): ('idle',),
           ('friction_temperature', 'basic'): ('saturating', 'lagged')}

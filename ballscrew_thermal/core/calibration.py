@@ -53,10 +53,11 @@ import numpy as np
 import numpy.typing as npt
 from scipy import optimize
 
+from ballscrew_thermal.core.effect_specs import (
+    air_share_of, form_name, HOUSINGS, lag_of, REGISTRY, STRUCTURE_SENSORS, STRUCTURE_TERMS)
 from ballscrew_thermal.core.effects import (
-    Activity, air_share_of, form_name, friction_shape, FrictionScale, HOUSINGS, lag_of,
-    lowpass, lowpass_chain, REGISTRY, simulate_effects, source_params, STRUCTURE_SENSORS,
-    STRUCTURE_TERMS)
+    Activity, friction_shape, FrictionScale, lowpass, lowpass_chain, simulate_effects,
+    source_params)
 from ballscrew_thermal.core.errors import CalibrationError
 from ballscrew_thermal.core.params import MachineModel
 from ballscrew_thermal.core.response import (

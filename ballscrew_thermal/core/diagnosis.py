@@ -55,7 +55,8 @@ import numpy as np
 from scipy import stats
 
 from ballscrew_thermal.core import calibration as cal
-from ballscrew_thermal.core.effects import HOUSINGS, REGISTRY, source_knots
+from ballscrew_thermal.core.effect_specs import HOUSINGS, REGISTRY
+from ballscrew_thermal.core.effects import source_knots
 from ballscrew_thermal.core.response import BOUNDARY_KEYS, Responses
 
 NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',

@@ -96,10 +96,9 @@ import numpy as np
 import numpy.typing as npt
 
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
-from ballscrew_thermal.core.effect_specs import (  # noqa: F401  (re-exported)
-    air_share_of, check_effects, EffectSpec, Form, form_name, HOUSINGS, lag_of, REGISTRY,
-    SOURCE_ON_MAX_S,
-    STRUCTURE_SENSORS, STRUCTURE_TERMS)
+from ballscrew_thermal.core.effect_specs import (
+    air_share_of, check_effects, form_name, lag_of, REGISTRY, STRUCTURE_SENSORS,
+    STRUCTURE_TERMS)
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.params import MachineModel

@@ -40,7 +40,8 @@ import numpy as np
 import numpy.typing as npt
 
 from ballscrew_thermal.core.duty import Trajectory
-from ballscrew_thermal.core.effects import Activity, check_effects, REGISTRY, simulate_effects
+from ballscrew_thermal.core.effect_specs import check_effects, REGISTRY
+from ballscrew_thermal.core.effects import Activity, simulate_effects
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import Condition, MachineModel
 

@@ -53,8 +53,8 @@ from ballscrew_thermal.core.contract import (
     DRIVER_SENSORS, JOINT_TOPIC, MODEL_SENSORS, TEMPERATURE_PREFIX)
 from ballscrew_thermal.core.convection import forced_speed_scale
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
-from ballscrew_thermal.core.effects import (
-    Activity, front_end_cells, hat_basis, Measured, SOURCE_ON_MAX_S)
+from ballscrew_thermal.core.effect_specs import SOURCE_ON_MAX_S
+from ballscrew_thermal.core.effects import Activity, front_end_cells, hat_basis, Measured
 from ballscrew_thermal.core.errors import CalibrationError, DatasetError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.guard import GuardLimits

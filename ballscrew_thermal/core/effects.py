@@ -90,7 +90,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence, TypedDict
 
 import numpy as np
 import numpy.typing as npt
@@ -103,9 +103,27 @@ from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.params import MachineModel
 from ballscrew_thermal.core.solver import (
-    Ambient, Grid, ScrewModel, sensor_temperatures, SENSORS)
+    Ambient, Grid, HeatScale, ScrewModel, sensor_temperatures, SENSORS)
 
 FloatArray = npt.NDArray[np.float64]
+
+
+class ModelKwargs(TypedDict, total=False):
+    """Keywords of the :class:`ScrewModel` that carries the effects (only those needed)."""
+
+    extra_heat_fn: Callable[[float, float], FloatArray]
+    heat_scale: HeatScale
+
+
+class BatchKwargs(ModelKwargs, total=False):
+    """
+    :func:`model_kwargs`: the model's keywords and the ``ambient`` of the run.
+
+    ``ambient`` is always there; it is not required only so that it may be
+    popped before the rest is passed to :class:`ScrewModel`.
+    """
+
+    ambient: Ambient
 
 
 # ----------------------------------------------------------------- building blocks
@@ -303,14 +321,14 @@ class Measured:
         n = max(2, int(math.ceil(t_end_s / MEASURED_STEP_S)) + 1)
         grid = np.linspace(0.0, max(t_end_s, MEASURED_STEP_S), n)
 
-        def on_grid(names: list[str]) -> FloatArray | None:
+        def on_grid(names: list[str]) -> FloatArray:
             rows = [np.interp(grid, series[k][0], smooth(series[k][0], series[k][1], window_s))
                     for k in names]
-            return np.mean(rows, axis=0) if rows else None
+            return np.mean(rows, axis=0)
 
         usable = {k: v for k, v in series.items() if np.asarray(v[0]).size >= 2}
         amb_names = sorted(k for k in usable if k.startswith('ambient'))
-        ambient = on_grid(amb_names)
+        ambient = on_grid(amb_names) if amb_names else None
         measured = ambient is not None
         if ambient is None:
             ambient = np.full(grid.size, float(still_air_c))
@@ -359,7 +377,7 @@ class Measured:
 def source_knots(params: Mapping[str, float]) -> tuple[FloatArray, FloatArray]:
     """Knots [m] and values [W/m] of an ``unexplained_source`` parameter set."""
     keys = sorted(k for k in params if k.startswith('q_'))
-    knots = params['start_m'] + params['step_m'] * np.arange(len(keys))
+    knots = params['start_m'] + params['step_m'] * np.arange(len(keys), dtype=float)
     return knots, np.array([params[k] for k in keys])
 
 
@@ -442,7 +460,7 @@ class FrictionScale:
                  nut_heat: FloatArray | None = None) -> tuple[float, float, float]:
         """Return the scale of the front, rear and nut friction heat over the next step."""
         factors = self.of_rise(self.rise_k(temperature_c, nut_heat) - self.t_init, dt_s)
-        return tuple(factors.tolist())  # type: ignore[return-value]
+        return tuple(factors.tolist())
 
     def rise_k(self, field: FloatArray, nut_heat: FloatArray | None) -> FloatArray:
         """
@@ -452,9 +470,10 @@ class FrictionScale:
         None; without any (at rest) the nut's weights are the whole travel.
         """
         out = self.weights @ field
-        total = 0.0 if nut_heat is None else float(nut_heat.sum())
-        if total > 0.0:
-            out[2] = float(nut_heat @ field) / total
+        if nut_heat is not None:
+            total = float(nut_heat.sum())
+            if total > 0.0:
+                out[2] = float(nut_heat @ field) / total
         return out
 
     def of_rise(self, rise_k: FloatArray, dt_s: float) -> FloatArray:
@@ -508,7 +527,8 @@ class LiveEffects:
             p = eff['motor_heat']
             cells = front_end_cells(faces_m)
             if self.forms['motor_heat'] in ('driven', 'coupled'):
-                gain = p.get('gain_w_per_k', p.get('conductance_w_per_k'))
+                # the form is told by its parameter (check_effects above)
+                gain = p['gain_w_per_k'] if 'gain_w_per_k' in p else p['conductance_w_per_k']
                 heat_terms.append(lambda ta, tb: cells * gain * self._driven_mean(
                     'motor_heat', ta, tb))
             else:
@@ -522,10 +542,11 @@ class LiveEffects:
             on = eff['unexplained_source'].get('on_s', 0.0)
             heat_terms.append(lambda ta, tb: profile * self._moving_after(on, ta, tb))
         #: keywords of the :class:`ScrewModel` that carries these effects
-        self.model_kwargs: dict[str, object] = {}
+        self.model_kwargs: ModelKwargs = {}
         if heat_terms:
-            self.model_kwargs['extra_heat_fn'] = lambda ta, tb: sum(f(ta, tb)
-                                                                    for f in heat_terms)
+            none = np.zeros(faces_m.size - 1)  # per cell, as each term
+            self.model_kwargs['extra_heat_fn'] = lambda ta, tb: sum(
+                (f(ta, tb) for f in heat_terms), none)
         self._friction: FrictionScale | None = None
         if 'friction_temperature' in eff:
             self._friction = FrictionScale(machine, faces_m, eff['friction_temperature'])
@@ -750,7 +771,7 @@ class LiveEffects:
 
 
 def model_kwargs(machine: MachineModel, trajectory: Trajectory, faces_m: FloatArray,
-                 measured: Measured | None = None) -> dict[str, object]:
+                 measured: Measured | None = None) -> BatchKwargs:
     """
     :class:`ScrewModel` keywords and the ``ambient`` of the machine's effects.
 
@@ -923,14 +944,16 @@ def simulate_effects(machine: MachineModel, trajectory: Trajectory,
     drivers. Returns (sensor readings [degC], deviation (sweeps, targets) [um]).
     """
     faces = Grid.from_dx(machine.screw.length_m, dx_m).faces_m
-    kw = dict(model_kwargs(machine, trajectory, faces, measured))
-    ambient = kw.pop('ambient')
+    kw = model_kwargs(machine, trajectory, faces, measured)
+    ambient = kw['ambient']
+    heat_fn = kw.get('extra_heat_fn')
     if extra is not None:
         more = extra(faces)
-        known = kw.get('extra_heat_fn')
-        kw['extra_heat_fn'] = more if known is None else (
-            lambda ta, tb: known(ta, tb) + more(ta, tb))  # type: ignore
-    mdl = ScrewModel(machine, dx_m=dx_m, dt_s=dt_s, theta=theta, **kw)  # type: ignore
+        known = heat_fn
+        heat_fn = more if known is None else (
+            lambda ta, tb: known(ta, tb) + more(ta, tb))
+    mdl = ScrewModel(machine, dx_m=dx_m, dt_s=dt_s, theta=theta,
+                     heat_scale=kw.get('heat_scale'), extra_heat_fn=heat_fn)
     t_all = [np.asarray(v, dtype=float) for v in sensor_t_s.values()]
     t_end = max([float(np.max(v)) for v in t_all if v.size]
                 + [float(np.max(sweep_t_s)) if np.size(sweep_t_s) else 0.0])

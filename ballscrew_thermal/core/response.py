@@ -41,7 +41,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import functools
 import math
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Hashable, Mapping, Protocol, Sequence, TYPE_CHECKING, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -61,7 +61,11 @@ from ballscrew_thermal.core.guard import GuardLimits
 from ballscrew_thermal.core.params import MachineModel
 from ballscrew_thermal.core.solver import ScrewModel, SENSORS
 
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
 FloatArray = npt.NDArray[np.float64]
+_Dataclass = TypeVar('_Dataclass', bound='DataclassInstance')
 
 #: x1..x4 names of the boundary (paper Table 3).
 BOUNDARY_KEYS = ('q_front_w_per_m2', 'q_rear_w_per_m2', 'q_nut_w_per_m2',
@@ -83,6 +87,67 @@ START_TOLERANCE_K = 1.0
 DEFAULT_SIGMA = {'temperature': 0.042, 'deviation': 0.5}
 #: Positions this far outside the travel pass (the default of the node's travel_margin_m) [m].
 TRAVEL_MARGIN_M = 0.005
+
+
+class SeriesLike(Protocol):
+    """One sensor's samples of a data set (``io.dataset.TemperatureSeries``)."""
+
+    @property
+    def stamp_s(self) -> FloatArray:
+        """Stamps [s since the epoch]."""
+
+    @property
+    def temperature_c(self) -> FloatArray:
+        """Temperatures [degC]."""
+
+    @property
+    def variance_c2(self) -> FloatArray:
+        """Variances [degC^2], 0 if unknown."""
+
+
+class SweepLike(Protocol):
+    """One interferometer sweep of a data set (``io.dataset.Sweep``)."""
+
+    @property
+    def stamp_s(self) -> float:
+        """Time of the sweep [s since the epoch]."""
+
+    @property
+    def target_m(self) -> FloatArray:
+        """Target axis coordinates x [m]."""
+
+    @property
+    def deviation_um(self) -> FloatArray:
+        """Positioning deviation at each target [um]."""
+
+
+class DatasetLike(Protocol):
+    """
+    What the core reads of a data set (``io.dataset.Dataset``).
+
+    The core does not import io; a ``path`` and ``velocity_derived`` are
+    used where the data set has them.
+    """
+
+    @property
+    def joint_stamp_s(self) -> FloatArray:
+        """Joint trajectory stamps [s since the epoch]."""
+
+    @property
+    def position_m(self) -> FloatArray:
+        """Axis coordinate x [m]."""
+
+    @property
+    def velocity_m_per_s(self) -> FloatArray:
+        """Axis velocity [m/s]."""
+
+    @property
+    def temperatures(self) -> Mapping[str, SeriesLike]:
+        """Temperature series per sensor name."""
+
+    @property
+    def sweeps(self) -> Sequence[SweepLike]:
+        """Sweeps in time order."""
 
 
 @dataclass(frozen=True)
@@ -122,7 +187,7 @@ class Observations:
         return self.sensors[channel][0]
 
 
-def observations_from_dataset(dataset: object, machine: MachineModel,
+def observations_from_dataset(dataset: DatasetLike, machine: MachineModel,
                               deviation_sigma_um: float | None = None) -> Observations:
     """
     Put a loaded data set (``io.dataset.Dataset``) on the model's clock.
@@ -177,6 +242,7 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
     measured = Measured.from_series(t_end, inputs, machine.ambient_c)
     notes = []
     if measured.ambient_measured:
+        assert measured.ambient_c is not None  # from_series fills it, measured or not
         # the cold start is the ambient at t = 0: the local regression of the filter gives
         # it without the lag of a mean over the first minutes (0.18 K on a falling ambient)
         initial = float(measured.ambient_c[0])
@@ -201,7 +267,7 @@ def observations_from_dataset(dataset: object, machine: MachineModel,
         notes=tuple(notes))
 
 
-def check_positions(dataset: object, machine: MachineModel,
+def check_positions(dataset: DatasetLike, machine: MachineModel,
                     margin_m: float = TRAVEL_MARGIN_M) -> None:
     """
     Refuse a data set whose axis positions leave the travel ``[0, screw.travel_m]``.
@@ -221,7 +287,7 @@ def check_positions(dataset: object, machine: MachineModel,
                            '(REP-103), not mm')
 
 
-def check_temperatures(dataset: object, sensors: Sequence[str],
+def check_temperatures(dataset: DatasetLike, sensors: Sequence[str],
                        limits_c: tuple[float, float] = (GuardLimits.min_temperature_c,
                                                         GuardLimits.max_temperature_c)) -> None:
     """Refuse temperatures of ``sensors`` outside the node's plausible range (-50..200 degC)."""
@@ -336,7 +402,8 @@ class RowSet:
         strokes of conditions 1-5 take 4-18 s, so the kept samples still
         cover the travel). The deviation keeps its rows.
         """
-        parts: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+        #: (full row, binned row, coefficient) of each entry of the aggregation
+        parts: list[tuple[npt.NDArray[np.int_], npt.NDArray[np.int_], FloatArray]] = []
         slices, scatter, slope_of, stride = {}, {}, [], {}
         offset = 0
         for ch, sl in self.slices.items():
@@ -441,7 +508,8 @@ class Responses:
         self.ambient_rise = None if meas is None or meas.ambient_c is None else \
             meas.ambient_mean(self.edges[:-1], self.edges[1:]) - obs.initial_c
         self._functionals()
-        self._cache: dict[tuple[object, float], FloatArray] = {}
+        #: node responses per (component key, h) and the heat per ('tau_heat', kind)
+        self._cache: dict[tuple[Hashable, float | str], FloatArray] = {}
 
     # ------------------------------------------------------------ functionals
     def _functionals(self) -> None:
@@ -449,9 +517,9 @@ class Responses:
         a, b = mdl.faces_m[:-1], mdl.faces_m[1:]
         self.weights: dict[str, FloatArray] = {}
         lf, lr = m.front_bearing.width_m, m.rear_bearing.width_m
-        for name, u, length in (('front_bearing', 0.0, lf),
-                                ('rear_bearing', m.screw.length_m - lr, lr)):
-            w = overlap_m(u, length, a, b)
+        for name, seat_m, length in (('front_bearing', 0.0, lf),
+                                     ('rear_bearing', m.screw.length_m - lr, lr)):
+            w = overlap_m(seat_m, length, a, b)
             self.weights[name] = w / w.sum()
         n = a.size
         rows, cols, vals = [], [], []
@@ -563,13 +631,15 @@ class Responses:
 
     def march(self, h: float, heat: Callable[[int], FloatArray],
               ambient: FloatArray | None = None,
-              scale: Callable[[int, FloatArray], FloatArray] | None = None) -> FloatArray:
+              scale: Callable[[int, FloatArray | None], FloatArray] | None = None
+              ) -> FloatArray:
         """
         Rise of the field for several right-hand sides, (edges, cells, K).
 
         ``heat(step) -> (cells, K)`` is the heat of each column; ``ambient``
         (steps, K) its ambient offset. ``scale(step, rise) -> (cells, K)``, if
-        given, replaces ``heat`` for nonlinear heat (friction feedback).
+        given, replaces ``heat`` for nonlinear heat (friction feedback); its
+        first call, for the columns, has ``rise`` None.
         """
         mdl, th = self.model, self.theta
         cond = self.conductance(float(h))
@@ -619,10 +689,11 @@ class Responses:
                      pick: Callable[[FloatArray], FloatArray] | None = None) -> FloatArray:
         """Cubic Lagrange interpolation in h of cached node responses ``pick(build(h))``."""
         j, lag = lagrange(H_NODES, h)
-        out = 0.0
+        out: FloatArray | float = 0.0
         for i in range(lag.size):
             node = self._at_node(key, float(H_NODES[j + i]), build)
             out = out + lag[i] * (node if pick is None else pick(node))
+        assert isinstance(out, np.ndarray)  # lagrange gives at least one weight
         return out
 
     def tau_component(self, kind: str, h: float, tau_s: float, which: str = 'fit'
@@ -671,8 +742,9 @@ class Responses:
         meas = self.obs.measured
         if meas is None or meas.ambient_c is None:
             return np.zeros(self.rowset(which).n_rows)
+        grid, ambient = meas.t_s, meas.ambient_c
         return self._sensor_offset(
-            lambda t: np.interp(t, meas.t_s, meas.ambient_c) - self.obs.initial_c, which)
+            lambda t: np.interp(t, grid, ambient) - self.obs.initial_c, which)
 
     def _builder(self, key: object) -> Callable[[float], FloatArray]:
         """Field history (edges, cells, K) of a named component at h."""
@@ -699,6 +771,7 @@ class Responses:
                 else self.ambient_rise
             return lambda h: self.march(h, lambda s: np.zeros((n, 1)), ambient=rise[:, None])
         if kind == 'basis':
+            assert isinstance(key, tuple)  # ('basis', knots[, on_s])
             basis = hat_basis(self.model.faces_m, np.asarray(key[1])).T  # (cells, K)
             # the share of each step the axis moves, from the switch-on key[2] on
             on = key[2] if len(key) > 2 else 0.0
@@ -756,7 +829,7 @@ def lagrange(nodes: FloatArray, x: float) -> tuple[int, FloatArray]:
                         for i in range(4)])
 
 
-def dataclass_replace(obj: object, **changes: object) -> object:
+def dataclass_replace(obj: _Dataclass, **changes: object) -> _Dataclass:
     """``dataclasses.replace`` (kept here so the effects mapping may be emptied)."""
     import dataclasses
     return dataclasses.replace(obj, **changes)

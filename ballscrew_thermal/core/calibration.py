@@ -377,7 +377,9 @@ class Design:
             return np.array([1.0])
         r = np.concatenate(([0.0], np.asarray(self.fric_hist).ravel()))
         basis = r[:, None] ** np.arange(1, FRICTION_DEGREE + 1)[None, :]
-        return np.linalg.lstsq(basis, friction_shape(decay_per_k, r), rcond=None)[0]
+        # float64 already (numpy's stubs say floating): asarray returns the same array
+        return np.asarray(np.linalg.lstsq(basis, friction_shape(decay_per_k, r), rcond=None)[0],
+                          dtype=np.float64)
 
     def _fric_lagged(self, h: float, tau_s: float) -> FloatArray:
         """Response to the sources' heat times their lagged rise (``lagged``), (rows, 3)."""
@@ -490,6 +492,8 @@ def solve(normals: Sequence[Normal], lo: FloatArray, hi: FloatArray,
     """Bounded least squares from summed normal equations (plus a penalty ``reg``)."""
     g = sum(n.g for n in normals)
     b = sum(n.b for n in normals)
+    if not isinstance(g, np.ndarray) or not isinstance(b, np.ndarray):
+        raise CalibrationError('no normal equations to solve (no data set)')
     if reg is not None:
         g = g + reg
     scale = np.sqrt(np.maximum(np.diag(g), 1e-300))
@@ -654,6 +658,7 @@ class Fitter:
                 window = (max(lo, h0 / factor), min(hi, h0 * factor))
             nl0 = {k: {p: v[p] for p in nl0[k]} for k, v in fit.effects.items() if k in nl0}
         self._search = self.box
+        assert fit is not None  # the search ran at least once
         return fit
 
     def _bare(self, h: float) -> Fit:
@@ -761,7 +766,9 @@ class Fitter:
             a, fixed = d.columns(hh, nn)
             return a @ theta + fixed
 
-        hess, meat, chi2, samples = 0.0, 0.0, 0.0, 0
+        hess: FloatArray | float = 0.0
+        meat: FloatArray | float = 0.0
+        chi2, samples = 0.0, 0
         for d in self.designs:
             rs = d.rows
             var = np.empty(rs.n_rows)  # variance of each row's measured value
@@ -792,10 +799,12 @@ class Fitter:
             for ch, sl in rs.slices.items():
                 weight = rs.weight[sl] if ch in SENSORS and ch != 'nut' else 1.0
                 chi2 += float(np.sum(weight * res[sl] ** 2)) / d.resp.obs.sigma[ch] ** 2
+        assert isinstance(hess, np.ndarray)  # a Fitter has a data set (responses[0])
         n_par = hess.shape[0]
         if self.n_basis:
             normals = self.normals(h, nl)
             reg = _regulariser(self.effects, len(names), self.n_basis, normals)
+            assert reg is not None  # n_basis > 0: the unexplained source is fitted
             hess[:len(names), :len(names)] += reg
         scale = max(1.0, chi2 / max(samples - n_par, 1))
         inv = np.linalg.pinv(hess)
@@ -836,7 +845,7 @@ def _friction_scale_history(r: Responses, h: float, q: Sequence[float],
 
     # the lubricant's rise above the cold start, the measured ambient's part with it
     amb = None if r.ambient_rise is None else r.ambient_rise[:, None]
-    r.march(h, lambda s: None, ambient=amb, scale=heat)
+    r.march(h, lambda s: heat(s, None), ambient=amb, scale=heat)  # scale replaces heat
     return np.array(rises)
 
 
@@ -976,6 +985,8 @@ def rsm_calibrate(responses: Sequence[Responses], iterations: int = 20,
             if not np.allclose(new_box, box, rtol=0.0, atol=1e-9 * 1000.0):
                 break
         box = new_box
+    if x_best is None:
+        raise CalibrationError(f'iterations: {iterations}; the RSM needs at least one')
     boundary = dict(zip(BOUNDARY_KEYS, map(float, x_best)))
     value = objective_at(cache, fitter, x_best)
     per = tuple(n.value(np.asarray(x_best[:3])) for n in cache[float(x_best[3])])

@@ -364,6 +364,7 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
     current = base
 
     def prune(cur: Candidate) -> Candidate:
+        assert setup is not None  # set above, before the first call
         weak = insignificant(train, cur, setup) if cur.effects else {}
         for name, why in weak.items():
             log.append(f'dropped {name}: {why}')
@@ -381,6 +382,7 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
         fitted again from the richer fit brought back to it, and the richer
         one kept only if it still beats that by ``MIN_GAIN``.
         """
+        assert setup is not None  # set above, before the first call
         for name in cur.effects:
             richer = richer_forms(name, cur.forms[name], setup)
             while richer:

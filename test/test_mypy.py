@@ -15,8 +15,8 @@
 """
 mypy over the numerical core and the I/O layer (configuration in setup.cfg).
 
-Every flag of ``--strict`` except ``warn_return_any``; the modules still to be
-typed and the known findings are listed in setup.cfg and docs/development.md.
+Every flag of ``--strict`` except ``warn_return_any``; the known findings, each
+disabled in its own module, are listed in setup.cfg and docs/development.md.
 """
 
 from __future__ import annotations

@@ -245,7 +245,8 @@ class Design:
     def _channel(self, ch: str, sl: slice, nl: Mapping[str, Mapping[str, float]]
                  ) -> tuple[tuple[Any, ...], FloatArray]:
         """Key and rows of one channel (lagged for a housing sensor with ``sensor_lag``)."""
-        a, off = self._pre  # type: ignore[misc]
+        assert self._pre is not None  # built by _pre_lag, which its callers call first
+        a, off = self._pre
         if 'sensor_lag' not in self.effects or ch == 'deviation':
             return (ch,), a[sl]
         taus, gain = lag_of(nl['sensor_lag'], ch)

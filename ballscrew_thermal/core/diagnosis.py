@@ -55,7 +55,8 @@ import numpy as np
 from scipy import stats
 
 from ballscrew_thermal.core import calibration as cal
-from ballscrew_thermal.core.effects import HOUSINGS, REGISTRY, source_knots
+from ballscrew_thermal.core.effect_specs import HOUSINGS, REGISTRY
+from ballscrew_thermal.core.effects import source_knots
 from ballscrew_thermal.core.response import BOUNDARY_KEYS, Responses
 
 NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',
@@ -363,6 +364,7 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
     current = base
 
     def prune(cur: Candidate) -> Candidate:
+        assert setup is not None  # set above, before the first call
         weak = insignificant(train, cur, setup) if cur.effects else {}
         for name, why in weak.items():
             log.append(f'dropped {name}: {why}')
@@ -380,6 +382,7 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
         fitted again from the richer fit brought back to it, and the richer
         one kept only if it still beats that by ``MIN_GAIN``.
         """
+        assert setup is not None  # set above, before the first call
         for name in cur.effects:
             richer = richer_forms(name, cur.forms[name], setup)
             while richer:

@@ -29,7 +29,8 @@ import pytest
 
 from ballscrew_thermal.core import diagnosis
 from ballscrew_thermal.core import plant
-from ballscrew_thermal.core.effects import lowpass, REGISTRY
+from ballscrew_thermal.core.effect_specs import REGISTRY
+from ballscrew_thermal.core.effects import lowpass
 
 
 def test_lowpass_is_the_exact_recursion():

@@ -33,7 +33,7 @@ import resource
 import sys
 import tempfile
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, TYPE_CHECKING
 
 import numpy as np
 import yaml
@@ -41,13 +41,15 @@ import yaml
 from ballscrew_thermal.commands import add_command
 from ballscrew_thermal.commands.argtypes import positive_float
 from ballscrew_thermal.commands.progress import StageBar
-from ballscrew_thermal.core import calibration as cal
-from ballscrew_thermal.core import diagnosis, plant
+from ballscrew_thermal.core import plant
 from ballscrew_thermal.core.effects import source_knots
 from ballscrew_thermal.core.errors import CalibrationError
 from ballscrew_thermal.core.params import (
     check_cell_size, load_conditions, load_machine, machine_to_mapping)
 from ballscrew_thermal.core.response import observations_from_dataset, Responses
+
+if TYPE_CHECKING:  # the fits and the loop are imported by the commands that run them
+    from ballscrew_thermal.core import calibration as cal
 
 LOG = logging.getLogger(__name__)
 MODEL_DX_M = 0.005
@@ -206,6 +208,7 @@ def run_plant(args: argparse.Namespace) -> int:
 
 def run_calibrate(args: argparse.Namespace) -> int:
     """RSM and direct calibration; writes calibration.json and calibrated.yaml."""
+    from ballscrew_thermal.core import calibration as cal
     machine = load_machine(args.machine)
     progress = StageBar(len(args.datasets) + 3, 'calibrate')
     resp = _responses(args.datasets, machine, progress=progress)
@@ -253,6 +256,7 @@ def _write_model(path: Path, machine: Any) -> None:
 
 def run_close_loop(args: argparse.Namespace) -> int:
     """Run the loop; write report.json, report.md and model.yaml (the final model)."""
+    from ballscrew_thermal.core import diagnosis
     machine = load_machine(args.machine)
     progress = StageBar(len(args.train) + len(args.test) + 2, 'close-loop')
     train = _responses(args.train, machine, args.deviation_sigma_um, progress)
@@ -332,6 +336,7 @@ def finding_text(f: dict[str, Any]) -> str:
 def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses],
                     base: cal.Fit, final: cal.Fit) -> None:
     """Report a person reads: findings, tables with uncertainties, residual plots."""
+    from ballscrew_thermal.core import calibration as cal
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -469,6 +474,7 @@ def write_report_md(out: Path, report: dict[str, Any], resp: Sequence[Responses]
 
 def _plot_source(path: Path, entry: dict[str, Any], machine: Any) -> None:
     """Plot the unexplained source as W/m along the screw, its interval and the sources."""
+    from ballscrew_thermal.core import diagnosis
     import matplotlib.pyplot as plt
     knots, q = source_knots(entry['params'])
     fig, ax = plt.subplots(figsize=(10, 3.5))
@@ -505,6 +511,7 @@ def loop_on_datas(machine: Any, datas: dict[str, dict[str, Any]], in_memory: boo
     Returns the report and the loop's wall-clock and CPU seconds (the CPU
     figure is the one a shared machine does not inflate).
     """
+    from ballscrew_thermal.core import diagnosis
     from ballscrew_thermal.io.dataset import dataset_in_memory, load_dataset, write_dataset
     with tempfile.TemporaryDirectory() as tmp:
         paths = {}

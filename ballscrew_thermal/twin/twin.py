@@ -119,6 +119,7 @@ class _StateView(NamedTuple):
     temperature_c: FloatArray       #: the state it belongs to (the model's own array)
     #: growth at the cell faces [m], as floats (an offset then costs no array calls)
     growth_faces_m: list[float]
+    growth_faces_array_m: FloatArray    #: the same, as the model's array (for the profiles)
     state_error: str                #: why the state is unfit to publish ('' = fit)
     #: the deviation the effects add: at x = 0 [m], per x [m/m], per x^2 [m/m^2]
     deviation_terms: tuple[float, float, float]
@@ -459,8 +460,9 @@ class Twin:
         temperature = self.model.temperature_c  # the model replaces it on every change
         view = self._view
         if view is None or view.temperature_c is not temperature:
+            faces = self.model.growth_faces_m()
             view = self._view = _StateView(
-                temperature, self.model.growth_faces_m().tolist(),
+                temperature, faces.tolist(), faces,
                 self.guards['offset'].state_error(temperature), self.effects.deviation_terms())
         return view
 
@@ -475,7 +477,8 @@ class Twin:
     def compensation(self) -> FloatArray:
         """Straight-line fit of the deviation over the travel: offset at ref, slope, ref."""
         ref = self.params.reference_position_m
-        dev = np.interp(self._target_s_m, self.model.faces_m, self.state_view().growth_faces_m
+        dev = np.interp(self._target_s_m, self.model.faces_m,
+                        self.state_view().growth_faces_array_m
                         ) + self.effects.deviation_extra_m(self._targets_m)
         # least squares in closed form (np.polyfit's result, a tenth of its cost): the
         # slope is dev's projection on the centred targets, which do not depend on ref
@@ -500,7 +503,7 @@ class Twin:
                 and cached[0][1:] == key):
             return cached[1]
         out = Outputs(self.model.time_s, x, self.model.temperature_c.copy(),
-                      growth_at_m(self.state_view().growth_faces_m, self.model.faces_m,
+                      growth_at_m(self.state_view().growth_faces_array_m, self.model.faces_m,
                                   self.model.s_m),
                       self.safe_offset(self.offset_m(x)) if guard_offset else None,
                       self.safe_compensation(self.compensation()),

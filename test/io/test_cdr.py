@@ -67,8 +67,10 @@ def test_diagnostic_array():
     statuses = [(level, f'replay: input {text}', text, tuple(
         (f'k{k}{text}', text * k) for k in range(level + 2))) for level, text in
         zip([0, 1, 2, 3, 0, 1, 2, 3], TEXTS)]
-    for hardware_id in ('ballscrew', 'hw'):
-        for sub in (statuses, statuses[:1], []):
+    bare = [(1, f'replay: {text}', text, ()) for text in TEXTS]  # statuses without values
+    for hardware_id in ('ballscrew', 'hw', '', 'abc'):
+        for sub in (statuses, statuses[:1], [], bare, bare[:3], statuses + bare[:1],
+                    bare[:2] + statuses[2:4], statuses[::-1]):
             want = serialized(messages.diagnostic_array(
                 KIT, 99.000000001, [DiagStatus(*s) for s in sub], hardware_id),
                 messages.DIAGNOSTIC_ARRAY)

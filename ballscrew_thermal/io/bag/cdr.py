@@ -47,7 +47,13 @@ _F64X2 = struct.Struct('<dd')
 _U32X2 = struct.Struct('<II')
 #: Encoded strings by value: names, keys and validity words repeat from message to message.
 _STRINGS: dict[str, bytes] = {}
+#: The same, padded to 4 bytes after them (the strings of a DiagnosticArray).
+_PADDED: dict[str, bytes] = {}
 _STRINGS_MAX = 4096
+#: A DiagnosticStatus's level (a byte) and the padding before its name, by the padding
+#: cut off the string before it (0: the level starts 4-aligned).
+_LEVEL = tuple(tuple(bytes((level,)) + bytes((cut or 4) - 1) for level in range(256))
+               for cut in range(4))
 
 
 def _string(text: str) -> bytes:
@@ -130,30 +136,42 @@ def float_array(values: Floats, label: str) -> bytes:
     return bytes(buf)
 
 
+def _padded(text: str) -> bytes:
+    """Return a CDR string with the padding to the next 4-byte boundary after it."""
+    enc = _PADDED.get(text)
+    if enc is None:
+        enc = _string(text)
+        enc += _PAD[-len(enc) & 3]
+        if len(_PADDED) < _STRINGS_MAX:
+            _PADDED[text] = enc
+    return enc
+
+
 def diagnostic_array(sec: int, nanosec: int,
                      statuses: Iterable[tuple[int, str, str, Sequence[tuple[str, str]]]],
                      hardware_id: str) -> bytes:
-    """``diagnostic_msgs/DiagnosticArray`` of ``(level, name, message, values)`` statuses."""
+    """
+    ``diagnostic_msgs/DiagnosticArray`` of ``(level, name, message, values)`` statuses.
+
+    The strings go in with the padding to the next 4-byte boundary, which the
+    field after them needs, but a status's level (a byte, not aligned) and the
+    end of the message need none: there the padding of the last string is cut.
+    """
     statuses = list(statuses)
-    buf = bytearray(HEADER)
-    _header(buf, sec, nanosec, '')
-    _align4(buf)
-    buf += _U32.pack(len(statuses))
-    hardware = _string(hardware_id)
-    pad, known = _PAD, _STRINGS
+    parts = [HEADER, _STAMP.pack(sec, nanosec), _padded(''), _U32.pack(len(statuses))]
+    hardware = _padded(hardware_id)
+    known, pack, length = _PADDED, _U32.pack, _U32.unpack_from
+    tail = 0                                # padding after the last part
     for level, name, message, values in statuses:
-        buf.append(level)                   # byte: no alignment
-        buf += pad[-len(buf) & 3]
-        buf += known.get(name) or _string(name)
-        buf += pad[-len(buf) & 3]
-        buf += known.get(message) or _string(message)
-        buf += pad[-len(buf) & 3]
-        buf += hardware
-        buf += pad[-len(buf) & 3]
-        buf += _U32.pack(len(values))
+        if tail:
+            parts[-1] = parts[-1][:-tail]
+        parts += (_LEVEL[tail][level], known.get(name) or _padded(name),
+                  known.get(message) or _padded(message), hardware, pack(len(values)))
+        tail = 0
         for key, value in values:
-            buf += pad[-len(buf) & 3]
-            buf += known.get(key) or _string(key)
-            buf += pad[-len(buf) & 3]
-            buf += known.get(value) or _string(value)
-    return bytes(buf)
+            parts += (known.get(key) or _padded(key), known.get(value) or _padded(value))
+        if values:
+            tail = len(parts[-1]) - 4 - length(parts[-1])[0]
+    if tail:
+        parts[-1] = parts[-1][:-tail]
+    return b''.join(parts)

@@ -12,15 +12,21 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The direct CDR encoders give the typestore's bytes; BagWriter.write_many as write."""
+"""
+The direct CDR encoders give the typestore's bytes; BagWriter.write_many as write.
+
+And the direct MCAP writing gives the file of rosbags' Writer.write.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
 
 from ballscrew_thermal.core.errors import BagError
 from ballscrew_thermal.io.bag import BagWriter, cdr, jazzy_typestore, read_bag
+from ballscrew_thermal.io.bag.writer import write_messages
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.twin.health import DiagStatus
 
@@ -94,3 +100,32 @@ def test_write_many_is_write_one_by_one(tmp_path):
     back = [(m.topic, m.stamp_ns, m.data.data) for m in read_bag(tmp_path / 'bag')]
     first = [(t, s, float(k)) for k, (t, s, _) in enumerate(items[:5])]
     assert back == [('/a', 10**18 - 1, -1.0)] + first + [('/b', 10**18 + 9, 9.0)]
+
+
+@pytest.mark.parametrize('plugin', [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
+def test_write_messages_is_writer_write(tmp_path, plugin):
+    rng = np.random.default_rng(3)
+    topics = ['/a', '/b', '/c']
+    # three chunks' worth of sizes 0..3000 bytes, stamps out of order
+    batch = [(topics[k % 3], int(10**18 + rng.integers(-10**9, 10**12)),
+              bytes(rng.integers(0, 256, int(rng.integers(0, 3000)), dtype=np.uint8)))
+             for k in range(2500)]
+    files = []
+    for how in ('write', 'write_messages'):
+        with Writer(tmp_path / how / 'bag', version=9, storage_plugin=plugin) as writer:
+            conns = {t: writer.add_connection(t, messages.FLOAT64, typestore=TS)
+                     for t in topics}
+            if how == 'write':
+                for topic, stamp_ns, data in batch:
+                    writer.write(conns[topic], stamp_ns, data)
+            else:  # in two calls, the second one into the chunk the first left open
+                write_messages(writer, conns, batch[:1200])
+                write_messages(writer, conns, batch[1200:])
+                write_messages(writer, conns, [])
+        files.append({p.name: p.read_bytes() for p in (tmp_path / how / 'bag').iterdir()})
+    if plugin == StoragePlugin.MCAP:
+        assert files[0] == files[1]
+    back = [[(m.topic, m.stamp_ns, bytes(m.data))
+             for m in read_bag(tmp_path / how / 'bag', raw=True)]
+            for how in ('write', 'write_messages')]
+    assert back[0] == back[1] and len(back[0]) == len(batch)

@@ -28,13 +28,16 @@ import dataclasses
 import os
 from pathlib import Path
 import shutil
+import struct
 import threading
 import time
 from typing import Any, TYPE_CHECKING
 
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.enums import CompressionMode
 from rosbags.rosbag2.metadata import dump_qos_v9
+from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import get_typestore, Stores
 import yaml
 
@@ -57,6 +60,10 @@ REQUALIFY_DIR = 'requalify'
 #: Directory inside a bag where recover_bag() moves what it cannot read.
 UNREADABLE_DIR = 'set_aside'
 _METADATA = 'metadata.yaml'
+#: An MCAP Message record up to its data: opcode, length, channel, sequence, log and
+#: publish time; and the chunk size at which rosbags' McapWriter closes a chunk.
+_MCAP_MESSAGE = struct.Struct('<BQHIQQ')
+_MCAP_CHUNK_BYTES = 2**20
 #: Queue depth of the recorder's subscriptions: what each holds while the
 #: recorder waits for a core (8 s of JointState at the 1200 Hz of a 120x bringup).
 RECORD_DEPTH = 10000
@@ -109,6 +116,51 @@ class _FileInfo:
     @property
     def message_count(self) -> int:
         return sum(self.counts.values())
+
+
+def write_messages(writer: Writer, conns: dict[str, Any],
+                   batch: Sequence[tuple[str, int, bytes]]) -> None:
+    """
+    Write ``(topic, stamp_ns, data)`` with ``conns[topic]``, as ``writer.write`` one by one.
+
+    Into an uncompressed MCAP file the records go straight into the open
+    chunk of rosbags' ``McapWriter``, with its indexes and counts (the same
+    file, checked by the tests): its checks and writes per message cost more
+    than an offline replay's other writing.
+    """
+    storage = writer.storage
+    if type(storage) is not McapWriter or writer.compression_mode != CompressionMode.NONE:
+        for topic, stamp_ns, data in batch:
+            writer.write(conns[topic], stamp_ns, data)
+        return
+    ids = {topic: conn.id for topic, conn in conns.items()}
+    counts = dict.fromkeys(ids.values(), 0)
+    pack = _MCAP_MESSAGE.pack
+    chunk = storage.chunk
+    start, end = chunk.message_start_time, chunk.message_end_time
+    for topic, stamp_ns, data in batch:
+        cid = ids[topic]
+        counts[cid] += 1
+        start, end = min(start, stamp_ns), max(end, stamp_ns)
+        bio = chunk.bio
+        chunk.msgs[cid].append((stamp_ns, bio.tell()))
+        bio.write(pack(5, 22 + len(data), cid, 0, stamp_ns, stamp_ns))
+        bio.write(data)
+        if bio.tell() > _MCAP_CHUNK_BYTES:
+            chunk.message_start_time, chunk.message_end_time = start, end
+            storage.close_chunk()
+            storage.message_start_time = min(storage.message_start_time, start)
+            storage.message_end_time = max(storage.message_end_time, end)
+            chunk = storage.chunk
+            start, end = chunk.message_start_time, chunk.message_end_time
+    chunk.message_start_time, chunk.message_end_time = start, end
+    storage.message_start_time = min(storage.message_start_time, start)
+    storage.message_end_time = max(storage.message_end_time, end)
+    writer.min_timestamp = min(writer.min_timestamp, storage.message_start_time)
+    writer.max_timestamp = max(writer.max_timestamp, storage.message_end_time)
+    for cid, n in counts.items():
+        writer.counts[cid] += n
+        storage.channel_stats[cid] += n
 
 
 def requalify_file(bag: Path, name: str, storage: str, topics: dict[str, _TopicMeta], *,
@@ -598,11 +650,11 @@ class BagWriter:
                          qos={t: m.qos for t, m in topics.items()})
         try:
             with self._storage_writer(tmpdir, topics) as (writer, conns):
-                for topic, stamp_ns, data in batch:
-                    writer.write(conns[topic], stamp_ns, data)
-                    info.counts[topic] = info.counts.get(topic, 0) + 1
-                    info.start_ns = min(info.start_ns, stamp_ns)
-                    info.end_ns = max(info.end_ns, stamp_ns)
+                write_messages(writer, conns, batch)
+            for topic, stamp_ns, _ in batch:
+                info.counts[topic] = info.counts.get(topic, 0) + 1
+                info.start_ns = min(info.start_ns, stamp_ns)
+                info.end_ns = max(info.end_ns, stamp_ns)
         except WriterError as err:
             msg = f'Cannot write bag split {tmpdir}: {err}'
             raise BagError(msg) from None

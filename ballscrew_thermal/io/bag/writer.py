@@ -23,8 +23,10 @@ Why it is done this way: ``docs/bags.md``.
 
 from __future__ import annotations
 
+from collections import Counter
 import contextlib
 import dataclasses
+from operator import itemgetter
 import os
 from pathlib import Path
 import shutil
@@ -370,7 +372,7 @@ class BagWriter:
         self._files: list[_FileInfo] = []
         self._index = 0
         self._pending: list[tuple[str, int, bytes]] = []
-        self._written: dict[str, int] = {}
+        self._written: Counter[str] = Counter()
         self._deadline = 0.0
         self._cond = threading.Condition()
         self._thread: threading.Thread | None = None
@@ -592,8 +594,7 @@ class BagWriter:
                 self._deadline = time.monotonic() + 0.9 * self.split_s
                 self._cond.notify_all()
             self._pending += batch
-            for topic, _, _ in batch:
-                self._written[topic] = self._written.get(topic, 0) + 1
+            self._written.update(Counter(map(itemgetter(0), batch)))
 
     def counts(self) -> dict[str, int]:
         """Return the messages written so far per topic."""
@@ -651,10 +652,10 @@ class BagWriter:
         try:
             with self._storage_writer(tmpdir, topics) as (writer, conns):
                 write_messages(writer, conns, batch)
-            for topic, stamp_ns, _ in batch:
-                info.counts[topic] = info.counts.get(topic, 0) + 1
-                info.start_ns = min(info.start_ns, stamp_ns)
-                info.end_ns = max(info.end_ns, stamp_ns)
+            info.counts = dict(Counter(map(itemgetter(0), batch)))
+            if batch:  # an empty bag's one file keeps the empty span
+                stamps = list(map(itemgetter(1), batch))
+                info.start_ns, info.end_ns = min(stamps), max(stamps)
         except WriterError as err:
             msg = f'Cannot write bag split {tmpdir}: {err}'
             raise BagError(msg) from None

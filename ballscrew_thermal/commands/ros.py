@@ -624,7 +624,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     params = TwinParams.from_values(values, where)
     if Path(args.out).exists():
         raise BagError(f'{args.out} exists already; a bag is never overwritten.')
-    dataset = load_dataset(args.dataset, joint=params.joint_name)
+    dataset = load_dataset(args.dataset, joint=params.joint_name, keep_messages=True)
     machine = None
     if not params.machine_file and dataset.machine_file:
         # beside the data set, else a shipped config file by its name

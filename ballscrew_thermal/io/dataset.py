@@ -135,6 +135,10 @@ class Dataset:
     notes: tuple[str, ...] = ()
     #: False when the data set has no deviation.csv (temperatures only)
     deviation_measured: bool = True
+    #: with ``keep_messages``: every message of the bag as ``(topic, stamp_ns, cdr)``, in
+    #: the order the bag reader gives them (what a replay copies); else None
+    messages: tuple[tuple[str, int, bytes], ...] | None = dataclasses.field(
+        default=None, repr=False, compare=False)
 
     @property
     def sensors(self) -> tuple[str, ...]:
@@ -326,13 +330,15 @@ class _Loader:
         self.out_of_order: dict[str, int] = {}
         self.sweep_lines: list[int] = []  # first line of each sweep in deviation.csv
         self.reader: BagReader | None = None
+        self.messages: tuple[tuple[str, int, bytes], ...] | None = None
 
     def note_drop(self, where: str, count: int, what: str) -> None:
         if count:
             self.dropped[where] = self.dropped.get(where, 0) + count
             self.notes.append(f'{where}: dropped {count} {what}')
 
-    def read_bag(self) -> tuple[dict[str, Any], dict[str, TemperatureSeries], list[str]]:
+    def read_bag(self, keep: bool = False
+                 ) -> tuple[dict[str, Any], dict[str, TemperatureSeries], list[str]]:
         reader = self.reader = BagReader(self.bag)
         topics = reader.topics
         if JOINT_TOPIC not in topics:
@@ -360,7 +366,12 @@ class _Loader:
         temps: dict[str, list[tuple[int, int, float, float]]] = {}
         fast_js, fast_t = decode_joint_state, decode_temperature
         joint = self.joint
-        for topic, _, _, data in reader.messages(wanted, raw=True):
+        kept: list[tuple[str, int, bytes]] = []
+        for topic, _, stamp_ns, data in reader.messages(None if keep else wanted, raw=True):
+            if keep:
+                kept.append((topic, stamp_ns, data))
+                if topic not in wanted:
+                    continue
             if topic == JOINT_TOPIC:
                 try:
                     row = fast_js(data, joint)
@@ -384,6 +395,8 @@ class _Loader:
                 raise DatasetError(msg)
             temps.setdefault(sensor, []).append((sec, nanosec, value, variance))
 
+        if keep:
+            self.messages = tuple(kept)
         if not joint_rows:
             if missing_joint:
                 msg = (f'{self.bag}: topic {JOINT_TOPIC}: no message has a joint named '
@@ -575,7 +588,8 @@ class _Loader:
             self.notes.append(f'{where}: the axis is taken at rest there')
 
 
-def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x') -> Dataset:
+def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x',
+                 keep_messages: bool = False) -> Dataset:
     """
     Load a measured data set and check it against the data contract.
 
@@ -585,6 +599,9 @@ def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x') -> Dataset:
         The data-set directory (``bag/``, ``deviation.csv``, ``dataset.yaml``).
     joint
         Name of the axis joint in ``/axis/joint_states``.
+    keep_messages
+        Also keep every message of the bag, of all topics, as CDR bytes
+        (:attr:`Dataset.messages`): the bag is then read once for both.
 
     Returns
     -------
@@ -610,7 +627,7 @@ def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x') -> Dataset:
         raise DatasetError(msg)
     description, machine_file = loader.read_description()
     sweeps = loader.read_deviation()
-    joint_data, temperatures, skipped = loader.read_bag()
+    joint_data, temperatures, skipped = loader.read_bag(keep_messages)
     loader.check_sweeps(sweeps, [joint_data['joint_stamp_s']]
                         + [s.stamp_s for s in temperatures.values()])
     return Dataset(
@@ -624,6 +641,7 @@ def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x') -> Dataset:
         out_of_order=loader.out_of_order,
         notes=tuple(loader.notes),
         deviation_measured=(root / 'deviation.csv').is_file(),
+        messages=loader.messages,
         **joint_data,
     )
 

@@ -62,7 +62,9 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
     Parameters
     ----------
     dataset
-        A loaded data set.
+        A loaded data set; its input messages are copied from
+        :attr:`~ballscrew_thermal.io.dataset.Dataset.messages` when it kept
+        them, else read from its bag again.
     params
         Twin parameters (checkpoints are not used offline).
     out
@@ -97,8 +99,8 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
         source = BagReader(dataset.path / 'bag')
         for topic, msgtype in source.topics.items():
             writer.add_topic(topic, msgtype)
-        writer.write_many((msg.topic, msg.stamp_ns, msg.data)
-                          for msg in source.messages(raw=True))
+        writer.write_many(dataset.messages if dataset.messages is not None else (
+            (msg.topic, msg.stamp_ns, msg.data) for msg in source.messages(raw=True)))
         for topic, msgtype in messages.output_topics(params, predicted_sensors()).items():
             writer.add_topic(topic, msgtype)
         writer.add_topic('/diagnostics', messages.DIAGNOSTIC_ARRAY)

@@ -86,6 +86,22 @@ def test_a_bundled_data_set_replays_with_the_machine_file_it_names(tmp_path, cap
     assert 'wrote' in capsys.readouterr().out
 
 
+def test_the_kept_messages_are_the_bag_s_and_replay_the_same(tmp_path):
+    """load_dataset(keep_messages=True): the bag's raw messages; the replay copies them."""
+    from ballscrew_thermal.io.bag import BagReader
+    path = _write(tmp_path / 'ds')
+    kept = load_dataset(path, keep_messages=True)
+    assert load_dataset(path).messages is None
+    assert kept.messages == tuple((m.topic, m.stamp_ns, bytes(m.data))
+                                  for m in BagReader(path / 'bag').messages(raw=True))
+    counts = [replay_dataset(ds, TwinParams(), tmp_path / name)
+              for ds, name in ((kept, 'kept'), (load_dataset(path), 'read'))]
+    assert counts[0] == counts[1]
+    bags = [[(m.topic, m.stamp_ns, bytes(m.data)) for m in read_bag(tmp_path / name, raw=True)]
+            for name in ('kept', 'read')]
+    assert bags[0] == bags[1]
+
+
 def _profile_stamps(out):  # noqa: ANN001, ANN202
     stamps = {}
     for msg in read_bag(out, raw=True, topics=[

@@ -58,7 +58,7 @@ import os
 from pathlib import Path
 import struct
 import time
-from typing import Any, Callable, NamedTuple, TYPE_CHECKING
+from typing import Any, Callable, TYPE_CHECKING
 
 import numpy as np
 
@@ -113,16 +113,36 @@ class Outputs:
     predicted_c: Mapping[str, float]  #: model temperature of each modelled sensor [degC]
 
 
-class _StateView(NamedTuple):
+class _StateView:
     """Per model state: what every offset of it needs."""
 
-    temperature_c: FloatArray       #: the state it belongs to (the model's own array)
-    #: growth at the cell faces [m], as floats (an offset then costs no array calls)
-    growth_faces_m: list[float]
-    growth_faces_array_m: FloatArray    #: the same, as the model's array (for the profiles)
-    state_error: str                #: why the state is unfit to publish ('' = fit)
-    #: the deviation the effects add: at x = 0 [m], per x [m/m], per x^2 [m/m^2]
-    deviation_terms: tuple[float, float, float]
+    __slots__ = ('temperature_c', 'growth_faces_array_m', 'state_error', 'deviation_terms',
+                 '_growth_faces_m', '_offsets')
+
+    def __init__(self, temperature_c: FloatArray, growth_faces_m: FloatArray,
+                 state_error: str, deviation_terms: tuple[float, float, float]) -> None:
+        self.temperature_c = temperature_c  #: the state it belongs to (the model's own array)
+        self.growth_faces_array_m = growth_faces_m  #: growth at the cell faces [m]
+        self.state_error = state_error      #: why the state is unfit to publish ('' = fit)
+        #: the deviation the effects add: at x = 0 [m], per x [m/m], per x^2 [m/m^2]
+        self.deviation_terms = deviation_terms
+        self._growth_faces_m: list[float] | None = None
+        self._offsets = 0
+
+    def growth_faces_m(self) -> list[float] | FloatArray:
+        """
+        Return the growth at the faces for an offset [m].
+
+        The state's first offset reads the array; from the second on, the
+        floats of a list made once (an offset then costs no array calls). Where
+        a state has one offset (an offline replay), no list is made.
+        """
+        self._offsets += 1
+        if self._offsets == 1:
+            return self.growth_faces_array_m
+        if self._growth_faces_m is None:
+            self._growth_faces_m = self.growth_faces_array_m.tolist()
+        return self._growth_faces_m
 
 
 class Twin:
@@ -462,7 +482,7 @@ class Twin:
         if view is None or view.temperature_c is not temperature:
             faces = self.model.growth_faces_m()
             view = self._view = _StateView(
-                temperature, faces.tolist(), faces,
+                temperature, faces,
                 self.guards['offset'].state_error(temperature), self.effects.deviation_terms())
         return view
 
@@ -471,7 +491,7 @@ class Twin:
         x = self.x_m if x_m is None else x_m
         view = self.state_view()
         lever, slope, bend = view.deviation_terms
-        return float(interp(self._s_at_x0 + x, self._faces, view.growth_faces_m)
+        return float(interp(self._s_at_x0 + x, self._faces, view.growth_faces_m())
                      + lever + (slope + bend * x) * x)
 
     def compensation(self) -> FloatArray:
@@ -702,25 +722,27 @@ class Twin:
         return ckpt
 
 
-def interp(x: float, xp: list[float], fp: list[float]) -> float:
+def interp(x: float, xp: list[float], fp: list[float] | FloatArray) -> float:
     """
     ``np.interp`` of one value, with its arithmetic, on lists (no array overhead).
 
-    ``xp`` increasing; below and above it the end values of ``fp``.
+    ``xp`` increasing; below and above it the end values of ``fp``, which may
+    also be an array (the two values used are taken as floats).
     """
     if x != x:  # NaN
         return x
     j = bisect_right(xp, x) - 1
     if j < 0:
-        return fp[0]
+        return float(fp[0])
     if j == len(xp) - 1 or xp[j] == x:  # at or above the last point, or on a point
-        return fp[j]
-    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
-    y = slope * (x - xp[j]) + fp[j]
+        return float(fp[j])
+    f0, f1 = float(fp[j]), float(fp[j + 1])
+    slope = (f1 - f0) / (xp[j + 1] - xp[j])
+    y = slope * (x - xp[j]) + f0
     if y != y:  # as numpy: try from the other end, then the flat value
-        y = slope * (x - xp[j + 1]) + fp[j + 1]
-        if y != y and fp[j] == fp[j + 1]:
-            y = fp[j]
+        y = slope * (x - xp[j + 1]) + f1
+        if y != y and f0 == f1:
+            y = f0
     return y
 
 

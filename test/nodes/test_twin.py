@@ -469,9 +469,24 @@ def test_interp_of_one_value_is_numpys():
     fp = rng.normal(0.0, 1e-5, xp.size)
     xs = [*rng.uniform(-0.1, 1.3, 5000).tolist(), *xp.tolist(), -1e-12, 1.2 + 1e-12]
     for values in (fp, np.where(np.arange(xp.size) % 97 == 5, np.inf, fp)):
-        got = np.array([interp(x, xp.tolist(), values.tolist()) for x in xs])
-        np.testing.assert_array_equal(got, np.interp(xs, xp, values))
+        for fps in (values.tolist(), values):  # the floats, or the array (a state's first)
+            got = np.array([interp(x, xp.tolist(), fps) for x in xs])
+            np.testing.assert_array_equal(got, np.interp(xs, xp, values))
     assert np.isnan(interp(float('nan'), xp.tolist(), fp.tolist()))
+
+
+def test_a_state_s_first_offset_is_its_later_ones():
+    """The first offset of a state reads the growth array, the later ones its floats."""
+    twin, _ = make_twin(dx_m=0.004)
+    for t in np.arange(T0, T0 + 60.0, 0.1):
+        twin.on_joint_sample(float(t), 0.4 + 0.3 * np.sin(float(t - T0) / 5.0), float(t))
+    twin.update()
+    xs = [-0.05, 0.0, 0.123, 0.4, 0.8, 0.85, *np.linspace(0.0, 0.8, 101).tolist()]
+    for x in xs:
+        twin._view = None  # a new view: the state's first offset again
+        first = twin.offset_m(x)
+        assert [twin.offset_m(x) for _ in range(2)] == [first, first]
+        assert type(first) is float
 
 
 def test_machine_file_is_a_path_or_a_shipped_name(tmp_path, monkeypatch):

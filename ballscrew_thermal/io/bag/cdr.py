@@ -50,6 +50,8 @@ _STRINGS: dict[str, bytes] = {}
 #: The same, padded to 4 bytes after them (the strings of a DiagnosticArray).
 _PADDED: dict[str, bytes] = {}
 _STRINGS_MAX = 4096
+#: A string's NUL and the padding after it, by the padding.
+_NUL_PAD = tuple(b'\0' * (1 + n) for n in range(4))
 #: A DiagnosticStatus's level (a byte) and the padding before its name, by the padding
 #: cut off the string before it (0: the level starts 4-aligned).
 _LEVEL = tuple(tuple(bytes((level,)) + bytes((cut or 4) - 1) for level in range(256))
@@ -140,8 +142,9 @@ def _padded(text: str) -> bytes:
     """Return a CDR string with the padding to the next 4-byte boundary after it."""
     enc = _PADDED.get(text)
     if enc is None:
-        enc = _string(text)
-        enc += _PAD[-len(enc) & 3]
+        raw = text.encode()
+        size = len(raw) + 1
+        enc = _U32.pack(size) + raw + _NUL_PAD[-size & 3]
         if len(_PADDED) < _STRINGS_MAX:
             _PADDED[text] = enc
     return enc

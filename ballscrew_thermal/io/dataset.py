@@ -73,10 +73,15 @@ if TYPE_CHECKING:
 SWEEP_OUTSIDE_MAX_S = 3600.0
 
 _HEAD = struct.Struct('<iII')  # stamp.sec, stamp.nanosec, len(frame_id)
+_STAMP = struct.Struct('<iI')
 _U32 = struct.Struct('<I')
 _F64X2 = struct.Struct('<dd')
 _F64 = struct.Struct('<d')
 _CDR_LE = (b'\x00\x01', b'\x00\x03')  # CDR_LE, PL_CDR_LE
+#: Per joint name, the layout of the last JointState decoded for it (a publisher's
+#: messages share theirs): its bytes from the frame_id's length to the position count,
+#: where they end, and the offsets of the position, the velocity count and the velocity.
+_LAYOUTS: dict[str, tuple[bytes, int, int, int, bytes, int]] = {}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,6 +197,10 @@ def decode_joint_state(
     """
     Decode the stamp, position and velocity of one joint from JointState CDR.
 
+    A message with the bytes of the last one decoded for ``joint`` from its
+    frame_id to its position count (and the same velocity count) has its
+    values where that one had them: they are read there directly.
+
     Parameters
     ----------
     data
@@ -214,6 +223,16 @@ def decode_joint_state(
         The buffer is too short.
 
     """
+    layout = _LAYOUTS.get(joint)
+    if layout is not None:  # the same bytes before the values: the same offsets
+        prefix, end, at_position, at_count, count_bytes, at_velocity = layout
+        if data[12:end] == prefix and data[at_count:at_count + 4] == count_bytes \
+                and data[0:2] in _CDR_LE:
+            sec, nanosec = _STAMP.unpack_from(data, 4)
+            (position,) = _F64.unpack_from(data, at_position)
+            if at_velocity < 0:
+                return sec, nanosec, position, math.nan
+            return sec, nanosec, position, _F64.unpack_from(data, at_velocity)[0]
     buf = memoryview(data)
     sec, nanosec, flen = _cdr_header(buf)
     pos = _align(16 + flen, 4)
@@ -235,16 +254,20 @@ def decode_joint_state(
     if index >= npos:
         msg = f'joint {joint!r} has no position ({npos} positions for {count} names)'
         raise ValueError(msg)
-    pos = _align(pos, 8)
-    (position,) = _F64.unpack_from(buf, pos + 8 * index)
-    pos = _align(pos + 8 * npos, 4)
+    end = pos
+    at_position = _align(pos, 8) + 8 * index
+    (position,) = _F64.unpack_from(buf, at_position)
+    pos = _align(_align(pos, 8) + 8 * npos, 4)
     (nvel,) = _U32.unpack_from(buf, pos)
-    velocity = math.nan
+    velocity, at_velocity = math.nan, -1
     if index < nvel:
-        (velocity,) = _F64.unpack_from(buf, _align(pos + 4, 8) + 8 * index)
+        at_velocity = _align(pos + 4, 8) + 8 * index
+        (velocity,) = _F64.unpack_from(buf, at_velocity)
     elif nvel:
         msg = f'joint {joint!r} has no velocity ({nvel} velocities for {count} names)'
         raise ValueError(msg)
+    _LAYOUTS[joint] = (bytes(buf[12:end]), end, at_position, pos, bytes(buf[pos:pos + 4]),
+                       at_velocity)
     return sec, nanosec, position, velocity
 
 

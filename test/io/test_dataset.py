@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 
 from ballscrew_thermal.core.errors import BagError, DatasetError
+from ballscrew_thermal.io import dataset
 from ballscrew_thermal.io.bag import BagWriter, jazzy_typestore, recover_bag
 from ballscrew_thermal.io.dataset import (
     _slow_joint_state, _slow_temperature, decode_joint_state, decode_temperature,
@@ -375,12 +376,40 @@ def test_fast_decoders_match_rosbags(names, frame, pick, data) -> None:
     msg = joint_state(T0, names, position, velocity)
     msg.header.frame_id = frame
     raw = bytes(TS.serialize_cdr(msg, JS))
+    # the same layout with other values (read where the last one had them), and a truncation
+    other = joint_state(T0 + 1.5, names, [v + 1.0 for v in position], velocity[::-1])
+    other.header.frame_id = frame
+    for again in (raw, raw, bytes(TS.serialize_cdr(other, JS)), raw, memoryview(raw)):
+        _decoders_agree(again, pick)
+    for cut in (1, 4, 8, 12):  # truncated: the same outcome with and without the layout
+        outcomes = []
+        for known in (False, True):
+            dataset._LAYOUTS.clear()
+            if known:
+                _outcome(raw, pick)
+            outcomes.append(_outcome(raw[:-cut], pick))
+        assert outcomes[0] == outcomes[1]
+    value = data.draw(floats)
+    raw_t = bytes(TS.serialize_cdr(temperature(T0, frame, value, 0.5), TEMP))
+    fast_t, slow_t = decode_temperature(raw_t), _slow_temperature(raw_t)
+    assert fast_t[:3] == slow_t[:3]
+    assert np.array_equal(fast_t[3:], slow_t[3:], equal_nan=True)
+
+
+def _outcome(raw, pick):  # noqa: ANN001, ANN202
+    try:
+        return repr(decode_joint_state(raw, pick))
+    except Exception as err:  # noqa: B902
+        return type(err).__name__
+
+
+def _decoders_agree(raw, pick):  # noqa: ANN001, ANN202
     try:
         fast = decode_joint_state(raw, pick)
     except ValueError as err:
         fast = ('error', str(err))
     try:
-        slow = _slow_joint_state(raw, pick)
+        slow = _slow_joint_state(bytes(raw), pick)
     except ValueError as err:
         slow = ('error', str(err))
     if fast and fast[0] == 'error' or slow and slow[0] == 'error':
@@ -388,11 +417,6 @@ def test_fast_decoders_match_rosbags(names, frame, pick, data) -> None:
     else:
         assert np.array_equal(np.array(fast, dtype=float), np.array(slow, dtype=float),
                               equal_nan=True)
-    value = data.draw(floats)
-    raw_t = bytes(TS.serialize_cdr(temperature(T0, frame, value, 0.5), TEMP))
-    fast_t, slow_t = decode_temperature(raw_t), _slow_temperature(raw_t)
-    assert fast_t[:3] == slow_t[:3]
-    assert np.array_equal(fast_t[3:], slow_t[3:], equal_nan=True)
 
 
 def test_speed_of_a_35_hour_data_set(tmp_path: Path) -> None:

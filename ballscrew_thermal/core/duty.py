@@ -250,7 +250,9 @@ def overlap_m(u_m: npt.ArrayLike, nut_length_m: float, a_m: FloatArray,
               b_m: FloatArray) -> FloatArray:
     """Overlap length of the nut [u, u + L_n] with cells [a, b] (broadcasts)."""
     u = np.asarray(u_m, dtype=float)[..., None]
-    return np.clip(u + nut_length_m, a_m, b_m) - np.clip(u, a_m, b_m)
+    # clip(z, a, b), without np.clip's checks (a third of the cost for a few cells)
+    return (np.minimum(np.maximum(u + nut_length_m, a_m), b_m)
+            - np.minimum(np.maximum(u, a_m), b_m))
 
 
 def _ramp2(z: FloatArray) -> FloatArray:

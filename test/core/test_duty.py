@@ -92,6 +92,19 @@ def test_recorded_samples_are_cleaned():
         Trajectory(np.array([0.0, 0.0]), np.array([0.0, 1.0]))
 
 
+def test_overlap_is_the_clipped_nut():
+    """overlap_m is clip(u + L, a, b) - clip(u, a, b), bit for bit, as it broadcasts."""
+    rng = np.random.default_rng(5)
+    faces = np.linspace(0.0, 1.2, 301)
+    a, b = faces[:-1], faces[1:]
+    for u in (0.3, -0.5, 2.0, 0.0, 1.2 - 0.12, rng.uniform(-0.2, 1.4, 40),
+              rng.uniform(-0.2, 1.4, (3, 7))):
+        for lo, hi in ((0, 300), (70, 110), (299, 300)):
+            want = np.clip(np.asarray(u)[..., None] + 0.12, a[lo:hi], b[lo:hi]) - np.clip(
+                np.asarray(u)[..., None], a[lo:hi], b[lo:hi])
+            np.testing.assert_array_equal(overlap_m(u, 0.12, a[lo:hi], b[lo:hi]), want)
+
+
 def test_swept_overlap_against_quadrature():
     faces = np.linspace(0.0, 1.8, 1801)
     a, b = faces[:-1], faces[1:]

@@ -80,9 +80,9 @@ class OffsetGuard:
         """Return why a model state (screw temperatures [degC]) is unfit to publish; '' if fit."""
         lim = self.limits
         temp = np.asarray(temperature_c, dtype=float)
-        if not np.all(np.isfinite(temp)):
-            return 'model state is not finite: no offset'
         lo, hi = float(temp.min()), float(temp.max())
+        if not (math.isfinite(lo) and math.isfinite(hi)):  # a NaN or an inf anywhere
+            return 'model state is not finite: no offset'
         if lo < lim.min_temperature_c or hi > lim.max_temperature_c:
             return (f'model state implausible ({lo:.1f}..{hi:.1f} degC outside '
                     f'{lim.min_temperature_c:g}..{lim.max_temperature_c:g}): no offset')

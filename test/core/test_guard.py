@@ -73,6 +73,23 @@ def test_a_state_checked_once_gives_the_same_verdicts():
         assert a == b
 
 
+def test_state_error_is_the_check_of_every_cell():
+    """The min and max stand for np.isfinite over all cells: a NaN or an inf anywhere."""
+    guard, nan, inf = OffsetGuard(), math.nan, math.inf
+    lim = guard.limits
+    for temps in ([20.0, 21.0], [20.0, nan], [nan, 20.0], [inf, 20.0], [20.0, -inf],
+                  [-60.0, nan], [inf, -60.0], [nan, inf], [-60.0], [300.0], [20.0] * 5):
+        temp = np.array(temps)
+        if not np.all(np.isfinite(temp)):  # the check as it was: every cell, then the range
+            want = 'model state is not finite: no offset'
+        elif temp.min() < lim.min_temperature_c or temp.max() > lim.max_temperature_c:
+            want = (f'model state implausible ({temp.min():.1f}..{temp.max():.1f} degC outside '
+                    f'{lim.min_temperature_c:g}..{lim.max_temperature_c:g}): no offset')
+        else:
+            want = ''
+        assert guard.state_error(temp) == want, temps
+
+
 def test_bad_limits_are_refused():
     with pytest.raises(ParameterError, match='max_rate_m_per_s'):
         GuardLimits(max_rate_m_per_s=0.0)

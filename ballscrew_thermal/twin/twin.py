@@ -595,9 +595,10 @@ class Twin:
     def diagnostics(self, now_s: float, prefix: str = 'thermal_model') -> list[DiagStatus]:
         """Per-input health and model state at node time ``now_s`` [s]."""
         out = []
+        joint_limit = self.params.joint_stale_s
+        temperature_limit = self.params.temperature_stale_s
         for health in self.inputs.values():
-            limit = (self.params.joint_stale_s if health.name == JOINT_INPUT
-                     else self.params.temperature_stale_s)
+            limit = joint_limit if health.name == JOINT_INPUT else temperature_limit
             age = None if health.last_receive_s is None else now_s - health.last_receive_s
             if age is not None and age < 0.0:  # the node clock jumped back (bag loop)
                 health.last_receive_s, age = now_s, 0.0
@@ -624,14 +625,15 @@ class Twin:
                 level, message = WARN, f'{new_lost} messages lost (sequence gaps)'
             else:
                 level, message = OK, 'ok'
-            values = [('accepted', str(health.accepted)),
-                      ('lost', str(health.lost)),
-                      ('rejected', str(rejected)),
-                      *((f'rejected_{k}', str(v)) for k, v in sorted(health.rejected.items())),
-                      ('last_value', f'{health.last_value:.6g}'),
-                      ('age_s', 'never' if age is None else f'{age:.3f}')]
-            out.append(DiagStatus(level, f'{prefix}: input {health.name}', message,
-                                  tuple(values)))
+            values: tuple[tuple[str, str], ...] = (
+                ('accepted', str(health.accepted)), ('lost', str(health.lost)),
+                ('rejected', str(rejected)))
+            if health.rejected:
+                values += tuple((f'rejected_{k}', str(v))
+                                for k, v in sorted(health.rejected.items()))
+            values += (('last_value', f'{health.last_value:.6g}'),
+                       ('age_s', 'never' if age is None else f'{age:.3f}'))
+            out.append(DiagStatus(level, f'{prefix}: input {health.name}', message, values))
         out.extend(self._output_statuses(now_s, prefix))
         model = self.model
         level = OK if self.started else STALE

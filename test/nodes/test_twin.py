@@ -87,6 +87,10 @@ def test_joint_state_bad_inputs_are_rejected_and_counted():
     status = twin.diagnostics(T0 + 0.1)[0]
     assert status.level == WARN and 'rejected' in status.message
     assert ('rejected_no_joint', '1') in status.values
+    assert [k for k, _ in status.values] == ['accepted', 'lost', 'rejected', *(
+        f'rejected_{k}' for k in sorted(health.rejected)), 'last_value', 'age_s']
+    assert [k for k, _ in twin.diagnostics(T0 + 0.1)[1].values] == [  # none rejected
+        'accepted', 'lost', 'rejected', 'last_value', 'age_s']
 
 
 def test_temperature_bad_inputs_are_rejected_and_counted():

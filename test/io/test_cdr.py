@@ -58,6 +58,13 @@ def test_joint_state(frame_id):
                           velocity=KIT.floats([]), effort=KIT.floats([0.5]))
             got = cdr.joint_state(12, 500_000_000, frame_id, names, position, [], [0.5])
             assert got == serialized(msg, messages.JOINT_STATE), (names, position)
+            # again, with other values and stamp: from the layout of the first call
+            other = [2.0 * float(v) - 1.0 for v in position]
+            msg = KIT.new(messages.JOINT_STATE, header=messages.header(KIT, 7.25, frame_id),
+                          name=list(names), position=KIT.floats(other),
+                          velocity=KIT.floats(other[:1]), effort=KIT.floats([]))
+            got = cdr.joint_state(7, 250_000_000, frame_id, names, np.array(other), other[:1])
+            assert got == serialized(msg, messages.JOINT_STATE), (names, other)
 
 
 @pytest.mark.parametrize('label', TEXTS)

@@ -50,6 +50,8 @@ _STRINGS: dict[str, bytes] = {}
 #: The same, padded to 4 bytes after them (the strings of a DiagnosticArray).
 _PADDED: dict[str, bytes] = {}
 _STRINGS_MAX = 4096
+#: JointState bytes around the values, by (frame_id, names, lengths of the arrays).
+_JOINT_STATE_LAYOUTS: dict[tuple[str, tuple[str, ...], int, int, int], tuple[bytes, ...]] = {}
 #: A string's NUL and the padding after it, by the padding.
 _NUL_PAD = tuple(b'\0' * (1 + n) for n in range(4))
 #: A DiagnosticStatus's level (a byte) and the padding before its name, by the padding
@@ -82,12 +84,16 @@ def _header(buf: bytearray, sec: int, nanosec: int, frame_id: str) -> None:
     buf += _string(frame_id)
 
 
-def _f64_seq(buf: bytearray, values: Floats) -> None:
+def _f64_bytes(values: Floats) -> bytes:
+    """Little-endian float64 bytes of an array or a short sequence of numbers."""
     if isinstance(values, np.ndarray):
-        raw = np.ascontiguousarray(values, dtype='<f8').reshape(-1).tobytes()
-    else:  # a short list: struct is faster than an array
-        seq = [float(v) for v in values]
-        raw = struct.pack(f'<{len(seq)}d', *seq)
+        return np.ascontiguousarray(values, dtype='<f8').reshape(-1).tobytes()
+    seq = [float(v) for v in values]  # a short list: struct is faster than an array
+    return struct.pack(f'<{len(seq)}d', *seq)
+
+
+def _f64_seq(buf: bytearray, values: Floats) -> None:
+    raw = _f64_bytes(values)
     buf += _PAD[-len(buf) & 3]
     buf += _U32.pack(len(raw) // 8)
     if raw:
@@ -110,19 +116,50 @@ def temperature(sec: int, nanosec: int, frame_id: str, value_c: float,
     return bytes(buf)
 
 
-def joint_state(sec: int, nanosec: int, frame_id: str, names: Sequence[str],
-                position: Floats, velocity: Floats = (), effort: Floats = ()) -> bytes:
-    """``sensor_msgs/JointState``."""
+def _joint_state_layout(frame_id: str, names: Sequence[str], sizes: Sequence[int]
+                        ) -> tuple[bytes, ...]:
+    """Return the bytes of a JointState after its stamp, cut out around the values."""
     buf = bytearray(HEADER)
-    _header(buf, sec, nanosec, frame_id)
+    _header(buf, 0, 0, frame_id)
     _align4(buf)
     buf += _U32.pack(len(names))
     for name in names:
         _align4(buf)
         buf += _string(name)
+    pieces, start = [], len(HEADER) + _STAMP.size
+    for size in sizes:
+        _align4(buf)
+        buf += _U32.pack(size)
+        if size:
+            _align8(buf)
+            pieces.append(bytes(buf[start:]))
+            start = len(buf) + 8 * size
+            buf += bytes(8 * size)
+    pieces.append(bytes(buf[start:]))
+    return tuple(pieces)
+
+
+def joint_state(sec: int, nanosec: int, frame_id: str, names: Sequence[str],
+                position: Floats, velocity: Floats = (), effort: Floats = ()) -> bytes:
+    """
+    ``sensor_msgs/JointState``.
+
+    The bytes around the values depend only on the frame_id, the names and
+    the lengths: they are made once per such layout.
+    """
+    key = (frame_id, tuple(names), len(position), len(velocity), len(effort))
+    pieces = _JOINT_STATE_LAYOUTS.get(key)
+    if pieces is None:
+        pieces = _joint_state_layout(frame_id, names, key[2:])
+        if len(_JOINT_STATE_LAYOUTS) < _STRINGS_MAX:
+            _JOINT_STATE_LAYOUTS[key] = pieces
+    parts = [HEADER, _STAMP.pack(sec, nanosec), pieces[0]]
+    k = 1
     for values in (position, velocity, effort):
-        _f64_seq(buf, values)
-    return bytes(buf)
+        if len(values):
+            parts += (_f64_bytes(values), pieces[k])
+            k += 1
+    return b''.join(parts)
 
 
 def float_array(values: Floats, label: str) -> bytes:

@@ -47,6 +47,8 @@ def test_float64_and_temperature():
         want = serialized(messages.temperature(KIT, 1.7e9 + 0.25, text, 21.5, 0.25),
                           messages.TEMPERATURE)
         assert cdr.temperature(1_700_000_000, 250_000_000, text, 21.5, 0.25) == want
+        want = serialized(messages.temperature(KIT, 3.5, text, -4.0), messages.TEMPERATURE)
+        assert cdr.temperature(3, 500_000_000, text, -4.0) == want  # the frame_id known
 
 
 @pytest.mark.parametrize('frame_id', TEXTS)

@@ -50,6 +50,8 @@ _STRINGS: dict[str, bytes] = {}
 #: The same, padded to 4 bytes after them (the strings of a DiagnosticArray).
 _PADDED: dict[str, bytes] = {}
 _STRINGS_MAX = 4096
+#: Temperature bytes between the stamp and the values, by frame_id.
+_TEMPERATURE_FRAMES: dict[str, bytes] = {}
 #: JointState bytes around the values, by (frame_id, names, lengths of the arrays).
 _JOINT_STATE_LAYOUTS: dict[tuple[str, tuple[str, ...], int, int, int], tuple[bytes, ...]] = {}
 #: A string's NUL and the padding after it, by the padding.
@@ -108,12 +110,17 @@ def float64(value: float) -> bytes:
 
 def temperature(sec: int, nanosec: int, frame_id: str, value_c: float,
                 variance_c2: float = 0.0) -> bytes:
-    """``sensor_msgs/Temperature``."""
-    buf = bytearray(HEADER)
-    _header(buf, sec, nanosec, frame_id)
-    _align8(buf)
-    buf += _F64X2.pack(value_c, variance_c2)
-    return bytes(buf)
+    """``sensor_msgs/Temperature`` (the frame_id's bytes and padding made once per frame_id)."""
+    middle = _TEMPERATURE_FRAMES.get(frame_id)
+    if middle is None:
+        buf = bytearray(HEADER)
+        _header(buf, 0, 0, frame_id)
+        _align8(buf)
+        middle = bytes(buf[len(HEADER) + _STAMP.size:])
+        if len(_TEMPERATURE_FRAMES) < _STRINGS_MAX:
+            _TEMPERATURE_FRAMES[frame_id] = middle
+    return b''.join((HEADER, _STAMP.pack(sec, nanosec), middle,
+                     _F64X2.pack(value_c, variance_c2)))
 
 
 def _joint_state_layout(frame_id: str, names: Sequence[str], sizes: Sequence[int]

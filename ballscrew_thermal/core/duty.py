@@ -78,9 +78,10 @@ class Trajectory:
         x = np.asarray(self.x_m, dtype=float)
         if t.ndim != 1 or t.shape != x.shape or t.size < 1:
             raise ParameterError('trajectory: t_s and x_m must be 1-D arrays of equal length')
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
+        # array methods, not np.all and np.diff: a live step's few knots cost no wrappers
+        if not (np.isfinite(t).all() and np.isfinite(x).all()):
             raise ParameterError('trajectory: t_s and x_m must be finite')
-        if t.size > 1 and not np.all(np.diff(t) > 0.0):
+        if t.size > 1 and not (t[1:] > t[:-1]).all():  # finite: as np.diff(t) > 0
             raise ParameterError('trajectory: t_s must be strictly increasing')
         object.__setattr__(self, 't_s', t)
         object.__setattr__(self, 'x_m', x)

@@ -484,7 +484,7 @@ class ScrewModel:
         if info != 0:  # pragma: no cover - the matrix is SPD by construction
             raise ParameterError(f'implicit solve failed (LAPACK dptsv info {info})')
         t_mid = th * t1 + (1.0 - th) * t0
-        self.energy.heat_in_j += dt * float(np.sum(f.heat_w))
+        self.energy.heat_in_j += dt * float(f.heat_w.sum())
         self.energy.convected_j += dt * float(
             f.conductance_w_per_k @ (t_mid - f.ambient_c))
         self.temperature_c = t1

@@ -92,6 +92,24 @@ def test_recorded_samples_are_cleaned():
         Trajectory(np.array([0.0, 0.0]), np.array([0.0, 1.0]))
 
 
+def test_trajectory_checks_are_np_diff_s():
+    """Knots refused exactly when np.diff(t) > 0 fails or a value is not finite."""
+    nan, inf, tiny = float('nan'), float('inf'), 5e-324
+    for t in ([0.0], [0.0, 1.0], [0.0, 0.0], [1.0, 0.0], [0.0, tiny], [tiny, 0.0],
+              [-1e308, 1e308], [0.0, 1.0, 1.0, 2.0], [0.0, nan], [0.0, inf],
+              [1.7e9, 1.7e9 + 1e-6]):
+        t = np.array(t)
+        for x in (np.zeros(t.size), np.full(t.size, nan)):
+            with np.errstate(over='ignore'):
+                ok = np.all(np.isfinite(t)) and np.all(np.isfinite(x)) and (
+                    t.size < 2 or np.all(np.diff(t) > 0.0))
+            if ok:
+                Trajectory(t, x)
+            else:
+                with pytest.raises(ParameterError):
+                    Trajectory(t, x)
+
+
 def test_overlap_is_the_clipped_nut():
     """overlap_m is clip(u + L, a, b) - clip(u, a, b), bit for bit, as it broadcasts."""
     rng = np.random.default_rng(5)

@@ -78,9 +78,10 @@ class Trajectory:
         x = np.asarray(self.x_m, dtype=float)
         if t.ndim != 1 or t.shape != x.shape or t.size < 1:
             raise ParameterError('trajectory: t_s and x_m must be 1-D arrays of equal length')
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
+        # array methods, not np.all and np.diff: a live step's few knots cost no wrappers
+        if not (np.isfinite(t).all() and np.isfinite(x).all()):
             raise ParameterError('trajectory: t_s and x_m must be finite')
-        if t.size > 1 and not np.all(np.diff(t) > 0.0):
+        if t.size > 1 and not (t[1:] > t[:-1]).all():  # finite: as np.diff(t) > 0
             raise ParameterError('trajectory: t_s must be strictly increasing')
         object.__setattr__(self, 't_s', t)
         object.__setattr__(self, 'x_m', x)
@@ -250,7 +251,9 @@ def overlap_m(u_m: npt.ArrayLike, nut_length_m: float, a_m: FloatArray,
               b_m: FloatArray) -> FloatArray:
     """Overlap length of the nut [u, u + L_n] with cells [a, b] (broadcasts)."""
     u = np.asarray(u_m, dtype=float)[..., None]
-    return np.clip(u + nut_length_m, a_m, b_m) - np.clip(u, a_m, b_m)
+    # clip(z, a, b), without np.clip's checks (a third of the cost for a few cells)
+    return (np.minimum(np.maximum(u + nut_length_m, a_m), b_m)
+            - np.minimum(np.maximum(u, a_m), b_m))
 
 
 def _ramp2(z: FloatArray) -> FloatArray:

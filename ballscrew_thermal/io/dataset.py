@@ -73,10 +73,15 @@ if TYPE_CHECKING:
 SWEEP_OUTSIDE_MAX_S = 3600.0
 
 _HEAD = struct.Struct('<iII')  # stamp.sec, stamp.nanosec, len(frame_id)
+_STAMP = struct.Struct('<iI')
 _U32 = struct.Struct('<I')
 _F64X2 = struct.Struct('<dd')
 _F64 = struct.Struct('<d')
 _CDR_LE = (b'\x00\x01', b'\x00\x03')  # CDR_LE, PL_CDR_LE
+#: Per joint name, the layout of the last JointState decoded for it (a publisher's
+#: messages share theirs): its bytes from the frame_id's length to the position count,
+#: where they end, and the offsets of the position, the velocity count and the velocity.
+_LAYOUTS: dict[str, tuple[bytes, int, int, int, bytes, int]] = {}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,6 +140,10 @@ class Dataset:
     notes: tuple[str, ...] = ()
     #: False when the data set has no deviation.csv (temperatures only)
     deviation_measured: bool = True
+    #: with ``keep_messages``: every message of the bag as ``(topic, stamp_ns, cdr)``, in
+    #: the order the bag reader gives them (what a replay copies); else None
+    messages: tuple[tuple[str, int, bytes], ...] | None = dataclasses.field(
+        default=None, repr=False, compare=False)
 
     @property
     def sensors(self) -> tuple[str, ...]:
@@ -188,6 +197,10 @@ def decode_joint_state(
     """
     Decode the stamp, position and velocity of one joint from JointState CDR.
 
+    A message with the bytes of the last one decoded for ``joint`` from its
+    frame_id to its position count (and the same velocity count) has its
+    values where that one had them: they are read there directly.
+
     Parameters
     ----------
     data
@@ -210,6 +223,16 @@ def decode_joint_state(
         The buffer is too short.
 
     """
+    layout = _LAYOUTS.get(joint)
+    if layout is not None:  # the same bytes before the values: the same offsets
+        prefix, end, at_position, at_count, count_bytes, at_velocity = layout
+        if data[12:end] == prefix and data[at_count:at_count + 4] == count_bytes \
+                and data[0:2] in _CDR_LE:
+            sec, nanosec = _STAMP.unpack_from(data, 4)
+            (position,) = _F64.unpack_from(data, at_position)
+            if at_velocity < 0:
+                return sec, nanosec, position, math.nan
+            return sec, nanosec, position, _F64.unpack_from(data, at_velocity)[0]
     buf = memoryview(data)
     sec, nanosec, flen = _cdr_header(buf)
     pos = _align(16 + flen, 4)
@@ -231,16 +254,20 @@ def decode_joint_state(
     if index >= npos:
         msg = f'joint {joint!r} has no position ({npos} positions for {count} names)'
         raise ValueError(msg)
-    pos = _align(pos, 8)
-    (position,) = _F64.unpack_from(buf, pos + 8 * index)
-    pos = _align(pos + 8 * npos, 4)
+    end = pos
+    at_position = _align(pos, 8) + 8 * index
+    (position,) = _F64.unpack_from(buf, at_position)
+    pos = _align(_align(pos, 8) + 8 * npos, 4)
     (nvel,) = _U32.unpack_from(buf, pos)
-    velocity = math.nan
+    velocity, at_velocity = math.nan, -1
     if index < nvel:
-        (velocity,) = _F64.unpack_from(buf, _align(pos + 4, 8) + 8 * index)
+        at_velocity = _align(pos + 4, 8) + 8 * index
+        (velocity,) = _F64.unpack_from(buf, at_velocity)
     elif nvel:
         msg = f'joint {joint!r} has no velocity ({nvel} velocities for {count} names)'
         raise ValueError(msg)
+    _LAYOUTS[joint] = (bytes(buf[12:end]), end, at_position, pos, bytes(buf[pos:pos + 4]),
+                       at_velocity)
     return sec, nanosec, position, velocity
 
 
@@ -326,13 +353,15 @@ class _Loader:
         self.out_of_order: dict[str, int] = {}
         self.sweep_lines: list[int] = []  # first line of each sweep in deviation.csv
         self.reader: BagReader | None = None
+        self.messages: tuple[tuple[str, int, bytes], ...] | None = None
 
     def note_drop(self, where: str, count: int, what: str) -> None:
         if count:
             self.dropped[where] = self.dropped.get(where, 0) + count
             self.notes.append(f'{where}: dropped {count} {what}')
 
-    def read_bag(self) -> tuple[dict[str, Any], dict[str, TemperatureSeries], list[str]]:
+    def read_bag(self, keep: bool = False
+                 ) -> tuple[dict[str, Any], dict[str, TemperatureSeries], list[str]]:
         reader = self.reader = BagReader(self.bag)
         topics = reader.topics
         if JOINT_TOPIC not in topics:
@@ -360,7 +389,12 @@ class _Loader:
         temps: dict[str, list[tuple[int, int, float, float]]] = {}
         fast_js, fast_t = decode_joint_state, decode_temperature
         joint = self.joint
-        for topic, _, _, data in reader.messages(wanted, raw=True):
+        kept: list[tuple[str, int, bytes]] = []
+        for topic, _, stamp_ns, data in reader.messages(None if keep else wanted, raw=True):
+            if keep:
+                kept.append((topic, stamp_ns, data))
+                if topic not in wanted:
+                    continue
             if topic == JOINT_TOPIC:
                 try:
                     row = fast_js(data, joint)
@@ -384,6 +418,8 @@ class _Loader:
                 raise DatasetError(msg)
             temps.setdefault(sensor, []).append((sec, nanosec, value, variance))
 
+        if keep:
+            self.messages = tuple(kept)
         if not joint_rows:
             if missing_joint:
                 msg = (f'{self.bag}: topic {JOINT_TOPIC}: no message has a joint named '
@@ -575,7 +611,8 @@ class _Loader:
             self.notes.append(f'{where}: the axis is taken at rest there')
 
 
-def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x') -> Dataset:
+def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x',
+                 keep_messages: bool = False) -> Dataset:
     """
     Load a measured data set and check it against the data contract.
 
@@ -585,6 +622,9 @@ def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x') -> Dataset:
         The data-set directory (``bag/``, ``deviation.csv``, ``dataset.yaml``).
     joint
         Name of the axis joint in ``/axis/joint_states``.
+    keep_messages
+        Also keep every message of the bag, of all topics, as CDR bytes
+        (:attr:`Dataset.messages`): the bag is then read once for both.
 
     Returns
     -------
@@ -610,7 +650,7 @@ def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x') -> Dataset:
         raise DatasetError(msg)
     description, machine_file = loader.read_description()
     sweeps = loader.read_deviation()
-    joint_data, temperatures, skipped = loader.read_bag()
+    joint_data, temperatures, skipped = loader.read_bag(keep_messages)
     loader.check_sweeps(sweeps, [joint_data['joint_stamp_s']]
                         + [s.stamp_s for s in temperatures.values()])
     return Dataset(
@@ -624,6 +664,7 @@ def load_dataset(path: str | os.PathLike[str], *, joint: str = 'x') -> Dataset:
         out_of_order=loader.out_of_order,
         notes=tuple(loader.notes),
         deviation_measured=(root / 'deviation.csv').is_file(),
+        messages=loader.messages,
         **joint_data,
     )
 

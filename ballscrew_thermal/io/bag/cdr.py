@@ -47,7 +47,19 @@ _F64X2 = struct.Struct('<dd')
 _U32X2 = struct.Struct('<II')
 #: Encoded strings by value: names, keys and validity words repeat from message to message.
 _STRINGS: dict[str, bytes] = {}
+#: The same, padded to 4 bytes after them (the strings of a DiagnosticArray).
+_PADDED: dict[str, bytes] = {}
 _STRINGS_MAX = 4096
+#: Temperature bytes between the stamp and the values, by frame_id.
+_TEMPERATURE_FRAMES: dict[str, bytes] = {}
+#: JointState bytes around the values, by (frame_id, names, lengths of the arrays).
+_JOINT_STATE_LAYOUTS: dict[tuple[str, tuple[str, ...], int, int, int], tuple[bytes, ...]] = {}
+#: A string's NUL and the padding after it, by the padding.
+_NUL_PAD = tuple(b'\0' * (1 + n) for n in range(4))
+#: A DiagnosticStatus's level (a byte) and the padding before its name, by the padding
+#: cut off the string before it (0: the level starts 4-aligned).
+_LEVEL = tuple(tuple(bytes((level,)) + bytes((cut or 4) - 1) for level in range(256))
+               for cut in range(4))
 
 
 def _string(text: str) -> bytes:
@@ -74,12 +86,16 @@ def _header(buf: bytearray, sec: int, nanosec: int, frame_id: str) -> None:
     buf += _string(frame_id)
 
 
-def _f64_seq(buf: bytearray, values: Floats) -> None:
+def _f64_bytes(values: Floats) -> bytes:
+    """Little-endian float64 bytes of an array or a short sequence of numbers."""
     if isinstance(values, np.ndarray):
-        raw = np.ascontiguousarray(values, dtype='<f8').reshape(-1).tobytes()
-    else:  # a short list: struct is faster than an array
-        seq = [float(v) for v in values]
-        raw = struct.pack(f'<{len(seq)}d', *seq)
+        return np.ascontiguousarray(values, dtype='<f8').reshape(-1).tobytes()
+    seq = [float(v) for v in values]  # a short list: struct is faster than an array
+    return struct.pack(f'<{len(seq)}d', *seq)
+
+
+def _f64_seq(buf: bytearray, values: Floats) -> None:
+    raw = _f64_bytes(values)
     buf += _PAD[-len(buf) & 3]
     buf += _U32.pack(len(raw) // 8)
     if raw:
@@ -94,27 +110,63 @@ def float64(value: float) -> bytes:
 
 def temperature(sec: int, nanosec: int, frame_id: str, value_c: float,
                 variance_c2: float = 0.0) -> bytes:
-    """``sensor_msgs/Temperature``."""
-    buf = bytearray(HEADER)
-    _header(buf, sec, nanosec, frame_id)
-    _align8(buf)
-    buf += _F64X2.pack(value_c, variance_c2)
-    return bytes(buf)
+    """``sensor_msgs/Temperature`` (the frame_id's bytes and padding made once per frame_id)."""
+    middle = _TEMPERATURE_FRAMES.get(frame_id)
+    if middle is None:
+        buf = bytearray(HEADER)
+        _header(buf, 0, 0, frame_id)
+        _align8(buf)
+        middle = bytes(buf[len(HEADER) + _STAMP.size:])
+        if len(_TEMPERATURE_FRAMES) < _STRINGS_MAX:
+            _TEMPERATURE_FRAMES[frame_id] = middle
+    return b''.join((HEADER, _STAMP.pack(sec, nanosec), middle,
+                     _F64X2.pack(value_c, variance_c2)))
 
 
-def joint_state(sec: int, nanosec: int, frame_id: str, names: Sequence[str],
-                position: Floats, velocity: Floats = (), effort: Floats = ()) -> bytes:
-    """``sensor_msgs/JointState``."""
+def _joint_state_layout(frame_id: str, names: Sequence[str], sizes: Sequence[int]
+                        ) -> tuple[bytes, ...]:
+    """Return the bytes of a JointState after its stamp, cut out around the values."""
     buf = bytearray(HEADER)
-    _header(buf, sec, nanosec, frame_id)
+    _header(buf, 0, 0, frame_id)
     _align4(buf)
     buf += _U32.pack(len(names))
     for name in names:
         _align4(buf)
         buf += _string(name)
+    pieces, start = [], len(HEADER) + _STAMP.size
+    for size in sizes:
+        _align4(buf)
+        buf += _U32.pack(size)
+        if size:
+            _align8(buf)
+            pieces.append(bytes(buf[start:]))
+            start = len(buf) + 8 * size
+            buf += bytes(8 * size)
+    pieces.append(bytes(buf[start:]))
+    return tuple(pieces)
+
+
+def joint_state(sec: int, nanosec: int, frame_id: str, names: Sequence[str],
+                position: Floats, velocity: Floats = (), effort: Floats = ()) -> bytes:
+    """
+    ``sensor_msgs/JointState``.
+
+    The bytes around the values depend only on the frame_id, the names and
+    the lengths: they are made once per such layout.
+    """
+    key = (frame_id, tuple(names), len(position), len(velocity), len(effort))
+    pieces = _JOINT_STATE_LAYOUTS.get(key)
+    if pieces is None:
+        pieces = _joint_state_layout(frame_id, names, key[2:])
+        if len(_JOINT_STATE_LAYOUTS) < _STRINGS_MAX:
+            _JOINT_STATE_LAYOUTS[key] = pieces
+    parts = [HEADER, _STAMP.pack(sec, nanosec), pieces[0]]
+    k = 1
     for values in (position, velocity, effort):
-        _f64_seq(buf, values)
-    return bytes(buf)
+        if len(values):
+            parts += (_f64_bytes(values), pieces[k])
+            k += 1
+    return b''.join(parts)
 
 
 def float_array(values: Floats, label: str) -> bytes:
@@ -130,30 +182,43 @@ def float_array(values: Floats, label: str) -> bytes:
     return bytes(buf)
 
 
+def _padded(text: str) -> bytes:
+    """Return a CDR string with the padding to the next 4-byte boundary after it."""
+    enc = _PADDED.get(text)
+    if enc is None:
+        raw = text.encode()
+        size = len(raw) + 1
+        enc = _U32.pack(size) + raw + _NUL_PAD[-size & 3]
+        if len(_PADDED) < _STRINGS_MAX:
+            _PADDED[text] = enc
+    return enc
+
+
 def diagnostic_array(sec: int, nanosec: int,
                      statuses: Iterable[tuple[int, str, str, Sequence[tuple[str, str]]]],
                      hardware_id: str) -> bytes:
-    """``diagnostic_msgs/DiagnosticArray`` of ``(level, name, message, values)`` statuses."""
+    """
+    ``diagnostic_msgs/DiagnosticArray`` of ``(level, name, message, values)`` statuses.
+
+    The strings go in with the padding to the next 4-byte boundary, which the
+    field after them needs, but a status's level (a byte, not aligned) and the
+    end of the message need none: there the padding of the last string is cut.
+    """
     statuses = list(statuses)
-    buf = bytearray(HEADER)
-    _header(buf, sec, nanosec, '')
-    _align4(buf)
-    buf += _U32.pack(len(statuses))
-    hardware = _string(hardware_id)
-    pad, known = _PAD, _STRINGS
+    parts = [HEADER, _STAMP.pack(sec, nanosec), _padded(''), _U32.pack(len(statuses))]
+    hardware = _padded(hardware_id)
+    known, pack, length = _PADDED, _U32.pack, _U32.unpack_from
+    tail = 0                                # padding after the last part
     for level, name, message, values in statuses:
-        buf.append(level)                   # byte: no alignment
-        buf += pad[-len(buf) & 3]
-        buf += known.get(name) or _string(name)
-        buf += pad[-len(buf) & 3]
-        buf += known.get(message) or _string(message)
-        buf += pad[-len(buf) & 3]
-        buf += hardware
-        buf += pad[-len(buf) & 3]
-        buf += _U32.pack(len(values))
+        if tail:
+            parts[-1] = parts[-1][:-tail]
+        parts += (_LEVEL[tail][level], known.get(name) or _padded(name),
+                  known.get(message) or _padded(message), hardware, pack(len(values)))
+        tail = 0
         for key, value in values:
-            buf += pad[-len(buf) & 3]
-            buf += known.get(key) or _string(key)
-            buf += pad[-len(buf) & 3]
-            buf += known.get(value) or _string(value)
-    return bytes(buf)
+            parts += (known.get(key) or _padded(key), known.get(value) or _padded(value))
+        if values:
+            tail = len(parts[-1]) - 4 - length(parts[-1])[0]
+    if tail:
+        parts[-1] = parts[-1][:-tail]
+    return b''.join(parts)

@@ -135,7 +135,8 @@ class Feeder:
         self.sent_temps: list[tuple[float, str, float]] = []     # (stamp, sensor, degC)
         self.offsets: list[tuple[float, float]] = []             # (wall, m)
         self.offset_sequence: list[int] = []                     # the node's numbering
-        self.profiles: list[tuple[float, np.ndarray]] = []       # (wall, degC per cell)
+        #: (wall at arrival, the publisher's wall clock at publication [s], degC per cell)
+        self.profiles: list[tuple[float, float, np.ndarray]] = []
         self.statuses: dict[str, tuple[int, str, dict[str, str]]] = {}
         self.history: list[tuple[float, str, int, str]] = []     # (wall, name, level, msg)
         self.node.create_subscription(new(messages.FLOAT64), '/axis/thermal/offset',
@@ -152,8 +153,9 @@ class Feeder:
         self.offsets.append((time.perf_counter(), msg.data))
         self.offset_sequence.append(info.get('publication_sequence_number') or 0)
 
-    def _on_profile(self, msg: Any) -> None:
-        self.profiles.append((time.perf_counter(), np.array(msg.data)))
+    def _on_profile(self, msg: Any, info: dict[str, Any]) -> None:
+        self.profiles.append((time.perf_counter(), info['source_timestamp'] * 1e-9,
+                              np.array(msg.data)))
 
     def _on_diagnostics(self, msg: Any) -> None:
         now = time.perf_counter()
@@ -407,16 +409,26 @@ def run_input_faults(workdir: Path, *, silence_s: float = 300.0, time_scale: flo
 def _largest_profile_rate(feeder: Feeder, span: tuple[float, float],
                           time_scale: float) -> float:
     """
-    Largest change of the profile per sim second between distinct profiles [K/s].
+    Largest change of the profile per sim second, over a third of a wall second [K/s].
 
-    Per second, not per message: a step the node makes over two publication
-    periods (a late tick on a busy machine) changes twice as much, as it should.
+    Each profile is compared with the last one published at least that long
+    before it (and 1 sim s), the time between them the publisher's (DDS source
+    timestamps, times ``time_scale``): at 60x a sim second is 17 ms of wall
+    time, which the publication of one profile can be late by on a loaded
+    machine, while a jump of the kelvins a reset or a sensor taken as the
+    screw makes stands out over 20 sim seconds as well (0.05 K/s for 1 K).
     """
-    profiles = [(wall, p) for wall, p in feeder.profiles if span[0] <= wall <= span[1]]
-    distinct = [pair for k, pair in enumerate(profiles)
-                if k == 0 or not np.array_equal(pair[1], profiles[k - 1][1])]
-    rates = [float(np.max(np.abs(b - a))) / max((wb - wa) * time_scale, 1e-9)
-             for (wa, a), (wb, b) in zip(distinct, distinct[1:])]
+    over_s = max(1.0, time_scale / 3.0)
+    prof = [(src * time_scale, p) for wall, src, p in feeder.profiles
+            if span[0] <= wall <= span[1]]
+    rates = []
+    j = 0
+    for t_b, b in prof:
+        while j + 1 < len(prof) and prof[j + 1][0] <= t_b - over_s:
+            j += 1
+        t_a, a = prof[j]
+        if t_a <= t_b - over_s:
+            rates.append(float(np.max(np.abs(b - a))) / (t_b - t_a))
     return max(rates) if rates else float('nan')
 
 

@@ -60,7 +60,7 @@ from rclpy.qos import (
 from sensor_msgs.msg import JointState, Temperature
 
 from ballscrew_thermal.core.errors import ParameterError
-from ballscrew_thermal.io.bag import jazzy_typestore
+from ballscrew_thermal.io.bag import jazzy_typestore, RECORD_DEPTH
 from ballscrew_thermal.nodes import messages
 from ballscrew_thermal.nodes.ros_interface import (
     FRESH, HELD, IncompatibleInputs, LIMITED, NodeParams, VALIDITIES, validity, WITHHELD)
@@ -109,10 +109,11 @@ class ThermalModel(Node):
         self._pubs: dict[str, Any] = {}
         for topic, typename in messages.output_topics(p, predicted_sensors(),
                                                       rp.stamped_outputs).items():
-            # the offset goes out with every JointState: as deep a history as the input's,
-            # so that a reliable subscriber (a recorder) that missed some gets them again
+            # the offset goes out with every JointState: as deep a history as the recorder's
+            # queue, so that a reliable subscriber (a recorder) that waited for a core gets
+            # them again (1000 were 0.8 s at a 120x bringup, which two CPU hogs outlast)
             qos = LATCHED if topic == p.topic('cell_positions') else \
-                INPUT_DEPTH if topic in (p.topic('offset'), p.topic('offset_stamped')) else 10
+                RECORD_DEPTH if topic in (p.topic('offset'), p.topic('offset_stamped')) else 10
             self._pubs[topic] = self.create_publisher(
                 messages.rclpy_type(typename), topic, qos, event_callbacks=QUIET_PUB)
         self._offset_pub = self._pubs[p.topic('offset')]

@@ -629,6 +629,7 @@ def run_recorder_load(workdir: Path, *, duration_s: float = 10800.0, time_scale:
     """
     import yaml
 
+    from ballscrew_thermal.io.bag import BagReader
     from ballscrew_thermal.nodes.process import child_env
     from ballscrew_thermal.core.params import default_config, load_conditions
 
@@ -656,7 +657,7 @@ def run_recorder_load(workdir: Path, *, duration_s: float = 10800.0, time_scale:
     finally:
         for proc in busy:
             stop(proc, signal.SIGKILL)
-    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    info = BagReader(bag).metadata
     counts = {t['topic_metadata']['name']: t['message_count']
               for t in info['topics_with_message_count']}
     custom = info.get('custom_data') or {}
@@ -810,13 +811,13 @@ FULL_DISK_RATE_HZ = 1000.0
 
 def _messages_indexed(bag: Path) -> int:
     """Messages in the complete splits that ``bag/metadata.yaml`` lists (0 before any)."""
-    import yaml
+    from ballscrew_thermal.core.errors import BagError
+    from ballscrew_thermal.io.bag import BagReader
 
     try:
-        info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    except (OSError, TypeError, KeyError, yaml.YAMLError):
+        return int(BagReader(bag).metadata.get('message_count', 0))
+    except BagError:  # not written yet
         return 0
-    return int(info.get('message_count', 0))
 
 
 def fill(path: Path, leave_bytes: int = 0) -> None:

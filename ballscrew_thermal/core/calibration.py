@@ -200,7 +200,8 @@ def _weights(resp: Responses, which: str = 'fit') -> tuple[FloatArray, float]:
     return w, const
 
 
-def _knots(machine: MachineModel) -> tuple[float, ...]:
+def source_grid_m(machine: MachineModel) -> tuple[float, ...]:
+    """Knots [m] of the unexplained source's hats along the screw (``SOURCE_STEP_M`` apart)."""
     n = int(round(machine.screw.length_m / SOURCE_STEP_M))
     return tuple(np.round(np.linspace(0.0, machine.screw.length_m, n + 1), 6))
 
@@ -329,7 +330,7 @@ class Design:
                 offsets += [zeros] * (len(cols) - len(offsets))
         if 'unexplained_source' in self.effects:
             on = nl.get('unexplained_source', {}).get('on_s', 0.0)
-            b = r.source(_knots(r.machine), h, on, which)
+            b = r.source(source_grid_m(r.machine), h, on, which)
             cols.append(b)
             offsets.append(np.zeros(b.shape))
         cols.append(r.component('ambient', h, which))
@@ -578,8 +579,8 @@ class Fitter:
         self.box = calibration_box(responses[0].machine) if box is None else tuple(box)
         self._search = self.box  #: the box the search is in (x4 narrowed, see run)
         self.designs = [Design(r, self.effects, which, self.forms) for r in responses]
-        self.n_basis = len(_knots(responses[0].machine)) if 'unexplained_source' in effects \
-            else 0
+        self.n_basis = len(source_grid_m(responses[0].machine)) \
+            if 'unexplained_source' in effects else 0
 
     def normals(self, h: float, nl: Mapping[str, Mapping[str, float]]) -> list[Normal]:
         """Build the normal equations of every data set at (h, nl)."""
@@ -640,24 +641,29 @@ class Fitter:
         for i in range(max(rounds, 1) if fric else 1):
             if fric and rounds > 0:
                 self._friction_history(fit or self._bare(h0))
+            walked = False
             while True:
                 self._search = self.box[:3] + (window,)
                 vec0, bounds = _pack(self.effects, self.forms, h0, nl0, self._search)
-                if scan and i == 0:
+                if scan and i == 0 and not walked:
                     vec0 = self._scan(vec0, bounds)
                 res = optimize.minimize(self.cost, vec0, method='Powell', bounds=bounds,
                                         options={'maxfev': maxfev or 120 + 60 * max(
                                             0, vec0.size - 2), 'xtol': 1e-3, 'ftol': 1e-6})
                 fit = self.result(res.x)
                 h0 = fit.boundary['h_forced_w_per_m2_k']
+                nl0 = {k: {p: v[p] for p in nl0[k]} for k, v in fit.effects.items()
+                       if k in nl0}
+                # on an edge of the window that is not the box's: move the window there and
+                # widen it (a walk, not a jump to the whole box, whose every x4 node the
+                # search would march), the other parameters going on from where they are
                 span = 1e-3 * (window[1] - window[0])
-                if window == (lo, hi) or (window[0] + span < h0 < window[1] - span):
+                if not (window[0] > lo and h0 <= window[0] + span
+                        or window[1] < hi and h0 >= window[1] - span):
                     break
-                # on the window's edge: move it there and widen it (a walk, not a jump to
-                # the whole box, whose every x4 node the search would march)
                 factor = window[1] / window[0] * H_WINDOW  # grows each move: it ends
                 window = (max(lo, h0 / factor), min(hi, h0 * factor))
-            nl0 = {k: {p: v[p] for p in nl0[k]} for k, v in fit.effects.items() if k in nl0}
+                walked = True
         self._search = self.box
         assert fit is not None  # the search ran at least once
         return fit
@@ -696,7 +702,7 @@ class Fitter:
             if name != 'unexplained_source':
                 effects.setdefault(name, {})[key] = float(value)
         if 'unexplained_source' in self.effects:
-            knots = np.array(_knots(self.designs[0].resp.machine))
+            knots = np.array(source_grid_m(self.designs[0].resp.machine))
             effects['unexplained_source'] = {**source_params(knots, theta[-self.n_basis:]),
                                              **nl.get('unexplained_source', {})}
         for name in self.effects:  # order each effect's parameters as its form lists them

@@ -40,6 +40,10 @@ import numpy.typing as npt
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import Condition, Segment
 
+#: Off the chord of its neighbours by less than this [m], a sample lies on a straight run.
+STRAIGHT_M = 1e-12
+
+
 FloatArray = npt.NDArray[np.float64]
 
 
@@ -186,11 +190,19 @@ class Trajectory:
         t, x = t[last], x[last]
         if t.size <= 2:
             return cls(t, x)
-        keep = _collinear_keep(t, x, tolerance_m)
-        out = cls(t[keep], x[keep])
-        if np.max(np.abs(out.position_m(t) - x)) > 2.0 * tolerance_m:
-            return cls(t, x)
-        return out
+        # samples on the chord of their neighbours (a straight run at one speed) go
+        # first, at once; the greedy merge then sees the corners only
+        inner = np.abs(x[1:-1] - x[:-2] - (x[2:] - x[:-2]) * (t[1:-1] - t[:-2])
+                       / (t[2:] - t[:-2])) > STRAIGHT_M
+        idx = np.flatnonzero(np.concatenate(([True], inner, [True])))
+        keep = idx[_collinear_keep(t[idx], x[idx], tolerance_m)]
+        for kept in (keep, None):  # the greedy merge on every sample if that moved the path
+            if kept is None:
+                kept = np.flatnonzero(_collinear_keep(t, x, tolerance_m))
+            out = cls(t[kept], x[kept])
+            if np.max(np.abs(out.position_m(t) - x)) <= 2.0 * tolerance_m:
+                return out
+        return cls(t, x)
 
 
 def _first_position(segments: tuple[Segment, ...]) -> float:

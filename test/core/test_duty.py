@@ -81,6 +81,17 @@ def test_recorded_samples_compress_to_the_reversals():
     assert np.abs(traj.position_m(t) - x).max() <= 2e-6
 
 
+def test_noisy_samples_merge_within_the_tolerance():
+    cond = load_conditions()['4']
+    t = np.arange(0.0, 120.0, 0.1)
+    rng = np.random.default_rng(3)
+    x = Trajectory.from_condition(cond).position_m(t) + rng.normal(0.0, 2e-7, t.size)
+    traj = Trajectory.from_samples(t, x, tolerance_m=1e-6)
+    # no sample lies on its neighbours' chord: the greedy merge does the work
+    assert traj.t_s.size < t.size / 4
+    assert np.abs(traj.position_m(t) - x).max() <= 2e-6
+
+
 def test_recorded_samples_are_cleaned():
     t = np.array([0.0, 2.0, 1.0, 1.0, np.nan, 3.0])
     x = np.array([0.0, 0.2, 0.1, 0.15, 0.5, np.inf])

@@ -32,7 +32,9 @@ The closed loop: calibrate, find the residual, trace it to an effect, refit.
    fitted from it and kept on the same gain; stop when the model is within
    noise (objective per data set below ``NOISE_CHI2``; 1 is the noise
    floor). If the named effects leave it above noise, ``unexplained_source``
-   is tried and its location reported; one that sits on a bearing seat or
+   is tried (unless its parameters' penalty alone, at the noise floor
+   ``NOISE_FLOOR``, would cost more than ``MIN_GAIN``) and its location
+   reported; one that sits on a bearing seat or
    the nut's range and is explained as well by that source's own flux in
    the widened box is reported as that boundary value being off.
 5. Pruning: an effect whose amplitudes are within two standard errors of
@@ -78,6 +80,8 @@ SCREEN_MAXFEV = 40
 SCREEN_KEEP = 3
 MIN_GAIN = 0.10
 NOISE_CHI2 = 1.5
+#: The held-out objective per data set of a model that explains all but the noise.
+NOISE_FLOOR = 1.0
 #: Parameters whose range is physical (a share, a decay), not a plausibility box.
 PHYSICAL_LIMITS = ('air_share', 'decay_per_k')
 #: Amplitudes of effects without linear ones: zero is the model without the effect.
@@ -429,7 +433,13 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
             current = refine(prune(best) if len(best.effects) > 1 else best)
         else:
             break
-    if current.fit.objective / len(train) >= NOISE_CHI2:
+    source_n = current.fit.n_params + len(cal.source_grid_m(machine)) + 1
+    if current.fit.objective / len(train) >= NOISE_CHI2 and (
+            NOISE_FLOOR * (1.0 + PENALTY * (source_n - 4)) >= current.score * (1.0 - MIN_GAIN)):
+        log.append(f'unexplained_source not tried: with its {source_n - current.fit.n_params} '
+                   f'parameters even the noise floor would score above '
+                   f'{current.score * (1.0 - MIN_GAIN):.3g}')
+    elif current.fit.objective / len(train) >= NOISE_CHI2:
         cand = evaluate(train, current.effects + ('unexplained_source',), current.fit, setup,
                         current.forms)
         record([cand])

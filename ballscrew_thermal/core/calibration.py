@@ -72,6 +72,8 @@ LINEAR = {('ambient_drift', 'ramp'): ('rate_c_per_h',),
           ('ambient_drift', 'running'): ('amp_c',),
           ('motor_heat', 'warm_up'): ('power_w',),
           ('motor_heat', 'idle'): ('power_w', 'idle_power_w'),
+          ('motor_heat', 'idle_lagged'): ('power_w', 'idle_power_w'),
+          ('motor_heat', 'two_lag'): ('power_w', 'power2_w', 'idle_power_w'),
           ('motor_heat', 'driven'): ('gain_w_per_k',),
           ('motor_heat', 'coupled'): ('conductance_w_per_k',),
           ('structure_growth', 'warm_up'): ('coeff_um_per_m',),
@@ -98,6 +100,9 @@ NONLINEAR = {('sensor_lag', 'basic'): (('tau_s', True), ('gain', False)),
              ('ambient_drift', 'running'): (('tau_s', True),),
              **{('motor_heat', f): (('tau_s', True),)
                 for f in ('warm_up', 'idle', 'driven', 'coupled')},
+             ('motor_heat', 'idle_lagged'): (('tau_s', True), ('idle_tau_s', True)),
+             ('motor_heat', 'two_lag'): (('tau_s', True), ('tau2_s', True),
+                                         ('idle_tau_s', True)),
              **{('structure_growth', f): (('tau_s', True),) for f in ('warm_up', 'driven')}}
 #: Degree of the polynomial in the lubricant rise that carries the friction shape.
 FRICTION_DEGREE = 4
@@ -321,9 +326,15 @@ class Design:
                     cols.append(r.tau_component('saturating', h, tau, which))
                     offsets.append(r.saturating_offset(tau, which)[:, None])
             elif name == 'motor_heat':
-                for kind in {'warm_up': ('motor',), 'idle': ('motor', 'powered'),
-                             'driven': ('motor_driven',), 'coupled': ('motor_coupled',)}[form]:
-                    cols.append(r.tau_component(kind, h, tau, which))
+                # one column per linear amplitude (LINEAR), each with its time constant
+                p = nl.get(name, {})
+                idle = ('powered', p.get('idle_tau_s', tau))
+                for kind, tau_k in {'warm_up': (('motor', tau),), 'idle': (('motor', tau), idle),
+                                    'idle_lagged': (('motor', tau), idle),
+                                    'two_lag': (('motor', tau), ('motor', p.get('tau2_s')), idle),
+                                    'driven': (('motor_driven', tau),),
+                                    'coupled': (('motor_coupled', tau),)}[form]:
+                    cols.append(r.tau_component(kind, h, tau_k, which))
                     offsets.append(zeros)
             else:
                 cols += self._structure(form, tau)

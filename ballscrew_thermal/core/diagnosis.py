@@ -64,7 +64,8 @@ from ballscrew_thermal.core.response import BOUNDARY_KEYS, Responses
 NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',
          'structure_growth')
 #: Forms the loop tries for each effect, beside its driven forms where the channel is.
-PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'), 'motor_heat': ('warm_up', 'idle'),
+PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'),
+              'motor_heat': ('warm_up', 'idle', 'idle_lagged', 'two_lag'),
               'structure_growth': ('warm_up',),
               'sensor_lag': ('basic', 'housing', 'second_order', 'housing_air'),
               'friction_temperature': ('basic', 'saturating', 'lagged')}
@@ -73,6 +74,8 @@ PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'), 'motor_heat': ('wa
 REFINE = {('sensor_lag', 'basic'): ('housing', 'housing_air'),
           ('sensor_lag', 'housing'): ('second_order', 'housing_air'),
           ('ambient_drift', 'ramp'): ('smooth',), ('motor_heat', 'warm_up'): ('idle',),
+          ('motor_heat', 'idle'): ('idle_lagged', 'two_lag'),
+          ('motor_heat', 'idle_lagged'): ('two_lag',),
           ('friction_temperature', 'basic'): ('saturating', 'lagged')}
 PENALTY = 0.02
 #: Search evaluations of a screening fit, and how many screened candidates get a full fit.
@@ -175,6 +178,11 @@ def refined_start(fit: cal.Fit, name: str, form: str) -> cal.Fit:
         for h in HOUSINGS.values():
             tau = p[f'{h}_tau_s']
             p[f'{h}_tau_s'], p[f'{h}_tau2_s'] = 0.8 * tau, max(10.0, 0.2 * tau)
+    elif name == 'motor_heat' and form in ('idle_lagged', 'two_lag'):
+        # the idle heat on the same lag; a second warm-up of no power, four times faster
+        p.setdefault('idle_tau_s', p['tau_s'])
+        if form == 'two_lag':
+            p['power2_w'], p['tau2_s'] = 0.0, max(60.0, 0.25 * p['tau_s'])
     elif name == 'friction_temperature' and form == 'lagged':  # the shortest lag
         p['tau_s'] = REGISTRY[name].form(form).bounds[1][0]
     # other forms nest by name: the new parameters start at their form's default (the

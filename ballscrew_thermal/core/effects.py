@@ -47,6 +47,10 @@ sensors), else the machine's ``ambient_c``.
     Section 2.1). ``warm_up`` {power_w, tau_s}: ``P = power a(t)``;
     ``idle`` {power_w, idle_power_w, tau_s}: ``P = power a(t) + idle_power
     (1 - exp(-t / tau))`` (a servo is warm while the axis rests);
+    ``idle_lagged`` {..., idle_tau_s}: the idle heat on its own time constant
+    ``idle_tau`` (short: a motor already warm when the screw starts cold);
+    ``two_lag`` {..., power2_w, tau2_s}: ``+ power2 a_tau2(t)``, a second warm-up
+    (two lags in series are ``(tau1 a_tau1 - tau2 a_tau2) / (tau1 - tau2)``);
     ``driven`` {gain_w_per_k, tau_s}: ``P = gain L_tau[T_motor - T0]``, from
     the measured motor temperature; ``coupled`` {conductance_w_per_k, tau_s}:
     ``P = G L_tau[T_motor - T_front]``, a conductance across the coupling from
@@ -287,6 +291,8 @@ def smooth(t_s: FloatArray, values: FloatArray, window_s: float) -> FloatArray:
 MEASURED_STEP_S = 10.0
 #: Window of the running mean that filters measured inputs to their noise [s].
 MEASURED_WINDOW_S = 300.0
+#: Key of the second warm-up of ``motor_heat`` in ``two_lag`` form (the carried activities).
+SECOND_WARM_UP = 'motor_heat.tau2'
 
 
 @dataclass(frozen=True)
@@ -512,6 +518,8 @@ class LiveEffects:
         #: activity a of each warming part at the end of the last update
         self.activity = {name: 0.0 for name in ('motor_heat', 'structure_growth')
                          if name in eff and not REGISTRY[name].form(self.forms[name]).inputs}
+        if self.forms.get('motor_heat') == 'two_lag':
+            self.activity[SECOND_WARM_UP] = 0.0
         if self.forms.get('ambient_drift') == 'running':
             self.activity['ambient_drift'] = 0.0
         #: lagged driver per 'effect.channel' at the end of the last update: (t, u, lag)
@@ -533,9 +541,12 @@ class LiveEffects:
                     'motor_heat', ta, tb))
             else:
                 idle = p.get('idle_power_w', 0.0)
+                second = p.get('power2_w', 0.0)
                 heat_terms.append(lambda ta, tb: cells * (
                     p['power_w'] * float(self._act['motor_heat'].mean(ta, tb))
-                    + idle * self._powered_mean(p['tau_s'], ta, tb)))
+                    + (second * float(self._act[SECOND_WARM_UP].mean(ta, tb)) if second
+                       else 0.0)
+                    + idle * self._powered_mean(p.get('idle_tau_s', p['tau_s']), ta, tb)))
         if 'unexplained_source' in eff:
             knots, q = source_knots(eff['unexplained_source'])
             profile = q @ hat_basis(faces_m, knots)
@@ -605,8 +616,8 @@ class LiveEffects:
         if self.start_s is None or from_rest:
             self.start_s = 0.0 if from_rest else float(trajectory.t_s[0])
         for name, a0 in self.activity.items():
-            self._act[name] = Activity(trajectory, eff[name]['tau_s'],
-                                       None if from_rest else a0)
+            tau = eff['motor_heat']['tau2_s'] if name == SECOND_WARM_UP else eff[name]['tau_s']
+            self._act[name] = Activity(trajectory, tau, None if from_rest else a0)
         if 'unexplained_source' in eff:
             self._act['motion'] = Activity(trajectory, 1e-6, None if from_rest else 0.0)
 

@@ -115,18 +115,20 @@ def test_forms_follow_the_channels_of_the_data(machine, make_responses):  # noqa
         return types.SimpleNamespace(obs=dataclasses.replace(r.obs, measured=meas))
 
     options, notes = diagnosis.choose_forms([with_inputs(full)])
-    assert options['motor_heat'] == ('driven', 'warm_up', 'idle')
+    assert options['motor_heat'] == ('driven', 'warm_up', 'idle', 'idle_lagged', 'two_lag')
     assert options['structure_growth'] == ('driven', 'warm_up')
     assert notes == ['motor_heat: no motor and front_bearing sensor in cond5: the coupled '
                      'form is not tried']
     full['front_bearing'] = (t, 20.0 + 0 * t)
     options, notes = diagnosis.choose_forms([with_inputs(full)])
-    assert options['motor_heat'] == ('driven', 'coupled', 'warm_up', 'idle') and notes == []
+    assert options['motor_heat'] == ('driven', 'coupled', 'warm_up', 'idle', 'idle_lagged',
+                                     'two_lag')
+    assert notes == []
     options, notes = diagnosis.choose_forms([with_inputs(full), with_inputs(['ambient_1'])])
-    assert options['motor_heat'] == ('warm_up', 'idle')
+    assert options['motor_heat'] == ('warm_up', 'idle', 'idle_lagged', 'two_lag')
     assert options['structure_growth'] == ('warm_up',)
     assert any('motor_heat: no motor sensor' in n for n in notes)
-    assert 'motor_heat: its warm_up or idle form stands in' in notes
+    assert 'motor_heat: its warm_up or idle or idle_lagged or two_lag form stands in' in notes
     assert any('structure_growth: no slide or beam sensor' in n for n in notes)
     # a data set without ambient sensors says it keeps the ambient constant
     data = plant.run_plant(machine, load_conditions()['5'], {}, seed=3)

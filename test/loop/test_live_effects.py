@@ -42,8 +42,12 @@ def _slice(traj: Trajectory, ta: float, tb: float) -> Trajectory:
     return Trajectory(t, traj.position_m(t))
 
 
-def test_live_updates_reproduce_the_batch_run():
-    machine = dataclasses.replace(load_machine(), effects=EFFECTS)
+@pytest.mark.parametrize('motor', [EFFECTS['motor_heat'], {
+    'power_w': 3.0, 'idle_power_w': 1.5, 'tau_s': 900.0, 'idle_tau_s': 150.0}, {
+    'power_w': 6.0, 'tau_s': 900.0, 'power2_w': -2.0, 'tau2_s': 300.0, 'idle_power_w': 0.5,
+    'idle_tau_s': 150.0}])
+def test_live_updates_reproduce_the_batch_run(motor):  # noqa: ANN001
+    machine = dataclasses.replace(load_machine(), effects={**EFFECTS, 'motor_heat': motor})
     cond = load_conditions()['5']
     traj = Trajectory.from_condition(cond)
     end = 2400.0  # across the change from the first to the second segment

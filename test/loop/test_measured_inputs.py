@@ -78,7 +78,11 @@ def test_running_mean_and_ambient_mean_by_hand():
 
 @pytest.mark.parametrize('motor, drift', [
     ({'gain_w_per_k': 0.4, 'tau_s': 700.0}, DRIVEN['ambient_drift']),
-    ({'conductance_w_per_k': 0.6, 'tau_s': 400.0}, {'amp_c': 1.2, 'tau_s': 1500.0})])
+    ({'conductance_w_per_k': 0.6, 'tau_s': 400.0}, {'amp_c': 1.2, 'tau_s': 1500.0}),
+    ({'power_w': 3.0, 'idle_power_w': 1.5, 'tau_s': 900.0, 'idle_tau_s': 100.0},
+     DRIVEN['ambient_drift']),
+    ({'power_w': 6.0, 'tau_s': 1500.0, 'power2_w': -2.0, 'tau2_s': 500.0, 'idle_power_w': 0.8,
+      'idle_tau_s': 2000.0}, DRIVEN['ambient_drift'])])
 def test_superposition_with_measured_inputs_matches_the_solver(  # noqa: ANN001
         machine, make_responses, motor, drift):
     r0 = make_responses({}, ('5',), seed=31)[0]

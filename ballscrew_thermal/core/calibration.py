@@ -61,7 +61,8 @@ from ballscrew_thermal.core.effects import (
 from ballscrew_thermal.core.errors import CalibrationError
 from ballscrew_thermal.core.params import MachineModel
 from ballscrew_thermal.core.response import (
-    BOUNDARY_KEYS, EQ35_BOUNDS, lagrange, Observations, Responses, RowSet, TAU_NODES)
+    BOUNDARY_KEYS, EQ35_BOUNDS, lagrange, Observations, ON_NODES, Responses, RowSet,
+    TAU_NODES)
 from ballscrew_thermal.core.solver import SENSORS
 
 FloatArray = npt.NDArray[np.float64]
@@ -115,6 +116,12 @@ SOURCE_STEP_M = 0.05
 SOURCE_SMOOTHING = 3e-4
 #: Factor around a start's x4 that a fit from it searches first.
 H_WINDOW = 1.3
+#: Restarts of a full fit's search that ended on its budget, while each gains RESTART_GAIN.
+RESTARTS = 2
+RESTART_GAIN = 5e-3
+#: Half-width of the window [s] the unexplained source's switch-on time is searched in
+#: around its start (each value between two nodes of ON_NODES costs marches, as x4's).
+ON_WINDOW_S = 1500.0
 #: How far the widened box reaches around the machine file's x1..x4 (factor below, above).
 WIDEN = (0.2, 5.0)
 
@@ -628,7 +635,10 @@ class Fitter:
         Fit; ``start`` gives x4 and effect values to start from.
 
         Powell's search gets ``maxfev`` evaluations (default 120, and 60 more
-        for each packed nonlinear parameter beyond x4 and one).
+        for each packed nonlinear parameter beyond x4 and one); without
+        ``maxfev``, a search that ends on its budget starts again from where
+        it is (``RESTARTS`` times at most, while the objective falls by
+        ``RESTART_GAIN``).
 
         With ``friction_temperature`` the feedback is linearised about the
         lubricant rise of the previous round (the first from ``start``);
@@ -649,32 +659,66 @@ class Fitter:
         # from a fit, x4 is searched within a factor H_WINDOW of it (the responses are
         # marched at every x4 node the search visits), the window moved on if it ends there
         window = (lo, hi) if start is None else (max(lo, h0 / H_WINDOW), min(hi, h0 * H_WINDOW))
+        # a switch-on time likewise within ON_WINDOW_S of where the scan leaves it
+        on = [k for k, p in enumerate(_nonlinear(self.effects, self.forms), start=1)
+              if p[:2] == ('unexplained_source', 'on_s')]
+        on_window: tuple[float, float] | None = None
         for i in range(max(rounds, 1) if fric else 1):
             if fric and rounds > 0:
                 self._friction_history(fit or self._bare(h0))
-            walked = False
+            walks = restarts = 0
+            last: float | None = None
             while True:
                 self._search = self.box[:3] + (window,)
                 vec0, bounds = _pack(self.effects, self.forms, h0, nl0, self._search)
-                if scan and i == 0 and not walked:
+                if scan and i == 0 and not walks + restarts:
                     vec0 = self._scan(vec0, bounds)
+                full = list(bounds)
+                for k in on:
+                    if on_window is None:
+                        on_window = (max(full[k][0], vec0[k] - ON_WINDOW_S),
+                                     min(full[k][1], vec0[k] + ON_WINDOW_S))
+                    bounds[k] = on_window
+                    vec0[k] = min(max(vec0[k], on_window[0]), on_window[1])
+                budget = maxfev or 120 + 60 * max(0, vec0.size - 2)
                 res = optimize.minimize(self.cost, vec0, method='Powell', bounds=bounds,
-                                        options={'maxfev': maxfev or 120 + 60 * max(
-                                            0, vec0.size - 2), 'xtol': 1e-3, 'ftol': 1e-6})
-                fit = self.result(res.x)
+                                        options={'maxfev': budget, 'xtol': 1e-3, 'ftol': 1e-6})
+                # the bounded line search does not evaluate where it stands: it can end worse
+                f0 = self.cost(vec0)
+                best, f_best = (vec0, f0) if f0 < res.fun else (res.x, float(res.fun))
+                fit = self.result(best)
                 h0 = fit.boundary['h_forced_w_per_m2_k']
                 nl0 = {k: {p: v[p] for p in nl0[k]} for k, v in fit.effects.items()
                        if k in nl0}
-                # on an edge of the window that is not the box's: move the window there and
-                # widen it (a walk, not a jump to the whole box, whose every x4 node the
+                # on an edge of a window that is not the box's: move the window there (x4's
+                # widened: a walk, not a jump to the whole box, whose every x4 node the
                 # search would march), the other parameters going on from where they are
+                moved = False
+                for k in on:
+                    assert on_window is not None  # set above
+                    (w_lo, w_hi), v, span = on_window, float(best[k]), 1e-3 * ON_WINDOW_S
+                    if w_lo > full[k][0] and v <= w_lo + span or \
+                            w_hi < full[k][1] and v >= w_hi - span:
+                        on_window = (max(full[k][0], v - ON_WINDOW_S),
+                                     min(full[k][1], v + ON_WINDOW_S))
+                        moved = True
                 span = 1e-3 * (window[1] - window[0])
-                if not (window[0] > lo and h0 <= window[0] + span
-                        or window[1] < hi and h0 >= window[1] - span):
+                if window[0] > lo and h0 <= window[0] + span \
+                        or window[1] < hi and h0 >= window[1] - span:
+                    factor = H_WINDOW ** (walks + 2)  # a little wider each move
+                    window = (max(lo, h0 / factor), min(hi, h0 * factor))
+                elif moved:
+                    pass
+                elif (maxfev is None and res.nfev >= budget and restarts < RESTARTS
+                      and (last is None or f_best < last * (1.0 - RESTART_GAIN))):
+                    # a full fit that ran out of evaluations still going down: go on from
+                    # there with a fresh set of directions
+                    restarts += 1
+                    last = f_best
+                    continue
+                else:
                     break
-                factor = window[1] / window[0] * H_WINDOW  # grows each move: it ends
-                window = (max(lo, h0 / factor), min(hi, h0 * factor))
-                walked = True
+                walks += 1
         self._search = self.box
         assert fit is not None  # the search ran at least once
         return fit
@@ -684,11 +728,20 @@ class Fitter:
                     'h_forced_w_per_m2_k': h}, {'friction_temperature': {'coeff_per_k': 0.0}})
 
     def _scan(self, vec0: FloatArray, bounds: list[tuple[float, float]]) -> FloatArray:
-        """Coarse scan of each nonlinear effect parameter in turn (avoids local minima)."""
+        """
+        Coarse scan of each nonlinear effect parameter in turn (avoids local minima).
+
+        A source's switch-on time is scanned at nodes of ``ON_NODES``, where
+        its rows are one march, not two.
+        """
         best, best_cost = vec0, self.cost(vec0)
+        params = _nonlinear(self.effects, self.forms)
         for k in range(1, vec0.size):
             lo, hi = bounds[k]
-            for v in np.linspace(lo, hi, 6)[1:-1]:
+            values = np.linspace(lo, hi, 6)[1:-1]
+            if params[k - 1][:2] == ('unexplained_source', 'on_s'):
+                values = ON_NODES[np.abs(ON_NODES[:, None] - values[None, :]).argmin(axis=0)]
+            for v in values:
                 cand = best.copy()
                 cand[k] = v
                 c = self.cost(cand)

@@ -631,15 +631,16 @@ class Responses:
 
     def march(self, h: float, heat: Callable[[int], FloatArray],
               ambient: FloatArray | None = None,
-              scale: Callable[[int, FloatArray | None], FloatArray] | None = None
-              ) -> FloatArray:
+              scale: Callable[[int, FloatArray | None], FloatArray] | None = None,
+              first: int = 0) -> FloatArray:
         """
         Rise of the field for several right-hand sides, (edges, cells, K).
 
         ``heat(step) -> (cells, K)`` is the heat of each column; ``ambient``
         (steps, K) its ambient offset. ``scale(step, rise) -> (cells, K)``, if
         given, replaces ``heat`` for nonlinear heat (friction feedback); its
-        first call, for the columns, has ``rise`` None.
+        first call, for the columns, has ``rise`` None. ``first``: the step
+        before which heat and ambient are zero (the rise is zero up to it).
         """
         mdl, th = self.model, self.theta
         cond = self.conductance(float(h))
@@ -657,8 +658,8 @@ class Responses:
         back = (1.0 - th) / th
         t = np.zeros((n, ncol))
         out = np.empty((self.edges.size, n, ncol))
-        out[0] = t
-        for s in range(self.edges.size - 1):
+        out[:first + 1] = 0.0
+        for s in range(first, self.edges.size - 1):
             q = heat(s) if scale is None else scale(s, t)
             rhs = cdt[s] * t + q
             if ambient is not None:
@@ -777,7 +778,8 @@ class Responses:
             on = key[2] if len(key) > 2 else 0.0
             ta, tb = self.edges[:-1], self.edges[1:]
             after = np.clip((tb - np.maximum(ta, on)) / (tb - ta), 0.0, 1.0) * self.moving
-            return lambda h: self.march(h, lambda s: basis * after[s])
+            first = int(np.argmax(after > 0.0)) if np.any(after > 0.0) else after.size
+            return lambda h: self.march(h, lambda s: basis * after[s], first=first)
         raise CalibrationError(f'unknown response component {key!r}')
 
     def _tau_heat(self, kind: str) -> FloatArray:

@@ -335,10 +335,10 @@ class Design:
             elif name == 'motor_heat':
                 # one column per linear amplitude (LINEAR), each with its time constant
                 p = nl.get(name, {})
-                idle = ('powered', p.get('idle_tau_s', tau))
-                for kind, tau_k in {'warm_up': (('motor', tau),), 'idle': (('motor', tau), idle),
-                                    'idle_lagged': (('motor', tau), idle),
-                                    'two_lag': (('motor', tau), ('motor', p.get('tau2_s')), idle),
+                run, idle = ('motor', tau), ('powered', p.get('idle_tau_s', tau))
+                for kind, tau_k in {'warm_up': (run,), 'idle': (run, idle),
+                                    'idle_lagged': (run, idle),
+                                    'two_lag': (run, ('motor', p.get('tau2_s', tau)), idle),
                                     'driven': (('motor_driven', tau),),
                                     'coupled': (('motor_coupled', tau),)}[form]:
                     cols.append(r.tau_component(kind, h, tau_k, which))
@@ -585,6 +585,65 @@ def _defaults(effects: Sequence[str], forms: Mapping[str, str]) -> dict[str, dic
     return out
 
 
+class _Windows:
+    """
+    Where a fit's search looks for x4 and a source's switch-on time.
+
+    Every x4 node and switch-on node the search visits is marched, so from a
+    start x4 is searched within a factor ``H_WINDOW`` of it and the switch-on
+    time within ``ON_WINDOW_S`` of where the scan leaves it. A result on an
+    edge of a window that is not the box's moves the window there (x4's a
+    little wider each move: a walk, not a jump to the whole box).
+    """
+
+    def __init__(self, box_h: tuple[float, float], h0: float, from_start: bool,
+                 on_index: Sequence[int]) -> None:
+        self.box_h = box_h
+        lo, hi = box_h
+        self.h = (max(lo, h0 / H_WINDOW), min(hi, h0 * H_WINDOW)) if from_start else box_h
+        self.on_index = tuple(on_index)  #: packed index of the switch-on time, if any
+        self.on: tuple[float, float] | None = None
+        self.box_on: tuple[float, float] = (0.0, 0.0)
+        self.moves = 0
+
+    def narrow(self, vec0: FloatArray, bounds: list[tuple[float, float]]
+               ) -> tuple[FloatArray, list[tuple[float, float]]]:
+        """Start and bounds of the search with the switch-on time in its window."""
+        vec0, bounds = vec0.copy(), list(bounds)
+        for k in self.on_index:
+            self.box_on = bounds[k]
+            if self.on is None:
+                self.on = (max(bounds[k][0], vec0[k] - ON_WINDOW_S),
+                           min(bounds[k][1], vec0[k] + ON_WINDOW_S))
+            bounds[k] = self.on
+            vec0[k] = min(max(vec0[k], self.on[0]), self.on[1])
+        return vec0, bounds
+
+    def moved(self, h: float, vec: FloatArray) -> bool:
+        """Move the windows that ``h`` and ``vec`` end on an inner edge of; True if any."""
+        out = False
+        for k in self.on_index:
+            assert self.on is not None  # set by narrow
+            v = float(vec[k])
+            if _on_inner_edge(v, self.on, self.box_on):
+                self.on = (max(self.box_on[0], v - ON_WINDOW_S),
+                           min(self.box_on[1], v + ON_WINDOW_S))
+                out = True
+        if _on_inner_edge(h, self.h, self.box_h):
+            factor = H_WINDOW ** (self.moves + 2)
+            self.h = (max(self.box_h[0], h / factor), min(self.box_h[1], h * factor))
+            out = True
+        self.moves += out
+        return out
+
+
+def _on_inner_edge(v: float, window: tuple[float, float], box: tuple[float, float]) -> bool:
+    """Whether v ends on an edge of ``window`` that is not the ``box``'s (0.1 % of it)."""
+    span = 1e-3 * (window[1] - window[0])
+    return (window[0] > box[0] and v <= window[0] + span
+            or window[1] < box[1] and v >= window[1] - span)
+
+
 class Fitter:
     """Fits x1..x4 and a set of effects to several data sets (see module notes)."""
 
@@ -637,8 +696,8 @@ class Fitter:
         Powell's search gets ``maxfev`` evaluations (default 120, and 60 more
         for each packed nonlinear parameter beyond x4 and one); without
         ``maxfev``, a search that ends on its budget starts again from where
-        it is (``RESTARTS`` times at most, while the objective falls by
-        ``RESTART_GAIN``).
+        it is (``RESTARTS`` times at most, while a search lowers the objective
+        by ``RESTART_GAIN``).
 
         With ``friction_temperature`` the feedback is linearised about the
         lubricant rise of the previous round (the first from ``start``);
@@ -655,31 +714,19 @@ class Fitter:
         if fric and start is not None and 'friction_temperature' in start.effects:
             rounds = min(rounds, 1)  # start made its rise: one round re-linearises about it
         fit = start
-        lo, hi = self.box[3]
-        # from a fit, x4 is searched within a factor H_WINDOW of it (the responses are
-        # marched at every x4 node the search visits), the window moved on if it ends there
-        window = (lo, hi) if start is None else (max(lo, h0 / H_WINDOW), min(hi, h0 * H_WINDOW))
-        # a switch-on time likewise within ON_WINDOW_S of where the scan leaves it
-        on = [k for k, p in enumerate(_nonlinear(self.effects, self.forms), start=1)
-              if p[:2] == ('unexplained_source', 'on_s')]
-        on_window: tuple[float, float] | None = None
+        windows = _Windows(self.box[3], h0, start is not None,
+                           [k for k, p in enumerate(_nonlinear(self.effects, self.forms), start=1)
+                            if p[:2] == ('unexplained_source', 'on_s')])
         for i in range(max(rounds, 1) if fric else 1):
             if fric and rounds > 0:
                 self._friction_history(fit or self._bare(h0))
-            walks = restarts = 0
-            last: float | None = None
+            passes = restarts = 0
             while True:
-                self._search = self.box[:3] + (window,)
+                self._search = self.box[:3] + (windows.h,)
                 vec0, bounds = _pack(self.effects, self.forms, h0, nl0, self._search)
-                if scan and i == 0 and not walks + restarts:
+                if scan and i == 0 and not passes:
                     vec0 = self._scan(vec0, bounds)
-                full = list(bounds)
-                for k in on:
-                    if on_window is None:
-                        on_window = (max(full[k][0], vec0[k] - ON_WINDOW_S),
-                                     min(full[k][1], vec0[k] + ON_WINDOW_S))
-                    bounds[k] = on_window
-                    vec0[k] = min(max(vec0[k], on_window[0]), on_window[1])
+                vec0, bounds = windows.narrow(vec0, bounds)
                 budget = maxfev or 120 + 60 * max(0, vec0.size - 2)
                 res = optimize.minimize(self.cost, vec0, method='Powell', bounds=bounds,
                                         options={'maxfev': budget, 'xtol': 1e-3, 'ftol': 1e-6})
@@ -690,35 +737,16 @@ class Fitter:
                 h0 = fit.boundary['h_forced_w_per_m2_k']
                 nl0 = {k: {p: v[p] for p in nl0[k]} for k, v in fit.effects.items()
                        if k in nl0}
-                # on an edge of a window that is not the box's: move the window there (x4's
-                # widened: a walk, not a jump to the whole box, whose every x4 node the
-                # search would march), the other parameters going on from where they are
-                moved = False
-                for k in on:
-                    assert on_window is not None  # set above
-                    (w_lo, w_hi), v, span = on_window, float(best[k]), 1e-3 * ON_WINDOW_S
-                    if w_lo > full[k][0] and v <= w_lo + span or \
-                            w_hi < full[k][1] and v >= w_hi - span:
-                        on_window = (max(full[k][0], v - ON_WINDOW_S),
-                                     min(full[k][1], v + ON_WINDOW_S))
-                        moved = True
-                span = 1e-3 * (window[1] - window[0])
-                if window[0] > lo and h0 <= window[0] + span \
-                        or window[1] < hi and h0 >= window[1] - span:
-                    factor = H_WINDOW ** (walks + 2)  # a little wider each move
-                    window = (max(lo, h0 / factor), min(hi, h0 * factor))
-                elif moved:
-                    pass
-                elif (maxfev is None and res.nfev >= budget and restarts < RESTARTS
-                      and (last is None or f_best < last * (1.0 - RESTART_GAIN))):
+                passes += 1
+                if windows.moved(h0, best):
+                    continue  # the other parameters go on from where they are
+                if (maxfev is None and res.nfev >= budget and restarts < RESTARTS
+                        and f_best < f0 * (1.0 - RESTART_GAIN)):
                     # a full fit that ran out of evaluations still going down: go on from
                     # there with a fresh set of directions
                     restarts += 1
-                    last = f_best
                     continue
-                else:
-                    break
-                walks += 1
+                break
         self._search = self.box
         assert fit is not None  # the search ran at least once
         return fit

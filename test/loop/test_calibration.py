@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import dataclasses
+import types
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ import pytest
 from ballscrew_thermal.core import calibration as cal
 from ballscrew_thermal.core.effect_specs import DECAY_MAX_PER_K
 from ballscrew_thermal.core.effects import friction_factor, friction_shape, simulate_effects
-from ballscrew_thermal.core.response import BOUNDARY_KEYS
+from ballscrew_thermal.core.response import BOUNDARY_KEYS, H_NODES, lagrange, TAU_NODES
 from ballscrew_thermal.io.dataset import dataset_in_memory
 
 TABLE3 = (1788.6, 1027.3, 605.7, 67.2)
@@ -152,3 +153,83 @@ def test_friction_fit_is_the_solver(machine, make_responses, form, truth):  # no
                                r.obs.sweep_t_s, r.obs.targets_m[0], dx_m=0.005, dt_s=30.0)
     for ch in ('front_bearing', 'nut'):
         assert np.max(np.abs(rows[r.full.slices[ch]] - (read[ch] - r.obs.initial_c))) < 0.01
+
+
+def test_lagrange_weights_reproduce_cubics_on_both_node_sets():
+    rng = np.random.default_rng(5)
+    for nodes in (H_NODES, np.log(TAU_NODES)):
+        for x in np.concatenate((rng.uniform(nodes[0], nodes[-1], 200), nodes[[0, 7, -1]])):
+            j, w = lagrange(nodes, float(x))
+            c = rng.normal(size=4)  # any cubic is interpolated exactly
+            got = w @ np.polyval(c, nodes[j:j + w.size])
+            assert got == pytest.approx(np.polyval(c, x), rel=1e-9, abs=1e-9)
+            assert w.sum() == pytest.approx(1.0) and 0 <= j <= nodes.size - w.size
+            if w.size == 1:  # on a node: its value alone
+                assert nodes[j] == pytest.approx(x, abs=1e-9)
+
+
+class _Search:
+    """A stand-in for Powell's search: each call ends where ``step`` says (on its budget)."""
+
+    def __init__(self, step, capped=True):  # noqa: ANN001
+        self.step, self.calls, self.capped = step, [], capped
+
+    def __call__(self, fun, x0, method, bounds, options):  # noqa: ANN001, ANN204
+        self.calls.append((x0.copy(), list(bounds)))
+        x = np.clip(self.step(x0, len(self.calls)), [b[0] for b in bounds],
+                    [b[1] for b in bounds])
+        return types.SimpleNamespace(x=x, fun=fun(x),
+                                     nfev=options['maxfev'] if self.capped else 1)
+
+
+def test_a_fit_never_ends_worse_than_it_starts(clean, monkeypatch):  # noqa: ANN001
+    fitter = cal.Fitter(clean, ('motor_heat',), box=cal.widened_box(clean[0].machine))
+    start = cal.Fit(dict(zip(BOUNDARY_KEYS, TABLE3)), {'motor_heat': {
+        'power_w': 0.0, 'tau_s': 1800.0}})
+    # a search that moves far off (the bounded line search can): the start is kept
+    search = _Search(lambda x0, n: x0 + np.array([0.0, 1.5]))
+    monkeypatch.setattr(cal.optimize, 'minimize', search)
+    fit = fitter.run(start, scan=False)
+    assert len(search.calls) == 1  # worse: no restart
+    assert fit.effects['motor_heat']['tau_s'] == pytest.approx(1800.0)
+    assert fit.boundary['h_forced_w_per_m2_k'] == pytest.approx(TABLE3[3])
+
+
+def test_a_full_fit_on_its_budget_restarts_while_it_gains(clean, monkeypatch):  # noqa: ANN001
+    fitter = cal.Fitter(clean, ('motor_heat',), box=cal.widened_box(clean[0].machine))
+    far = cal.Fit(dict(zip(BOUNDARY_KEYS, TABLE3)), {'motor_heat': {
+        'power_w': 0.0, 'tau_s': 1800.0}})
+    far = dataclasses.replace(far, boundary={**far.boundary, 'h_forced_w_per_m2_k': 80.0})
+    # each search halves the distance of x4 to 67.2 (packed: the window's coordinate)
+    def halve(x0, n):  # noqa: ANN001, ANN202, E306
+        lo, hi = fitter._search[3]
+        target = (TABLE3[3] - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
+        return np.array([0.5 * (x0[0] + target), x0[1]])
+    search = _Search(halve)
+    monkeypatch.setattr(cal.optimize, 'minimize', search)
+    fitter.run(far, scan=False)
+    assert len(search.calls) == 3  # two restarts: each gained, the budget ran out each time
+    search = _Search(halve)
+    monkeypatch.setattr(cal.optimize, 'minimize', search)
+    fitter.run(far, scan=False, maxfev=40)  # a screening fit: its budget is its budget
+    assert len(search.calls) == 1
+
+
+def test_the_x4_window_walks_off_its_own_edges_not_the_box(clean, monkeypatch):  # noqa: ANN001
+    box = cal.widened_box(clean[0].machine)
+    fitter = cal.Fitter(clean, (), box=box)
+    start = cal.Fit(dict(zip(BOUNDARY_KEYS, TABLE3)))
+    # every search ends on the lower edge of its window, better there than where it started
+    # (the objective falls with x4): it walks to the box's bound, and stops there
+    windows = []
+    search = _Search(lambda x0, n: windows.append(fitter._search[3]) or np.array([-1.0]),
+                     capped=False)
+    monkeypatch.setattr(cal.optimize, 'minimize', search)
+    monkeypatch.setattr(fitter, 'cost', lambda vec: float(vec[0]))
+    fit = fitter.run(start, scan=False)
+    assert fit.boundary['h_forced_w_per_m2_k'] == pytest.approx(box[3][0])
+    # 67.2 / 1.3, then / 1.3^2, / 1.3^3 ...: on the box's bound within four moves, then no more
+    lows = [w[0] for w in windows]
+    assert lows[0] == pytest.approx(TABLE3[3] / cal.H_WINDOW)
+    assert 2 <= len(lows) <= 5 and lows[-1] == box[3][0]
+    assert all(a > b for a, b in zip(lows[:-1], lows[1:]))

@@ -690,11 +690,15 @@ class Responses:
                      pick: Callable[[FloatArray], FloatArray] | None = None) -> FloatArray:
         """Cubic Lagrange interpolation in h of cached node responses ``pick(build(h))``."""
         j, lag = lagrange(H_NODES, h)
-        out: FloatArray | float = 0.0
-        for i in range(lag.size):
+        out: FloatArray | None = None
+        for i, w in enumerate(lag.tolist()):
             node = self._at_node(key, float(H_NODES[j + i]), build)
-            out = out + lag[i] * (node if pick is None else pick(node))
-        assert isinstance(out, np.ndarray)  # lagrange gives at least one weight
+            part = node if pick is None else pick(node)
+            if out is None:
+                out = w * part  # a new array: the cached node stays as it is
+            else:
+                out += w * part
+        assert out is not None  # lagrange gives at least one weight
         return out
 
     def tau_component(self, kind: str, h: float, tau_s: float, which: str = 'fit'
@@ -740,12 +744,18 @@ class Responses:
 
     def ambient_offset(self, which: str = 'fit') -> FloatArray:
         """Measured ambient T0 - initial at the sensor rows [K] (0 without ambient sensors)."""
-        meas = self.obs.measured
-        if meas is None or meas.ambient_c is None:
-            return np.zeros(self.rowset(which).n_rows)
-        grid, ambient = meas.t_s, meas.ambient_c
-        return self._sensor_offset(
-            lambda t: np.interp(t, grid, ambient) - self.obs.initial_c, which)
+        hit = self._cache.get(('ambient_offset', which))
+        if hit is None:
+            meas = self.obs.measured
+            if meas is None or meas.ambient_c is None:
+                hit = np.zeros(self.rowset(which).n_rows)
+            else:
+                grid, ambient = meas.t_s, meas.ambient_c
+                hit = self._sensor_offset(
+                    lambda t: np.interp(t, grid, ambient) - self.obs.initial_c, which)
+            hit.flags.writeable = False  # shared by every design built from here
+            self._cache[('ambient_offset', which)] = hit
+        return hit
 
     def _builder(self, key: object) -> Callable[[float], FloatArray]:
         """Field history (edges, cells, K) of a named component at h."""
@@ -822,13 +832,19 @@ class Responses:
 
 def lagrange(nodes: FloatArray, x: float) -> tuple[int, FloatArray]:
     """First node and weights of cubic Lagrange interpolation at x (one weight on a node)."""
-    j = int(np.clip(np.searchsorted(nodes, x) - 2, 0, nodes.size - 4))
-    xs = nodes[j:j + 4]
-    hit = np.flatnonzero(np.isclose(xs, x, rtol=0.0, atol=1e-9))
-    if hit.size:
-        return j + int(hit[0]), np.ones(1)
-    return j, np.array([np.prod([(x - xs[m]) / (xs[i] - xs[m]) for m in range(4) if m != i])
-                        for i in range(4)])
+    j = min(max(int(np.searchsorted(nodes, x)) - 2, 0), nodes.size - 4)
+    xs = nodes[j:j + 4].tolist()  # floats: four weights are cheaper without numpy
+    for i, xi in enumerate(xs):
+        if abs(xi - x) <= 1e-9:
+            return j + i, np.ones(1)
+    weights = []
+    for i, xi in enumerate(xs):
+        w = 1.0
+        for m, xm in enumerate(xs):
+            if m != i:
+                w *= (x - xm) / (xi - xm)
+        weights.append(w)
+    return j, np.array(weights)
 
 
 def dataclass_replace(obj: _Dataclass, **changes: object) -> _Dataclass:

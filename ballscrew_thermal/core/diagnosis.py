@@ -51,6 +51,7 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing
 import os
+import time
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -108,6 +109,7 @@ class Candidate:
     fit: cal.Fit
     cv: float                  #: mean held-out objective per data set
     score: float               #: cv with the parameter penalty
+    cpu_s: float = 0.0         #: CPU time of its fit and cross-validation [s]
 
     @property
     def forms(self) -> dict[str, str]:
@@ -215,11 +217,13 @@ def evaluate(train: Sequence[Responses], effects: Sequence[str],
 
     ``quick``: a screening fit (``SCREEN_MAXFEV`` evaluations of the search).
     """
+    t0 = time.process_time()
     setup = setup or Setup(choose_forms(train)[0], cal.calibration_box(train[0].machine))
     fitter = cal.Fitter(train, effects, forms=setup.forms(effects, forms), box=setup.box)
     result = fitter.run(start, maxfev=SCREEN_MAXFEV if quick else None)
     cv = float(np.mean(fitter.cross_validate(result)))
-    return Candidate(tuple(effects), result, cv, cv * (1.0 + PENALTY * (result.n_params - 4)))
+    return Candidate(tuple(effects), result, cv, cv * (1.0 + PENALTY * (result.n_params - 4)),
+                     time.process_time() - t0)
 
 
 _SHARED: dict[str, Any] = {}  # train sets and setup of the forked workers
@@ -239,14 +243,33 @@ def default_workers() -> int:
     Two worker processes where a second core is idle, else one.
 
     On a shared machine a second worker only competes for the busy core
-    (measured: no gain at a load of 2.5 on 2 cores).
+    (measured: no gain at a load of 2.5 on 2 cores). The 1-minute load
+    counts this process as well when it has just been busy (a bench running
+    loop after loop): the tasks runnable now besides it, the most of three
+    looks 20 ms apart, cap what the load says of the others.
     """
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
         cores = os.cpu_count() or 1
-    idle = cores - os.getloadavg()[0]
-    return 2 if cores >= 2 and idle >= 1.5 else 1
+    others = os.getloadavg()[0]
+    now = []
+    for k in range(3):
+        if k:
+            time.sleep(0.02)
+        now.append(_runnable_now())
+    if None not in now:
+        others = min(others, max(n for n in now if n is not None) - 1)
+    return 2 if cores >= 2 and cores - others >= 1.5 else 1
+
+
+def _runnable_now() -> int | None:
+    """Tasks runnable on the machine now, this one included (``/proc/loadavg``; else None)."""
+    try:
+        with open('/proc/loadavg', encoding='ascii') as f:
+            return int(f.read().split()[3].split('/')[0])
+    except (OSError, ValueError, IndexError):  # pragma: no cover - not Linux
+        return None
 
 
 def evaluate_all(train: Sequence[Responses],
@@ -353,17 +376,19 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
     machine = train[0].machine
     setup = setup or Setup(choose_forms(train)[0], cal.calibration_box(machine))
     tried: list[dict[str, Any]] = []
+    refined: set[tuple[str, str]] = set()  # (effect, richer form) tried by refine
 
     def record(cands: Sequence[Candidate]) -> None:
         for c in cands:
             tried.append({'effects': list(c.effects), 'forms': c.forms, 'cv': c.cv,
-                          'score': c.score})
-            log.append(f'{c.label}: cv {c.cv:.3g}, score {c.score:.3g}')
+                          'score': c.score, 'cpu_s': round(c.cpu_s, 2)})
+            log.append(f'{c.label}: cv {c.cv:.3g}, score {c.score:.3g} ({c.cpu_s:.1f} s)')
             if progress is not None:
                 progress(f'{len(tried)} candidates, last {log[-1]}')
 
     base = evaluate(train, (), None, setup)
-    log.append(f'baseline: cv {base.cv:.3g}, train {base.fit.objective / len(train):.3g}')
+    log.append(f'baseline: cv {base.cv:.3g}, train {base.fit.objective / len(train):.3g} '
+               f'({base.cpu_s:.1f} s)')
     if progress is not None:
         progress(log[-1])
     if base.fit.at_bounds():
@@ -392,12 +417,21 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
 
         A gain must be the form's, not the search's: the simpler form is
         fitted again from the richer fit brought back to it, and the richer
-        one kept only if it still beats that by ``MIN_GAIN``.
+        one kept only if it still beats that by ``MIN_GAIN``. Each richer
+        form of an effect is tried once in a loop, from the model its simpler
+        form was chosen in (not again when a later step adds an effect
+        beside it, nor from a second form it also refines).
         """
         assert setup is not None  # set above, before the first call
+        options = setup
+
+        def untried(name: str, form: str) -> tuple[str, ...]:
+            return tuple(f for f in richer_forms(name, form, options) if (name, f) not in refined)
+
         for name in cur.effects:
-            richer = richer_forms(name, cur.forms[name], setup)
+            richer = untried(name, cur.forms[name])
             while richer:
+                refined.update((name, f) for f in richer)
                 tried_ = evaluate_all(train, [(cur.effects, refined_start(cur.fit, name, form),
                                                {**cur.forms, name: form}) for form in richer],
                                       workers, setup)
@@ -416,23 +450,24 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
                     break
                 log.append(f'{name}: the {form} form refines the {cur.forms[name]} form')
                 cur = cand
-                richer = richer_forms(name, form, setup)
+                richer = untried(name, form)
         return cur
 
     # a richer form is screened only where the form it refines is not an option
-    refined = {(e, r) for (e, simple), rs in REFINE.items() for r in rs
-               if simple in setup.options.get(e, ())}
+    by_refining = {(e, r) for (e, simple), rs in REFINE.items() for r in rs
+                   if simple in setup.options.get(e, ())}
     for _ in range(max_effects):
         if current.fit.objective / len(train) < NOISE_CHI2:
             log.append('within noise: stop')
             break
         rest = [e for e in NAMED if e not in current.effects]
         jobs = [(current.effects + (e,), current.fit, {**current.forms, e: form})
-                for e in rest for form in setup.options[e] if (e, form) not in refined]
+                for e in rest for form in setup.options[e] if (e, form) not in by_refining]
         # screen every effect-form pair with a short search, then fit the best few fully
         screened = sorted(evaluate_all(train, jobs, workers, setup, quick=True),
                           key=lambda c: c.score)
-        log.append('screened: ' + ', '.join(f'{c.label} {c.score:.3g}' for c in screened))
+        log.append(f'screened ({sum(c.cpu_s for c in screened):.1f} s): '
+                   + ', '.join(f'{c.label} {c.score:.3g}' for c in screened))
         cands = evaluate_all(train, [(c.effects, current.fit, c.forms)
                                      for c in screened[:SCREEN_KEEP]], workers, setup)
         record(cands)

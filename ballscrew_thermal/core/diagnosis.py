@@ -50,7 +50,6 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
-import os
 import time
 from typing import Any, Callable, Mapping, Sequence
 
@@ -240,36 +239,15 @@ def _job(job: Job) -> Candidate:
 
 def default_workers() -> int:
     """
-    Two worker processes where a second core is idle, else one.
+    One worker process: the candidates are fitted in turn.
 
-    On a shared machine a second worker only competes for the busy core
-    (measured: no gain at a load of 2.5 on 2 cores). The 1-minute load
-    counts this process as well when it has just been busy (a bench running
-    loop after loop): the tasks runnable now besides it, the most of three
-    looks 20 ms apart, cap what the load says of the others.
+    A forked worker marches its own responses and its caches die with it,
+    so later fits in the parent march them again: on the 2-core machine
+    here two workers made the randomised bench's loops 0-55 % slower on the
+    wall clock (draws 0, 1, 3, 4, 6 of seed 11) and cost 1.3-2x the CPU.
+    ``workers`` > 1 is for a machine with idle cores to spare.
     """
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        cores = os.cpu_count() or 1
-    others = os.getloadavg()[0]
-    now = []
-    for k in range(3):
-        if k:
-            time.sleep(0.02)
-        now.append(_runnable_now())
-    if None not in now:
-        others = min(others, max(n for n in now if n is not None) - 1)
-    return 2 if cores >= 2 and cores - others >= 1.5 else 1
-
-
-def _runnable_now() -> int | None:
-    """Tasks runnable on the machine now, this one included (``/proc/loadavg``; else None)."""
-    try:
-        with open('/proc/loadavg', encoding='ascii') as f:
-            return int(f.read().split()[3].split('/')[0])
-    except (OSError, ValueError, IndexError):  # pragma: no cover - not Linux
-        return None
+    return 1
 
 
 def evaluate_all(train: Sequence[Responses],

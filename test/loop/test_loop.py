@@ -119,20 +119,3 @@ def test_hot_spot_is_located(make_responses):  # noqa: ANN001
     assert [e['name'] for e in report['effects']] == ['unexplained_source']
     loc = report['effects'][-1]['location_m']
     assert loc[0] - 0.1 <= 1.0 <= loc[1] + 0.1, loc
-
-
-@pytest.mark.parametrize('load, runnable, cores, want', [
-    (1.0, 1, 2, 2),      # this process was busy the last minute; nothing else runs now
-    (1.0, 2, 2, 1),      # another task runs beside it
-    (0.1, 1, 2, 2),      # idle
-    (2.5, 4, 2, 1),      # a shared machine under load
-    (0.0, 3, 2, 2),      # the load has not seen a burst yet: the smaller of the two
-    (0.0, 1, 1, 1),      # one core
-    (1.0, None, 2, 1)])  # no /proc: the load alone
-def test_two_workers_only_where_a_second_core_is_free(monkeypatch, load, runnable, cores,
-                                                      want):  # noqa: ANN001
-    monkeypatch.setattr(diagnosis.os, 'getloadavg', lambda: (load, load, load))
-    monkeypatch.setattr(diagnosis.os, 'sched_getaffinity', lambda pid: set(range(cores)))
-    monkeypatch.setattr(diagnosis, '_runnable_now', lambda: runnable)
-    monkeypatch.setattr(diagnosis.time, 'sleep', lambda s: None)
-    assert diagnosis.default_workers() == want

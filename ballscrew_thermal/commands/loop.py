@@ -135,7 +135,7 @@ def register(subparsers: Any) -> None:
     loop.add_argument('--deviation-sigma-um', type=positive_float, default=None,
                       help='uncertainty of the deviation readings [um] (default 0.5)')
     loop.add_argument('--workers', type=int_at_least(1), default=None,
-                      help='processes for the candidate fits (default 1: see docs/closing_the_loop.md)')
+                      help='processes for the candidate fits (default 1)')
     loop.set_defaults(func=run_close_loop)
 
     b = add_command(
@@ -150,7 +150,7 @@ def register(subparsers: Any) -> None:
     b.add_argument('--in-memory', action='store_true',
                    help='skip writing and reading the bags (loop only)')
     b.add_argument('--workers', type=int_at_least(1), default=None,
-                   help='processes for the candidate fits (default 1: see docs/closing_the_loop.md)')
+                   help='processes for the candidate fits (default 1)')
     b.add_argument('--randomised', type=int_at_least(1), default=0, metavar='N',
                    help="run N draws of the plant's effect families (forms and parameters "
                    "drawn at random, not the library's) instead of the fixed cases")

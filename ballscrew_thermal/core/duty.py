@@ -195,14 +195,15 @@ class Trajectory:
         inner = np.abs(x[1:-1] - x[:-2] - (x[2:] - x[:-2]) * (t[1:-1] - t[:-2])
                        / (t[2:] - t[:-2])) > STRAIGHT_M
         idx = np.flatnonzero(np.concatenate(([True], inner, [True])))
-        keep = idx[_collinear_keep(t[idx], x[idx], tolerance_m)]
-        for kept in (keep, None):  # the greedy merge on every sample if that moved the path
-            if kept is None:
-                kept = np.flatnonzero(_collinear_keep(t, x, tolerance_m))
+
+        def through(kept: npt.NDArray[np.int_]) -> 'Trajectory | None':
             out = cls(t[kept], x[kept])
-            if np.max(np.abs(out.position_m(t) - x)) <= 2.0 * tolerance_m:
-                return out
-        return cls(t, x)
+            return out if np.max(np.abs(out.position_m(t) - x)) <= 2.0 * tolerance_m else None
+
+        out = through(idx[_collinear_keep(t[idx], x[idx], tolerance_m)])
+        if out is None:  # the greedy merge on every sample, if that moved the path
+            out = through(np.flatnonzero(_collinear_keep(t, x, tolerance_m)))
+        return cls(t, x) if out is None else out
 
 
 def _first_position(segments: tuple[Segment, ...]) -> float:

@@ -225,6 +225,12 @@ def evaluate(train: Sequence[Responses], effects: Sequence[str],
                      time.process_time() - t0)
 
 
+#: Worker processes of a loop unless told: a forked worker marches its own responses and
+#: its caches die with it, so later fits in the parent march them again; on the 2-core
+#: machine here two workers made the randomised bench's loops 0-55 % slower on the wall
+#: clock (draws 0, 1, 3, 4, 6 of seed 11) at 1.3-2x the CPU. More are for idle cores.
+DEFAULT_WORKERS = 1
+
 _SHARED: dict[str, Any] = {}  # train sets and setup of the forked workers
 
 
@@ -235,19 +241,6 @@ def _job(job: Job) -> Candidate:
     effects, start, forms = job
     return evaluate(_SHARED['train'], effects, start, _SHARED['setup'], forms,
                     _SHARED['quick'])
-
-
-def default_workers() -> int:
-    """
-    One worker process: the candidates are fitted in turn.
-
-    A forked worker marches its own responses and its caches die with it,
-    so later fits in the parent march them again: on the 2-core machine
-    here two workers made the randomised bench's loops 0-55 % slower on the
-    wall clock (draws 0, 1, 3, 4, 6 of seed 11) and cost 1.3-2x the CPU.
-    ``workers`` > 1 is for a machine with idle cores to spare.
-    """
-    return 1
 
 
 def evaluate_all(train: Sequence[Responses],
@@ -350,7 +343,7 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
     """
     log = [] if log is None else log
     findings = [] if findings is None else findings
-    workers = default_workers() if workers is None else workers
+    workers = DEFAULT_WORKERS if workers is None else workers
     machine = train[0].machine
     setup = setup or Setup(choose_forms(train)[0], cal.calibration_box(machine))
     tried: list[dict[str, Any]] = []

@@ -119,9 +119,15 @@ H_WINDOW = 1.3
 #: Restarts of a full fit's search that ended on its budget, while each gains RESTART_GAIN.
 RESTARTS = 2
 RESTART_GAIN = 5e-3
+#: Powell's tolerances: on the packed parameters (x4 as -1..1 across its window, time
+#: constants as their logarithm: 1 % of the window or of tau) and on the objective.
+SEARCH_XTOL = 1e-2
+SEARCH_FTOL = 1e-5
 #: Half-width of the window [s] the unexplained source's switch-on time is searched in
 #: around its start (each value between two nodes of ON_NODES costs marches, as x4's).
 ON_WINDOW_S = 1500.0
+#: Spacing of ON_NODES [s]: the switch-on time's unit in the search.
+ON_STEP_S = float(ON_NODES[1] - ON_NODES[0])
 #: How far the widened box reaches around the machine file's x1..x4 (factor below, above).
 WIDEN = (0.2, 5.0)
 
@@ -438,30 +444,40 @@ def _lagged(rs: RowSet, sl: slice, a: FloatArray, off: FloatArray, taus_s: Seque
     off)`` (a cascade for several time constants; ``off`` is the air's part)
     from a cold start (rise 0 at t = 0), held between samples (one per
     second) or linear between the bin means of a binned set. Slope rows: the
-    last stage's slope ``(u - y) / tau`` at the bin's mean time.
+    last stage's slope ``(u - y) / tau`` at the bin's mean time. Only the
+    columns the rows depend on are lagged: the air's where ``air_share`` is
+    not 0 and ``off`` not 0.
     """
     slope_of = rs.slope_of[sl]
     val = slope_of < 0
-    t = rs.times_s[sl][val]
+    every = bool(val.all())
+    av, ov = (a, off) if every else (a[val], off[val])
     k_cols = a.shape[1]
-    u = np.hstack((a[val] - off[val], off[val]))  # the rise above the air, and the air
+    air = np.flatnonzero(np.any(ov != 0.0, axis=0)) if air_share != 0.0 else np.zeros(0, int)
+    u = np.hstack((av - ov, ov[:, air])) if air.size else av - ov
     hold = 'zero' if rs.agg is None else 'linear'
-    tt = np.concatenate(([0.0], t))
-    inp = np.vstack((np.zeros((1,) + u.shape[1:]), u))
+    tt = np.concatenate(([0.0], rs.times_s[sl] if every else rs.times_s[sl][val]))
+    inp = np.concatenate((np.zeros((1, u.shape[1])), u))
     if len(taus_s) > 1:  # the last stage's input, for its slope
         inp = lowpass_chain(tt, inp, taus_s[:-1], hold)
         hold = 'linear'
     y = lowpass(tt, inp, taus_s[-1], hold)[1:]
-    u = inp[1:]
+    rows = ov + gain * y[:, :k_cols]
+    if air.size:
+        rows[:, air] += air_share * (y[:, k_cols:] - ov[:, air])
+    if every:
+        return rows
     out = np.empty_like(a)
-    out[val] = off[val] + air_share * (y[:, k_cols:] - off[val]) + gain * y[:, :k_cols]
-    if not np.all(val):
-        pos = np.full(slope_of.size, -1)
-        pos[val] = np.arange(int(val.sum()))
-        k = pos[slope_of[~val] - sl.start]
-        slope = (u[k] - y[k]) / taus_s[-1]
-        out[~val] = (off[~val] + air_share * (slope[:, k_cols:] - off[~val])
-                     + gain * slope[:, :k_cols])
+    out[val] = rows
+    pos = np.full(slope_of.size, -1)
+    pos[val] = np.arange(int(val.sum()))
+    k = pos[slope_of[~val] - sl.start]
+    slope = (inp[1:][k] - y[k]) / taus_s[-1]
+    o = off[~val]
+    srows = o + gain * slope[:, :k_cols]
+    if air.size:
+        srows[:, air] += air_share * (slope[:, k_cols:] - o[:, air])
+    out[~val] = srows
     return out
 
 
@@ -728,11 +744,18 @@ class Fitter:
                     vec0 = self._scan(vec0, bounds)
                 vec0, bounds = windows.narrow(vec0, bounds)
                 budget = maxfev or 120 + 60 * max(0, vec0.size - 2)
-                res = optimize.minimize(self.cost, vec0, method='Powell', bounds=bounds,
-                                        options={'maxfev': budget, 'xtol': 1e-3, 'ftol': 1e-6})
+                # the switch-on time searched in steps of ON_NODES (its tolerance ON_STEP_S
+                # times SEARCH_XTOL), the other parameters as packed
+                unit = np.ones(vec0.size)
+                unit[list(windows.on_index)] = ON_STEP_S
+                res = optimize.minimize(lambda z: self.cost(z * unit), vec0 / unit,
+                                        method='Powell', bounds=[
+                                            (lo / u, hi / u) for (lo, hi), u in zip(bounds, unit)],
+                                        options={'maxfev': budget, 'xtol': SEARCH_XTOL,
+                                                 'ftol': SEARCH_FTOL})
                 # the bounded line search does not evaluate where it stands: it can end worse
                 f0 = self.cost(vec0)
-                best, f_best = (vec0, f0) if f0 < res.fun else (res.x, float(res.fun))
+                best, f_best = (vec0, f0) if f0 < res.fun else (res.x * unit, float(res.fun))
                 fit = self.result(best)
                 h0 = fit.boundary['h_forced_w_per_m2_k']
                 nl0 = {k: {p: v[p] for p in nl0[k]} for k, v in fit.effects.items()

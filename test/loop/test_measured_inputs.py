@@ -46,6 +46,27 @@ DRIVEN = {'motor_heat': {'gain_w_per_k': 0.4, 'tau_s': 700.0},
           'sensor_lag': {'tau_s': 500.0, 'gain': 0.8}}
 
 
+#: Table 3's x1..x3 and x4 on an interpolation node of the responses.
+BOUNDARY_70 = {'q_front_w_per_m2': 1788.6, 'q_rear_w_per_m2': 1027.3, 'q_nut_w_per_m2': 605.7,
+               'h_forced_w_per_m2_k': 70.0}
+
+
+def _with_inputs(machine, make_responses, seed: int) -> Responses:  # noqa: ANN001
+    """Responses of condition 5 with the measured inputs of :func:`inputs`."""
+    r0 = make_responses({}, ('5',), seed=seed)[0]
+    obs = dataclasses.replace(r0.obs, measured=effects.Measured.from_series(
+        r0.obs.t_end_s, inputs(r0.obs.t_end_s, r0.obs.initial_c), r0.obs.initial_c))
+    return Responses(machine, obs)
+
+
+def _solver(machine, fit: cal.Fit, obs):  # noqa: ANN001, ANN202
+    """Sensor readings and deviation of ``fit`` run directly by the solver on ``obs``."""
+    m = dataclasses.replace(fit.machine(machine), ambient_c=obs.initial_c, initial_c=None)
+    return effects.simulate_effects(m, obs.trajectory, {k: v[0] for k, v in obs.sensors.items()},
+                                    obs.sweep_t_s, obs.targets_m[0], dx_m=0.005, dt_s=30.0,
+                                    measured=obs.measured)
+
+
 def inputs(t_end_s: float, initial_c: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Sensor series of the inputs: a wavy ambient, a warming motor, slide and beam."""
     t = np.arange(0.0, t_end_s + 1e-9, 1.0)
@@ -85,19 +106,11 @@ def test_running_mean_and_ambient_mean_by_hand():
       'idle_tau_s': 2000.0}, DRIVEN['ambient_drift'])])
 def test_superposition_with_measured_inputs_matches_the_solver(  # noqa: ANN001
         machine, make_responses, motor, drift):
-    r0 = make_responses({}, ('5',), seed=31)[0]
-    obs = dataclasses.replace(r0.obs, measured=effects.Measured.from_series(
-        r0.obs.t_end_s, inputs(r0.obs.t_end_s, r0.obs.initial_c), r0.obs.initial_c))
-    r = Responses(machine, obs)
-    fit = cal.Fit({'q_front_w_per_m2': 1788.6, 'q_rear_w_per_m2': 1027.3,
-                   'q_nut_w_per_m2': 605.7, 'h_forced_w_per_m2_k': 70.0},
-                  {**DRIVEN, 'motor_heat': motor, 'ambient_drift': drift})
+    r = _with_inputs(machine, make_responses, 31)
+    obs = r.obs
+    fit = cal.Fit(BOUNDARY_70, {**DRIVEN, 'motor_heat': motor, 'ambient_drift': drift})
     rows = cal.predict_rows(r, fit)
-    m = dataclasses.replace(fit.machine(machine), ambient_c=obs.initial_c, initial_c=None)
-    sensors = {k: v[0] for k, v in obs.sensors.items()}
-    read, dev = effects.simulate_effects(m, obs.trajectory, sensors, obs.sweep_t_s,
-                                         obs.targets_m[0], dx_m=0.005, dt_s=30.0,
-                                         measured=obs.measured)
+    read, dev = _solver(machine, fit, obs)
     for ch in ('front_bearing', 'rear_bearing', 'nut'):
         ref = read[ch] - obs.initial_c
         assert np.max(np.abs(ref)) > 1.0
@@ -110,6 +123,36 @@ def test_superposition_with_measured_inputs_matches_the_solver(  # noqa: ANN001
     rows_bare = cal.predict_rows(Responses(machine, bare), fit)
     sl = r.full.slices['front_bearing']
     assert np.max(np.abs(rows_bare[sl] - rows[sl])) > 0.3
+
+
+@pytest.mark.parametrize('form, lag', [
+    ('housing_air', {'front_tau_s': 400.0, 'front_gain': 0.8, 'rear_tau_s': 900.0,
+                     'rear_gain': 0.6, 'nut_tau_s': 1500.0, 'nut_gain': 0.9, 'air_share': 0.4}),
+    ('second_order', {'front_tau_s': 400.0, 'front_tau2_s': 150.0, 'front_gain': 0.8,
+                      'rear_tau_s': 900.0, 'rear_tau2_s': 60.0, 'rear_gain': 0.6,
+                      'nut_tau_s': 1500.0, 'nut_tau2_s': 300.0, 'nut_gain': 0.9})])
+def test_housing_sensor_rows_match_the_solver_sample_by_sample_and_binned(  # noqa: ANN001
+        machine, make_responses, form, lag):
+    r = _with_inputs(machine, make_responses, 37)
+    obs = r.obs
+    fit = cal.Fit(BOUNDARY_70, {'ambient_drift': DRIVEN['ambient_drift'], 'sensor_lag': lag})
+    assert fit.forms['sensor_lag'] == form
+    rows = cal.predict_rows(r, fit)
+    read, _ = _solver(machine, fit, obs)
+    binned = cal.predict_rows(r, fit, 'fit')
+    for ch in ('front_bearing', 'rear_bearing', 'nut'):
+        ref = read[ch] - obs.initial_c
+        assert np.max(np.abs(ref)) > 1.0
+        assert np.max(np.abs(rows[r.full.slices[ch]] - ref)) < 5e-3, ch
+        # the fitted rows are those of the samples behind them: a bearing's bin mean within
+        # a third of the sensor noise (0.04 K); the nut's every 5th sample, lagged linearly
+        # between them, within 0.1 K of the 1-s samples of its strokes
+        sl = r.fit.slices[ch]
+        slope = r.fit.slope_of[sl] >= 0
+        err = np.abs(binned[sl] - r.fit.aggregate(rows)[sl])
+        assert err[~slope].max() < (0.1 if ch == 'nut' else 0.015), (ch, err)
+        if ch != 'nut':  # and a bin's slope within 1e-4 K/s (rises of 1e-3 K/s)
+            assert err[slope].max() < 1e-4, (ch, err)
 
 
 @pytest.mark.parametrize('drift', [DRIVEN['ambient_drift'], {'amp_c': 1.2, 'tau_s': 900.0}])

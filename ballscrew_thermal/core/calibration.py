@@ -119,10 +119,10 @@ H_WINDOW = 1.3
 #: Restarts of a full fit's search that ended on its budget, while each gains RESTART_GAIN.
 RESTARTS = 2
 RESTART_GAIN = 5e-3
-#: Powell's tolerances: on the packed parameters (x4 as -1..1 across its window, time
-#: constants as their logarithm: 1 % of the window or of tau) and on the objective.
-SEARCH_XTOL = 1e-2
-SEARCH_FTOL = 1e-5
+#: Powell's tolerance on a line search, in the units a parameter is searched in (see run):
+#: 1e-3 of x4 packed (-1..1 across its window), of a log time constant, a gain or a
+#: coefficient (1e-2 stopped a lag's fit at 80 times the objective of its minimum).
+SEARCH_XTOL = 1e-3
 #: Half-width of the window [s] the unexplained source's switch-on time is searched in
 #: around its start (each value between two nodes of ON_NODES costs marches, as x4's).
 ON_WINDOW_S = 1500.0
@@ -744,15 +744,15 @@ class Fitter:
                     vec0 = self._scan(vec0, bounds)
                 vec0, bounds = windows.narrow(vec0, bounds)
                 budget = maxfev or 120 + 60 * max(0, vec0.size - 2)
-                # the switch-on time searched in steps of ON_NODES (its tolerance ON_STEP_S
-                # times SEARCH_XTOL), the other parameters as packed
+                # the switch-on time searched in steps of ON_NODES (to 0.3 s, not 1 ms), the
+                # other parameters as packed
                 unit = np.ones(vec0.size)
                 unit[list(windows.on_index)] = ON_STEP_S
                 res = optimize.minimize(lambda z: self.cost(z * unit), vec0 / unit,
                                         method='Powell', bounds=[
                                             (lo / u, hi / u) for (lo, hi), u in zip(bounds, unit)],
                                         options={'maxfev': budget, 'xtol': SEARCH_XTOL,
-                                                 'ftol': SEARCH_FTOL})
+                                                 'ftol': 1e-6})
                 # the bounded line search does not evaluate where it stands: it can end worse
                 f0 = self.cost(vec0)
                 best, f_best = (vec0, f0) if f0 < res.fun else (res.x * unit, float(res.fun))

@@ -233,3 +233,20 @@ def test_the_x4_window_walks_off_its_own_edges_not_the_box(clean, monkeypatch): 
     assert lows[0] == pytest.approx(TABLE3[3] / cal.H_WINDOW)
     assert 2 <= len(lows) <= 5 and lows[-1] == box[3][0]
     assert all(a > b for a, b in zip(lows[:-1], lows[1:]))
+
+
+def test_the_switch_on_time_is_searched_in_steps_of_its_nodes(clean, monkeypatch):  # noqa: ANN001
+    fitter = cal.Fitter(clean, ('unexplained_source',), forms={'unexplained_source': 'switched'},
+                        box=cal.widened_box(clean[0].machine))
+    start = cal.Fit(dict(zip(BOUNDARY_KEYS, TABLE3)), {'unexplained_source': {'on_s': 1200.0}})
+    # a search that moves the switch-on time by one unit of its own, to a lower objective
+    search = _Search(lambda x0, n: x0 + np.array([0.0, 1.0]), capped=False)
+    monkeypatch.setattr(cal.optimize, 'minimize', search)
+    monkeypatch.setattr(fitter, 'cost', lambda vec: -float(vec[1]))
+    fit = fitter.run(start, scan=False)
+    x0, bounds = search.calls[0]
+    step = cal.ON_STEP_S
+    assert step == pytest.approx(300.0)  # ON_NODES every 300 s
+    assert x0[1] == pytest.approx(1200.0 / step)  # 4 steps
+    assert bounds[1] == pytest.approx((0.0, (1200.0 + cal.ON_WINDOW_S) / step))
+    assert fit.effects['unexplained_source']['on_s'] == pytest.approx(1500.0)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 from typing import Sequence
 
@@ -42,6 +43,9 @@ ROS_MODULES = ('rclpy', 'rcl_interfaces', 'sensor_msgs', 'std_msgs', 'diagnostic
                'rosgraph_msgs', 'builtin_interfaces')
 
 #: Modules that register subcommands, in the order they appear in ``--help``.
+#: Thread counts of numpy's BLAS that the command line sets to 1 unless the user set them.
+BLAS_THREADS = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
+
 COMMAND_MODULES = (
     'ballscrew_thermal.commands.sim',
     'ballscrew_thermal.commands.loop',
@@ -71,8 +75,22 @@ def os_error_message(exc: OSError) -> str:
     return f'{" -> ".join(files)}: {exc.strerror}'
 
 
+def one_blas_thread() -> None:
+    """
+    Run numpy's BLAS in one thread, unless the environment says otherwise.
+
+    The fits multiply small matrices, where a second thread costs more than it
+    saves: a loop of the randomised bench took 76 s on the wall clock and 89 s
+    of CPU with OpenBLAS on two cores, 70 s and 70 s in one thread. Read when
+    numpy is first imported, so this runs before the commands import it.
+    """
+    for var in BLAS_THREADS:
+        os.environ.setdefault(var, '1')
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
+    one_blas_thread()
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,

@@ -369,14 +369,16 @@ def test_bringup_condition_2_matches_simulate(tmp_path, capfd):
     assert end - start == pytest.approx(cond.duration_s, abs=1.0)
     machine = cond.apply(load_machine())
     traj = Trajectory.from_condition(cond)
-    ref = simulate(machine, traj, np.arange(0.0, cond.duration_s + 1e-9, 60.0))
-    # the last offset against the simulation at the position of the JointState it answers
-    # (by its stamp: under load the last offsets answer samples before the last recorded)
+    # the last offset against the simulation at the position and time of the JointState it
+    # answers (by its stamp: under load the twin's best-effort input loses the last samples
+    # of a 120x run, 25 s of them seen beside a CI run; the recorder's reliable one keeps all)
     last = [m.data for m in read_bag(bag, topics=['/axis/thermal/offset_stamped'])][-1]
     stamp = (last.header.stamp.sec, last.header.stamp.nanosec)
     answered = next(j for j in reversed(joints)
                     if (j.header.stamp.sec, j.header.stamp.nanosec) == stamp)
-    assert end - (stamp[0] + stamp[1] * 1e-9) < 5.0  # the run's end: the profile of its end
+    answered_s = stamp[0] + stamp[1] * 1e-9 - start
+    assert end - start - answered_s < 0.02 * cond.duration_s  # the twin ran to the run's end
+    ref = simulate(machine, traj, np.append(np.arange(0.0, answered_s, 60.0), answered_s))
     expected_m = ref.deviation_um([answered.position[0]])[-1, 0] * 1e-6
     assert abs(last.position[0] - expected_m) < 1e-6
     assert (tmp_path / 'home' / 'ballscrew_thermal' / 'thermal_model.checkpoint.npz').is_file()

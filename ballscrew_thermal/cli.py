@@ -42,10 +42,10 @@ from ballscrew_thermal.nodes.launch import NO_ROS_EXIT, no_ros_message, ros_avai
 ROS_MODULES = ('rclpy', 'rcl_interfaces', 'sensor_msgs', 'std_msgs', 'diagnostic_msgs',
                'rosgraph_msgs', 'builtin_interfaces')
 
-#: Modules that register subcommands, in the order they appear in ``--help``.
 #: Thread counts of numpy's BLAS that the command line sets to 1 unless the user set them.
 BLAS_THREADS = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
 
+#: Modules that register subcommands, in the order they appear in ``--help``.
 COMMAND_MODULES = (
     'ballscrew_thermal.commands.sim',
     'ballscrew_thermal.commands.loop',

@@ -461,6 +461,12 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
             current = cand
             current, setup = _source_as_boundary(train, current, setup, log, findings,
                                                  record)
+            if 'unexplained_source' in current.effects:
+                # a richer form that gained too little alone can be what the source covers
+                # for (a motor's second lag drew the source to the front end): try them
+                # again beside it
+                refined.clear()
+                current = refine(current)
     current = prune(current)
     if current.effects:
         jobs = [(tuple(e for e in current.effects if e != drop), current.fit, current.forms)

@@ -207,3 +207,40 @@ def test_a_parameter_on_its_plausible_range_is_a_finding_a_physical_end_is_not()
     # a share of 1 (a housing node) and no decay (the basic law) are ends of the physics
     assert [(f['param'], f['side'], f['bound']) for f in found] == [
         ('sensor_lag.rear_gain', 'upper', 1.2)]
+
+
+def test_richer_forms_are_tried_again_beside_a_source(machine, monkeypatch):  # noqa: ANN001
+    # scores of a loop like draw 4 of the randomised bench (a motor of two lags in series
+    # and a source): two_lag gains 7 % on idle alone, under MIN_GAIN, but beside the source
+    # it is the model (2.0 against idle's 6.1), and only beside it is the source where it is
+    scores = {(): 464.0, (('motor_heat', 'warm_up'),): 112.0,
+              (('motor_heat', 'idle'),): 24.3, (('motor_heat', 'idle_lagged'),): 24.0,
+              (('motor_heat', 'two_lag'),): 22.7,
+              (('motor_heat', 'idle'), ('unexplained_source', 'switched')): 6.06,
+              (('motor_heat', 'idle_lagged'), ('unexplained_source', 'switched')): 5.05,
+              (('motor_heat', 'two_lag'), ('unexplained_source', 'switched')): 2.02}
+    setup = diagnosis.Setup({**{e: ('basic',) for e in diagnosis.NAMED},
+                             'ambient_drift': ('ramp',), 'structure_growth': ('warm_up',),
+                             'motor_heat': ('warm_up', 'idle', 'idle_lagged', 'two_lag'),
+                             'unexplained_source': ('switched',)}, cal.EQ35_BOUNDS)
+    boundary = dict(zip(BOUNDARY_KEYS, (1788.6, 1027.3, 605.7, 67.2)))
+    train = [types.SimpleNamespace(machine=machine)] * 3
+
+    def evaluate(train_, effects_, start, setup_=None,  # noqa: ANN001, ANN202
+                 forms=None, quick=False):  # noqa: ANN001
+        forms_ = setup.forms(effects_, forms)
+        params = {e: dict(zip(spec.params, spec.default)) for e in effects_
+                  for spec in [diagnosis.REGISTRY[e].form(forms_[e])]}
+        score = scores.get(tuple(sorted(forms_.items())), 400.0)
+        return diagnosis.Candidate(tuple(effects_), cal.Fit(boundary, params, 3.0 * score),
+                                   score, score)
+
+    monkeypatch.setattr(diagnosis, 'evaluate', evaluate)
+    monkeypatch.setattr(diagnosis, 'insignificant', lambda *a: {})
+    monkeypatch.setattr(diagnosis, '_source_as_boundary', lambda tr, cur, st, *a: (cur, st))
+    _, chosen, tried, _ = diagnosis.trace(train, setup=setup)
+    assert chosen.forms == {'motor_heat': 'two_lag', 'unexplained_source': 'switched'}
+    assert chosen.score == pytest.approx(2.02)
+    # two_lag was tried alone (and not kept), then again beside the source
+    two_lag = [t['effects'] for t in tried if t['forms'].get('motor_heat') == 'two_lag']
+    assert two_lag[:2] == [['motor_heat'], ['motor_heat', 'unexplained_source']]

@@ -390,8 +390,9 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
         fitted again from the richer fit brought back to it, and the richer
         one kept only if it still beats that by ``MIN_GAIN``. Each richer
         form of an effect is tried once in a loop, from the model its simpler
-        form was chosen in (not again when a later step adds an effect
-        beside it, nor from a second form it also refines).
+        form was chosen in (not again when a later step adds a named effect
+        beside it, nor from a second form it also refines); once more only
+        when ``unexplained_source`` comes in, which can cover for a form.
         """
         assert setup is not None  # set above, before the first call
         options = setup

@@ -314,8 +314,8 @@ class Design:
         """Design before the sensor lag, with the ambient column last, and its offsets."""
         r, rs, which = self.resp, self.rows, self.which
         zeros = np.zeros((rs.n_rows, 1))
-        cols = [r.component('sources', h, which)]
-        offsets = [np.zeros((rs.n_rows, 3))]
+        cols: list[FloatArray] = [r.component('sources', h, which)]
+        offsets: list[FloatArray] = [np.zeros((rs.n_rows, 3))]
         if 'friction_temperature' in self.effects and self.fric_hist is not None:
             fr = nl['friction_temperature']
             if 'tau_s' in fr:
@@ -420,8 +420,9 @@ class Design:
                 r.heat[:, s].T, (1, nodes.size)) * lagged[s][None, :]), self.which)
 
         return r.interpolated(('fric_lag', self._fric_key, self.which), h, build,
-                              lambda node: sum(w * node[:, 3 * (j + i):3 * (j + i + 1)]
-                                               for i, w in enumerate(lag)))
+                              lambda node: np.asarray(
+                                  sum(w * node[:, 3 * (j + i):3 * (j + i + 1)]
+                                      for i, w in enumerate(lag)), dtype=np.float64))
 
     def _fric(self, h: float, power: int) -> FloatArray:
         """Response to the sources' heat times their rise to ``power`` (friction), (rows, 3)."""

@@ -347,8 +347,8 @@ def ambient_course(rng: np.random.Generator, t_s: FloatArray) -> FloatArray:
     periods = rng.uniform(1.5, 10.0, 3) * 3600.0
     phases = rng.uniform(0.0, 2.0 * math.pi, 3)
     weights = rng.uniform(0.3, 1.0, 3)
-    c = sum(w * (np.sin(2.0 * math.pi * t_s / p + f) - math.sin(f))
-            for w, p, f in zip(weights, periods, phases))
+    c = np.asarray(sum(w * (np.sin(2.0 * math.pi * t_s / p + f) - math.sin(f))
+                       for w, p, f in zip(weights, periods, phases)), dtype=np.float64)
     peak = float(np.max(np.abs(c)))
     return c * (_u(rng, 0.3, 2.0) / peak if peak > 0.0 else 0.0)
 

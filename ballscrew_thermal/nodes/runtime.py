@@ -51,6 +51,7 @@ from rclpy.clock import ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.qos import HistoryPolicy
 from rclpy.signals import SignalHandlerGuardCondition, SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.waitable import NumberOfEntities
@@ -257,14 +258,19 @@ def spin_lean(node: Any, urgent_topics: Collection[str] | None = None,
     share the wake-up of a steady timer, and before that timer's callback,
     which thus sees what the poll took), the waitables (QoS events: an
     incompatible publisher, a lost message) every ``EVENT_POLLS`` polls.
-    Every ready subscription is drained (all its queued messages). The
+    A ready subscription is drained of at most its queue depth of messages
+    (what it could hold at the wake-up), the subscriptions of one wake-up
+    for at most ``COLD_PERIOD_NS``, and the stop request is looked at after
+    every callback: publishers faster than the callbacks can neither starve
+    the timers (late by that period at most) nor hold off a stop. The
     steady timers' deadlines are read after each poll and each timer
     callback (a timer that an urgent subscription's callback resets or
     changes keeps its old deadline until then). The entity set is re-read
     when the node's counts change. Callbacks run in this thread, one at a
     time (callback groups are moot). Not supported:
     clients, guard conditions, coroutine callbacks that await. Returns when
-    ``stopped()`` turns true (looked at least every ``COLD_PERIOD_NS``);
+    ``stopped()`` turns true (looked at least every ``COLD_PERIOD_NS`` and
+    after every callback);
     raises ``ExternalShutdownException`` when the context is shut down, like
     ``executor.spin()``.
     """
@@ -289,7 +295,7 @@ def _counts(node: Any) -> tuple[int, ...]:
 class _Entities(NamedTuple):
     """The rcl handles of one wait set's entities, with what their dispatch needs."""
 
-    subs: list[tuple[Any, Any, Any, bool, bool, Callable[..., Any]]]
+    subs: list[tuple[Any, Any, Any, bool, bool, Callable[..., Any], int]]
     timers: list[tuple[Any, Any, Callable[[], Any]]]
     services: list[tuple[Any, Any, Any]]
     waitables: list[Any]
@@ -312,24 +318,33 @@ class _Entities(NamedTuple):
         for waitable in self.waitables:
             waitable.add_to_wait_set(wait_set)
 
-    def poll(self, wait_set: Any) -> None:
+    def poll(self, wait_set: Any, stopped: Callable[[], bool],
+             due_ns: float = math.inf) -> None:
         """Run the callbacks of what is ready now, without waiting."""
         if self.subs or self.timers or self.services or self.waitables:
             self.add_to(wait_set)
             wait_set.wait(0)
-            self.dispatch(wait_set)
+            self.dispatch(wait_set, stopped, due_ns)
 
-    def dispatch(self, wait_set: Any) -> None:
-        """Run the callbacks of what is ready in ``wait_set``."""
+    def dispatch(self, wait_set: Any, stopped: Callable[[], bool],
+                 due_ns: float = math.inf) -> None:
+        """
+        Run the callbacks of what is ready in ``wait_set``.
+
+        A subscription's draining ends at its depth; the subscriptions'
+        at ``stopped()`` (then nothing else runs) or at ``due_ns``
+        (monotonic). What is left keeps them ready for the next wait.
+        """
         if self.timers:
             ready = wait_set.get_ready_entities('timer')
             _fire([t for t in self.timers if t[1] in ready])
         if self.subs:
             ready = wait_set.get_ready_entities('subscription')
-            for handle, pointer, msg_type, raw, message_only, callback in self.subs:
-                if pointer in ready:
-                    while (taken := handle.take_message(msg_type, raw)) is not None:
-                        _run(callback(taken[0]) if message_only else callback(*taken))
+            for sub in self.subs:
+                if sub[1] in ready and not _drain(sub, stopped, due_ns):
+                    break
+            if stopped():
+                return
         if self.services:
             ready = wait_set.get_ready_entities('service')
             for handle, pointer, srv in self.services:
@@ -341,6 +356,31 @@ class _Entities(NamedTuple):
         for waitable in self.waitables:
             if waitable.is_ready(wait_set):
                 _run(waitable.execute(waitable.take_data()))
+
+
+#: Messages taken from a KEEP_ALL subscription per wake-up (it has no depth).
+KEEP_ALL_BATCH = 1000
+
+
+def _queue_depth(sub: Any) -> int:
+    """Return how many messages one wake-up takes from ``sub``: its KEEP_LAST depth."""
+    qos = sub.qos_profile
+    if qos.history == HistoryPolicy.KEEP_ALL or qos.depth <= 0:
+        return KEEP_ALL_BATCH
+    return int(qos.depth)
+
+
+def _drain(sub: tuple[Any, Any, Any, bool, bool, Callable[..., Any], int],
+           stopped: Callable[[], bool], due_ns: float) -> bool:
+    """Take up to a depth of messages; return False when stopped or at ``due_ns``."""
+    handle, _, msg_type, raw, message_only, callback, depth = sub
+    for _ in range(depth):
+        if (taken := handle.take_message(msg_type, raw)) is None:
+            return True
+        _run(callback(taken[0]) if message_only else callback(*taken))
+        if stopped() or time.monotonic_ns() >= due_ns:
+            return False
+    return True
 
 
 def _fire(timers: list[tuple[Any, Any, Callable[[], Any]]]) -> None:
@@ -370,7 +410,8 @@ def _spin_entities(node: Any, context: Any, sigint: Any,
         urgent = urgent_topics is None or sub.topic_name in urgent_topics
         (hot if urgent else cold).subs.append((
             sub.handle, sub.handle.pointer, sub.msg_type, sub.raw,
-            sub._callback_type is Subscription.CallbackType.MessageOnly, sub.callback))
+            sub._callback_type is Subscription.CallbackType.MessageOnly, sub.callback,
+            _queue_depth(sub)))
     steady = []
     for timer in node.timers:
         entry = (timer.handle, timer.handle.pointer, timer.callback)
@@ -398,14 +439,16 @@ def _spin_entities(node: Any, context: Any, sigint: Any,
             hot_set.wait(max(timeout, 0))
             if not context.ok() or stopped():
                 return
-            hot.dispatch(hot_set)
+            hot.dispatch(hot_set, stopped, time.monotonic_ns() + COLD_PERIOD_NS)
+            if stopped():
+                return
             now = time.monotonic_ns()
             if now >= next_cold or now >= max(next_due, next_cold - COLD_PERIOD_NS // 2):
                 # polled before the timers fire, so that they see what it took
                 next_cold = now + COLD_PERIOD_NS
-                cold.poll(cold_set)
+                cold.poll(cold_set, stopped, now + COLD_PERIOD_NS)
                 if polls % EVENT_POLLS == 0:
-                    events.poll(event_set)
+                    events.poll(event_set, stopped)
                 polls += 1
                 if _counts(node) != counts:
                     return

@@ -206,3 +206,56 @@ def test_another_rclpy_release_falls_back_to_the_stock_executor(lean_and_peer, m
     assert got == [0.0, 1.0, 2.0, 3.0, 4.0]
     assert len(warnings) == 1 and 'rclpy 7.1.99' in warnings[0]
     assert 'SingleThreadedExecutor' in warnings[0]
+
+
+@pytest.mark.parametrize('urgent', [True, False])
+def test_spin_lean_stops_and_keeps_its_timers_under_a_flood(lean_and_peer, urgent):
+    """A publisher faster than the callback neither holds off a stop nor starves a timer."""
+    lean, peer, spun = lean_and_peer
+    taken: list[float] = []
+
+    def slow(msg):  # 5 ms a message; the flood sends one every 1 ms or faster
+        taken.append(msg.data)
+        time.sleep(0.005)
+
+    lean.create_subscription(Float64, '/lean/flood', slow, 50)
+    ticks: list[float] = []
+    lean.create_timer(0.05, lambda: ticks.append(time.monotonic()),
+                      clock=Clock(clock_type=ClockType.STEADY_TIME))
+    stop = threading.Event()
+    spun.start(urgent_topics=['/lean/flood'] if urgent else [], stopped=stop.is_set)
+    flood = peer.create_publisher(Float64, '/lean/flood', 50)
+    end = time.monotonic() + 10.0
+    while flood.get_subscription_count() == 0 and time.monotonic() < end:
+        time.sleep(0.01)
+    flooding = threading.Event()
+    flooding.set()
+
+    def publish():
+        k = 0.0
+        while flooding.is_set():
+            flood.publish(Float64(data=k))
+            k += 1.0
+            time.sleep(0.001)
+
+    sender = threading.Thread(target=publish)
+    sender.start()
+    try:
+        time.sleep(0.5)  # the flood reaches the queue
+        first, t_first = len(ticks), time.monotonic()
+        time.sleep(1.5)
+        assert len(taken) > 20, 'the flood did not reach the callback'
+        flood_ticks, flood_s = len(ticks) - first, time.monotonic() - t_first
+        stop.set()
+        asked = time.monotonic()
+        spun.thread.join(5.0)
+        stopped_after = time.monotonic() - asked
+    finally:
+        flooding.clear()
+        sender.join()
+    assert not spun.thread.is_alive(), 'spin_lean did not stop while the flood went on'
+    assert stopped_after < 0.5
+    assert spun.outcome == []  # a stop request, not a shutdown
+    # a wake-up drains for COLD_PERIOD_NS at most: the 50-ms timer fires about every
+    # 100-150 ms of the flood (a drain to the end of the flood would starve it)
+    assert flood_ticks >= 0.3 * flood_s / (COLD_PERIOD_NS * 1e-9)

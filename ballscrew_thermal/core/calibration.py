@@ -34,7 +34,8 @@ the box. The measured ambient enters every fit as a known input.
 * :func:`fit`: direct least squares of the same four parameters plus any
   effects: x1..x3 and the linear effect amplitudes by bounded linear least
   squares (the model is linear in them, :mod:`~ballscrew_thermal.core.response`),
-  x4 and the nonlinear effect parameters by Powell's method around it;
+  x4 and the nonlinear effect parameters by a bounded quasi-Newton search
+  (L-BFGS-B) around it;
   :meth:`Fitter.cross_validate` refits the linear ones with one data set
   held out; :meth:`Fitter.standard_errors` gives every parameter's standard error.
 """
@@ -119,10 +120,12 @@ H_WINDOW = 1.3
 #: Restarts of a full fit's search that ended on its budget, while each gains RESTART_GAIN.
 RESTARTS = 2
 RESTART_GAIN = 5e-3
-#: Powell's tolerance on a line search, in the units a parameter is searched in (see run):
-#: 1e-3 of x4 packed (-1..1 across its window), of a log time constant, a gain or a
-#: coefficient (1e-2 stopped a lag's fit at 80 times the objective of its minimum).
-SEARCH_XTOL = 1e-3
+#: The search's forward-difference step, in the units a parameter is searched in (see run:
+#: x4 packed -1..1 across its window, a log time constant, a gain, a coefficient, a
+#: switch-on time in ON_STEP_S), and its tolerances on the objective and on the gradient.
+SEARCH_EPS = 1e-5
+SEARCH_FTOL = 1e-10
+SEARCH_GTOL = 1e-8
 #: Half-width of the window [s] the unexplained source's switch-on time is searched in
 #: around its start (each value between two nodes of ON_NODES costs marches, as x4's).
 ON_WINDOW_S = 1500.0
@@ -710,8 +713,9 @@ class Fitter:
         """
         Fit; ``start`` gives x4 and effect values to start from.
 
-        Powell's search gets ``maxfev`` evaluations (default 120, and 60 more
-        for each packed nonlinear parameter beyond x4 and one); without
+        The search (L-BFGS-B on forward differences, inside the box) gets
+        ``maxfev`` evaluations (default 120, and 60 more for each packed
+        nonlinear parameter beyond x4 and one); without
         ``maxfev``, a search that ends on its budget starts again from where
         it is (``RESTARTS`` times at most, while a search lowers the objective
         by ``RESTART_GAIN``).
@@ -745,16 +749,16 @@ class Fitter:
                     vec0 = self._scan(vec0, bounds)
                 vec0, bounds = windows.narrow(vec0, bounds)
                 budget = maxfev or 120 + 60 * max(0, vec0.size - 2)
-                # the switch-on time searched in steps of ON_NODES (to 0.3 s, not 1 ms), the
-                # other parameters as packed
+                # the switch-on time searched in units of ON_NODES' spacing (its difference
+                # step 3 ms, not 10 us), the other parameters as packed
                 unit = np.ones(vec0.size)
                 unit[list(windows.on_index)] = ON_STEP_S
                 res = optimize.minimize(lambda z: self.cost(z * unit), vec0 / unit,
-                                        method='Powell', bounds=[
+                                        method='L-BFGS-B', bounds=[
                                             (lo / u, hi / u) for (lo, hi), u in zip(bounds, unit)],
-                                        options={'maxfev': budget, 'xtol': SEARCH_XTOL,
-                                                 'ftol': 1e-6})
-                # the bounded line search does not evaluate where it stands: it can end worse
+                                        options={'maxfun': budget, 'eps': SEARCH_EPS,
+                                                 'ftol': SEARCH_FTOL, 'gtol': SEARCH_GTOL})
+                # a search is not trusted to end below where it started
                 f0 = self.cost(vec0)
                 best, f_best = (vec0, f0) if f0 < res.fun else (res.x * unit, float(res.fun))
                 fit = self.result(best)

@@ -169,7 +169,7 @@ def test_lagrange_weights_reproduce_cubics_on_both_node_sets():
 
 
 class _Search:
-    """A stand-in for Powell's search: each call ends where ``step`` says (on its budget)."""
+    """A stand-in for the bounded search: each call ends where ``step`` says (on its budget)."""
 
     def __init__(self, step, capped=True):  # noqa: ANN001
         self.step, self.calls, self.capped = step, [], capped
@@ -179,7 +179,7 @@ class _Search:
         x = np.clip(self.step(x0, len(self.calls)), [b[0] for b in bounds],
                     [b[1] for b in bounds])
         return types.SimpleNamespace(x=x, fun=fun(x),
-                                     nfev=options['maxfev'] if self.capped else 1)
+                                     nfev=options['maxfun'] if self.capped else 1)
 
 
 def test_a_fit_never_ends_worse_than_it_starts(clean, monkeypatch):  # noqa: ANN001

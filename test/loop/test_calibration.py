@@ -186,7 +186,7 @@ def test_a_fit_never_ends_worse_than_it_starts(clean, monkeypatch):  # noqa: ANN
     fitter = cal.Fitter(clean, ('motor_heat',), box=cal.widened_box(clean[0].machine))
     start = cal.Fit(dict(zip(BOUNDARY_KEYS, TABLE3)), {'motor_heat': {
         'power_w': 0.0, 'tau_s': 1800.0}})
-    # a search that moves far off (the bounded line search can): the start is kept
+    # a search that ends far off and worse than its start: the start is kept
     search = _Search(lambda x0, n: x0 + np.array([0.0, 1.5]))
     monkeypatch.setattr(cal.optimize, 'minimize', search)
     fit = fitter.run(start, scan=False)

@@ -30,12 +30,13 @@ The closed loop: calibrate, find the residual, trace it to an effect, refit.
    then in full; the best is kept if it lowers the evidence by more than
    ``MIN_GAIN``, and the richer forms of its effects (``REFINE``) are then
    fitted from it and kept on the same gain; stop when the model is within
-   noise (objective per data set below ``NOISE_CHI2``; 1 is the noise
-   floor). If the named effects leave it above noise, ``unexplained_source``
-   is tried (unless its parameters' penalty alone, at the noise floor
-   ``NOISE_FLOOR``, would cost more than ``MIN_GAIN``) and its location
-   reported; one that sits on a bearing seat or
-   the nut's range and is explained as well by that source's own flux in
+   noise (:func:`within_noise`: the objective per data set and, in every
+   channel, the mean squared error over the train sets below ``NOISE_CHI2``
+   times its noise variance; 1 is the noise floor). If the named effects
+   leave it above noise, ``unexplained_source`` is tried (unless its
+   parameters' penalty alone, at the noise floor ``NOISE_FLOOR``, would cost
+   more than ``MIN_GAIN``) and its location reported; one that sits on a
+   bearing seat or the nut's range and is explained as well by that source's own flux in
    the widened box is reported as that boundary value being off.
 5. Pruning: an effect whose amplitudes are within two standard errors of
    zero (Wald test on :meth:`~ballscrew_thermal.core.calibration.Fitter.standard_errors`),
@@ -54,12 +55,15 @@ import time
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
+import numpy.typing as npt
 from scipy import stats
 
 from ballscrew_thermal.core import calibration as cal
 from ballscrew_thermal.core.effect_specs import HOUSINGS, REGISTRY
 from ballscrew_thermal.core.effects import source_knots
 from ballscrew_thermal.core.response import BOUNDARY_KEYS, Responses
+
+FloatArray = npt.NDArray[np.float64]
 
 NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',
          'structure_growth')
@@ -429,7 +433,7 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
     by_refining = {(e, r) for (e, simple), rs in REFINE.items() for r in rs
                    if simple in setup.options.get(e, ())}
     for _ in range(max_effects):
-        if current.fit.objective / len(train) < NOISE_CHI2:
+        if within_noise(train, current.fit):
             log.append('within noise: stop')
             break
         rest = [e for e in NAMED if e not in current.effects]
@@ -449,12 +453,13 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
         else:
             break
     source_n = current.fit.n_params + len(cal.source_grid_m(machine)) + 1
-    if current.fit.objective / len(train) >= NOISE_CHI2 and (
+    above = not within_noise(train, current.fit)
+    if above and (
             NOISE_FLOOR * (1.0 + PENALTY * (source_n - 4)) >= current.score * (1.0 - MIN_GAIN)):
         log.append(f'unexplained_source not tried: with its {source_n - current.fit.n_params} '
                    f'parameters even the noise floor would score above '
                    f'{current.score * (1.0 - MIN_GAIN):.3g}')
-    elif current.fit.objective / len(train) >= NOISE_CHI2:
+    elif above:
         cand = evaluate(train, current.effects + ('unexplained_source',), current.fit, setup,
                         current.forms)
         record([cand])
@@ -554,19 +559,41 @@ def _rmse_keys(values: dict[str, float]) -> dict[str, float]:
     return {CHANNEL_KEYS[k]: round(v, 4) for k, v in values.items()}
 
 
-def test_metrics(test: Sequence[Responses], result: cal.Fit) -> dict[str, Any]:
-    """RMSE per channel over the test sets (pooled) and the peak deviation error."""
-    sq: dict[str, list[float]] = {}
-    peak = 0.0
-    for r in test:
+def channel_errors(sets: Sequence[Responses], result: cal.Fit
+                   ) -> dict[str, list[tuple[Responses, FloatArray]]]:
+    """Prediction minus measurement of each channel, per data set (every sample)."""
+    out: dict[str, list[tuple[Responses, FloatArray]]] = {}
+    for r in sets:
         rows = cal.predict_rows(r, result)
         y = r.full.values
         for ch in r.obs.channels:
-            err = rows[r.full.slices[ch]] - y[r.full.slices[ch]]
-            sq.setdefault(ch, []).extend((err ** 2).tolist())
-            if ch == 'deviation':
-                peak = max(peak, float(np.max(np.abs(err))))
-    out = {k: float(np.sqrt(np.mean(v))) for k, v in sq.items()}
+            out.setdefault(ch, []).append((r, rows[r.full.slices[ch]] - y[r.full.slices[ch]]))
+    return out
+
+
+def within_noise(train: Sequence[Responses], result: cal.Fit) -> bool:
+    """
+    Whether ``result`` explains its train sets within noise in every channel.
+
+    Its objective per data set below ``NOISE_CHI2`` (the cheap test, first),
+    and each channel's mean squared error over the sets (every sample) below
+    ``NOISE_CHI2`` noise variances: a channel alone above noise (a
+    structure's growth in the deviation) is not averaged away by the others.
+    """
+    if result.objective / len(train) >= NOISE_CHI2:
+        return False
+    return all(sum(float(e @ e) / r.obs.sigma[ch] ** 2 for r, e in errs)
+               < NOISE_CHI2 * sum(e.size for _, e in errs)
+               for ch, errs in channel_errors(train, result).items())
+
+
+def test_metrics(test: Sequence[Responses], result: cal.Fit) -> dict[str, Any]:
+    """RMSE per channel over the test sets (pooled) and the peak deviation error."""
+    errors = channel_errors(test, result)
+    out = {ch: float(np.sqrt(np.mean(np.concatenate([e for _, e in errs]) ** 2)))
+           for ch, errs in errors.items()}
+    peak = max((float(np.max(np.abs(e))) for _, e in errors.get('deviation', ()) if e.size),
+               default=0.0)
     return {'rmse': _rmse_keys(out), 'peak_deviation_error_um': round(peak, 3)}
 
 
@@ -632,7 +659,7 @@ def close_loop(train: Sequence[Responses], test: Sequence[Responses],
         verdict = 'unexplained'
     else:
         verdict = 'explained'
-    within = base.fit.objective / len(train) < NOISE_CHI2
+    within = within_noise(train, base.fit)
     b = machine.boundary
     configured = cal.Fit({k: float(getattr(b, k)) for k in BOUNDARY_KEYS})
     base_err = cal.Fitter(train, (), box=base.fit.box).standard_errors(
@@ -649,7 +676,7 @@ def close_loop(train: Sequence[Responses], test: Sequence[Responses],
         'findings': findings,
         'verdict': verdict,
         'baseline_within_noise': bool(within),
-        'after_within_noise': bool(final.fit.objective / len(train) < NOISE_CHI2),
+        'after_within_noise': within_noise(train, final.fit),
         'noise': {'deviation_um': float(np.median([r.obs.sigma.get('deviation', np.nan)
                                                    for r in train])),
                   'temperature_c': float(np.median([v for r in train for k, v in

@@ -24,6 +24,8 @@ leaves its signature; the bench (``close-loop-bench``) runs the full length.
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
 import pytest
 
@@ -64,6 +66,50 @@ def _run(make_responses, effects, seed):  # noqa: ANN001, ANN202
 
 def _sensor_after(report):  # noqa: ANN001, ANN202
     return max(v for k, v in report['after']['rmse'].items() if k.endswith('_C'))
+
+
+_FIT = types.SimpleNamespace(objective=0.0)  # a fit whose objective passes the first test
+
+
+def _set(errors, sigma):  # noqa: ANN001, ANN202
+    """Return a data set stand-in whose prediction misses each channel by ``errors[ch]``."""
+    slices, start = {}, 0
+    for ch, e in errors.items():
+        slices[ch] = slice(start, start + len(e))
+        start += len(e)
+    full = types.SimpleNamespace(values=np.zeros(start), slices=slices)
+    obs = types.SimpleNamespace(channels=tuple(errors), sigma=sigma)
+    return types.SimpleNamespace(full=full, obs=obs,
+                                 err=np.concatenate([np.asarray(e) for e in errors.values()]))
+
+
+@pytest.mark.parametrize('dev_chi2, within', [(1.6, False), (1.4, True)])
+def test_within_noise_is_every_channel_not_their_mean(monkeypatch, dev_chi2,  # noqa: ANN001
+                                                      within):  # noqa: ANN001
+    # the nut at its noise (chi2 1), the deviation at dev_chi2: the mean of the two
+    # channels, 1.3 or 1.2, is below NOISE_CHI2 = 1.5 either way
+    monkeypatch.setattr(diagnosis.cal, 'predict_rows', lambda r, fit: r.full.values + r.err)
+    sigma = {'nut': 0.04, 'deviation': 0.5}
+    s = _set({'nut': np.full(200, 0.04), 'deviation': np.full(10, 0.5 * np.sqrt(dev_chi2))},
+             sigma)
+    assert diagnosis.NOISE_CHI2 == 1.5
+    assert diagnosis.within_noise([s], _FIT) is within
+
+
+def test_within_noise_pools_the_samples_of_all_sets(monkeypatch):  # noqa: ANN001
+    monkeypatch.setattr(diagnosis.cal, 'predict_rows', lambda r, fit: r.full.values + r.err)
+    sigma = {'deviation': 0.5}
+    # chi2 2.0 on 10 samples and 1.0 on 30: pooled (20 + 30) / 40 = 1.25, within; the mean
+    # of the sets' figures, 1.5, would not be
+    a = _set({'deviation': np.full(10, 0.5 * np.sqrt(2.0))}, sigma)
+    b = _set({'deviation': np.full(30, 0.5)}, sigma)
+    assert diagnosis.within_noise([a, b], _FIT)
+    # the objective per set at NOISE_CHI2: not within noise, whatever the channels
+    assert not diagnosis.within_noise([a, b], types.SimpleNamespace(objective=3.0))
+    c = _set({'deviation': np.full(30, 0.5 * np.sqrt(1.2))}, sigma)  # (20 + 36) / 40 = 1.4
+    assert diagnosis.within_noise([a, c], _FIT)
+    d = _set({'deviation': np.full(30, 0.5 * np.sqrt(1.4))}, sigma)  # (20 + 42) / 40 = 1.55
+    assert not diagnosis.within_noise([a, d], _FIT)
 
 
 def test_clean_data_verdict_none(make_responses):  # noqa: ANN001

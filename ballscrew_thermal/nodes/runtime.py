@@ -260,9 +260,11 @@ def spin_lean(node: Any, urgent_topics: Collection[str] | None = None,
     incompatible publisher, a lost message) every ``EVENT_POLLS`` polls.
     A ready subscription is drained of at most its queue depth of messages
     (what it could hold at the wake-up), the subscriptions of one wake-up
-    for at most ``COLD_PERIOD_NS``, and the stop request is looked at after
+    for at most ``COLD_PERIOD_NS`` (the next wake-up starting with the one
+    after a subscription so cut short), and the stop request is looked at after
     every callback: publishers faster than the callbacks can neither starve
-    the timers (late by that period at most) nor hold off a stop. The
+    the timers (late by about two periods at most: the urgent drain's and
+    the poll's) nor hold off a stop. The
     steady timers' deadlines are read after each poll and each timer
     callback (a timer that an urgent subscription's callback resets or
     changes keeps its old deadline until then). The entity set is re-read
@@ -299,6 +301,8 @@ class _Entities(NamedTuple):
     timers: list[tuple[Any, Any, Callable[[], Any]]]
     services: list[tuple[Any, Any, Any]]
     waitables: list[Any]
+    #: the subscription a dispatch starts with: the one after the last cut short
+    turn: list[int]
 
     def wait_set(self, context: Any, guards: int = 0) -> Any:
         n = NumberOfEntities(len(self.subs), guards, len(self.timers), 0, len(self.services))
@@ -340,8 +344,12 @@ class _Entities(NamedTuple):
             _fire([t for t in self.timers if t[1] in ready])
         if self.subs:
             ready = wait_set.get_ready_entities('subscription')
-            for sub in self.subs:
+            n = len(self.subs)
+            for k in range(self.turn[0], self.turn[0] + n):
+                sub = self.subs[k % n]
                 if sub[1] in ready and not _drain(sub, stopped, due_ns):
+                    # the others first next time: a flood on one starves none of them
+                    self.turn[0] = (k + 1) % n
                     break
             if stopped():
                 return
@@ -404,8 +412,8 @@ def _spin_entities(node: Any, context: Any, sigint: Any,
     counts = _counts(node)
     if counts[4] or counts[5]:
         raise RuntimeError('spin_lean does not handle clients or guard conditions')
-    hot, cold = _Entities([], [], [], []), _Entities([], [], [], [])
-    events = _Entities([], [], [], list(node.waitables))
+    hot, cold = _Entities([], [], [], [], [0]), _Entities([], [], [], [], [0])
+    events = _Entities([], [], [], list(node.waitables), [0])
     for sub in node.subscriptions:
         urgent = urgent_topics is None or sub.topic_name in urgent_topics
         (hot if urgent else cold).subs.append((

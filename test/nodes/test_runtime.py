@@ -209,6 +209,57 @@ def test_another_rclpy_release_falls_back_to_the_stock_executor(lean_and_peer, m
 
 
 @pytest.mark.parametrize('urgent', [True, False])
+def test_spin_lean_serves_every_subscription_beside_a_flood(lean_and_peer, urgent):
+    """A flood on the first subscription of a wait set does not starve the next one."""
+    lean, peer, spun = lean_and_peer
+    flooded: list[float] = []
+    trickled: list[float] = []
+
+    def slow(msg):  # 5 ms a message: a queue of 50 takes 250 ms, more than a poll period
+        flooded.append(msg.data)
+        time.sleep(0.005)
+
+    lean.create_subscription(Float64, '/lean/flood', slow, 50)  # first in the wait set
+    lean.create_subscription(Float64, '/lean/trickle', lambda m: trickled.append(m.data), 10)
+    stop = threading.Event()
+    topics = ['/lean/flood', '/lean/trickle'] if urgent else []
+    spun.start(urgent_topics=topics, stopped=stop.is_set)
+    flood = peer.create_publisher(Float64, '/lean/flood', 50)
+    trickle = peer.create_publisher(Float64, '/lean/trickle', 10)
+    end = time.monotonic() + 10.0
+    while (flood.get_subscription_count() == 0 or trickle.get_subscription_count() == 0) \
+            and time.monotonic() < end:
+        time.sleep(0.01)
+    flooding = threading.Event()
+    flooding.set()
+
+    def publish():
+        k = 0.0
+        while flooding.is_set():
+            flood.publish(Float64(data=k))
+            k += 1.0
+            time.sleep(0.001)
+
+    sender = threading.Thread(target=publish)
+    sender.start()
+    try:
+        time.sleep(0.5)  # the flood fills its queue
+        for k in range(20):  # one every 50 ms, while the flood goes on
+            trickle.publish(Float64(data=float(k)))
+            time.sleep(0.05)
+        time.sleep(0.3)
+        served = len(trickled)
+    finally:
+        flooding.clear()
+        sender.join()
+        stop.set()
+    assert len(flooded) > 20, 'the flood did not reach its callback'
+    # each wake-up that cuts the flood short starts with the trickle next time: all 20
+    # arrive, in order (a wait set always starting with the flood would serve none)
+    assert served == 20 and trickled == [float(k) for k in range(20)]
+
+
+@pytest.mark.parametrize('urgent', [True, False])
 def test_spin_lean_stops_and_keeps_its_timers_under_a_flood(lean_and_peer, urgent):
     """A publisher faster than the callback neither holds off a stop nor starves a timer."""
     lean, peer, spun = lean_and_peer

@@ -122,7 +122,9 @@ RESTARTS = 2
 RESTART_GAIN = 5e-3
 #: The search's forward-difference step, in the units a parameter is searched in (see run:
 #: x4 packed -1..1 across its window, a log time constant, a gain, a coefficient, a
-#: switch-on time in ON_STEP_S), and its tolerances on the objective and on the gradient.
+#: switch-on time in ON_STEP_S), and its tolerances on the objective and on the gradient
+#: (the gradient's rounding noise at that step, about 1e-7, lies above SEARCH_GTOL: the
+#: searches end on SEARCH_FTOL or their budget).
 SEARCH_EPS = 1e-5
 SEARCH_FTOL = 1e-10
 SEARCH_GTOL = 1e-8
@@ -714,8 +716,9 @@ class Fitter:
         Fit; ``start`` gives x4 and effect values to start from.
 
         The search (L-BFGS-B on forward differences, inside the box) gets
-        ``maxfev`` evaluations (default 120, and 60 more for each packed
-        nonlinear parameter beyond x4 and one); without
+        about ``maxfev`` evaluations (default 120, and 60 more for each packed
+        nonlinear parameter beyond x4 and one; the budget is looked at after
+        each iteration, so the last one can go past it); without
         ``maxfev``, a search that ends on its budget starts again from where
         it is (``RESTARTS`` times at most, while a search lowers the objective
         by ``RESTART_GAIN``).
@@ -771,7 +774,7 @@ class Fitter:
                 if (maxfev is None and res.nfev >= budget and restarts < RESTARTS
                         and f_best < f0 * (1.0 - RESTART_GAIN)):
                     # a full fit that ran out of evaluations still going down: go on from
-                    # there with a fresh set of directions
+                    # there with a fresh curvature memory
                     restarts += 1
                     continue
                 break

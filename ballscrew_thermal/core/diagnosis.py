@@ -583,8 +583,9 @@ def within_noise(train: Sequence[Responses], result: cal.Fit) -> bool:
     if result.objective / len(train) >= NOISE_CHI2:
         return False
     return all(sum(float(e @ e) / r.obs.sigma[ch] ** 2 for r, e in errs)
-               < NOISE_CHI2 * sum(e.size for _, e in errs)
-               for ch, errs in channel_errors(train, result).items())
+               < NOISE_CHI2 * n
+               for ch, errs in channel_errors(train, result).items()
+               if (n := sum(e.size for _, e in errs)))  # a channel with no samples says nothing
 
 
 def test_metrics(test: Sequence[Responses], result: cal.Fit) -> dict[str, Any]:

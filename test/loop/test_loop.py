@@ -110,6 +110,10 @@ def test_within_noise_pools_the_samples_of_all_sets(monkeypatch):  # noqa: ANN00
     assert diagnosis.within_noise([a, c], _FIT)
     d = _set({'deviation': np.full(30, 0.5 * np.sqrt(1.4))}, sigma)  # (20 + 42) / 40 = 1.55
     assert not diagnosis.within_noise([a, d], _FIT)
+    # a channel without samples (all dropped out) says nothing either way
+    sigma = {'deviation': 0.5, 'nut': 0.04}
+    e = _set({'deviation': np.full(30, 0.5), 'nut': np.zeros(0)}, sigma)
+    assert diagnosis.within_noise([e], _FIT)
 
 
 def test_clean_data_verdict_none(make_responses):  # noqa: ANN001

@@ -21,6 +21,7 @@ it from a second context, as another process would.
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 
@@ -208,6 +209,28 @@ def test_another_rclpy_release_falls_back_to_the_stock_executor(lean_and_peer, m
     assert 'SingleThreadedExecutor' in warnings[0]
 
 
+@contextlib.contextmanager
+def _flooding(publisher):  # noqa: ANN001, ANN202
+    """Publish 0, 1, 2, ... on ``publisher`` every millisecond while inside."""
+    on = threading.Event()
+    on.set()
+
+    def publish():  # noqa: ANN202
+        k = 0.0
+        while on.is_set():
+            publisher.publish(Float64(data=k))
+            k += 1.0
+            time.sleep(0.001)
+
+    sender = threading.Thread(target=publish)
+    sender.start()
+    try:
+        yield
+    finally:
+        on.clear()
+        sender.join()
+
+
 @pytest.mark.parametrize('urgent', [True, False])
 def test_spin_lean_serves_every_subscription_beside_a_flood(lean_and_peer, urgent):
     """A flood on the first subscription of a wait set does not starve the next one."""
@@ -230,29 +253,14 @@ def test_spin_lean_serves_every_subscription_beside_a_flood(lean_and_peer, urgen
     while (flood.get_subscription_count() == 0 or trickle.get_subscription_count() == 0) \
             and time.monotonic() < end:
         time.sleep(0.01)
-    flooding = threading.Event()
-    flooding.set()
-
-    def publish():
-        k = 0.0
-        while flooding.is_set():
-            flood.publish(Float64(data=k))
-            k += 1.0
-            time.sleep(0.001)
-
-    sender = threading.Thread(target=publish)
-    sender.start()
-    try:
+    with _flooding(flood):
         time.sleep(0.5)  # the flood fills its queue
         for k in range(20):  # one every 50 ms, while the flood goes on
             trickle.publish(Float64(data=float(k)))
             time.sleep(0.05)
         time.sleep(0.3)
         served = len(trickled)
-    finally:
-        flooding.clear()
-        sender.join()
-        stop.set()
+    stop.set()
     assert len(flooded) > 20, 'the flood did not reach its callback'
     # each wake-up that cuts the flood short starts with the trickle next time: all 20
     # arrive, in order (a wait set always starting with the flood would serve none)
@@ -279,19 +287,7 @@ def test_spin_lean_stops_and_keeps_its_timers_under_a_flood(lean_and_peer, urgen
     end = time.monotonic() + 10.0
     while flood.get_subscription_count() == 0 and time.monotonic() < end:
         time.sleep(0.01)
-    flooding = threading.Event()
-    flooding.set()
-
-    def publish():
-        k = 0.0
-        while flooding.is_set():
-            flood.publish(Float64(data=k))
-            k += 1.0
-            time.sleep(0.001)
-
-    sender = threading.Thread(target=publish)
-    sender.start()
-    try:
+    with _flooding(flood):
         time.sleep(0.5)  # the flood reaches the queue
         first, t_first = len(ticks), time.monotonic()
         time.sleep(1.5)
@@ -301,9 +297,6 @@ def test_spin_lean_stops_and_keeps_its_timers_under_a_flood(lean_and_peer, urgen
         asked = time.monotonic()
         spun.thread.join(5.0)
         stopped_after = time.monotonic() - asked
-    finally:
-        flooding.clear()
-        sender.join()
     assert not spun.thread.is_alive(), 'spin_lean did not stop while the flood went on'
     assert stopped_after < 0.5
     assert spun.outcome == []  # a stop request, not a shutdown

@@ -36,8 +36,9 @@ The closed loop: calibrate, find the residual, trace it to an effect, refit.
    leave it above noise, ``unexplained_source`` is tried (unless its
    parameters' penalty alone, at the noise floor ``NOISE_FLOOR``, would cost
    more than ``MIN_GAIN``) and its location reported; one that sits on a
-   bearing seat or the nut's range and is explained as well by that source's own flux in
-   the widened box is reported as that boundary value being off.
+   bearing seat or the nut's range and is explained as well by that
+   source's own flux in the widened box is reported as that boundary value
+   being off.
 5. Pruning: an effect whose amplitudes are within two standard errors of
    zero (Wald test on :meth:`~ballscrew_thermal.core.calibration.Fitter.standard_errors`),
    that moves no channel by half its noise, or without which the evidence

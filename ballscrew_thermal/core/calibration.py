@@ -55,7 +55,8 @@ import numpy.typing as npt
 from scipy import optimize
 
 from ballscrew_thermal.core.effect_specs import (
-    air_share_of, form_name, HOUSINGS, lag_of, REGISTRY, STRUCTURE_SENSORS, STRUCTURE_TERMS)
+    air_share_of, form_name, HOUSINGS, lag_of, NODE_TERMS, REGISTRY, STRUCTURE_SENSORS,
+    STRUCTURE_TERMS)
 from ballscrew_thermal.core.effects import (
     Activity, friction_shape, FrictionScale, lowpass, lowpass_chain, simulate_effects,
     source_params)
@@ -78,6 +79,7 @@ LINEAR = {('ambient_drift', 'ramp'): ('rate_c_per_h',),
           ('motor_heat', 'two_lag'): ('power_w', 'power2_w', 'idle_power_w'),
           ('motor_heat', 'driven'): ('gain_w_per_k',),
           ('motor_heat', 'coupled'): ('conductance_w_per_k',),
+          ('motor_heat', 'node'): NODE_TERMS,
           ('structure_growth', 'warm_up'): ('coeff_um_per_m',),
           ('structure_growth', 'driven'): tuple(f'{c}_{u}' for c in STRUCTURE_SENSORS
                                                 for u in STRUCTURE_TERMS)}
@@ -101,7 +103,7 @@ NONLINEAR = {('sensor_lag', 'basic'): (('tau_s', True), ('gain', False)),
              ('ambient_drift', 'smooth'): (('tau_s', True),),
              ('ambient_drift', 'running'): (('tau_s', True),),
              **{('motor_heat', f): (('tau_s', True),)
-                for f in ('warm_up', 'idle', 'driven', 'coupled')},
+                for f in ('warm_up', 'idle', 'driven', 'coupled', 'node')},
              ('motor_heat', 'idle_lagged'): (('tau_s', True), ('idle_tau_s', True)),
              ('motor_heat', 'two_lag'): (('tau_s', True), ('tau2_s', True),
                                          ('idle_tau_s', True)),
@@ -351,8 +353,11 @@ class Design:
                                     'idle_lagged': (run, idle),
                                     'two_lag': (run, ('motor', p.get('tau2_s', tau)), idle),
                                     'driven': (('motor_driven', tau),),
-                                    'coupled': (('motor_coupled', tau),)}[form]:
-                    cols.append(r.tau_component(kind, h, tau_k, which))
+                                    'coupled': (('motor_coupled', tau),),
+                                    'node': (('gap_now', None), ('motor_coupled', tau),
+                                             ('motor_now', None), ('motor_driven', tau))}[form]:
+                    cols.append(r.component(kind, h, which) if tau_k is None
+                                else r.tau_component(kind, h, tau_k, which))
                     offsets.append(zeros)
             else:
                 cols += self._structure(form, tau)

@@ -29,7 +29,8 @@ The closed loop: calibrate, find the residual, trace it to an effect, refit.
    with x1..x4, first in a short screening search, the best ``SCREEN_KEEP``
    then in full; the best is kept if it lowers the evidence by more than
    ``MIN_GAIN``, and the richer forms of its effects (``REFINE``) are then
-   fitted from it and kept on the same gain; stop when the model is within
+   fitted from it and kept on the same gain (from each fully fitted form of
+   the same effect that gains, the best refined one kept); stop when the model is within
    noise (:func:`within_noise`: the objective per data set and, in every
    channel, the mean squared error over the train sets below ``NOISE_CHI2``
    times its noise variance; 1 is the noise floor). If the named effects
@@ -78,10 +79,13 @@ PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'),
 #: (effect, form) -> the forms that nest it.
 REFINE = {('sensor_lag', 'basic'): ('housing', 'housing_air'),
           ('sensor_lag', 'housing'): ('second_order', 'housing_air'),
-          ('ambient_drift', 'ramp'): ('smooth',), ('motor_heat', 'warm_up'): ('idle',),
+          ('ambient_drift', 'ramp'): ('smooth',),
+          ('motor_heat', 'warm_up'): ('idle', 'two_lag'),
           ('motor_heat', 'idle'): ('idle_lagged', 'two_lag'),
           ('motor_heat', 'idle_lagged'): ('two_lag',),
           ('friction_temperature', 'basic'): ('saturating', 'lagged')}
+#: Second time constant of a ``two_lag`` motor's starts, as a share of the first.
+SECOND_LAG_RATIOS = (0.25, 0.5, 0.75)
 PENALTY = 0.02
 #: Search evaluations of a screening fit, and how many screened candidates get a full fit.
 SCREEN_MAXFEV = 40
@@ -157,7 +161,7 @@ def choose_forms(sets: Sequence[Responses]) -> tuple[dict[str, tuple[str, ...]],
         measured = []
         for f in (f for f in spec.forms if f.inputs):
             lacking = [r.obs.name for r in sets if r.obs.measured is None
-                       or not set(f.inputs) & set(r.obs.measured.drivers)]
+                       or not f.served_by(r.obs.measured.drivers)]
             if not lacking:
                 measured.append(f.name)
             else:
@@ -175,7 +179,21 @@ def richer_forms(name: str, form: str, setup: Setup) -> tuple[str, ...]:
     return tuple(f for f in REFINE.get((name, form), ()) if f in setup.options.get(name, ()))
 
 
-def refined_start(fit: cal.Fit, name: str, form: str) -> cal.Fit:
+def refined_starts(fit: cal.Fit, name: str, form: str) -> list[cal.Fit]:
+    """
+    Return the starts of a fit of effect ``name`` in the richer ``form`` from ``fit`` (REFINE).
+
+    Two warm-ups (``two_lag``) start from each of ``SECOND_LAG_RATIOS``:
+    lags in series (opposite powers, close time constants) and in parallel
+    lie in basins of their own.
+    """
+    if name == 'motor_heat' and form == 'two_lag':
+        return [refined_start(fit, name, form, r) for r in SECOND_LAG_RATIOS]
+    return [refined_start(fit, name, form)]
+
+
+def refined_start(fit: cal.Fit, name: str, form: str, ratio: float = SECOND_LAG_RATIOS[0]
+                  ) -> cal.Fit:
     """``fit`` with effect ``name`` in the richer ``form``, at the same model (REFINE)."""
     p = dict(fit.effects[name])
     if name == 'sensor_lag' and 'tau_s' in p:  # basic -> housing: every housing the same
@@ -185,10 +203,10 @@ def refined_start(fit: cal.Fit, name: str, form: str) -> cal.Fit:
             tau = p[f'{h}_tau_s']
             p[f'{h}_tau_s'], p[f'{h}_tau2_s'] = 0.8 * tau, max(10.0, 0.2 * tau)
     elif name == 'motor_heat' and form in ('idle_lagged', 'two_lag'):
-        # the idle heat on the same lag; a second warm-up of no power, four times faster
+        # the idle heat on the same lag; a second warm-up of no power, faster by ``ratio``
         p.setdefault('idle_tau_s', p['tau_s'])
         if form == 'two_lag':
-            p['power2_w'], p['tau2_s'] = 0.0, max(60.0, 0.25 * p['tau_s'])
+            p['power2_w'], p['tau2_s'] = 0.0, max(60.0, ratio * p['tau_s'])
     elif name == 'friction_temperature' and form == 'lagged':  # the shortest lag
         p['tau_s'] = REGISTRY[name].form(form).bounds[1][0]
     # other forms nest by name: the new parameters start at their form's default (the
@@ -394,10 +412,9 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
         A gain must be the form's, not the search's: the simpler form is
         fitted again from the richer fit brought back to it, and the richer
         one kept only if it still beats that by ``MIN_GAIN``. Each richer
-        form of an effect is tried once in a loop, from the model its simpler
-        form was chosen in (not again when a later step adds a named effect
-        beside it, nor from a second form it also refines); once more only
-        when ``unexplained_source`` comes in, which can cover for a form.
+        form of an effect is tried once per model (not from a second form it
+        also refines): again when a later step adds an effect beside it, the
+        named one or ``unexplained_source``, which can have covered for it.
         """
         assert setup is not None  # set above, before the first call
         options = setup
@@ -409,8 +426,9 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
             richer = untried(name, cur.forms[name])
             while richer:
                 refined.update((name, f) for f in richer)
-                tried_ = evaluate_all(train, [(cur.effects, refined_start(cur.fit, name, form),
-                                               {**cur.forms, name: form}) for form in richer],
+                tried_ = evaluate_all(train, [(cur.effects, start, {**cur.forms, name: form})
+                                              for form in richer
+                                              for start in refined_starts(cur.fit, name, form)],
                                       workers, setup)
                 record(tried_)
                 cand = min(tried_, key=lambda c: c.score)
@@ -449,10 +467,17 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
                                      for c in screened[:SCREEN_KEEP]], workers, setup)
         record(cands)
         best = min(cands, key=lambda c: c.score)
-        if best.score < current.score * (1.0 - MIN_GAIN):
-            current = refine(prune(best) if len(best.effects) > 1 else best)
-        else:
+        if best.score >= current.score * (1.0 - MIN_GAIN):
             break
+        # the same effect in another form may refine to beat the best form (an idle
+        # motor's two lags beside the driven form): refine each, keep the best
+        added = best.effects[-1]
+        others = [c for c in cands if c is not best and c.effects == best.effects
+                  and c.score < current.score * (1.0 - MIN_GAIN)
+                  and richer_forms(added, c.forms[added], setup)]
+        refined.clear()
+        current = min([refine(prune(c) if len(c.effects) > 1 else c) for c in [best] + others],
+                      key=lambda c: c.score)
     source_n = current.fit.n_params + len(cal.source_grid_m(machine)) + 1
     above = not within_noise(train, current.fit)
     if above and (

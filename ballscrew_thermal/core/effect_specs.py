@@ -24,7 +24,7 @@ module holds only what a parameter file is checked against, so loading a
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Collection, Mapping
 
 from ballscrew_thermal.core.errors import ParameterError
 
@@ -38,12 +38,18 @@ class Form:
     bounds: tuple[tuple[float, float], ...]  #: plausible range of each (the loop's box)
     default: tuple[float, ...]        #: a typical value (plant default)
     drivers: tuple[str, ...] = ()     #: contract sensors behind its inputs
-    inputs: tuple[str, ...] = ()      #: :class:`Measured` drivers it uses (any one of them)
+    inputs: tuple[str, ...] = ()      #: :class:`Measured` drivers it uses
+    every: bool = False               #: it needs every one of ``inputs`` (else any one)
 
     @property
     def sensor_words(self) -> str:
-        """Name the sensors it needs in words: all of them for one input, else any one."""
-        return (' and ' if len(self.inputs) == 1 else ' or ').join(self.drivers)
+        """Name the sensors it needs in words: all of them for one input or ``every``."""
+        return (' and ' if len(self.inputs) == 1 or self.every else ' or ').join(self.drivers)
+
+    def served_by(self, drivers: Collection[str]) -> bool:
+        """Whether measured ``drivers`` give it the inputs it needs."""
+        have = set(self.inputs) & set(drivers)
+        return have == set(self.inputs) if self.every else bool(have)
 
 
 @dataclass(frozen=True)
@@ -97,6 +103,8 @@ SOURCE_ON_MAX_S = 7200.0
 STRUCTURE_SENSORS = ('slide', 'beam')
 #: Terms of the driven ``structure_growth`` per sensor: per metre of x, lever, per m^2 of x.
 STRUCTURE_TERMS = ('um_per_m_k', 'um_per_k', 'um_per_m2_k')
+#: Linear terms of the ``node`` form of ``motor_heat``: its driver now and lagged, per driver.
+NODE_TERMS = ('gap_w_per_k', 'lagged_gap_w_per_k', 'rise_w_per_k', 'lagged_rise_w_per_k')
 #: Housing sensors and the prefix of their own lag in the ``housing`` form of ``sensor_lag``.
 HOUSINGS = {'front_bearing': 'front', 'rear_bearing': 'rear', 'nut': 'nut'}
 
@@ -157,7 +165,10 @@ REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
                      (0.3, 600.0), ('motor',), ('motor',)),
                 Form('coupled', ('conductance_w_per_k', 'tau_s'),
                      ((-5.0, 5.0), (60.0, 30000.0)), (0.5, 600.0), ('motor', 'front_bearing'),
-                     ('motor_gap',))),
+                     ('motor_gap',)),
+                Form('node', NODE_TERMS + ('tau_s',), ((-5.0, 5.0),) * 4 + ((60.0, 30000.0),),
+                     (0.0, 0.5, 0.0, 0.0, 600.0), ('motor', 'front_bearing'),
+                     ('motor_gap', 'motor'), every=True)),
                'warm_up'),
     EffectSpec('friction_temperature', ('coeff_per_k',), ((-0.05, 0.2),), (0.03,), 'scale',
                'friction heat falls as the lubricant warms',

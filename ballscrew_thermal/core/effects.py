@@ -55,7 +55,14 @@ sensors), else the machine's ``ambient_c``.
     the measured motor temperature; ``coupled`` {conductance_w_per_k, tau_s}:
     ``P = G L_tau[T_motor - T_front]``, a conductance across the coupling from
     the motor to the shaft's end, whose temperature the front bearing sensor
-    reads.
+    reads; ``node`` {gap_w_per_k, lagged_gap_w_per_k, rise_w_per_k,
+    lagged_rise_w_per_k, tau_s}: ``P = G_g D_g + G_gl L_tau[D_g] + G_r D_r +
+    G_rl L_tau[D_r]``, D_g = T_motor - T_front and D_r = T_motor - T0, the
+    first-order transfer of a lumped coupling node between motor and shaft
+    (``C dT_k/dt = G_1 (T_motor - T_k) - G_2 (T_k - T_c)``, ``P = G_2 (T_k -
+    T_c)``, T_c read by the front sensor); the terms without lag also stand
+    for a motor sensor slower than the coupling. It nests ``coupled`` and
+    ``driven``.
 ``friction_temperature``
     Friction heat falls as the lubricant warms: each source (Eqs 1-9) is
     scaled by ``f(dT)``, dT = T_source - T_init, T_source the mean shaft
@@ -101,8 +108,8 @@ import numpy.typing as npt
 
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
 from ballscrew_thermal.core.effect_specs import (
-    air_share_of, check_effects, form_name, lag_of, REGISTRY, STRUCTURE_SENSORS,
-    STRUCTURE_TERMS)
+    air_share_of, check_effects, form_name, lag_of, NODE_TERMS, REGISTRY,
+    STRUCTURE_SENSORS, STRUCTURE_TERMS)
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.params import MachineModel
@@ -291,6 +298,10 @@ def smooth(t_s: FloatArray, values: FloatArray, window_s: float) -> FloatArray:
 MEASURED_STEP_S = 10.0
 #: Window of the running mean that filters measured inputs to their noise [s].
 MEASURED_WINDOW_S = 300.0
+#: Driver (a :class:`Measured` channel) of each of ``NODE_TERMS`` and whether it is lagged.
+NODE_DRIVES = (('motor_gap', False), ('motor_gap', True), ('motor', False), ('motor', True))
+#: Suffix of a driver's key in an update's span: its value as measured, not lagged.
+NOW = '.now'
 #: Key of the second warm-up of ``motor_heat`` in ``two_lag`` form (the carried activities).
 SECOND_WARM_UP = 'motor_heat.tau2'
 
@@ -365,6 +376,10 @@ class Measured:
         point = np.interp(ta, t, y)
         return np.where(span > 0.0, (integral(tb) - integral(ta)) / np.where(span > 0, span, 1.0),
                         point)
+
+    def mean(self, driver: str, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
+        """Mean of a driver over [ta, tb] [K]."""
+        return self._mean(self.drivers[driver], ta_s, tb_s)
 
     def lagged(self, driver: str, tau_s: float) -> FloatArray:
         """``L_tau`` of a driver on the grid (linear hold between grid points) [K]."""
@@ -539,6 +554,12 @@ class LiveEffects:
                 gain = p['gain_w_per_k'] if 'gain_w_per_k' in p else p['conductance_w_per_k']
                 heat_terms.append(lambda ta, tb: cells * gain * self._driven_mean(
                     'motor_heat', ta, tb))
+            elif self.forms['motor_heat'] == 'node':
+                terms = [(p[k], channel, lagged) for k, (channel, lagged) in
+                         zip(NODE_TERMS, NODE_DRIVES) if p[k] != 0.0]
+                heat_terms.append(lambda ta, tb: cells * sum(
+                    gain * self._driven_mean('motor_heat', ta, tb, channel, lagged)
+                    for gain, channel, lagged in terms))
             else:
                 idle = p.get('idle_power_w', 0.0)
                 second = p.get('power2_w', 0.0)
@@ -575,7 +596,7 @@ class LiveEffects:
         have = set(inputs_from(sensors))
         for name, form in self.forms.items():
             f = REGISTRY[name].form(form)
-            if f.inputs and not have & set(f.inputs):
+            if f.inputs and not f.served_by(have):
                 raise ParameterError(f'{where}: effects.{name} is driven by the measured '
                                      f'{f.sensor_words} temperature; add it')
 
@@ -635,14 +656,16 @@ class LiveEffects:
         """:class:`Measured` drivers of effect ``name`` in its form."""
         return REGISTRY[name].form(self.forms[name]).inputs
 
-    def _driven_mean(self, name: str, ta: float, tb: float) -> float:
-        """Mean of the lagged driver of ``name`` (one channel) over [ta, tb] (this update)."""
-        channel = self.channels(name)[0]
+    def _driven_mean(self, name: str, ta: float, tb: float, channel: str | None = None,
+                     lagged: bool = True) -> float:
+        """Mean over [ta, tb] (this update) of a driver of ``name``, lagged or as measured."""
+        channel = self.channels(name)[0] if channel is None else channel
         p = self.machine.effects[name]
         if self.measured is not None:
-            return float(self.measured.lagged_mean(channel, p['tau_s'], ta - self._t0(),
-                                                   tb - self._t0()))
-        key = f'{name}.{channel}'
+            a, b = ta - self._t0(), tb - self._t0()
+            return float(self.measured.lagged_mean(channel, p['tau_s'], a, b) if lagged
+                         else self.measured.mean(channel, a, b))
+        key = f'{name}.{channel}' + ('' if lagged else NOW)
         t_a, t_b, ends = self._span
         if key not in ends:
             return 0.0
@@ -711,6 +734,7 @@ class LiveEffects:
                     else:
                         y = last[2]
                     ends[key] = (y if last is None else last[2], y)
+                    ends[key + NOW] = (u if last is None else last[1], u)
                     self.lag_state[key] = (float(t_end_s), u, y)
         self._span = (t_a, float(t_end_s), ends)
         if 'ambient_drift' in self.machine.effects and ambient is not None \
@@ -828,7 +852,7 @@ def _need_drivers(live: LiveEffects, measured: Measured | None) -> None:
     for name, form in live.forms.items():
         if REGISTRY[name].form(form).inputs:
             have = set() if measured is None else set(measured.drivers)
-            if not have & set(live.channels(name)):
+            if not REGISTRY[name].form(form).served_by(have):
                 chans = REGISTRY[name].form(form).sensor_words
                 raise ParameterError(f'effects.{name}: the driven form needs the measured '
                                      f'{chans} temperature, which the data lack')

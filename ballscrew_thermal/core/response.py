@@ -81,6 +81,8 @@ NUT_STRIDE = 5
 #: Time constants the responses with one are marched at [s] (log grid, ratio 1.35).
 TAU_NODES = np.exp(np.arange(math.log(36.0), math.log(50000.0), math.log(1.35)))
 CHANNELS = MODEL_SENSORS + ('deviation',)
+#: Components of 1 W/K times a measured driver into the front end, not lagged (``node``).
+MEASURED_HEAT = {'motor_now': 'motor', 'gap_now': 'motor_gap'}
 #: Without ambient sensors, a first-minute sensor mean this far from ambient_c is noted [K].
 START_TOLERANCE_K = 1.0
 #: Typical noise of the contract's sensors, used where the data do not tell.
@@ -709,7 +711,8 @@ class Responses:
         ``motor``: 1 W into the front end times the warm-up a(t); ``powered``:
         1 W times ``1 - exp(-t / tau)``; ``motor_driven``: 1 W/K times the
         lagged measured motor rise; ``motor_coupled``: 1 W/K times the lagged
-        motor-to-front-bearing difference; ``saturating``: an ambient offset of
+        motor-to-front-bearing difference (``component`` gives both without
+        the lag: ``motor_now``, ``gap_now``); ``saturating``: an ambient offset of
         ``1 - exp(-t / tau)`` K; ``running``: an ambient offset of the warm-up
         a(t) K (TAU_NODES marched at once).
         """
@@ -769,6 +772,11 @@ class Responses:
         if kind in ('motor', 'powered', 'motor_driven', 'motor_coupled'):
             heat = self._tau_heat(kind)
             return lambda h: self.march(h, lambda s: heat[s])
+        if kind in MEASURED_HEAT:
+            cells = front_end_cells(self.model.faces_m)[:, None]
+            driver = MEASURED_HEAT[kind]
+            means = self._measured(driver).mean(driver, self.edges[:-1], self.edges[1:])
+            return lambda h: self.march(h, lambda s: cells * means[s])
         if kind in ('saturating', 'running'):
             if kind == 'saturating':
                 amb = -np.expm1(-np.outer(0.5 * (self.edges[:-1] + self.edges[1:]),
@@ -807,14 +815,19 @@ class Responses:
                                                 - np.exp(-tb[:, None] / TAU_NODES)) / span
         else:
             driver = 'motor' if kind == 'motor_driven' else 'motor_gap'
-            meas = self.obs.measured
-            if meas is None or driver not in meas.drivers:
-                raise CalibrationError(f'{self.obs.name}: no motor (and front bearing) sensor '
-                                       'for the driven motor_heat')
+            meas = self._measured(driver)
             means = np.array([meas.lagged_mean(driver, tau, ta, tb) for tau in TAU_NODES]).T
         hit = front_end_cells(self.model.faces_m)[None, :, None] * means[:, None, :]
         self._cache[('tau_heat', kind)] = hit
         return hit
+
+    def _measured(self, driver: str) -> Measured:
+        """Return the measured inputs, which must have ``driver``."""
+        meas = self.obs.measured
+        if meas is None or driver not in meas.drivers:
+            raise CalibrationError(f'{self.obs.name}: no motor (and front bearing) sensor '
+                                   'for the driven motor_heat')
+        return meas
 
     def _sensor_offset(self, fn: Callable[[FloatArray], FloatArray], which: str) -> FloatArray:
         """Return an ambient offset fn(t) [K] at the sensor rows of a row set."""

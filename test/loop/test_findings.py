@@ -117,12 +117,12 @@ def test_forms_follow_the_channels_of_the_data(machine, make_responses):  # noqa
     options, notes = diagnosis.choose_forms([with_inputs(full)])
     assert options['motor_heat'] == ('driven', 'warm_up', 'idle', 'idle_lagged', 'two_lag')
     assert options['structure_growth'] == ('driven', 'warm_up')
-    assert notes == ['motor_heat: no motor and front_bearing sensor in cond5: the coupled '
-                     'form is not tried']
+    assert notes == [f'motor_heat: no motor and front_bearing sensor in cond5: the {f} '
+                     'form is not tried' for f in ('coupled', 'node')]
     full['front_bearing'] = (t, 20.0 + 0 * t)
     options, notes = diagnosis.choose_forms([with_inputs(full)])
-    assert options['motor_heat'] == ('driven', 'coupled', 'warm_up', 'idle', 'idle_lagged',
-                                     'two_lag')
+    assert options['motor_heat'] == ('driven', 'coupled', 'node', 'warm_up', 'idle',
+                                     'idle_lagged', 'two_lag')
     assert notes == []
     options, notes = diagnosis.choose_forms([with_inputs(full), with_inputs(['ambient_1'])])
     assert options['motor_heat'] == ('warm_up', 'idle', 'idle_lagged', 'two_lag')
@@ -197,6 +197,22 @@ def test_a_richer_form_starts_where_the_simpler_fit_ended(machine, make_response
         first, rel=0.1)
 
 
+def test_two_warm_ups_start_from_one_at_each_ratio_of_lags(  # noqa: ANN001
+        machine, make_responses):
+    train = make_responses({'motor_heat': {'power_w': 4.0, 'tau_s': 1200.0}}, ('1', '2'),
+                           seed=83)
+    one = cal.Fitter(train, ('motor_heat',)).run()
+    starts = diagnosis.refined_starts(one, 'motor_heat', 'two_lag')
+    tau = one.effects['motor_heat']['tau_s']
+    assert [s.effects['motor_heat']['tau2_s'] / tau for s in starts] == pytest.approx(
+        list(diagnosis.SECOND_LAG_RATIOS))
+    for s in starts:
+        assert s.forms['motor_heat'] == 'two_lag'
+        # the second warm-up of no power and the idle heat refitted: no worse than one
+        assert _objective(train, s, {'motor_heat': 'two_lag'}) <= one.objective * (1 + 1e-6)
+    assert len(diagnosis.refined_starts(one, 'motor_heat', 'idle')) == 1
+
+
 def test_a_parameter_on_its_plausible_range_is_a_finding_a_physical_end_is_not():
     lag = {**{f'{h}_tau_s': 600.0 for h in ('front', 'rear', 'nut')},
            **{f'{h}_gain': 0.7 for h in ('front', 'rear', 'nut')}}
@@ -209,19 +225,11 @@ def test_a_parameter_on_its_plausible_range_is_a_finding_a_physical_end_is_not()
         ('sensor_lag.rear_gain', 'upper', 1.2)]
 
 
-def test_richer_forms_are_tried_again_beside_a_source(machine, monkeypatch):  # noqa: ANN001
-    # scores of a loop like draw 4 of the randomised bench (a motor of two lags in series
-    # and a source): two_lag gains 7 % on idle alone, under MIN_GAIN, but beside the source
-    # it is the model (2.0 against idle's 6.1), and only beside it is the source where it is
-    scores = {(): 464.0, (('motor_heat', 'warm_up'),): 112.0,
-              (('motor_heat', 'idle'),): 24.3, (('motor_heat', 'idle_lagged'),): 24.0,
-              (('motor_heat', 'two_lag'),): 22.7,
-              (('motor_heat', 'idle'), ('unexplained_source', 'switched')): 6.06,
-              (('motor_heat', 'idle_lagged'), ('unexplained_source', 'switched')): 5.05,
-              (('motor_heat', 'two_lag'), ('unexplained_source', 'switched')): 2.02}
+def _trace_on_scores(machine, monkeypatch, scores, motor_forms):  # noqa: ANN001, ANN202
+    """:func:`diagnosis.trace` where each model scores as ``scores`` says (else 400)."""
     setup = diagnosis.Setup({**{e: ('basic',) for e in diagnosis.NAMED},
                              'ambient_drift': ('ramp',), 'structure_growth': ('warm_up',),
-                             'motor_heat': ('warm_up', 'idle', 'idle_lagged', 'two_lag'),
+                             'motor_heat': motor_forms,
                              'unexplained_source': ('switched',)}, cal.EQ35_BOUNDS)
     boundary = dict(zip(BOUNDARY_KEYS, (1788.6, 1027.3, 605.7, 67.2)))
     train = [types.SimpleNamespace(machine=machine)] * 3
@@ -238,9 +246,43 @@ def test_richer_forms_are_tried_again_beside_a_source(machine, monkeypatch):  # 
     monkeypatch.setattr(diagnosis, 'evaluate', evaluate)
     monkeypatch.setattr(diagnosis, 'insignificant', lambda *a: {})
     monkeypatch.setattr(diagnosis, '_source_as_boundary', lambda tr, cur, st, *a: (cur, st))
-    _, chosen, tried, _ = diagnosis.trace(train, setup=setup)
+    return diagnosis.trace(train, setup=setup)
+
+
+def test_richer_forms_are_tried_again_beside_a_source(machine, monkeypatch):  # noqa: ANN001
+    # scores of a loop like draw 4 of the randomised bench (a motor of two lags in series
+    # and a source): two_lag does no better than idle alone, but beside the source it is
+    # the model (2.0 against idle's 6.1), and only beside it is the source where it is
+    scores = {(): 464.0, (('motor_heat', 'warm_up'),): 112.0,
+              (('motor_heat', 'idle'),): 24.3, (('motor_heat', 'idle_lagged'),): 24.0,
+              (('motor_heat', 'two_lag'),): 25.0,
+              (('motor_heat', 'idle'), ('unexplained_source', 'switched')): 6.06,
+              (('motor_heat', 'idle_lagged'), ('unexplained_source', 'switched')): 5.05,
+              (('motor_heat', 'two_lag'), ('unexplained_source', 'switched')): 2.02}
+    _, chosen, tried, _ = _trace_on_scores(
+        machine, monkeypatch, scores, ('warm_up', 'idle', 'idle_lagged', 'two_lag'))
     assert chosen.forms == {'motor_heat': 'two_lag', 'unexplained_source': 'switched'}
     assert chosen.score == pytest.approx(2.02)
-    # two_lag was tried alone (and not kept), then again beside the source
+    # two_lag was tried alone from each start (and not kept), then again beside the source
     two_lag = [t['effects'] for t in tried if t['forms'].get('motor_heat') == 'two_lag']
-    assert two_lag[:2] == [['motor_heat'], ['motor_heat', 'unexplained_source']]
+    n = len(diagnosis.SECOND_LAG_RATIOS)
+    assert two_lag[:2 * n] == [['motor_heat']] * n + [['motor_heat', 'unexplained_source']] * n
+
+
+def test_a_form_that_loses_the_round_can_refine_past_the_winner(
+        machine, monkeypatch):  # noqa: ANN001
+    # like draw 20 of seed 1 (a motor heated at idle and through two lags in series): the
+    # driven form wins the round, but warm_up refines to two_lag, which beats it
+    scores = {(): 1620.0, (('motor_heat', 'driven'),): 13.8,
+              (('motor_heat', 'warm_up'),): 22.1, (('motor_heat', 'idle'),): 5.3,
+              (('motor_heat', 'two_lag'),): 1.6, (('motor_heat', 'idle_lagged'),): 5.4}
+    _, chosen, _, _ = _trace_on_scores(
+        machine, monkeypatch, scores, ('driven', 'warm_up', 'idle', 'idle_lagged', 'two_lag'))
+    assert chosen.forms == {'motor_heat': 'two_lag'}
+    assert chosen.score == pytest.approx(1.6)
+    # and a winner that refines to the best stays: the others are not refined past it
+    scores[(('motor_heat', 'two_lag'),)] = 20.0
+    scores[(('motor_heat', 'idle'),)] = 21.0
+    _, chosen, _, _ = _trace_on_scores(
+        machine, monkeypatch, scores, ('driven', 'warm_up', 'idle', 'idle_lagged', 'two_lag'))
+    assert chosen.forms == {'motor_heat': 'driven'}

@@ -45,6 +45,9 @@ DRIVEN = {'motor_heat': {'gain_w_per_k': 0.4, 'tau_s': 700.0},
           'ambient_drift': {'rate_c_per_h': 0.2, 'amp_c': 0.8, 'tau_s': 2400.0},
           'sensor_lag': {'tau_s': 500.0, 'gain': 0.8}}
 
+#: A lumped coupling node: the motor sensor lags the motor, the node the coupling.
+NODE = {'gap_w_per_k': 0.5, 'lagged_gap_w_per_k': -0.3, 'rise_w_per_k': -0.4,
+        'lagged_rise_w_per_k': 0.45, 'tau_s': 300.0}
 
 #: Table 3's x1..x3 and x4 on an interpolation node of the responses.
 BOUNDARY_70 = {'q_front_w_per_m2': 1788.6, 'q_rear_w_per_m2': 1027.3, 'q_nut_w_per_m2': 605.7,
@@ -100,6 +103,7 @@ def test_running_mean_and_ambient_mean_by_hand():
 @pytest.mark.parametrize('motor, drift', [
     ({'gain_w_per_k': 0.4, 'tau_s': 700.0}, DRIVEN['ambient_drift']),
     ({'conductance_w_per_k': 0.6, 'tau_s': 400.0}, {'amp_c': 1.2, 'tau_s': 1500.0}),
+    (NODE, {'amp_c': 1.2, 'tau_s': 1500.0}),
     ({'power_w': 3.0, 'idle_power_w': 1.5, 'tau_s': 900.0, 'idle_tau_s': 100.0},
      DRIVEN['ambient_drift']),
     ({'power_w': 6.0, 'tau_s': 1500.0, 'power2_w': -2.0, 'tau2_s': 500.0, 'idle_power_w': 0.8,
@@ -155,10 +159,14 @@ def test_housing_sensor_rows_match_the_solver_sample_by_sample_and_binned(  # no
             assert err[slope].max() < 1e-4, (ch, err)
 
 
-@pytest.mark.parametrize('drift', [DRIVEN['ambient_drift'], {'amp_c': 1.2, 'tau_s': 900.0}])
-def test_live_driven_effects_reproduce_the_batch_run(drift):  # noqa: ANN001
+@pytest.mark.parametrize('motor, drift', [
+    (DRIVEN['motor_heat'], DRIVEN['ambient_drift']),
+    (DRIVEN['motor_heat'], {'amp_c': 1.2, 'tau_s': 900.0}),
+    (NODE, DRIVEN['ambient_drift'])])
+def test_live_driven_effects_reproduce_the_batch_run(motor, drift):  # noqa: ANN001
     machine = dataclasses.replace(load_machine(), effects={
-        **{k: DRIVEN[k] for k in ('motor_heat', 'structure_growth')}, 'ambient_drift': drift})
+        'motor_heat': motor, 'structure_growth': DRIVEN['structure_growth'],
+        'ambient_drift': drift})
     traj = Trajectory.from_condition(load_conditions()['5'])
     end = 2400.0
     series = inputs(end, 20.0)
@@ -174,7 +182,7 @@ def test_live_driven_effects_reproduce_the_batch_run(drift):  # noqa: ANN001
         batch.advance(traj, tb, ambient)
         inner = (traj.t_s > ta) & (traj.t_s < tb)
         t = np.concatenate(([ta], traj.t_s[inner], [tb]))
-        readings = {k: float(np.interp(tb, *series[k])) for k in ('motor', 'slide', 'beam')}
+        readings = {k: float(np.interp(tb, *series[k])) for k in live.needs()}
         amb = 0.5 * (np.interp(tb, *series['ambient_1']) + np.interp(tb, *series['ambient_2']))
         live.advance(model, Trajectory(t, traj.position_m(t)), tb, float(amb), readings)
     rise = batch.temperature_c - 20.0
@@ -188,7 +196,47 @@ def test_live_driven_effects_reproduce_the_batch_run(drift):  # noqa: ANN001
     want = sum((p[f'{c}_um_per_m_k'] * x + p[f'{c}_um_per_k'] + p[f'{c}_um_per_m2_k'] * x * x)
                * meas.lagged_at(c, 300.0, end) for c in ('slide', 'beam'))
     assert live.deviation_extra_m(x) * 1e6 == pytest.approx(want, rel=5e-3)
-    assert live.needs() == ('motor', 'slide', 'beam')
+    assert live.needs() == ('motor',) + (('front_bearing',) if motor is NODE else ()) + (
+        'slide', 'beam')
+
+
+def test_the_node_form_is_the_transfer_of_a_lumped_coupling_node():
+    """
+    ``node`` against the node's equation integrated by hand.
+
+    ``C dT_k/dt = G1 (T_m - T_k) - G2 (T_k - T_f)``, ``P = G2 (T_k - T_f)``:
+    T_k - T0 is the lag (tau = C / (G1 + G2)) of ``D_r - G2 / (G1 + G2) D_g``,
+    so the node's terms are gap G2, lagged gap -G2^2 / (G1 + G2), rise -G2
+    and lagged rise G2 (in a steady air; a drifting one adds ``G2 (L[T0] -
+    T0)``, 0.02 W for the ambient of :func:`inputs`).
+    """
+    g1, g2, cap = 0.4, 0.6, 150.0
+    tau = cap / (g1 + g2)
+    p = {'gap_w_per_k': g2, 'lagged_gap_w_per_k': -g2 * g2 / (g1 + g2), 'rise_w_per_k': -g2,
+         'lagged_rise_w_per_k': g2, 'tau_s': tau}
+    machine = dataclasses.replace(load_machine(), effects={'motor_heat': p})
+    end = 3000.0
+    series = inputs(end, 20.0)
+    series.update({k: (v[0], 20.0 + 0.0 * v[0]) for k, v in series.items()
+                   if k.startswith('ambient')})
+    meas = effects.Measured.from_series(end, series, 20.0, window_s=1e-6)
+    faces = ScrewModel(machine, dx_m=0.004).faces_m
+    heat = effects.model_kwargs(machine, Trajectory.from_condition(load_conditions()['5']),
+                                faces, meas)['extra_heat_fn']
+    # the node by explicit Euler on a 0.05-s step, the inputs as on the measured grid
+    t = np.arange(0.0, end + 1e-9, 0.05)
+    t_m = np.interp(t, meas.t_s, meas.ambient_c + meas.drivers['motor'])
+    t_f = t_m - np.interp(t, meas.t_s, meas.drivers['motor_gap'])
+    t_k = np.empty_like(t)
+    t_k[0] = (g1 * t_m[0] + g2 * t_f[0]) / (g1 + g2)  # the node settled at the start
+    for i in range(t.size - 1):
+        t_k[i + 1] = t_k[i] + 0.05 / cap * (g1 * (t_m[i] - t_k[i]) - g2 * (t_k[i] - t_f[i]))
+    power = g2 * (t_k - t_f)
+    assert power.max() > 1.0
+    for ta in (100.0, 900.0, 2500.0):
+        inside = (t >= ta) & (t <= ta + 60.0)
+        assert float(np.sum(heat(ta, ta + 60.0))) == pytest.approx(
+            float(np.mean(power[inside])), abs=2e-3 * power.max())
 
 
 def test_driven_effects_without_their_sensor_are_refused():

@@ -55,8 +55,8 @@ import numpy.typing as npt
 from scipy import optimize
 
 from ballscrew_thermal.core.effect_specs import (
-    air_share_of, form_name, HOUSINGS, lag_of, NODE_TERMS, REGISTRY, STRUCTURE_SENSORS,
-    STRUCTURE_TERMS)
+    air_share_of, COURSE_TERMS, form_name, HOUSINGS, lag_of, NODE_TERMS, REGISTRY,
+    STRUCTURE_SENSORS, STRUCTURE_TERMS)
 from ballscrew_thermal.core.effects import (
     Activity, friction_shape, FrictionScale, lowpass, lowpass_chain, simulate_effects,
     source_params)
@@ -73,6 +73,7 @@ FloatArray = npt.NDArray[np.float64]
 LINEAR = {('ambient_drift', 'ramp'): ('rate_c_per_h',),
           ('ambient_drift', 'smooth'): ('rate_c_per_h', 'amp_c'),
           ('ambient_drift', 'running'): ('amp_c',),
+          ('ambient_drift', 'course'): COURSE_TERMS,
           ('motor_heat', 'warm_up'): ('power_w',),
           ('motor_heat', 'idle'): ('power_w', 'idle_power_w'),
           ('motor_heat', 'idle_lagged'): ('power_w', 'idle_power_w'),
@@ -339,6 +340,9 @@ class Design:
             if name == 'ambient_drift' and form == 'running':
                 cols.append(r.tau_component('running', h, tau, which))
                 offsets.append(r.running_offset(tau, which)[:, None])
+            elif name == 'ambient_drift' and form == 'course':
+                cols.append(r.component('course', h, which))
+                offsets.append(r.course_offset(which))
             elif name == 'ambient_drift':
                 cols.append(r.component('ramp', h, which))
                 offsets.append(r.ramp_offset(which)[:, None])

@@ -70,7 +70,7 @@ FloatArray = npt.NDArray[np.float64]
 NAMED = ('ambient_drift', 'sensor_lag', 'motor_heat', 'friction_temperature',
          'structure_growth')
 #: Forms the loop tries for each effect, beside its driven forms where the channel is.
-PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running'),
+PARAMETRIC = {'ambient_drift': ('ramp', 'smooth', 'running', 'course'),
               'motor_heat': ('warm_up', 'idle', 'idle_lagged', 'two_lag'),
               'structure_growth': ('warm_up',),
               'sensor_lag': ('basic', 'housing', 'second_order', 'housing_air'),

@@ -103,6 +103,10 @@ SOURCE_ON_MAX_S = 7200.0
 STRUCTURE_SENSORS = ('slide', 'beam')
 #: Terms of the driven ``structure_growth`` per sensor: per metre of x, lever, per m^2 of x.
 STRUCTURE_TERMS = ('um_per_m_k', 'um_per_k', 'um_per_m2_k')
+#: Knots of the ``course`` form of ``ambient_drift`` [s]: every half hour to 4 h.
+COURSE_KNOTS_S = tuple(1800.0 * k for k in range(1, 9))
+#: The drift at each knot [K], the parameters of the ``course`` form.
+COURSE_TERMS = tuple(f'd_{round(k / 60.0)}min_c' for k in COURSE_KNOTS_S)
 #: Linear terms of the ``node`` form of ``motor_heat``: its driver now and lagged, per driver.
 NODE_TERMS = ('gap_w_per_k', 'lagged_gap_w_per_k', 'rise_w_per_k', 'lagged_rise_w_per_k')
 #: Housing sensors and the prefix of their own lag in the ``housing`` form of ``sensor_lag``.
@@ -135,7 +139,9 @@ REGISTRY: dict[str, EffectSpec] = {spec.name: spec for spec in (
                (Form('smooth', ('rate_c_per_h', 'amp_c', 'tau_s'),
                      ((-5.0, 5.0), (-10.0, 10.0), (300.0, 10800.0)), (0.0, 1.0, 3600.0)),
                 Form('running', ('amp_c', 'tau_s'), ((-10.0, 10.0), (300.0, 30000.0)),
-                     (1.0, 3600.0))),
+                     (1.0, 3600.0)),
+                Form('course', COURSE_TERMS, ((-10.0, 10.0),) * len(COURSE_TERMS),
+                     (0.0,) * len(COURSE_TERMS))),
                'ramp'),
     EffectSpec('sensor_lag', ('tau_s', 'gain'), ((10.0, 7200.0), (0.2, 1.2)), (900.0, 0.7),
                'output', 'housing sensors lag and attenuate the shaft temperature',

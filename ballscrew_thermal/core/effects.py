@@ -30,7 +30,9 @@ sensors), else the machine's ``ambient_c``.
     (T0 of Eqs 27, 29 becomes ``T0 + d(t)``). ``ramp`` {rate_c_per_h}:
     ``d = rate t``; ``smooth`` {rate_c_per_h, amp_c, tau_s}:
     ``d = rate t + amp (1 - exp(-t / tau))``; ``running`` {amp_c, tau_s}:
-    ``d = amp a(t)``, air that warms while the axis runs and cools at rest.
+    ``d = amp a(t)``, air that warms while the axis runs and cools at rest;
+    ``course`` {d_30min_c, ..., d_240min_c}: ``d`` linear between its values
+    every half hour (0 at the start, held after 4 h), any smooth course.
 ``sensor_lag``
     The sensors sit on the housings (Section 5): each housing sensor reads
     ``T0 + gain * L_tau[T_shaft - T0]``; ``basic`` {tau_s, gain} for all,
@@ -108,8 +110,8 @@ import numpy.typing as npt
 
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
 from ballscrew_thermal.core.effect_specs import (
-    air_share_of, check_effects, form_name, lag_of, NODE_TERMS, REGISTRY,
-    STRUCTURE_SENSORS, STRUCTURE_TERMS)
+    air_share_of, check_effects, COURSE_KNOTS_S, COURSE_TERMS, form_name, lag_of, NODE_TERMS,
+    REGISTRY, STRUCTURE_SENSORS, STRUCTURE_TERMS)
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.params import MachineModel
@@ -697,7 +699,7 @@ class LiveEffects:
     def drift_c(self, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
         """Mean of the ``ambient_drift`` d(t) over [ta, tb] (0 without it) [K]."""
         p = self.machine.effects.get('ambient_drift')
-        if p is not None and 'rate_c_per_h' not in p:  # running: the air's own warm-up
+        if p is not None and self.forms['ambient_drift'] == 'running':  # its own warm-up
             return p['amp_c'] * self._act['ambient_drift'].mean(ta_s, tb_s)
         return drift_mean(p, np.asarray(ta_s, dtype=float) - self._t0(),
                           np.asarray(tb_s, dtype=float) - self._t0())
@@ -864,6 +866,8 @@ def drift_mean(params: Mapping[str, float] | None, ta_s: npt.ArrayLike,
     ta, tb = np.asarray(ta_s, dtype=float), np.asarray(tb_s, dtype=float)
     if params is None:
         return np.zeros(np.broadcast(ta, tb).shape)
+    if 'rate_c_per_h' not in params:  # course (running follows the motion: not here)
+        return course_means(ta, tb) @ np.array([params[k] for k in COURSE_TERMS])
     out = params['rate_c_per_h'] / 3600.0 * 0.5 * (ta + tb)
     if 'amp_c' in params:
         tau = params['tau_s']
@@ -875,13 +879,43 @@ def drift_mean(params: Mapping[str, float] | None, ta_s: npt.ArrayLike,
     return out
 
 
+def course_means(ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
+    """
+    Mean over [ta, tb] of each knot's hat of the ``course`` drift, (..., knots).
+
+    A hat is 1 at its knot and 0 at the neighbouring ones (and at t = 0); the
+    last is held at 1 after its knot. Where ta = tb, the value at ta.
+    """
+    ta, tb = np.broadcast_arrays(np.asarray(ta_s, dtype=float), np.asarray(tb_s, dtype=float))
+    x = np.concatenate(([0.0], COURSE_KNOTS_S))
+    out = np.empty(ta.shape + (x.size - 1,))
+    span = tb - ta
+    for j in range(1, x.size):
+        y = np.zeros(x.size)
+        y[j] = 1.0
+        cum = np.concatenate(([0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(x))))
+
+        def integral(t: FloatArray) -> FloatArray:
+            t = np.maximum(t, 0.0)
+            tc = np.minimum(t, x[-1])
+            k = np.clip(np.searchsorted(x, tc, side='right') - 1, 0, x.size - 2)
+            d = tc - x[k]
+            slope = (y[k + 1] - y[k]) / (x[k + 1] - x[k])
+            return cum[k] + d * (y[k] + 0.5 * slope * d) + (t - tc) * y[-1]
+
+        point = np.interp(ta, x, y, left=0.0)
+        out[..., j - 1] = np.where(span > 0.0, (integral(tb) - integral(ta))
+                                   / np.where(span > 0.0, span, 1.0), point)
+    return out
+
+
 def _ambient_mean(machine: MachineModel, measured: Measured | None,
                   trajectory: Trajectory | None
                   ) -> Callable[[FloatArray, FloatArray], FloatArray] | float:
     """Mean ambient over [ta, tb], vectorised (a float where it is constant)."""
     p = machine.effects.get('ambient_drift')
     drift: Callable[[FloatArray, FloatArray], FloatArray]
-    if p is not None and 'rate_c_per_h' not in p:
+    if p is not None and form_name('ambient_drift', p) == 'running':
         if trajectory is None:
             raise ParameterError('effects.ambient_drift: the running form needs the motion')
         act = Activity(trajectory, p['tau_s'])

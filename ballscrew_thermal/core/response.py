@@ -53,8 +53,9 @@ from ballscrew_thermal.core.contract import (
     DRIVER_SENSORS, JOINT_TOPIC, MODEL_SENSORS, TEMPERATURE_PREFIX)
 from ballscrew_thermal.core.convection import forced_speed_scale
 from ballscrew_thermal.core.duty import overlap_m, Trajectory
-from ballscrew_thermal.core.effect_specs import SOURCE_ON_MAX_S
-from ballscrew_thermal.core.effects import Activity, front_end_cells, hat_basis, Measured
+from ballscrew_thermal.core.effect_specs import COURSE_KNOTS_S, SOURCE_ON_MAX_S
+from ballscrew_thermal.core.effects import (
+    Activity, course_means, front_end_cells, hat_basis, Measured)
 from ballscrew_thermal.core.errors import CalibrationError, DatasetError
 from ballscrew_thermal.core.growth import deviation_positions_m
 from ballscrew_thermal.core.guard import GuardLimits
@@ -769,6 +770,9 @@ class Responses:
         if kind == 'ramp':
             mid = 0.5 * (self.edges[:-1] + self.edges[1:]) / 3600.0
             return lambda h: self.march(h, lambda s: np.zeros((n, 1)), ambient=mid[:, None])
+        if kind == 'course':
+            hats = course_means(self.edges[:-1], self.edges[1:])
+            return lambda h: self.march(h, lambda s: np.zeros((n, hats.shape[1])), ambient=hats)
         if kind in ('motor', 'powered', 'motor_driven', 'motor_coupled'):
             heat = self._tau_heat(kind)
             return lambda h: self.march(h, lambda s: heat[s])
@@ -837,6 +841,14 @@ class Responses:
             if ch != 'deviation':
                 out[sl] = fn(full.times_s[sl])
         return self.rowset(which).aggregate(out)
+
+    def course_offset(self, which: str = 'fit') -> FloatArray:
+        """Ambient offset of each hat of the ``course`` drift at the sensor rows, (rows, K)."""
+        def hat(j: int) -> Callable[[FloatArray], FloatArray]:
+            return lambda t: course_means(t, t)[..., j]
+
+        return np.column_stack([self._sensor_offset(hat(j), which)
+                                for j in range(len(COURSE_KNOTS_S))])
 
     def ramp_offset(self, which: str = 'fit') -> FloatArray:
         """Ambient offset of the unit ramp at the sensor rows [degC per degC/h]."""

@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 
 from ballscrew_thermal.core import calibration as cal
-from ballscrew_thermal.core import effects
+from ballscrew_thermal.core import effect_specs, effects
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import load_conditions, load_machine
@@ -48,6 +48,9 @@ DRIVEN = {'motor_heat': {'gain_w_per_k': 0.4, 'tau_s': 700.0},
 #: A lumped coupling node: the motor sensor lags the motor, the node the coupling.
 NODE = {'gap_w_per_k': 0.5, 'lagged_gap_w_per_k': -0.3, 'rise_w_per_k': -0.4,
         'lagged_rise_w_per_k': 0.45, 'tau_s': 300.0}
+#: A late S-shaped course of the air round the screw (-1.5 K, half of it at 2 h).
+COURSE = dict(zip(effect_specs.COURSE_TERMS,
+                  (0.0, -0.05, -0.2, -0.75, -1.3, -1.45, -1.5, -1.5)))
 
 #: Table 3's x1..x3 and x4 on an interpolation node of the responses.
 BOUNDARY_70 = {'q_front_w_per_m2': 1788.6, 'q_rear_w_per_m2': 1027.3, 'q_nut_w_per_m2': 605.7,
@@ -100,10 +103,28 @@ def test_running_mean_and_ambient_mean_by_hand():
     assert np.max(np.abs(lag[10:] - exact[10:])) < 2e-3
 
 
+def test_the_course_of_the_air_by_hand():
+    d = effects.drift_mean
+    # values at the knots, linear between, 0 at the start and held after 4 h
+    assert d(COURSE, 7200.0, 7200.0) == pytest.approx(-0.75, abs=1e-12)
+    assert d(COURSE, 6300.0, 6300.0) == pytest.approx(-0.475, abs=1e-12)
+    assert d(COURSE, 0.0, 0.0) == 0.0
+    assert d(COURSE, 20000.0, 20000.0) == pytest.approx(-1.5, abs=1e-12)
+    # the mean of a linear piece is its midpoint; across a knot, the trapezoids
+    assert d(COURSE, 5400.0, 7200.0) == pytest.approx(-0.475, abs=1e-12)
+    assert d(COURSE, 6300.0, 8100.0) == pytest.approx(
+        (0.5 * (-0.475 - 0.75) * 900.0 + 0.5 * (-0.75 - 1.025) * 900.0) / 1800.0, abs=1e-12)
+    assert d(COURSE, 14000.0, 16000.0) == pytest.approx((0.4 * -1.5 + 1.6 * -1.5) / 2.0)
+    # every hat is a partition of one after the first knot
+    hats = effects.course_means(np.linspace(1800.0, 20000.0, 50), np.linspace(1900.0, 21000, 50))
+    assert hats.sum(axis=1) == pytest.approx(np.ones(50), abs=1e-12)
+
+
 @pytest.mark.parametrize('motor, drift', [
     ({'gain_w_per_k': 0.4, 'tau_s': 700.0}, DRIVEN['ambient_drift']),
     ({'conductance_w_per_k': 0.6, 'tau_s': 400.0}, {'amp_c': 1.2, 'tau_s': 1500.0}),
     (NODE, {'amp_c': 1.2, 'tau_s': 1500.0}),
+    (DRIVEN['motor_heat'], COURSE),
     ({'power_w': 3.0, 'idle_power_w': 1.5, 'tau_s': 900.0, 'idle_tau_s': 100.0},
      DRIVEN['ambient_drift']),
     ({'power_w': 6.0, 'tau_s': 1500.0, 'power2_w': -2.0, 'tau2_s': 500.0, 'idle_power_w': 0.8,
@@ -162,7 +183,8 @@ def test_housing_sensor_rows_match_the_solver_sample_by_sample_and_binned(  # no
 @pytest.mark.parametrize('motor, drift', [
     (DRIVEN['motor_heat'], DRIVEN['ambient_drift']),
     (DRIVEN['motor_heat'], {'amp_c': 1.2, 'tau_s': 900.0}),
-    (NODE, DRIVEN['ambient_drift'])])
+    (NODE, DRIVEN['ambient_drift']),
+    (DRIVEN['motor_heat'], COURSE)])
 def test_live_driven_effects_reproduce_the_batch_run(motor, drift):  # noqa: ANN001
     machine = dataclasses.replace(load_machine(), effects={
         'motor_heat': motor, 'structure_growth': DRIVEN['structure_growth'],

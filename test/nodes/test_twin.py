@@ -466,6 +466,42 @@ def test_the_twin_drives_effects_by_the_measured_motor_and_structure(tmp_path):
                            'beam'))
 
 
+def test_the_twin_drives_the_node_form_by_the_motor_and_the_front_bearing(tmp_path):
+    """A lumped coupling node live: its heat from the motor, front bearing and air sensors."""
+    import yaml
+
+    from ballscrew_thermal.core.params import machine_to_mapping
+    # steady readings: 0.4 W/K x (35 - 22) K + 0.1 W/K x (35 - 20) K = 6.7 W, which the
+    # driven form gives as 6.7 / 15 W/K times the motor's 15 K (its lag starts settled)
+    forms = {'node': {'gap_w_per_k': 0.4, 'lagged_gap_w_per_k': 0.0, 'rise_w_per_k': 0.1,
+                      'lagged_rise_w_per_k': 0.0, 'tau_s': 300.0},
+             'driven': {'gain_w_per_k': 6.7 / 15.0, 'tau_s': 60.0}}
+    traj = Trajectory.from_condition(load_conditions()['2'], start_s=T0)
+    twins = {}
+    for name, motor in forms.items():
+        model_file = tmp_path / f'{name}.yaml'
+        model_file.write_text(yaml.safe_dump(machine_to_mapping(dataclasses.replace(
+            load_machine(), effects={'motor_heat': motor}))))
+        twins[name], _ = make_twin(dx_m=0.004, machine_file=str(model_file))
+    twins['plain'], _ = make_twin(dx_m=0.004)
+    for twin in twins.values():
+        for k, t in enumerate(np.arange(T0, T0 + 900.0, 0.1)):
+            twin.on_joint_sample(float(t), float(traj.position_m(t)), float(t))
+            if k % 10 == 0:
+                for name, value in (('ambient_1', 20.0), ('motor', 35.0),
+                                    ('front_bearing', 22.0)):
+                    twin.on_temperature(name, name, float(t), value, float(t))
+                twin.update()
+    rise = twins['node'].model.temperature_c - twins['plain'].model.temperature_c
+    assert rise[0] > 1.0
+    assert np.abs(twins['node'].model.temperature_c - twins['driven'].model.temperature_c
+                  ).max() < 1e-3 * rise[0]
+    with pytest.raises(ParameterError, match=r'sensors: effects\.motor_heat is driven by the '
+                                             r'measured motor and front_bearing'):
+        make_twin(dx_m=0.004, machine_file=str(tmp_path / 'node.yaml'),
+                  sensors=('rear_bearing', 'nut', 'ambient_1', 'ambient_2', 'motor'))
+
+
 def test_interp_of_one_value_is_numpys():
     """The per-sample offset's interpolation gives np.interp's value bit for bit."""
     rng = np.random.default_rng(3)

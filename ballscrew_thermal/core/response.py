@@ -844,11 +844,16 @@ class Responses:
 
     def course_offset(self, which: str = 'fit') -> FloatArray:
         """Ambient offset of each hat of the ``course`` drift at the sensor rows, (rows, K)."""
-        def hat(j: int) -> Callable[[FloatArray], FloatArray]:
-            return lambda t: course_means(t, t)[..., j]
+        hit = self._cache.get(('course_offset', which))
+        if hit is None:
+            def hat(j: int) -> Callable[[FloatArray], FloatArray]:
+                return lambda t: course_means(t, t)[..., j]
 
-        return np.column_stack([self._sensor_offset(hat(j), which)
-                                for j in range(len(COURSE_KNOTS_S))])
+            hit = np.column_stack([self._sensor_offset(hat(j), which)
+                                   for j in range(len(COURSE_KNOTS_S))])
+            hit.flags.writeable = False  # shared by every design built from here
+            self._cache[('course_offset', which)] = hit
+        return hit
 
     def ramp_offset(self, which: str = 'fit') -> FloatArray:
         """Ambient offset of the unit ramp at the sensor rows [degC per degC/h]."""

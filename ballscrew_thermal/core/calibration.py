@@ -58,7 +58,8 @@ from ballscrew_thermal.core.effect_specs import (
     air_share_of, COURSE_TERMS, form_name, HOUSINGS, lag_of, NODE_TERMS, REGISTRY,
     STRUCTURE_SENSORS, STRUCTURE_TERMS)
 from ballscrew_thermal.core.effects import (
-    Activity, friction_shape, FrictionScale, lowpass, lowpass_chain, simulate_effects,
+    Activity, course_covered, friction_shape, FrictionScale, lowpass, lowpass_chain,
+    simulate_effects,
     source_params)
 from ballscrew_thermal.core.errors import CalibrationError
 from ballscrew_thermal.core.params import MachineModel
@@ -837,6 +838,8 @@ class Fitter:
             knots = np.array(source_grid_m(self.designs[0].resp.machine))
             effects['unexplained_source'] = {**source_params(knots, theta[-self.n_basis:]),
                                              **nl.get('unexplained_source', {})}
+        if self.forms.get('ambient_drift') == 'course':
+            effects['ambient_drift'] = self._held_course(effects['ambient_drift'])
         for name in self.effects:  # order each effect's parameters as its form lists them
             form = REGISTRY[name].form(self.forms[name])
             if name != 'unexplained_source':
@@ -844,6 +847,20 @@ class Fitter:
         per = tuple(n.value(theta) for n in normals)
         return Fit(boundary, {k: effects[k] for k in self.effects if k in effects},
                    float(sum(per)), per, self.box)
+
+    def _held_course(self, values: Mapping[str, float]) -> dict[str, float]:
+        """
+        Give the ``course`` knots past the data the value of the last knot the data reach.
+
+        A knot whose hat starts after the longest data set ends moves no row
+        (its column is zero): the drift is held there, as after the last knot.
+        """
+        t_end = max(float(d.resp.edges[-1]) for d in self.designs)
+        covered = course_covered(t_end)
+        out = dict(values)
+        for key in COURSE_TERMS[covered:]:
+            out[key] = values[COURSE_TERMS[covered - 1]]
+        return out
 
     def subset(self, keep: Sequence[int]) -> Fitter:
         """Return the same fitter on some of its data sets (designs and caches shared)."""
@@ -952,6 +969,8 @@ class Fitter:
         out: dict[str, dict[str, float]] = {}
         for (name, key), e in zip(names + [(n, k) for n, k, _ in steps], err):
             out.setdefault(name, {})[key] = float(e)
+        if self.forms.get('ambient_drift') == 'course':  # a held knot is as sure as its own
+            out['ambient_drift'] = self._held_course(out['ambient_drift'])
         self.covariance = (names + [(n, k) for n, k, _ in steps], cov)
         return out
 

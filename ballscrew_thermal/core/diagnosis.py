@@ -413,8 +413,9 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
         fitted again from the richer fit brought back to it, and the richer
         one kept only if it still beats that by ``MIN_GAIN``. Each richer
         form of an effect is tried once per model (not from a second form it
-        also refines): again when a later step adds an effect beside it, the
-        named one or ``unexplained_source``, which can have covered for it.
+        also refines): again when another effect takes a richer form, and when
+        a later step adds an effect beside it, the named one or
+        ``unexplained_source``, which can have covered for it.
         """
         assert setup is not None  # set above, before the first call
         options = setup
@@ -422,7 +423,9 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
         def untried(name: str, form: str) -> tuple[str, ...]:
             return tuple(f for f in richer_forms(name, form, options) if (name, f) not in refined)
 
-        for name in cur.effects:
+        pending = list(cur.effects)  # effects whose richer forms are still to try
+        while pending:
+            name = pending.pop(0)
             richer = untried(name, cur.forms[name])
             while richer:
                 refined.update((name, f) for f in richer)
@@ -446,7 +449,16 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
                 log.append(f'{name}: the {form} form refines the {cur.forms[name]} form')
                 cur = cand
                 richer = untried(name, form)
+                # the others' richer forms are tried again beside the new form
+                others = [e for e in cur.effects if e != name]
+                refined.difference_update({(e, f) for e, f in refined if e in others})
+                pending += [e for e in others if e not in pending]
         return cur
+
+    def refine_afresh(cur: Candidate) -> Candidate:
+        """Refine a new model: every richer form of its effects is tried again."""
+        refined.clear()
+        return refine(cur)
 
     # a richer form is screened only where the form it refines is not an option
     by_refining = {(e, r) for (e, simple), rs in REFINE.items() for r in rs
@@ -475,9 +487,8 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
         others = [c for c in cands if c is not best and c.effects == best.effects
                   and c.score < current.score * (1.0 - MIN_GAIN)
                   and richer_forms(added, c.forms[added], setup)]
-        refined.clear()
-        current = min([refine(prune(c) if len(c.effects) > 1 else c) for c in [best] + others],
-                      key=lambda c: c.score)
+        current = min([refine_afresh(prune(c) if len(c.effects) > 1 else c)
+                       for c in [best] + others], key=lambda c: c.score)
     source_n = current.fit.n_params + len(cal.source_grid_m(machine)) + 1
     above = not within_noise(train, current.fit)
     if above and (
@@ -497,8 +508,7 @@ def trace(train: Sequence[Responses], max_effects: int = 2,
                 # a richer form that gained too little alone can be what the source covers
                 # for (a motor's second lag drew the source to the front end): try them
                 # again beside it
-                refined.clear()
-                current = refine(current)
+                current = refine_afresh(current)
     current = prune(current)
     if current.effects:
         jobs = [(tuple(e for e in current.effects if e != drop), current.fit, current.forms)

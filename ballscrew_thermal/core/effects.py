@@ -32,7 +32,8 @@ sensors), else the machine's ``ambient_c``.
     ``d = rate t + amp (1 - exp(-t / tau))``; ``running`` {amp_c, tau_s}:
     ``d = amp a(t)``, air that warms while the axis runs and cools at rest;
     ``course`` {d_30min_c, ..., d_240min_c}: ``d`` linear between its values
-    every half hour (0 at the start, held after 4 h), any smooth course.
+    every half hour (0 at the start, held after 4 h), any smooth course; a
+    fit holds it after the last knot its data reach (:func:`course_covered`).
 ``sensor_lag``
     The sensors sit on the housings (Section 5): each housing sensor reads
     ``T0 + gain * L_tau[T_shaft - T0]``; ``basic`` {tau_s, gain} for all,
@@ -62,9 +63,10 @@ sensors), else the machine's ``ambient_c``.
     G_rl L_tau[D_r]``, D_g = T_motor - T_front and D_r = T_motor - T0, the
     first-order transfer of a lumped coupling node between motor and shaft
     (``C dT_k/dt = G_1 (T_motor - T_k) - G_2 (T_k - T_c)``, ``P = G_2 (T_k -
-    T_c)``, T_c read by the front sensor); the terms without lag also stand
-    for a motor sensor slower than the coupling. It nests ``coupled`` and
-    ``driven``.
+    T_c)``, T_c read by the front sensor; exact in a steady air, a drifting
+    one adds ``G_2 (L_tau[T0] - T0)``); the terms without lag also stand for
+    a motor sensor slower than the coupling. It nests ``coupled`` and
+    ``driven``; live, it heats once every driver has a reading.
 ``friction_temperature``
     Friction heat falls as the lubricant warms: each source (Eqs 1-9) is
     scaled by ``f(dT)``, dT = T_source - T_init, T_source the mean shaft
@@ -515,7 +517,7 @@ class LiveEffects:
     The machine's effects on a model advanced update by update (the node).
 
     Each update brings the trajectory since the last one and the latest
-    readings of the drivers (ambient T0, motor, slide, beam); the warm-up
+    readings of the drivers (ambient T0, motor, front bearing, slide, beam); the warm-up
     activities, the lagged drivers and the lagged sensor readings of
     ``sensor_lag`` are carried from one update to the next with the exact
     first-order steps of :class:`Activity` and :func:`lowpass` (a driver is
@@ -561,7 +563,8 @@ class LiveEffects:
                          zip(NODE_TERMS, NODE_DRIVES) if p[k] != 0.0]
                 heat_terms.append(lambda ta, tb: cells * sum(
                     gain * self._driven_mean('motor_heat', ta, tb, channel, lagged)
-                    for gain, channel, lagged in terms))
+                    for gain, channel, lagged in terms) if self._has_drivers('motor_heat')
+                    else 0.0 * cells)
             else:
                 idle = p.get('idle_power_w', 0.0)
                 second = p.get('power2_w', 0.0)
@@ -658,6 +661,12 @@ class LiveEffects:
         """:class:`Measured` drivers of effect ``name`` in its form."""
         return REGISTRY[name].form(self.forms[name]).inputs
 
+    def _has_drivers(self, name: str) -> bool:
+        """Whether every driver of ``name`` has a reading (live: none heats with a part)."""
+        ends = self._span[2]
+        return self.measured is not None or all(f'{name}.{c}' in ends
+                                                for c in self.channels(name))
+
     def _driven_mean(self, name: str, ta: float, tb: float, channel: str | None = None,
                      lagged: bool = True) -> float:
         """Mean over [ta, tb] (this update) of a driver of ``name``, lagged or as measured."""
@@ -711,7 +720,8 @@ class LiveEffects:
         Advance ``model`` along ``trajectory`` to ``t_end_s`` and carry the states.
 
         ``ambient`` is the measured T0 (the drift is added here); ``readings``
-        the latest driver sensors [degC] (``motor``, ``slide``, ``beam``).
+        the latest driver sensors [degC] (``motor``, ``front_bearing``, ``slide``,
+        ``beam``).
         """
         self.bind(trajectory)
         t_a = float(model.time_s)
@@ -866,7 +876,7 @@ def drift_mean(params: Mapping[str, float] | None, ta_s: npt.ArrayLike,
     ta, tb = np.asarray(ta_s, dtype=float), np.asarray(tb_s, dtype=float)
     if params is None:
         return np.zeros(np.broadcast(ta, tb).shape)
-    if 'rate_c_per_h' not in params:  # course (running follows the motion: not here)
+    if form_name('ambient_drift', params) == 'course':
         return course_means(ta, tb) @ np.array([params[k] for k in COURSE_TERMS])
     out = params['rate_c_per_h'] / 3600.0 * 0.5 * (ta + tb)
     if 'amp_c' in params:
@@ -877,6 +887,17 @@ def drift_mean(params: Mapping[str, float] | None, ta_s: npt.ArrayLike,
                         1.0 - ea)
         out = out + params['amp_c'] * mean
     return out
+
+
+def course_covered(t_end_s: float) -> int:
+    """
+    Count the ``course`` knots the data up to ``t_end_s`` determine.
+
+    A knot counts when the data reach a quarter into the rising flank of its
+    hat; the later ones move (almost) no row.
+    """
+    starts = (0.0,) + COURSE_KNOTS_S[:-1]
+    return max(1, sum(a + 0.25 * (b - a) < t_end_s for a, b in zip(starts, COURSE_KNOTS_S)))
 
 
 def course_means(ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:

@@ -225,9 +225,10 @@ def test_a_parameter_on_its_plausible_range_is_a_finding_a_physical_end_is_not()
         ('sensor_lag.rear_gain', 'upper', 1.2)]
 
 
-def _trace_on_scores(machine, monkeypatch, scores, motor_forms):  # noqa: ANN001, ANN202
+def _trace_on_scores(machine, monkeypatch, scores, motor_forms,  # noqa: ANN001, ANN202
+                     lag_forms=('basic',)):  # noqa: ANN001
     """:func:`diagnosis.trace` where each model scores as ``scores`` says (else 400)."""
-    setup = diagnosis.Setup({**{e: ('basic',) for e in diagnosis.NAMED},
+    setup = diagnosis.Setup({**{e: ('basic',) for e in diagnosis.NAMED}, 'sensor_lag': lag_forms,
                              'ambient_drift': ('ramp',), 'structure_growth': ('warm_up',),
                              'motor_heat': motor_forms,
                              'unexplained_source': ('switched',)}, cal.EQ35_BOUNDS)
@@ -280,9 +281,27 @@ def test_a_form_that_loses_the_round_can_refine_past_the_winner(
         machine, monkeypatch, scores, ('driven', 'warm_up', 'idle', 'idle_lagged', 'two_lag'))
     assert chosen.forms == {'motor_heat': 'two_lag'}
     assert chosen.score == pytest.approx(1.6)
-    # and a winner that refines to the best stays: the others are not refined past it
+    # and where what the others refine to scores worse, the winner stays
     scores[(('motor_heat', 'two_lag'),)] = 20.0
     scores[(('motor_heat', 'idle'),)] = 21.0
     _, chosen, _, _ = _trace_on_scores(
         machine, monkeypatch, scores, ('driven', 'warm_up', 'idle', 'idle_lagged', 'two_lag'))
     assert chosen.forms == {'motor_heat': 'driven'}
+
+
+def test_a_form_is_refined_again_beside_the_richer_form_of_another(
+        machine, monkeypatch):  # noqa: ANN001
+    # the lag's own housings gain only beside the motor's two lags: warm_up refines to
+    # two_lag after the lag's housings were tried beside warm_up, so they are tried again
+    lag, motor = 'sensor_lag', 'motor_heat'
+    scores = {(): 500.0, ((lag, 'basic'),): 100.0, ((lag, 'housing'),): 99.0,
+              ((motor, 'driven'), (lag, 'basic')): 50.0,
+              ((motor, 'driven'), (lag, 'housing')): 49.0,
+              ((motor, 'warm_up'), (lag, 'basic')): 60.0,
+              ((motor, 'two_lag'), (lag, 'basic')): 10.0,
+              ((motor, 'two_lag'), (lag, 'housing')): 2.0}
+    _, chosen, _, _ = _trace_on_scores(machine, monkeypatch, scores,
+                                       ('driven', 'warm_up', 'idle', 'idle_lagged', 'two_lag'),
+                                       ('basic', 'housing'))
+    assert chosen.forms == {lag: 'housing', motor: 'two_lag'}
+    assert chosen.score == pytest.approx(2.0)

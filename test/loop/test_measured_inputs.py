@@ -47,10 +47,10 @@ DRIVEN = {'motor_heat': {'gain_w_per_k': 0.4, 'tau_s': 700.0},
 
 #: A lumped coupling node: the motor sensor lags the motor, the node the coupling.
 NODE = {'gap_w_per_k': 0.5, 'lagged_gap_w_per_k': -0.3, 'rise_w_per_k': -0.4,
-        'lagged_rise_w_per_k': 0.45, 'tau_s': 300.0}
+        'lagged_rise_w_per_k': 0.45, 'tau_s': 1200.0}
 #: A late S-shaped course of the air round the screw (-1.5 K, half of it at 2 h).
 COURSE = dict(zip(effect_specs.COURSE_TERMS,
-                  (0.0, -0.05, -0.2, -0.75, -1.3, -1.45, -1.5, -1.5)))
+                  (0.0, -0.05, -0.2, -0.75, -1.3, -1.45, -1.5, -1.6)))
 
 #: Table 3's x1..x3 and x4 on an interpolation node of the responses.
 BOUNDARY_70 = {'q_front_w_per_m2': 1788.6, 'q_rear_w_per_m2': 1027.3, 'q_nut_w_per_m2': 605.7,
@@ -109,12 +109,15 @@ def test_the_course_of_the_air_by_hand():
     assert d(COURSE, 7200.0, 7200.0) == pytest.approx(-0.75, abs=1e-12)
     assert d(COURSE, 6300.0, 6300.0) == pytest.approx(-0.475, abs=1e-12)
     assert d(COURSE, 0.0, 0.0) == 0.0
-    assert d(COURSE, 20000.0, 20000.0) == pytest.approx(-1.5, abs=1e-12)
+    assert d(COURSE, 20000.0, 20000.0) == pytest.approx(-1.6, abs=1e-12)
     # the mean of a linear piece is its midpoint; across a knot, the trapezoids
     assert d(COURSE, 5400.0, 7200.0) == pytest.approx(-0.475, abs=1e-12)
     assert d(COURSE, 6300.0, 8100.0) == pytest.approx(
         (0.5 * (-0.475 - 0.75) * 900.0 + 0.5 * (-0.75 - 1.025) * 900.0) / 1800.0, abs=1e-12)
-    assert d(COURSE, 14000.0, 16000.0) == pytest.approx((0.4 * -1.5 + 1.6 * -1.5) / 2.0)
+    # 400 s of the last piece (-1.5778 K at 14000 s to -1.6 K), then 1600 s held at -1.6 K
+    assert d(COURSE, 14000.0, 16000.0) == pytest.approx(
+        (400.0 * 0.5 * (-1.5 - 0.1 * 1400.0 / 1800.0 - 1.6) + 1600.0 * -1.6) / 2000.0,
+        abs=1e-12)
     # every hat is a partition of one after the first knot
     hats = effects.course_means(np.linspace(1800.0, 20000.0, 50), np.linspace(1900.0, 21000, 50))
     assert hats.sum(axis=1) == pytest.approx(np.ones(50), abs=1e-12)
@@ -309,3 +312,20 @@ def test_a_source_switched_on_mid_run_matches_the_solver(  # noqa: ANN001
     else:  # between: linear in the switch-on, 1 % of the source's effect 15 min after it
         late = np.repeat(r.obs.sweep_t_s >= on + 900.0, r.obs.targets_m[0].size)
         assert np.max(err[late]) < 0.01 * source and np.max(err) < 0.1 * source
+
+
+def test_course_knots_past_the_data_hold_the_last_the_data_reach(make_responses):  # noqa: ANN001
+    train = make_responses({'ambient_drift': {'rate_c_per_h': 0.6}}, ('1', '2'), seed=41)
+    t_end = max(r.obs.t_end_s for r in train)
+    covered = effects.course_covered(t_end)
+    assert covered < len(effect_specs.COURSE_KNOTS_S)  # the data end before the last knot
+    fitter = cal.Fitter(train, ('ambient_drift',), forms={'ambient_drift': 'course'})
+    fit = fitter.run()
+    d = fit.effects['ambient_drift']
+    last = effect_specs.COURSE_TERMS[covered - 1]
+    # the ramp's 0.6 K/h at the last knot the data reach, held after it
+    assert d[last] == pytest.approx(0.6 * effect_specs.COURSE_KNOTS_S[covered - 1] / 3600.0,
+                                    abs=0.15)
+    err = fitter.standard_errors(fit)['ambient_drift']
+    for key in effect_specs.COURSE_TERMS[covered:]:
+        assert d[key] == d[last] and err[key] == err[last] > 0.0

@@ -364,22 +364,7 @@ class Measured:
         return self._mean(self.ambient_c, ta_s, tb_s)
 
     def _mean(self, y: FloatArray, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
-        t = self.t_s
-        cum = np.concatenate(([0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))))
-
-        def integral(x: FloatArray) -> FloatArray:
-            xc = np.clip(x, t[0], t[-1])
-            k = np.clip(np.searchsorted(t, xc, side='right') - 1, 0, t.size - 2)
-            d = xc - t[k]
-            slope = (y[k + 1] - y[k]) / (t[k + 1] - t[k])
-            inside = cum[k] + d * (y[k] + 0.5 * slope * d)
-            return inside + (x - xc) * np.where(x > t[-1], y[-1], y[0])
-
-        ta, tb = np.asarray(ta_s, dtype=float), np.asarray(tb_s, dtype=float)
-        span = tb - ta
-        point = np.interp(ta, t, y)
-        return np.where(span > 0.0, (integral(tb) - integral(ta)) / np.where(span > 0, span, 1.0),
-                        point)
+        return linear_mean(self.t_s, y, ta_s, tb_s)
 
     def mean(self, driver: str, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
         """Mean of a driver over [ta, tb] [K]."""
@@ -909,25 +894,32 @@ def course_means(ta_s: npt.ArrayLike, tb_s: npt.ArrayLike) -> FloatArray:
     """
     ta, tb = np.broadcast_arrays(np.asarray(ta_s, dtype=float), np.asarray(tb_s, dtype=float))
     x = np.concatenate(([0.0], COURSE_KNOTS_S))
-    out = np.empty(ta.shape + (x.size - 1,))
+    return np.stack([linear_mean(x, hat, ta, tb) for hat in np.eye(x.size)[1:]], axis=-1)
+
+
+def linear_mean(t_s: FloatArray, y: FloatArray, ta_s: npt.ArrayLike, tb_s: npt.ArrayLike
+                ) -> FloatArray:
+    """
+    Mean over [ta, tb] of the linear interpolant of ``y`` at ``t_s``, held outside it.
+
+    Where ta = tb, the value at ta.
+    """
+    t = t_s
+    cum = np.concatenate(([0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))))
+
+    def integral(x: FloatArray) -> FloatArray:
+        xc = np.clip(x, t[0], t[-1])
+        k = np.clip(np.searchsorted(t, xc, side='right') - 1, 0, t.size - 2)
+        d = xc - t[k]
+        slope = (y[k + 1] - y[k]) / (t[k + 1] - t[k])
+        inside = cum[k] + d * (y[k] + 0.5 * slope * d)
+        return inside + (x - xc) * np.where(x > t[-1], y[-1], y[0])
+
+    ta, tb = np.asarray(ta_s, dtype=float), np.asarray(tb_s, dtype=float)
     span = tb - ta
-    for j in range(1, x.size):
-        y = np.zeros(x.size)
-        y[j] = 1.0
-        cum = np.concatenate(([0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(x))))
-
-        def integral(t: FloatArray) -> FloatArray:
-            t = np.maximum(t, 0.0)
-            tc = np.minimum(t, x[-1])
-            k = np.clip(np.searchsorted(x, tc, side='right') - 1, 0, x.size - 2)
-            d = tc - x[k]
-            slope = (y[k + 1] - y[k]) / (x[k + 1] - x[k])
-            return cum[k] + d * (y[k] + 0.5 * slope * d) + (t - tc) * y[-1]
-
-        point = np.interp(ta, x, y, left=0.0)
-        out[..., j - 1] = np.where(span > 0.0, (integral(tb) - integral(ta))
-                                   / np.where(span > 0.0, span, 1.0), point)
-    return out
+    point = np.interp(ta, t, y)
+    return np.where(span > 0.0, (integral(tb) - integral(ta)) / np.where(span > 0, span, 1.0),
+                    point)
 
 
 def _ambient_mean(machine: MachineModel, measured: Measured | None,

@@ -128,6 +128,40 @@ class StepForcing:
     ambient_c: float            #: mean ambient temperature [degC]
 
 
+class SourceRecord:
+    """
+    Time integrals of the three boundary heat sources and of the convection.
+
+    Kept over the steps of an implicit model (:attr:`ScrewModel.record`) for
+    an observer: per cell, the heat of the front bearing, the rear bearing
+    and the nut [J] (Eqs 1-9 with their multipliers) and the convective
+    conductance times time [J/K].
+    """
+
+    def __init__(self, model: 'ScrewModel') -> None:
+        self._front = model.front_frac
+        self._rear = model.rear_frac
+        self.heat_j = np.zeros((3, model.s_m.size))
+        self.conductance_j_per_k = np.zeros(model.s_m.size)
+        self.span_s = 0.0
+
+    def clear(self, n_cells: int | None = None) -> None:
+        """Start the integrals afresh."""
+        n = self.heat_j.shape[1] if n_cells is None else n_cells
+        self.heat_j = np.zeros((3, n))
+        self.conductance_j_per_k = np.zeros(n)
+        self.span_s = 0.0
+
+    def add(self, dt_s: float, front_w: float, rear_w: float, nut_w_per_m: float,
+            nut_m: FloatArray, conductance_w_per_k: FloatArray) -> None:
+        """Add one step of ``dt_s``: the sources' amplitudes and the nut's cells."""
+        self.heat_j[0] += (dt_s * front_w) * self._front
+        self.heat_j[1] += (dt_s * rear_w) * self._rear
+        self.heat_j[2] += (dt_s * nut_w_per_m) * nut_m
+        self.conductance_j_per_k += dt_s * conductance_w_per_k
+        self.span_s += dt_s
+
+
 #: Multipliers of the three heat sources from the field and the step [s].
 HeatScale = Callable[[FloatArray, float, FloatArray], tuple[float, float, float]]
 
@@ -232,6 +266,8 @@ class ScrewModel:
         self._laplace_diag = np.full(n, 2.0 * self.conductance_w_per_k)
         self._laplace_diag[0] = self._laplace_diag[-1] = self.conductance_w_per_k
         self.dt_s = self._check_dt(dt_s)
+        #: what the steps applied, kept for an observer (None: not kept)
+        self.record: SourceRecord | None = None
 
     # ------------------------------------------------------------ time step
     def stable_dt_s(self) -> float:
@@ -370,6 +406,10 @@ class ScrewModel:
             heat_w += self.extra_heat_fn(ta_s, tb_s)
         heat_w += (self.perimeter_m * bc.q_nut_w_per_m2 * scale[2]) * nut
         cond[-1] += h_mean * self.area_m2  # rear end face, Eq 27
+        if self.record is not None:
+            self.record.add(dt, pdx * means[0] * scale[0] * bc.q_front_w_per_m2,
+                            pdx * means[1] * scale[1] * bc.q_rear_w_per_m2,
+                            self.perimeter_m * bc.q_nut_w_per_m2 * scale[2], nut, cond)
         amb = ambient(ta_s, tb_s) if callable(ambient) else float(ambient)
         return StepForcing(heat_w, np.maximum(cond, 0.0), amb)
 

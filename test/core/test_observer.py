@@ -1,0 +1,168 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The Kalman filter on the screw model: hand checks and the reduced model's bound."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+from scipy.sparse.linalg import expm_multiply
+
+from ballscrew_thermal.core.effects import front_end_cells
+from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.observer import (
+    _modes, Observer, ObserverSettings, Reading, reference_heat_w, rest_conductance_w_per_k,
+    truncation_bound)
+from ballscrew_thermal.core.params import load_machine
+from ballscrew_thermal.core.solver import ScrewModel
+
+
+@pytest.fixture(scope='module')
+def model() -> ScrewModel:
+    return ScrewModel(load_machine(), dx_m=0.01, dt_s=30.0)
+
+
+def _operator(model: ScrewModel) -> np.ndarray:
+    """Build the full (N, N) matrix of C dT/dt = -K T + q at rest, over C, independently."""
+    n = model.s_m.size
+    g = model.conductance_w_per_k
+    lap = np.diag(np.r_[g, np.full(n - 2, 2 * g), g]) - g * (np.eye(n, k=1) + np.eye(n, k=-1))
+    return (lap + np.diag(rest_conductance_w_per_k(model))) / model.capacity_j_per_k
+
+
+def test_two_mode_filter_by_hand(model: ScrewModel) -> None:
+    """Prediction and one update of a two-mode filter equal the textbook formulas."""
+    obs = Observer(model, ['front_bearing'], settings=ObserverSettings(mode='state', n_modes=2))
+    assert obs.size == 2
+    p0 = np.array([[0.3, 0.1], [0.1, 0.2]])
+    obs.covariance = p0.copy()
+    span = 60.0
+    model.record = obs.record
+    obs.record.clear()
+    obs.record.span_s = span        # the axis at rest: no heat, rest convection
+    obs.record.conductance_j_per_k = span * rest_conductance_w_per_k(model)
+    obs.predict(0.0)
+    lam = obs.rates
+    f = np.diag(np.exp(-lam * span))
+    gamma = np.diag((1 - np.exp(-lam * span)) / lam)
+    q = gamma @ obs.heat_psd @ gamma / span
+    np.testing.assert_allclose(obs.covariance, f @ p0 @ f + q, rtol=1e-9, atol=1e-15)
+    p1 = obs.covariance.copy()
+    h = model.bearing_weights['front_bearing'] @ obs.shapes
+    r = 0.04 ** 2
+    nu = 0.7
+    corr = obs.update(0.0, {'front_bearing': Reading(20.7, 20.0, r)}, 0.0)
+    s = h @ p1 @ h + r
+    k = p1 @ h / s
+    np.testing.assert_allclose(corr.field_k, obs.shapes @ (k * nu), rtol=1e-12)
+    np.testing.assert_allclose(obs.covariance, p1 - np.outer(k, k) * s, rtol=1e-9, atol=1e-14)
+    assert corr.innovations[0].value_k == pytest.approx(nu)
+    assert corr.innovations[0].variance_k2 == pytest.approx(s)
+    # the corrected field, read by the sensor, moves by the gain's share of the innovation
+    shift = model.bearing_weights['front_bearing'] @ corr.field_k
+    assert shift == pytest.approx(nu * (h @ p1 @ h) / s, rel=1e-9)
+
+
+def test_modes_are_those_of_the_operator(model: ScrewModel) -> None:
+    """The reduced model's rates and shapes solve the full eigenproblem."""
+    a = _operator(model)
+    rates, shapes = _modes(model, 6)
+    np.testing.assert_allclose(a @ shapes, shapes * rates, atol=1e-12 * rates.max())
+    np.testing.assert_allclose(shapes.T @ shapes, np.eye(6), atol=1e-12)
+    np.testing.assert_allclose(rates, np.sort(np.linalg.eigvalsh(a))[:6], rtol=1e-9)
+
+
+@pytest.mark.parametrize('n_modes', [4, 16])
+@pytest.mark.parametrize('source,sensor', [('motor', 'front_bearing'), ('front', 'front_bearing'),
+                                           ('rear', 'rear_bearing'), ('nut', 'rear_bearing')])
+def test_reduced_response_within_its_bound(model: ScrewModel, n_modes: int, source: str,
+                                           sensor: str) -> None:
+    """
+    A step of heat: the reduced sensor response is within the stated bound of the full.
+
+    The full response is the matrix exponential of the operator (scipy), not the modes.
+    """
+    heat = front_end_cells(model.faces_m) if source == 'motor' else reference_heat_w(model)[
+        ('front', 'rear', 'nut').index(source)]
+    w = model.bearing_weights[sensor]
+    bound, gain = truncation_bound(model, n_modes, heat, w)
+    a = _operator(model)
+    u = heat / model.capacity_j_per_k
+    steady = np.linalg.solve(a, u)
+    assert w @ steady == pytest.approx(gain, rel=1e-9)
+    times = np.array([60.0, 600.0, 1800.0, 3600.0, 4 * 3600.0])
+    # T(t) = (I - exp(-A t)) A^-1 u
+    full = np.array([w @ (steady - expm_multiply(-a * t, steady))
+                     for t in times])
+    rates, shapes = _modes(model, n_modes)
+    b = shapes.T @ u
+    reduced = np.array([(w @ shapes) @ ((1 - np.exp(-rates * t)) / rates * b) for t in times])
+    err = np.abs(full - reduced)
+    assert np.all(err <= bound * (1 + 1e-9) + 1e-12)
+    assert bound < (0.4 if n_modes == 4 else 0.08) * abs(gain)
+    # and the bound is not loose by orders of magnitude
+    assert err.max() >= 0.02 * bound
+
+
+def test_bound_falls_with_modes(model: ScrewModel) -> None:
+    """More modes, a smaller bound (each neglected mode adds a non-negative term)."""
+    heat = front_end_cells(model.faces_m)
+    w = model.bearing_weights['front_bearing']
+    bounds = [truncation_bound(model, n, heat, w)[0] for n in (2, 4, 8, 16, 32)]
+    assert all(b1 <= b0 for b0, b1 in zip(bounds, bounds[1:]))
+    assert bounds[-1] < 0.2 * bounds[0]
+
+
+def test_transition_matches_expm_with_forced_convection(model: ScrewModel) -> None:
+    """While moving (forced convection), the modes move with exp of the projected operator."""
+    obs = Observer(model, ['front_bearing'], settings=ObserverSettings(mode='state', n_modes=5))
+    span = 120.0
+    cond = 3.0 * rest_conductance_w_per_k(model)
+    obs.record.clear()
+    obs.record.span_s = span
+    obs.record.conductance_j_per_k = span * cond
+    f, _, _, _ = obs.transition(span, obs.record, 0.0)
+    a_full = _operator(model) + np.diag(2.0 * rest_conductance_w_per_k(model)) / \
+        model.capacity_j_per_k
+    expected = obs.shapes.T @ a_full @ obs.shapes
+    np.testing.assert_allclose(f, expm(-expected * span), rtol=1e-9, atol=1e-12)
+
+
+def test_settings_and_sensors_are_checked(model: ScrewModel) -> None:
+    with pytest.raises(ParameterError, match="observer: 'kalman'"):
+        ObserverSettings(mode='kalman')
+    with pytest.raises(ParameterError, match='observer_modes'):
+        ObserverSettings(n_modes=0)
+    with pytest.raises(ParameterError, match="'slide' is not one the model predicts"):
+        Observer(model, ['slide'])
+    explicit = ScrewModel(load_machine(), solver='explicit', dx_m=0.05)
+    with pytest.raises(ParameterError, match='needs solver implicit'):
+        Observer(explicit, ['nut'])
+
+
+def test_checkpoint_state_round_trip(model: ScrewModel) -> None:
+    """The multipliers and covariance come back; a misfit state is a cold start."""
+    obs = Observer(model, ['front_bearing', 'nut'], settings=ObserverSettings(n_modes=4))
+    obs.flux = np.array([1.2, 0.9, 1.1])
+    obs.covariance = obs.covariance * 2.0
+    state = obs.state()
+    other = Observer(model, ['front_bearing', 'nut'], settings=ObserverSettings(n_modes=4))
+    other.restore(state)
+    np.testing.assert_array_equal(other.flux, obs.flux)
+    np.testing.assert_array_equal(other.covariance, obs.covariance)
+    other.restore({'flux': [1.0, 1.0], 'covariance': []})
+    np.testing.assert_array_equal(other.flux, np.ones(3))
+    np.testing.assert_allclose(other.covariance, other.initial_covariance())

@@ -460,7 +460,10 @@ def run_node_kill(workdir: Path, *, warm_s: float = 1800.0, live_s: float = 8.0,
     from ballscrew_thermal.twin.twin import Twin
 
     ckpt = workdir / 'kill.npz'
-    params = {'checkpoint_file': ckpt, 'checkpoint_period_s': checkpoint_period_s}
+    # the sensors read a constant 20 degC while the screw warms: the observer (off here)
+    # would pull both twins to readings no screw gives, by amounts that depend on timing
+    params = {'checkpoint_file': ckpt, 'checkpoint_period_s': checkpoint_period_s,
+              'observer': 'off'}
     log = workdir / 'thermal_model.log'
     first = thermal_model_process(params, log)
     feeder = Feeder()
@@ -519,7 +522,7 @@ def run_node_kill(workdir: Path, *, warm_s: float = 1800.0, live_s: float = 8.0,
     if not figures['restored']:
         failed.append('the restarted node did not restore the checkpoint')
     final = load_checkpoint(ckpt)
-    reference = Twin(TwinParams())
+    reference = Twin(TwinParams(observer='off'))
     temps = iter(sorted(feeder.sent_temps))
     pending = next(temps, None)
     for _, stamp, x in feeder.sent_joint:

@@ -39,6 +39,7 @@ from typing import Any, Callable, Sequence
 from ballscrew_thermal.commands import add_command
 from ballscrew_thermal.commands.argtypes import positive_float, positive_int
 from ballscrew_thermal.core.errors import BagError, ParameterError
+from ballscrew_thermal.core.observer import MODES as OBSERVER_MODES
 from ballscrew_thermal.core.params import default_config, load_machine, shipped_config_dir
 from ballscrew_thermal.io.bag import RECORD_DEPTH
 from ballscrew_thermal.nodes.process import Child, node_argv, read_params_file
@@ -159,6 +160,9 @@ def register(subparsers: Any) -> None:
                       'per --period-s (default 0.1: one every 10 s; 16 bytes per cell each)')
     rate.add_argument('--profile-period', type=positive_float, metavar='S',
                       help='instead: stamp seconds between profiles (default 10)')
+    p.add_argument('--observer', choices=OBSERVER_MODES,
+                   help="the twin's observer (default: the params file's, else off); "
+                   'state+fluxes also writes its flux estimates')
     p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
                    help='storage format (default mcap)')
     p.set_defaults(func=cmd_replay)
@@ -618,6 +622,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     values = read_params_file(args.params, 'thermal_model') if args.params else {}
     where = f'{args.params}: ' if args.params else 'defaults: '
     values.pop('use_sim_time', None)
+    if args.observer is not None:
+        values['observer'] = args.observer
     # the node's ROS side (input QoS, offset mode) has no meaning offline: checked, then dropped
     from_mapping(NodeParams, {f.name: values.pop(f.name) for f in dataclasses.fields(NodeParams)
                               if f.name in values}, where)

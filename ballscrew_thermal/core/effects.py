@@ -772,6 +772,20 @@ class LiveEffects:
         share = air_share_of(p)
         return ambient_c + share * (stages[2 * n - 1] - ambient_c) + gain * stages[n - 1]
 
+    def lags(self, sensors: Sequence[str]) -> dict[str, tuple[tuple[float, ...], float]]:
+        """Per sensor of ``sensors``: ``sensor_lag``'s stage time constants [s] and gain."""
+        p = self.machine.effects.get('sensor_lag')
+        return {} if p is None else {name: lag_of(p, name) for name in sensors}
+
+    def shift_lag(self, name: str, rise_k: FloatArray) -> None:
+        """Add ``rise_k`` to the lagged rise stages of sensor ``name`` (an observer corrects)."""
+        last = self._lag.get(name)
+        if last is None:
+            return
+        n = len(rise_k)
+        stages = np.array(last[1:1 + n]) + rise_k
+        self._lag[name] = (last[0], *stages.tolist(), *last[1 + n:])
+
     def _structure(self) -> dict[str, float]:
         """Per channel: lagged rise [K] of the driven ``structure_growth`` (else the activity)."""
         if self.forms.get('structure_growth') == 'driven':

@@ -60,9 +60,15 @@ def quantity(unit: str, lo: float, hi: float, doc: str, default: Any = dataclass
     return field(default=default, metadata=meta)
 
 
-def option(doc: str, default: Any) -> Any:
-    """Declare a non-numeric field with a default."""
-    return field(default=default, metadata={'doc': doc})
+def option(doc: str, default: Any, false_is: str | None = None) -> Any:
+    """
+    Declare a non-numeric field with a default.
+
+    ``false_is``: the text a boolean false stands for (YAML and ROS read a
+    bare ``off`` as false).
+    """
+    meta = {'doc': doc} if false_is is None else {'doc': doc, 'false_is': false_is}
+    return field(default=default, metadata=meta)
 
 
 @dataclass(frozen=True)
@@ -368,6 +374,8 @@ def from_mapping(cls: type, data: Any, where: str) -> Any:
                                      'got null')
             kwargs[name] = None if value is None else _check_number(value, fld.metadata, key)
         elif tp is str or tp == 'str':
+            if value is False and 'false_is' in fld.metadata:
+                value = fld.metadata['false_is']
             if not isinstance(value, str):
                 raise ParameterError(f'{key}: expected text, got {value!r}')
             kwargs[name] = value

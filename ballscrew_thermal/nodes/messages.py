@@ -32,6 +32,8 @@ Topics (under ``output_prefix``, default ``/axis/thermal/``):
 ``linear_compensation_      sensor_msgs/JointState       the line, stamped, validity
 stamped``
 ``predicted/<sensor>``      sensor_msgs/Temperature      degC
+``observer/fluxes``         std_msgs/Float64MultiArray   W/m^2: x1..x3 and their sd
+                                                         (observer state+fluxes)
 =========================== ============================ ==========================
 
 The stamped outputs carry the stamp of the JointState they answer (the
@@ -78,6 +80,10 @@ OUTPUT_TYPES = {
     'linear_compensation': FLOAT64_ARRAY,
 }
 COMPENSATION_LABELS = ('offset_at_reference_m', 'slope_m_per_m', 'reference_position_m')
+#: The observer's estimates of the boundary fluxes and their standard deviations [W/m^2].
+FLUX_LABELS = ('q_front_w_per_m2', 'q_rear_w_per_m2', 'q_nut_w_per_m2',
+               'q_front_sd', 'q_rear_sd', 'q_nut_sd')
+FLUX_TOPIC = 'observer/fluxes'
 #: The stamped outputs (under the output prefix), published beside the Float64 ones.
 STAMPED_TYPES = {
     'offset_stamped': JOINT_STATE,
@@ -294,6 +300,8 @@ def output_topics(params: TwinParams, sensors: Iterable[str],
     topics = {params.topic(name): typename for name, typename in types.items()}
     for sensor in sensors:
         topics[params.topic(f'predicted/{sensor}')] = TEMPERATURE
+    if params.observer == 'state+fluxes':
+        topics[params.topic(FLUX_TOPIC)] = FLOAT64_ARRAY
     return topics
 
 
@@ -328,6 +336,9 @@ def output_messages(kit: MessageKit, params: TwinParams, outputs: Outputs,
     for sensor, value in outputs.predicted_c.items():
         out.append((params.topic(f'predicted/{sensor}'),
                     temperature(kit, outputs.stamp_s, sensor, value)))
+    if outputs.fluxes is not None:
+        out.append((params.topic(FLUX_TOPIC),
+                    float_array(kit, outputs.fluxes, ','.join(FLUX_LABELS))))
     return out
 
 

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import os
 import shutil
-from typing import TYPE_CHECKING
+from typing import Iterator, Sequence, TYPE_CHECKING
 
 import numpy as np
 
@@ -91,10 +91,6 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
     """
     twin = Twin(params, machine)
     sensors = [s for s in dataset.sensors if s in twin.inputs]
-    stamps = [dataset.joint_stamp_s] + [dataset.temperatures[s].stamp_s for s in sensors]
-    kinds = np.concatenate([np.full(a.size, k, dtype=np.int64) for k, a in enumerate(stamps)])
-    index = np.concatenate([np.arange(a.size) for a in stamps])
-    order = np.argsort(np.concatenate(stamps), kind='stable')
     with BagWriter(out, storage=storage, split_s=1e9) as writer:
         source = BagReader(dataset.path / 'bag')
         for topic, msgtype in source.topics.items():
@@ -112,26 +108,12 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
             if outputs is not None:
                 writer.write_many(encode(twin, outputs, with_profiles))
 
-        joint_t, joint_x = dataset.joint_stamp_s.tolist(), dataset.position_m.tolist()
-        ahead = _Ahead(twin, dataset, period_s)
-        series = [(s, dataset.temperatures[s].stamp_s.tolist(),
-                   dataset.temperatures[s].temperature_c.tolist()) for s in sensors]
-        next_out = next_profile = -np.inf
-        for kind, i in zip(kinds[order].tolist(), index[order].tolist()):
-            if kind == 0:
-                stamp = joint_t[i]
-                twin.on_joint_sample(stamp, joint_x[i], stamp)
-                if stamp >= next_out:
-                    profile = stamp >= next_profile
-                    ahead.before_update(stamp)
-                    emit(profile)
-                    next_out = stamp + period_s
-                    if profile:
-                        next_profile = stamp + profile_period_s
-            else:
-                sensor, ts, values = series[kind - 1]
-                stamp = ts[i]
-                twin.on_temperature(sensor, sensor, stamp, values[i], stamp)
+        next_profile = -np.inf
+        for stamp in feed(twin, dataset, sensors, period_s):
+            profile = stamp >= next_profile
+            emit(profile)
+            if profile:
+                next_profile = stamp + profile_period_s
         emit(True)
         counts = writer.counts()
     try:
@@ -140,6 +122,40 @@ def replay_dataset(dataset: Dataset, params: TwinParams, out: str | os.PathLike[
         shutil.rmtree(out, ignore_errors=True)  # made by BagWriter: out did not exist
         raise
     return counts
+
+
+def feed(twin: Twin, dataset: Dataset, sensors: Sequence[str], period_s: float
+         ) -> Iterator[float]:
+    """
+    Give the twin the data set's samples in stamp order, as the node receives them.
+
+    Yields the stamp of an axis sample every ``period_s`` of stamp time (the
+    caller updates the twin and takes its outputs there, with the steps
+    between these stamps prepared ahead), then nothing more: the caller's
+    last outputs follow the last sample.
+    """
+    stamps = [dataset.joint_stamp_s] + [dataset.temperatures[s].stamp_s for s in sensors]
+    kinds = np.concatenate([np.full(a.size, k, dtype=np.int64) for k, a in enumerate(stamps)])
+    index = np.concatenate([np.arange(a.size) for a in stamps])
+    order = np.argsort(np.concatenate(stamps), kind='stable')
+    joint_t, joint_x = dataset.joint_stamp_s.tolist(), dataset.position_m.tolist()
+    ahead = _Ahead(twin, dataset, period_s)
+    series = [(s, dataset.temperatures[s].stamp_s.tolist(),
+               dataset.temperatures[s].temperature_c.tolist(),
+               dataset.temperatures[s].variance_c2.tolist()) for s in sensors]
+    next_out = -np.inf
+    for kind, i in zip(kinds[order].tolist(), index[order].tolist()):
+        if kind == 0:
+            stamp = joint_t[i]
+            twin.on_joint_sample(stamp, joint_x[i], stamp)
+            if stamp >= next_out:
+                ahead.before_update(stamp)
+                yield stamp
+                next_out = stamp + period_s
+        else:
+            sensor, ts, values, variances = series[kind - 1]
+            stamp = ts[i]
+            twin.on_temperature(sensor, sensor, stamp, values[i], stamp, variances[i])
 
 
 class _Ahead:
@@ -195,6 +211,8 @@ class _OutputEncoder:
         self.line_label = ','.join(messages.COMPENSATION_LABELS)
         self.line_names = messages.compensation_names(self.joint)
         self.predicted = {s: topic(f'predicted/{s}') for s in predicted_sensors()}
+        self.fluxes = topic(messages.FLUX_TOPIC)
+        self.flux_label = ','.join(messages.FLUX_LABELS)
         self.cells: tuple[str, int, bytes] | None = (
             topic('cell_positions'), 0, cdr.float_array(s_m, 's_m'))
 
@@ -224,6 +242,9 @@ class _OutputEncoder:
         for sensor, value in outputs.predicted_c.items():
             batch.append((self.predicted[sensor], stamp_ns,
                           cdr.temperature(sec, nanosec, sensor, value)))
+        if outputs.fluxes is not None:
+            batch.append((self.fluxes, stamp_ns, cdr.float_array(outputs.fluxes,
+                                                                 self.flux_label)))
         batch.append(('/diagnostics', stamp_ns, cdr.diagnostic_array(
             sec, nanosec, twin.diagnostics(outputs.stamp_s, 'replay'), 'ballscrew')))
         if self.cells is not None:  # latched: once, with the first outputs

@@ -131,6 +131,8 @@ def declare_params(node: Node, cls: type[T], dynamic: Collection[str] = (), *,
                     if hints[fld.name] is float
                     and isinstance(err, InvalidParameterTypeException) else '')
             raise ParameterError(f'{where}{fld.name}: {err}{hint}') from None
+        if value is False and 'false_is' in fld.metadata:
+            value = fld.metadata['false_is']
         if hints[fld.name] is str and isinstance(value, bool):
             raise ParameterError(
                 f'{where}{fld.name}: expected text, got the boolean {value}: ROS reads a bare '

@@ -156,7 +156,8 @@ class ThermalModel(Node):
         self.get_logger().info(
             f'{self.twin.model.s_m.size} cells of {self.twin.model.dx_m * 1e3:g} mm, '
             f'solver {p.solver}; axis {p.joint_topic} joint {p.joint_name!r}; sensors '
-            f'{", ".join(p.sensors)}; inputs {rp.input_reliability}; checkpoint {path}'
+            f'{", ".join(p.sensors)}; inputs {rp.input_reliability}; observer {p.observer}; '
+            f'checkpoint {path}'
             + (' (found, restored if it fits the first stamp)' if self.twin.saved else ''))
 
     def checkpoint_name(self) -> str:

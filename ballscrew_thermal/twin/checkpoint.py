@@ -48,6 +48,8 @@ class Checkpoint:
     saved_wall_s: float             #: wall-clock time of saving [s]
     #: state of the machine file's effects (``LiveEffects.state``; {} without effects)
     effects: Mapping[str, Any] = field(default_factory=dict)
+    #: the observer's carried state (``Observer.state``; {} without an observer)
+    observer: Mapping[str, Any] = field(default_factory=dict)
 
 
 def model_fingerprint(model: ScrewModel) -> str:
@@ -73,7 +75,8 @@ def save_checkpoint(path: str | os.PathLike[str], checkpoint: Checkpoint) -> Non
             np.savez(stream, time_s=checkpoint.time_s, x_m=checkpoint.x_m,
                      temperature_c=checkpoint.temperature_c,
                      fingerprint=checkpoint.fingerprint, saved_wall_s=checkpoint.saved_wall_s,
-                     effects_json=json.dumps(checkpoint.effects))
+                     effects_json=json.dumps(checkpoint.effects),
+                     observer_json=json.dumps(checkpoint.observer))
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(tmp, target)
@@ -98,9 +101,12 @@ def load_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
     try:
         with np.load(target, allow_pickle=False) as data:
             effects = json.loads(str(data['effects_json'])) if 'effects_json' in data else {}
+            observer = json.loads(str(data['observer_json'])) if 'observer_json' in data \
+                else {}
             return Checkpoint(float(data['time_s']), float(data['x_m']),
                               np.array(data['temperature_c'], dtype=float),
-                              str(data['fingerprint']), float(data['saved_wall_s']), effects)
+                              str(data['fingerprint']), float(data['saved_wall_s']), effects,
+                              observer)
     except FileNotFoundError:
         raise
     except Exception as err:  # numpy raises assorted errors on a bad file

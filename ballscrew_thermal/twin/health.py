@@ -47,6 +47,7 @@ class InputHealth:
     last_receive_s: float | None = None
     last_stamp_s: float | None = None
     last_value: float = math.nan
+    last_variance: float = 0.0      #: the last reading's variance (0: unknown) [K^2]
     last_reason: str = ''
     stale: bool | None = None
     went_stale: bool = False

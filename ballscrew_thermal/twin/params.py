@@ -23,6 +23,7 @@ from typing import Any, TYPE_CHECKING
 import numpy as np
 
 from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.observer import MODES as OBSERVER_MODES
 from ballscrew_thermal.core.params import (
     CELL_SIZE_M, from_mapping, option, quantity, shipped_config_dir)
 from ballscrew_thermal.core.response import TRAVEL_MARGIN_M
@@ -41,7 +42,8 @@ DYNAMIC_PARAMS = frozenset({
     'publish_rate_hz', 'min_step_s', 'min_temperature_c', 'max_temperature_c',
     'travel_margin_m', 'joint_stale_s', 'temperature_stale_s', 'max_gap_s',
     'max_backward_jump_s', 'max_forward_jump_s', 'checkpoint_max_age_s', 'restart_bridge_s',
-    'reference_position_m', 'log_period_s', 'max_offset_m', 'max_offset_rate_m_per_s'})
+    'reference_position_m', 'log_period_s', 'max_offset_m', 'max_offset_rate_m_per_s',
+    'monitor_window_s', 'monitor_hold_s', 'monitor_nis'})
 
 
 def machine_path(name: str) -> str | None:
@@ -131,6 +133,16 @@ class TwinParams:
     max_offset_rate_m_per_s: float = quantity(
         'm/s', 1e-9, 0.01, 'largest change of the published offset per stamp second '
         '(slew limit; includes the change from axis motion)', default=50e-6)
+    observer: str = option(
+        "Kalman filter on the bearing and nut sensors: 'off', 'state' (the field) or "
+        "'state+fluxes' (and the three boundary fluxes)", 'state+fluxes', false_is='off')
+    monitor_window_s: float = quantity('s', 10.0, 86400.0,
+                                       'window of the residual monitor', default=600.0)
+    monitor_hold_s: float = quantity(
+        's', 0.0, 86400.0, 'a window mean NIS above monitor_nis this long is flagged',
+        default=300.0)
+    monitor_nis: float = quantity('1', 1.0, 1e6, 'window mean NIS above which a sensor is '
+                                  'inconsistent (1: consistent)', default=4.0)
     lean_spin: bool = option("spin with the package's lean loop (one wait set, about half "
                              "the CPU of rclpy's executor); false: SingleThreadedExecutor", True)
 
@@ -150,6 +162,9 @@ class TwinParams:
         missing = [s for s in self.ambient_sensors if s not in self.sensors]
         if missing:
             raise ParameterError(f'ambient_sensors: {missing[0]!r} is not in sensors')
+        if self.observer not in OBSERVER_MODES:
+            raise ParameterError(f'observer: {self.observer!r} is not one of '
+                                 f"{', '.join(OBSERVER_MODES)}")
         if not self.joint_name:
             raise ParameterError('joint_name: must not be empty')
         for name in ('joint_topic', 'temperature_prefix', 'output_prefix'):

@@ -67,6 +67,8 @@ from ballscrew_thermal.core.effects import LiveEffects
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m, growth_at_m
 from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
+from ballscrew_thermal.core.monitor import ResidualMonitor
+from ballscrew_thermal.core.observer import FLUXES, Observer, ObserverSettings, Reading
 from ballscrew_thermal.core.params import load_machine, MachineModel
 from ballscrew_thermal.core.solver import Grid, ScrewModel, SENSORS
 from ballscrew_thermal.io.dataset import (
@@ -94,6 +96,8 @@ STEP_SAMPLES = 100
 #: Outputs a controller applies: bounded by the guard, withheld when the model is bad.
 OUTPUT_GUARDED = ('offset', 'linear_compensation')
 _GUARD_RANK = {'ok': 0, 'warn': 1, 'error': 2}
+#: Model seconds after a cold start within which the first air reading sets the start field.
+COLD_AIR_WAIT_S = 60.0
 #: The verdict on every message taken (one object for all).
 ACCEPTED = Verdict(True)
 
@@ -111,6 +115,8 @@ class Outputs:
     offset_m: float | None          #: positioning offset at x_m [m]
     compensation: FloatArray | None  #: offset at reference [m], slope [m/m], reference x [m]
     predicted_c: Mapping[str, float]  #: model temperature of each modelled sensor [degC]
+    #: the observer's x1..x3 and their sd [W/m^2] (None: no flux estimates)
+    fluxes: FloatArray | None = None
 
 
 class _StateView:
@@ -189,6 +195,15 @@ class Twin:
         except ParameterError as err:
             raise type(err)(f'{source}{err}') from None
         self.fingerprint = model_fingerprint(self.model)
+        #: the Kalman filter on the sensors and its residual monitor (None: observer off)
+        self.observer: Observer | None = None
+        self.monitor: ResidualMonitor | None = None
+        self._taken: dict[str, float] = {}
+        if params.observer != 'off':
+            try:
+                self._start_observer()
+            except ParameterError as err:
+                raise type(err)(f'{source}{err}') from None
         self._log_fn = log
         self._monotonic = monotonic
         self._log_last: dict[str, tuple[float, int]] = {}
@@ -201,6 +216,9 @@ class Twin:
         if self.checkpoint_path is not None and params.restore_checkpoint:
             self.saved = self._read_checkpoint()
         self.started = False
+        self._cold_air = False  #: a cold start that waits for its first air reading
+        self._anchor_start_s = 0.0
+        self._air_sum = (0.0, 0)   #: sum and count of the air readings since a cold start
         self.x_m = 0.0
         self._anchor_t = 0.0
         self._anchor_x = 0.0
@@ -226,6 +244,25 @@ class Twin:
                 self._log('warn', f'{sensor}/unknown',
                           f'sensor {sensor!r} is not one of Table 6 ({", ".join(KNOWN_SENSORS)})'
                           ': its topic is monitored, the model neither uses nor predicts it')
+
+    def _start_observer(self) -> None:
+        """Build the filter and the monitor; with fluxes, the heat takes their multipliers."""
+        p = self.params
+        sensors = [s for s in SENSORS if s in p.sensors]
+        obs = self.observer = Observer(self.model, sensors, self.effects.lags(sensors),
+                                       ObserverSettings(mode=p.observer))
+        self.monitor = ResidualMonitor(obs, window_s=p.monitor_window_s,
+                                       hold_s=p.monitor_hold_s, threshold=p.monitor_nis)
+        if obs.settings.fluxes:
+            base = self.model.heat_scale
+
+            def scaled(temperature_c: FloatArray, dt_s: float, nut: FloatArray
+                       ) -> tuple[float, float, float]:
+                s = (1.0, 1.0, 1.0) if base is None else base(temperature_c, dt_s, nut)
+                f = obs.flux
+                return s[0] * float(f[0]), s[1] * float(f[1]), s[2] * float(f[2])
+
+            self.model.heat_scale = scaled
 
     def _apply_limits(self) -> None:
         """Set what follows from the parameters' limits (at start and on reconfigure)."""
@@ -254,6 +291,10 @@ class Twin:
         if fixed:
             raise ParameterError(f'{fixed[0]}: cannot change while running (restart the node)')
         self.params = params
+        if self.monitor is not None:
+            self.monitor.window_s = params.monitor_window_s
+            self.monitor.hold_s = params.monitor_hold_s
+            self.monitor.threshold = params.monitor_nis
         self._apply_limits()
 
     # -- logging --------------------------------------------------------------------
@@ -340,13 +381,14 @@ class Twin:
         """Check and store one serialised ``sensor_msgs/Temperature`` of a sensor topic."""
         health = self.inputs[sensor]
         try:
-            sec, nanosec, frame_id, value, _ = decode_temperature(data)
+            sec, nanosec, frame_id, value, variance = decode_temperature(data)
         except (ValueError, struct.error, UnicodeDecodeError) as err:
             return self._reject(health, 'undecodable', f'cannot decode Temperature: {err}')
-        return self.on_temperature(sensor, frame_id, sec + nanosec * 1e-9, value, receive_s)
+        return self.on_temperature(sensor, frame_id, sec + nanosec * 1e-9, value, receive_s,
+                                   variance)
 
     def on_temperature(self, sensor: str, frame_id: str, stamp_s: float, value_c: float,
-                       receive_s: float) -> Verdict:
+                       receive_s: float, variance_c2: float = 0.0) -> Verdict:
         """Check and store one temperature of ``sensor`` (the topic's sensor name)."""
         health = self.inputs[sensor]
         p = self.params
@@ -368,6 +410,10 @@ class Twin:
         health.last_receive_s = receive_s
         health.last_stamp_s = stamp_s
         health.last_value = value_c
+        if self._cold_air and sensor in p.ambient_sensors and self.started:
+            self._take_air(value_c, stamp_s)
+        health.last_variance = variance_c2 if variance_c2 > 0.0 and math.isfinite(
+            variance_c2) else 0.0
         return ACCEPTED
 
     def note_sequence(self, name: str, sequence: int | None) -> None:
@@ -406,6 +452,43 @@ class Twin:
         readings = {s: self.inputs[s].last_value for s in self.effects.needs()
                     if s in self.inputs and self.inputs[s].accepted}
         self.effects.advance(self.model, trajectory, t_end_s, self.ambient_c(), readings)
+        if self.observer is not None:
+            self._assimilate(trajectory)
+
+    def _assimilate(self, trajectory: Trajectory) -> None:
+        """
+        Carry the filter to the model time and correct the model with the new readings.
+
+        The nut sensor is predicted where the nut was at the reading's stamp
+        (the nut moves ~0.1 m in a second), from the field at the model time.
+        """
+        obs = self.observer
+        assert obs is not None and self.monitor is not None
+        x_end = float(trajectory.x_m[-1])
+        obs.predict(x_end)
+        amb = self.ambient_c()
+        readings, rises = {}, {}
+        x_nut = x_end
+        for name in obs.sensors:
+            health = self.inputs[name]
+            stamp = health.last_stamp_s
+            if not health.accepted or stamp is None or stamp <= self._taken.get(name, -math.inf):
+                continue
+            if name == 'nut':
+                x_nut = float(np.interp(stamp, trajectory.t_s, trajectory.x_m))
+            shaft = self.model.sensors_c(x_nut)[name]
+            predicted = self.effects.sensor_c(name, self.model.time_s, shaft, amb)
+            readings[name] = Reading(health.last_value, predicted, health.last_variance)
+            rises[name] = predicted - amb
+            self._taken[name] = stamp
+        if not readings:
+            return
+        corr = obs.update(self.model.time_s, readings, x_nut)
+        self.model.temperature_c = self.model.temperature_c + corr.field_k
+        for name, shift in corr.lag_k.items():
+            self.effects.shift_lag(name, shift)
+        for flag in self.monitor.add(self.model.time_s, corr.innovations, rises):
+            self._log('warn', f'monitor/{flag.sensor}', f'residual monitor: {flag.text()}')
 
     def _advance_resting(self, t_end_s: float) -> None:
         t0 = self.model.time_s
@@ -420,11 +503,13 @@ class Twin:
         """(Re)start the model at ``stamp_s``: from the checkpoint if it fits, else cold."""
         self._pending_t.clear()
         self._pending_x.clear()
+        self._cold_air = False
         saved = self.saved
         if self._checkpoint_fits(stamp_s):
             assert saved is not None
             self.model.reset(saved.temperature_c, time_s=saved.time_s)
             self.effects.restore(saved.effects)
+            self._restart_observer(saved.observer)
             self._anchor_x = saved.x_m
             downtime = stamp_s - saved.time_s
             if downtime <= self.params.restart_bridge_s:  # a quick restart: straight on
@@ -438,9 +523,7 @@ class Twin:
             self.state_origin = (f'checkpoint of stamp {saved.time_s:.3f} s '
                                  f'({downtime:.1f} s before, {since})')
         else:
-            self.model.reset(time_s=stamp_s)
-            self.effects.restore(None)
-            self.state_origin = f'initial state ({self.machine.initial_temperature_c:g} degC)'
+            self._cold_start(stamp_s)
         if self.started:
             self.resets += 1
         for guard in self.guards.values():
@@ -451,6 +534,51 @@ class Twin:
             self._log_fn('info' if why == 'start' else 'warn',
                          f'{why}: model starts at stamp {stamp_s:.3f} s from the '
                          f'{self.state_origin}')
+
+    def _cold_start(self, stamp_s: float) -> None:
+        """
+        Start from the cold machine: uniform at the air (or the machine file's ``initial_c``).
+
+        Growth is counted from this field. Over the first
+        :data:`COLD_AIR_WAIT_S`, field and reference follow the mean of the air
+        readings (the screw has not warmed in that time; one quantised
+        reading is 0.05 K off, 0.6 um of growth over a metre).
+        """
+        self._anchor_start_s = stamp_s
+        self.effects.restore(None)
+        self._restart_observer(None)
+        self._cold_air = self.machine.initial_c is None
+        self._air_sum = (0.0, 0)
+        self._start_at(self.machine.initial_temperature_c, stamp_s)
+        if self._cold_air:
+            for name in self.params.ambient_sensors:
+                if self.inputs[name].accepted:
+                    self._take_air(self.inputs[name].last_value, stamp_s)
+
+    def _take_air(self, value_c: float, stamp_s: float) -> None:
+        """Move the cold field and its reference to the mean air reading since the start."""
+        if stamp_s - self._anchor_start_s > COLD_AIR_WAIT_S:
+            self._cold_air = False
+            return
+        total, count = self._air_sum
+        self._air_sum = (total + value_c, count + 1)
+        shift = (total + value_c) / (count + 1) - self.model.initial_c
+        self.model.initial_c += shift
+        self.model.temperature_c = self.model.temperature_c + shift
+        self.state_origin = f'initial state ({self.model.initial_c:g} degC, the air)'
+
+    def _start_at(self, temperature_c: float, stamp_s: float) -> None:
+        self.model.initial_c = temperature_c
+        self.model.reset(time_s=stamp_s)
+        self._view = None
+        self.state_origin = f'initial state ({temperature_c:g} degC)'
+
+    def _restart_observer(self, state: Mapping[str, Any] | None) -> None:
+        if self.observer is None or self.monitor is None:
+            return
+        self.observer.restore(state)
+        self.monitor.clear()
+        self._taken = {}
 
     def update(self, min_span_s: float = 0.0) -> bool:
         """
@@ -527,9 +655,17 @@ class Twin:
                                   self.model.s_m),
                       self.safe_offset(self.offset_m(x)) if guard_offset else None,
                       self.safe_compensation(self.compensation()),
-                      self.predicted_sensors_c(x))
+                      self.predicted_sensors_c(x), self.flux_estimates())
         self._outputs = ((self.model.temperature_c, *key), out)
         return out
+
+    def flux_estimates(self) -> FloatArray | None:
+        """Return the observer's x1..x3 and their sd [W/m^2] (None: not estimated)."""
+        obs = self.observer
+        if obs is None or not obs.settings.fluxes:
+            return None
+        filed = np.array([getattr(self.machine.boundary, k) for k in FLUXES])
+        return np.concatenate([filed * obs.flux, filed * obs.flux_sd()])
 
     def predicted_sensors_c(self, x_m: float) -> dict[str, float]:
         """Return what the sensors should read now (``sensor_lag`` applied) [degC]."""
@@ -651,7 +787,30 @@ class Twin:
             ('solver', model.solver), ('cells', str(model.s_m.size)),
             ('cell_size_m', f'{model.dx_m:.9g}'),
             ('checkpoint', self.checkpoint_error or 'ok'))))
+        if self.observer is not None:
+            out.append(self._observer_status(prefix))
         return out
+
+    def _observer_status(self, prefix: str) -> DiagStatus:
+        """Return the filter's fluxes and the monitor: WARN with each flagged finding."""
+        obs, monitor = self.observer, self.monitor
+        assert obs is not None and monitor is not None
+        bc = self.machine.boundary
+        values: tuple[tuple[str, str], ...] = (('mode', obs.settings.mode),)
+        for name, mult, sd in zip(FLUXES, obs.flux, obs.flux_sd()):
+            filed = getattr(bc, name)
+            values += ((name, f'{filed * mult:.6g}'), (f'{name}_sd', f'{filed * sd:.3g}'))
+        for sensor in obs.sensors:
+            nis, rms, _ = monitor.window(sensor)
+            values += ((f'{sensor}_window_nis', f'{nis:.3g}'),
+                       (f'{sensor}_window_rms_k', f'{rms:.3g}'))
+        values += (('flags', str(len(monitor.history))),
+                   ('last_flag', monitor.history[-1].text() if monitor.history else 'none'))
+        if monitor.flags:
+            return DiagStatus(WARN, f'{prefix}: observer', '; '.join(
+                f.text() for f in monitor.flags.values()), values)
+        return DiagStatus(OK, f'{prefix}: observer', 'innovations consistent with the noise',
+                          values)
 
     def _output_statuses(self, now_s: float, prefix: str) -> list[DiagStatus]:
         """One status per guarded output: ERROR withheld, WARN limited, STALE held."""
@@ -690,7 +849,8 @@ class Twin:
         self.update()
         return Checkpoint(self.model.time_s, self._anchor_x, self.model.temperature_c.copy(),
                           self.fingerprint, time.time() if wall_s is None else wall_s,
-                          self.effects.state())
+                          self.effects.state(),
+                          {} if self.observer is None else self.observer.state())
 
     def save(self) -> Checkpoint | None:
         """Write the checkpoint file (if configured and started); return what was saved."""

@@ -454,8 +454,9 @@ def test_replay_writes_all_outputs(tmp_path, capsys):
     write_dataset(tmp_path / 'ds', joint_stamp_s=t, position_m=traj.position_m(t),
                   temperatures=temps, sweeps=([t0 + 600.0] * 2, [0.0, 0.8], [1.0, 2.0]))
     out = tmp_path / 'out'
+    # the nut reads 20 degC + 1 mK/s, which no screw does: the open-loop model here
     assert cli_main(['replay', str(tmp_path / 'ds'), '--out', str(out), '--params',
-                     str(default_config('thermal_model.yaml'))]) == 0
+                     str(default_config('thermal_model.yaml')), '--observer', 'off']) == 0
     from rosbags.rosbag2 import Reader
     with Reader(out) as reader:
         topics = {c.topic for c in reader.connections}
@@ -478,6 +479,20 @@ def test_replay_writes_all_outputs(tmp_path, capsys):
     profile = np.asarray(last['/axis/thermal/temperature_profile'].data)
     assert np.max(np.abs(profile - ref.temperature_c[-1])) < 0.15
     assert cli_main(['replay', str(tmp_path / 'ds'), '--out', str(out)]) == 1
+    # the shipped params run the observer: it writes its flux estimates and pulls the
+    # field toward the nut's readings
+    assert '/axis/thermal/observer/fluxes' not in topics
+    observed = tmp_path / 'observed'
+    assert cli_main(['replay', str(tmp_path / 'ds'), '--out', str(observed), '--params',
+                     str(default_config('thermal_model.yaml'))]) == 0
+    last = {m.topic: m.data for m in read_bag(observed, topics=[
+        '/axis/thermal/observer/fluxes', '/axis/thermal/predicted/nut'])}
+    fluxes = np.asarray(last['/axis/thermal/observer/fluxes'].data)
+    assert fluxes.shape == (6,) and np.all(fluxes[3:] > 0.0)
+    off = {m.topic: m.data for m in read_bag(out, topics=['/axis/thermal/predicted/nut'])}
+    reading = 20.0 + 0.001 * (tt[-1] - t0)
+    assert abs(last['/axis/thermal/predicted/nut'].temperature - reading) < \
+        abs(off['/axis/thermal/predicted/nut'].temperature - reading)
     assert 'exists already' in capsys.readouterr().err
 
 

@@ -482,8 +482,8 @@ def test_the_twin_drives_the_node_form_by_the_motor_and_the_front_bearing(tmp_pa
         model_file = tmp_path / f'{name}.yaml'
         model_file.write_text(yaml.safe_dump(machine_to_mapping(dataclasses.replace(
             load_machine(), effects={'motor_heat': motor}))))
-        twins[name], _ = make_twin(dx_m=0.004, machine_file=str(model_file))
-    twins['plain'], _ = make_twin(dx_m=0.004)
+        twins[name], _ = make_twin(dx_m=0.004, machine_file=str(model_file), observer='off')
+    twins['plain'], _ = make_twin(dx_m=0.004, observer='off')  # the effect, not a filter
     for twin in twins.values():
         for k, t in enumerate(np.arange(T0, T0 + 900.0, 0.1)):
             twin.on_joint_sample(float(t), float(traj.position_m(t)), float(t))

@@ -1,0 +1,165 @@
+# Copyright 2026 The ballscrew_thermal authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The twin with its observer over plant data: fluxes, the monitor, checkpoints, the air."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ballscrew_thermal.core.params import load_conditions, load_machine, MachineModel
+from ballscrew_thermal.core.plant import EPOCH_S, run_plant
+from ballscrew_thermal.io.dataset import Dataset, dataset_in_memory
+from ballscrew_thermal.nodes.replay import feed
+from ballscrew_thermal.twin.health import OK, WARN
+from ballscrew_thermal.twin.params import TwinParams
+from ballscrew_thermal.twin.twin import Twin
+
+pytestmark = pytest.mark.xdist_group('twin_observer')
+
+#: The plant's boundary off the machine file (the fluxes the filter must find).
+FACTORS = {'q_front_w_per_m2': 1.2, 'q_nut_w_per_m2': 0.85}
+SOURCE_ON_S = 3600.0
+
+
+def _dataset(machine: MachineModel, effects: Any = None, seed: int = 5,
+             factors: Any = None) -> Dataset:
+    truth = machine
+    if factors:
+        truth = dataclasses.replace(machine, boundary=dataclasses.replace(
+            machine.boundary, **{k: getattr(machine.boundary, k) * f for k, f in factors.items()}))
+    return dataset_in_memory(run_plant(truth, load_conditions()['2'], effects, seed=seed))
+
+
+@pytest.fixture(scope='module')
+def machine() -> MachineModel:
+    return load_machine()
+
+
+@pytest.fixture(scope='module')
+def data(machine: MachineModel) -> dict[str, Dataset]:
+    source = {'unexplained_source': {'start_m': 0.8, 'step_m': 0.1, 'q_00': 0.0, 'q_01': 40.0,
+                                     'q_02': 0.0, 'on_s': SOURCE_ON_S}}
+    return {'clean': _dataset(machine), 'boundary': _dataset(machine, factors=FACTORS, seed=6),
+            'source': _dataset(machine, source, seed=7)}
+
+
+def _replay(dataset: Dataset, machine: MachineModel, mode: str, **kw: Any) -> tuple[Twin, float]:
+    """
+    Run the twin over the data set; return it and the deviation RMSE at the sweeps [um].
+
+    The twin's ``/diagnostics`` when the monitor first flags are kept in ``twin.at_flag``.
+    """
+    twin = Twin(TwinParams(dx_m=0.01, dt_s=30.0, observer=mode, **kw), machine)
+    twin.at_flag = None  # type: ignore[attr-defined]
+    sweeps, k, err = list(dataset.sweeps), 0, []
+    for stamp in feed(twin, dataset, [s for s in dataset.sensors if s in twin.inputs], 1.0):
+        twin.update()
+        if twin.monitor is not None and twin.monitor.flags and twin.at_flag is None:
+            twin.at_flag = twin.diagnostics(stamp)  # type: ignore[attr-defined]
+        while k < len(sweeps) and sweeps[k].stamp_s <= stamp:
+            dev = twin.model.deviation_m(sweeps[k].target_m)
+            err.append(1e6 * dev - sweeps[k].deviation_um)
+            k += 1
+    return twin, float(np.sqrt(np.mean(np.concatenate(err) ** 2)))
+
+
+@pytest.fixture(scope='module')
+def replays(data: dict[str, Dataset], machine: MachineModel) -> dict[str, tuple[Twin, float]]:
+    return {f'{name}/{mode}': _replay(data[name], machine, mode)
+            for name in data for mode in ('off', 'state+fluxes')}
+
+
+def test_fluxes_converge_to_the_plants(replays: dict[str, tuple[Twin, float]]) -> None:
+    """The multipliers end near the plant's x1..x3 over the machine file's, within 3 sd."""
+    twin, _ = replays['boundary/state+fluxes']
+    assert twin.observer is not None
+    truth = np.array([FACTORS.get(k, 1.0) for k in
+                      ('q_front_w_per_m2', 'q_rear_w_per_m2', 'q_nut_w_per_m2')])
+    est, sd = twin.observer.flux, twin.observer.flux_sd()
+    # nearer the plant than the file is, and the plant within 2.5 sd
+    moved = truth != 1.0
+    assert np.all(np.abs(est - truth)[moved] < 0.6 * np.abs(1.0 - truth)[moved]), (est, sd)
+    assert np.all(np.abs(est - truth) < 2.5 * sd), (est, sd)
+    assert np.all(sd < 0.1)
+
+
+def test_observer_cuts_the_error_off_nominal(replays: dict[str, tuple[Twin, float]]) -> None:
+    """With the fluxes off by 15-20 %, the deviation error falls to the noise."""
+    off, fluxes = replays['boundary/off'][1], replays['boundary/state+fluxes'][1]
+    assert fluxes < 0.6 * off, (off, fluxes)
+
+
+def test_observer_no_worse_on_clean_data(replays: dict[str, tuple[Twin, float]]) -> None:
+    off, fluxes = replays['clean/off'][1], replays['clean/state+fluxes'][1]
+    assert fluxes < 1.1 * off, (off, fluxes)
+
+
+def test_monitor_silent_on_clean_data(replays: dict[str, tuple[Twin, float]]) -> None:
+    twin, _ = replays['clean/state+fluxes']
+    assert twin.monitor is not None
+    assert twin.monitor.history == []
+    for sensor in twin.observer.sensors:  # type: ignore[union-attr]
+        nis, _, count = twin.monitor.window(sensor)
+        assert count > 100 and 0.2 < nis < 2.0
+
+
+def test_monitor_flags_a_source_and_names_it(replays: dict[str, tuple[Twin, float]]) -> None:
+    """A 4-W source switched on after an hour: flagged within 30 min, named a source."""
+    twin, _ = replays['source/state+fluxes']
+    assert twin.monitor is not None and twin.monitor.history
+    first = min(twin.monitor.history, key=lambda f: f.flagged_s)
+    assert 0.0 < first.flagged_s - EPOCH_S - SOURCE_ON_S <= 1800.0
+    assert first.effect.startswith('unexplained_source'), first.text()
+    status = [s for s in twin.at_flag if s.name.endswith('observer')]  # type: ignore
+    assert status and status[0].level == WARN and 'unexplained_source' in status[0].message
+    # consistent again by the end of the run: OK, the finding kept as the last flag
+    status = [s for s in twin.diagnostics(twin.model.time_s) if s.name.endswith('observer')]
+    assert status[0].level == OK
+    assert 'unexplained_source' in dict(status[0].values)['last_flag']
+
+
+def test_checkpoint_keeps_the_fluxes(tmp_path: Any, replays: dict[str, tuple[Twin, float]],
+                                     machine: MachineModel) -> None:
+    """A restart from the checkpoint goes on with the adapted multipliers and covariance."""
+    twin, _ = replays['boundary/state+fluxes']
+    assert twin.observer is not None
+    twin.checkpoint_path = tmp_path / 'ckpt.npz'
+    saved = twin.save()
+    assert saved is not None
+    again = Twin(twin.params, machine, checkpoint_path=tmp_path / 'ckpt.npz')
+    again.on_joint_sample(saved.time_s + 5.0, saved.x_m, 0.0)
+    assert again.observer is not None
+    np.testing.assert_allclose(again.observer.flux, twin.observer.flux)
+    assert again.state_origin.startswith('checkpoint')
+
+
+def test_cold_start_takes_the_air(machine: MachineModel) -> None:
+    """The cold field and the growth's reference follow the air over the first minute."""
+    twin = Twin(TwinParams(dx_m=0.01), machine)
+    twin.on_joint_sample(100.0, 0.1, 0.0)
+    assert twin.model.initial_c == machine.ambient_c
+    for k, value in enumerate((21.3, 21.4, 21.2, 21.3)):
+        twin.on_temperature('ambient_1', 'ambient_1', 100.0 + k, value, 0.0)
+        twin.on_joint_sample(100.5 + k, 0.1, 0.0)
+        twin.update()
+    assert twin.model.initial_c == pytest.approx(21.3)
+    assert twin.offset_m() == pytest.approx(0.0, abs=1e-9)
+    twin.on_temperature('ambient_1', 'ambient_1', 200.0, 25.0, 0.0)  # after the minute
+    twin.on_joint_sample(200.5, 0.1, 0.0)
+    assert twin.model.initial_c == pytest.approx(21.3)

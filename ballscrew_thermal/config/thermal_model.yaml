@@ -43,6 +43,8 @@
     monitor_window_s: 600.0         # [dynamic] window of the residual monitor's NIS and signatures
     monitor_hold_s: 300.0           # [dynamic] a failing test this long is flagged (WARN in /diagnostics)
     monitor_nis: 4.0                # [dynamic] window mean NIS above this: inconsistent (1: consistent)
+    buffer_dir: ''                  # rolling bag of the inputs; a flag keeps it as a data set ('' = none)
+    buffer_keep_s: 14400.0          # stamp seconds the rolling bag keeps
     # the node's ROS side (NodeParams)
     input_reliability: best_effort  # best_effort: any publisher feeds the node; reliable: reliable ones only
     offset_mode: per_sample         # per_sample: an offset per JointState; rate: offset + line at publish_rate_hz

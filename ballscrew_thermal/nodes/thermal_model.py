@@ -307,6 +307,7 @@ class ThermalModel(Node):
         """Save the final checkpoint, publish the final counts (called before destroy_node)."""
         self.publish_diagnostics()
         self.save_checkpoint()
+        self.twin.close()
         if self.twin.started and not self.twin.checkpoint_error:
             self.get_logger().info(f'checkpoint written to {self.twin.checkpoint_path}')
 

@@ -143,6 +143,12 @@ class TwinParams:
         default=300.0)
     monitor_nis: float = quantity('1', 1.0, 1e6, 'window mean NIS above which a sensor is '
                                   'inconsistent (1: consistent)', default=4.0)
+    buffer_dir: str = option(
+        'directory of the rolling bag of the inputs and of the data sets kept from it when '
+        "the residual monitor flags ('' = none)", '')
+    buffer_keep_s: float = quantity('s', 60.0, 604800.0,
+                                    'stamp seconds of inputs the rolling bag keeps',
+                                    default=14400.0)
     lean_spin: bool = option("spin with the package's lean loop (one wait set, about half "
                              "the CPU of rclpy's executor); false: SingleThreadedExecutor", True)
 

@@ -67,12 +67,13 @@ from ballscrew_thermal.core.effects import LiveEffects
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m, growth_at_m
 from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
-from ballscrew_thermal.core.monitor import ResidualMonitor
+from ballscrew_thermal.core.monitor import Flag, ResidualMonitor
 from ballscrew_thermal.core.observer import FLUXES, Observer, ObserverSettings, Reading
-from ballscrew_thermal.core.params import load_machine, MachineModel
+from ballscrew_thermal.core.params import default_config, load_machine, MachineModel
 from ballscrew_thermal.core.solver import Grid, ScrewModel, SENSORS
 from ballscrew_thermal.io.dataset import (
-    decode_joint_state, decode_temperature, KNOWN_SENSORS)
+    decode_joint_state, decode_temperature, JOINT_STATE_TYPE, KNOWN_SENSORS, TEMPERATURE_TYPE)
+from ballscrew_thermal.twin.buffer import InputBuffer
 from ballscrew_thermal.twin.checkpoint import (
     Checkpoint, load_checkpoint, model_fingerprint, save_checkpoint)
 from ballscrew_thermal.twin.health import (
@@ -205,6 +206,16 @@ class Twin:
             except ParameterError as err:
                 raise type(err)(f'{source}{err}') from None
         self._log_fn = log
+        #: the rolling bag of the inputs (None: ``buffer_dir`` is '')
+        self.buffer: InputBuffer | None = None
+        if params.buffer_dir:
+            topics = {params.joint_topic: JOINT_STATE_TYPE}
+            topics.update({params.temperature_prefix + s: TEMPERATURE_TYPE
+                           for s in params.sensors})
+            self.buffer = InputBuffer(params.buffer_dir, topics, keep_s=params.buffer_keep_s,
+                                      machine_file=str(Path(machine_path(
+                                          params.machine_file) or default_config(
+                                          'dk1200_x_axis.yaml')).resolve()))
         self._monotonic = monotonic
         self._log_last: dict[str, tuple[float, int]] = {}
         self.inputs = {JOINT_INPUT: InputHealth(JOINT_INPUT)}
@@ -324,6 +335,8 @@ class Twin:
     def on_joint_state_cdr(self, data: bytes | memoryview, receive_s: float) -> Verdict:
         """Check and buffer one serialised ``sensor_msgs/JointState``."""
         health = self.inputs[JOINT_INPUT]
+        if self.buffer is not None:
+            self.buffer.add(self.params.joint_topic, int(receive_s * 1e9), data)
         try:
             decoded = decode_joint_state(data, self.params.joint_name)
         except (ValueError, struct.error) as err:
@@ -380,6 +393,8 @@ class Twin:
                            receive_s: float) -> Verdict:
         """Check and store one serialised ``sensor_msgs/Temperature`` of a sensor topic."""
         health = self.inputs[sensor]
+        if self.buffer is not None:
+            self.buffer.add(self.params.temperature_prefix + sensor, int(receive_s * 1e9), data)
         try:
             sec, nanosec, frame_id, value, variance = decode_temperature(data)
         except (ValueError, struct.error, UnicodeDecodeError) as err:
@@ -489,6 +504,27 @@ class Twin:
             self.effects.shift_lag(name, shift)
         for flag in self.monitor.add(self.model.time_s, corr.innovations, rises):
             self._log('warn', f'monitor/{flag.sensor}', f'residual monitor: {flag.text()}')
+            self._keep_inputs(flag)
+
+    def _keep_inputs(self, flag: Flag) -> None:
+        """Keep the buffered inputs as a data set for ``close-loop`` (when buffering)."""
+        if self.buffer is None:
+            return
+        name = f'flagged_{time.strftime("%Y%m%dT%H%M%S", time.gmtime(flag.flagged_s))}_' \
+            f'{flag.sensor}'
+        try:
+            path = self.buffer.keep(name, 'thermal_model inputs up to a flag of the residual '
+                                    f'monitor: {flag.text()}')
+        except OSError as err:
+            self._log('error', 'buffer/keep', f'cannot keep the inputs as {name}: {err}')
+            return
+        self._log('warn', 'buffer/keep', f'inputs of the last '
+                  f'{self.params.buffer_keep_s / 3600.0:g} h kept as the data set {path}')
+
+    def close(self) -> None:
+        """Close the input buffer (its rolling bag stays readable)."""
+        if self.buffer is not None:
+            self.buffer.close()
 
     def _advance_resting(self, t_end_s: float) -> None:
         t0 = self.model.time_s

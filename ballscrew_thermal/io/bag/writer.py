@@ -324,6 +324,11 @@ class BagWriter:
         (``<name>_<first>-<last>``), in the same crash-safe way; this keeps
         the bag at a few hundred files and metadata.yaml small (rewriting
         it every second must stay cheap).
+    keep_s
+        A rolling bag: once a storage file's newest message is more than
+        ``keep_s`` of stamp time older than the newest written, the file is
+        dropped (whole files: the bag keeps ``keep_s`` plus up to one file).
+        :meth:`snapshot` links the bag as it is into a new one.
     typestore
         rosbags typestore for message types and for serialising message
         objects; default Jazzy.
@@ -345,6 +350,7 @@ class BagWriter:
         fsync: bool = True,
         consolidate: bool = True,
         merge_every: int = 60,
+        keep_s: float | None = None,
         typestore: Typestore | None = None,
     ) -> None:
         """Set the writer up; nothing is created before :meth:`start`."""
@@ -363,6 +369,11 @@ class BagWriter:
             msg = f'merge_every must be at least 2, got {merge_every!r}.'
             raise BagError(msg)
         self.merge_every = int(merge_every)
+        if keep_s is not None and not keep_s > 0.0:
+            msg = f'keep_s must be positive, got {keep_s!r}.'
+            raise BagError(msg)
+        self.keep_ns = None if keep_s is None else int(keep_s * 1e9)
+        self._files_lock = threading.Lock()  # the listed files: held to change or link them
         self.typestore = typestore if typestore is not None else jazzy_typestore()
         self._topics: dict[str, _TopicMeta] = {}
         self._indexed: dict[str, _TopicMeta] = {}  # topics of the last metadata.yaml
@@ -374,6 +385,7 @@ class BagWriter:
         self._pending: list[tuple[str, int, bytes]] = []
         self._written: Counter[str] = Counter()
         self._deadline = 0.0
+        self._splits_done = 0
         self._cond = threading.Condition()
         self._thread: threading.Thread | None = None
         self._state = 'new'  # new -> open -> closing -> closed
@@ -628,7 +640,11 @@ class BagWriter:
             except Exception as err:  # reported by the next write() or close()
                 with self._cond:
                     self._failure = err
+                    self._cond.notify_all()
                 return
+            with self._cond:
+                self._splits_done += 1
+                self._cond.notify_all()
 
     @contextlib.contextmanager
     def _storage_writer(self, tmpdir: Path, topics: dict[str, _TopicMeta]
@@ -659,12 +675,60 @@ class BagWriter:
         except WriterError as err:
             msg = f'Cannot write bag split {tmpdir}: {err}'
             raise BagError(msg) from None
-        self._install(tmpdir, info.name)
-        self._files.append(info)
-        self._index += 1
-        self._write_index(topics)
+        with self._files_lock:
+            self._install(tmpdir, info.name)
+            self._files.append(info)
+            self._index += 1
+            self._write_index(topics)
         self._compact(topics)
         self._requalify(topics)
+        self._drop_old(topics)
+
+    def _drop_old(self, topics: dict[str, _TopicMeta]) -> None:
+        """Drop the files a rolling bag no longer keeps (listed out first, then unlinked)."""
+        if self.keep_ns is None or len(self._files) < 2:
+            return
+        newest = max(f.end_ns for f in self._files if f.message_count)
+        old = [f for f in self._files[:-1] if f.message_count and f.end_ns < newest - self.keep_ns]
+        if not old:
+            return
+        with self._files_lock:
+            self._files = [f for f in self._files if f not in old]
+            self._write_index(topics)
+            for info in old:
+                (self.path / info.name).unlink()
+
+    def flush(self, timeout_s: float = 30.0) -> None:
+        """Write what is pending as a split now; return once it is in the bag."""
+        with self._cond:
+            if self._state != 'open' or not self._pending:
+                return
+            target = self._splits_done + 1
+            self._deadline = 0.0
+            self._cond.notify_all()
+            end = time.monotonic() + timeout_s
+            while (self._splits_done < target and self._failure is None
+                   and self._state == 'open' and time.monotonic() < end):
+                self._cond.wait(0.5)
+        self._raise_failure()
+
+    def snapshot(self, path: str | os.PathLike[str]) -> Path:
+        """
+        Make a new bag at ``path`` of the files written so far (hard links, no copy).
+
+        The messages of the split not yet written (at most ``split_s``) are
+        not in it. Thread-safe; the files are complete and never change.
+        """
+        dest = Path(path)
+        dest.mkdir(parents=True)
+        with self._files_lock:
+            for info in self._files:
+                try:
+                    os.link(self.path / info.name, dest / info.name)
+                except OSError:  # another file system: copy
+                    shutil.copy2(self.path / info.name, dest / info.name)
+            shutil.copy2(self.path / 'metadata.yaml', dest / 'metadata.yaml')
+        return dest
 
     def _install(self, tmpdir: Path, name: str) -> None:
         """Move a complete storage file from its writing directory into the bag."""
@@ -723,12 +787,13 @@ class BagWriter:
         except (WriterError, ReaderError) as err:
             msg = f'Cannot merge files of {self.path} into {stem}: {err}'
             raise BagError(msg) from None
-        self._install(tmpdir, merged.name)
-        start = self._files.index(parts[0])
-        self._files[start:start + len(parts)] = [merged]
-        self._write_index(topics)
-        for info in parts:  # every message of these is in the merged file now
-            (self.path / info.name).unlink()
+        with self._files_lock:
+            self._install(tmpdir, merged.name)
+            start = self._files.index(parts[0])
+            self._files[start:start + len(parts)] = [merged]
+            self._write_index(topics)
+            for info in parts:  # every message of these is in the merged file now
+                (self.path / info.name).unlink()
 
     def _requalify(self, topics: dict[str, _TopicMeta]) -> None:
         """
@@ -738,9 +803,11 @@ class BagWriter:
         topic only when the file's connection has the QoS list metadata.yaml
         gives the topic: every file must carry the current one.
         """
-        for info in self._files:
-            if any(topic in topics and qos != topics[topic].qos
-                   for topic, qos in info.qos.items()):
-                requalify_file(self.path, info.name, self.storage, topics, fsync=self.fsync)
-                info.qos = {t: topics[t].qos if t in topics else q
-                            for t, q in info.qos.items()}
+        with self._files_lock:
+            for info in self._files:
+                if any(topic in topics and qos != topics[topic].qos
+                       for topic, qos in info.qos.items()):
+                    requalify_file(self.path, info.name, self.storage, topics,
+                                   fsync=self.fsync)
+                    info.qos = {t: topics[t].qos if t in topics else q
+                                for t, q in info.qos.items()}

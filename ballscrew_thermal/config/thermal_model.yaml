@@ -6,7 +6,7 @@
 # others fix the model or the topics: restart the node to change one.
 /**:
   ros__parameters:
-    machine_file: ''                # '' = the package's config/dk1200_x_axis.yaml
+    machine_file: ''                # [dynamic] '' = the package's dk1200_x_axis.yaml; a new file keeps the state
     solver: implicit                # implicit (theta method) or explicit
     dx_m: 0.001                     # FDM cell size
     dt_s: 60.0                      # largest model time step

@@ -43,7 +43,7 @@ DYNAMIC_PARAMS = frozenset({
     'travel_margin_m', 'joint_stale_s', 'temperature_stale_s', 'max_gap_s',
     'max_backward_jump_s', 'max_forward_jump_s', 'checkpoint_max_age_s', 'restart_bridge_s',
     'reference_position_m', 'log_period_s', 'max_offset_m', 'max_offset_rate_m_per_s',
-    'monitor_window_s', 'monitor_hold_s', 'monitor_nis'})
+    'monitor_window_s', 'monitor_hold_s', 'monitor_nis', 'machine_file'})
 
 
 def machine_path(name: str) -> str | None:

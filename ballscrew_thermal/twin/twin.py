@@ -183,28 +183,15 @@ class Twin:
         self.params = params
         #: the node clock the ages of inputs are told in ('simulated': sim time)
         self.clock_note = f' of {clock} time' if clock else ''
-        self.machine = machine if machine is not None else load_machine(
-            machine_path(params.machine_file))
-        try:
-            faces = Grid.from_dx(self.machine.screw.length_m, params.dx_m).faces_m
-            #: the machine file's effects, carried from update to update
-            self.effects = LiveEffects(self.machine, faces)
-            self.effects.check_sensors(params.sensors, 'sensors')
-            self.model = ScrewModel(self.machine, solver=params.solver, dx_m=params.dx_m,
-                                    dt_s=params.dt_s, theta=params.theta,
-                                    **self.effects.model_kwargs)  # type: ignore[arg-type]
-        except ParameterError as err:
-            raise type(err)(f'{source}{err}') from None
-        self.fingerprint = model_fingerprint(self.model)
         #: the Kalman filter on the sensors and its residual monitor (None: observer off)
         self.observer: Observer | None = None
         self.monitor: ResidualMonitor | None = None
         self._taken: dict[str, float] = {}
-        if params.observer != 'off':
-            try:
-                self._start_observer()
-            except ParameterError as err:
-                raise type(err)(f'{source}{err}') from None
+        try:
+            self._build(machine if machine is not None else load_machine(
+                machine_path(params.machine_file)))
+        except ParameterError as err:
+            raise type(err)(f'{source}{err}') from None
         self._log_fn = log
         #: the rolling bag of the inputs (None: ``buffer_dir`` is '')
         self.buffer: InputBuffer | None = None
@@ -241,20 +228,76 @@ class Twin:
         #: one guard per controller-facing stream: the offset, the line's offset at ref
         self.guards = {name: OffsetGuard() for name in OUTPUT_GUARDED}
         self.output_health = {name: OutputHealth(name) for name in OUTPUT_GUARDED}
-        self._targets_m = np.linspace(0.0, self.machine.screw.travel_m, COMPENSATION_POINTS)
-        self._target_s_m = deviation_positions_m(self.machine, self._targets_m)
-        self._targets_mean_m = float(np.mean(self._targets_m))
-        centred = self._targets_m - self._targets_mean_m
-        self._fit_weights = centred / (centred @ centred)
-        #: screw coordinate of the deviation at axis position 0 (it moves with x one to one)
-        self._s_at_x0 = float(deviation_positions_m(self.machine, 0.0))
-        self._faces: list[float] = self.model.faces_m.tolist()
         self._apply_limits()
         for sensor in params.sensors:  # allowed by the data contract, but maybe a typo
             if sensor not in KNOWN_SENSORS:
                 self._log('warn', f'{sensor}/unknown',
                           f'sensor {sensor!r} is not one of Table 6 ({", ".join(KNOWN_SENSORS)})'
                           ': its topic is monitored, the model neither uses nor predicts it')
+
+    def _build(self, machine: MachineModel) -> None:
+        """Build the effects, the model, the observer and the output geometry of a machine."""
+        p = self.params
+        faces = Grid.from_dx(machine.screw.length_m, p.dx_m).faces_m
+        effects = LiveEffects(machine, faces)
+        effects.check_sensors(p.sensors, 'sensors')
+        self.machine = machine
+        #: the machine file's effects, carried from update to update
+        self.effects = effects
+        self.model = ScrewModel(machine, solver=p.solver, dx_m=p.dx_m, dt_s=p.dt_s,
+                                theta=p.theta, **effects.model_kwargs)  # type: ignore[arg-type]
+        self.fingerprint = model_fingerprint(self.model)
+        if p.observer != 'off':
+            self._start_observer()
+        self._targets_m = np.linspace(0.0, machine.screw.travel_m, COMPENSATION_POINTS)
+        self._target_s_m = deviation_positions_m(machine, self._targets_m)
+        self._targets_mean_m = float(np.mean(self._targets_m))
+        centred = self._targets_m - self._targets_mean_m
+        self._fit_weights = centred / (centred @ centred)
+        #: screw coordinate of the deviation at axis position 0 (it moves with x one to one)
+        self._s_at_x0 = float(deviation_positions_m(machine, 0.0))
+        self._faces: list[float] = self.model.faces_m.tolist()
+        self._view = None
+        self._outputs = None
+
+    def reload(self, machine: MachineModel) -> None:
+        """
+        Take a new machine file while running; the temperature field and the time go on.
+
+        The effects carry what both files have (activities, lags); the
+        observer keeps the field's covariance and starts the flux
+        multipliers afresh at 1 (the new file's fluxes are the calibration).
+
+        Raises
+        ------
+        ParameterError
+            The new screw gives another grid, or its effects lack a sensor.
+
+        """
+        old_model, old_effects, old_observer = self.model, self.effects, self.observer
+        faces = Grid.from_dx(machine.screw.length_m, self.params.dx_m).faces_m
+        if faces.shape != old_model.faces_m.shape or not np.allclose(faces, old_model.faces_m):
+            raise ParameterError(
+                f'machine_file: the new screw has {faces.size - 1} cells of '
+                f'{machine.screw.length_m / (faces.size - 1) * 1e3:g} mm, the running model '
+                f'{old_model.s_m.size}: the state cannot go on (restart the node)')
+        try:
+            self._build(machine)
+        except ParameterError:
+            self.model, self.effects, self.observer = old_model, old_effects, old_observer
+            raise
+        self.model.reset(old_model.temperature_c, time_s=old_model.time_s)
+        self.model.initial_c = old_model.initial_c
+        self.effects.restore(old_effects.state())
+        if self.observer is not None and old_observer is not None:
+            self.observer.restore(old_observer.state())
+            self.observer.flux[:] = 1.0
+            fluxes = self.observer.flux_index
+            initial = self.observer.initial_covariance()
+            self.observer.covariance[fluxes, :] = initial[fluxes, :]
+            self.observer.covariance[:, fluxes] = initial[:, fluxes]
+        self._apply_limits()
+        self.state_origin += f'; machine file {machine.name!r} taken at {self.model.time_s:.3f} s'
 
     def _start_observer(self) -> None:
         """Build the filter and the monitor; with fluxes, the heat takes their multipliers."""
@@ -301,6 +344,15 @@ class Twin:
                  and getattr(params, f.name) != getattr(self.params, f.name)]
         if fixed:
             raise ParameterError(f'{fixed[0]}: cannot change while running (restart the node)')
+        if params.machine_file != self.params.machine_file:
+            try:
+                machine = load_machine(machine_path(params.machine_file))
+            except OSError as err:
+                raise ParameterError(f'machine_file: {err}') from None
+            self.reload(machine)
+            if self.buffer is not None:
+                self.buffer.machine_file = str(Path(machine_path(
+                    params.machine_file) or default_config('dk1200_x_axis.yaml')).resolve())
         self.params = params
         if self.monitor is not None:
             self.monitor.window_s = params.monitor_window_s

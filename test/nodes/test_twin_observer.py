@@ -163,3 +163,46 @@ def test_cold_start_takes_the_air(machine: MachineModel) -> None:
     twin.on_temperature('ambient_1', 'ambient_1', 200.0, 25.0, 0.0)  # after the minute
     twin.on_joint_sample(200.5, 0.1, 0.0)
     assert twin.model.initial_c == pytest.approx(21.3)
+
+
+def test_a_new_machine_file_keeps_the_state(tmp_path: Any, machine: MachineModel) -> None:
+    """Reloading model.yaml while running: field, time and observer go on, no restart."""
+    import yaml
+
+    from ballscrew_thermal.core.errors import ParameterError
+    from ballscrew_thermal.core.params import machine_to_mapping
+
+    twin = Twin(TwinParams(dx_m=0.01, log_period_s=0.0), machine)
+    traj_x = [0.1 + 0.3 * abs(((k * 0.2 * 0.09) % 1.6) - 0.8) for k in range(3000)]
+    for k, x in enumerate(traj_x[:1500]):
+        twin.on_joint_sample(100.0 + 0.2 * k, x, 0.0)
+        if k % 5 == 0:
+            twin.on_temperature('nut', 'nut', 100.0 + 0.2 * k, 20.3, 0.0)
+            twin.update()
+    before = twin.model.temperature_c.copy()
+    time_s, offset = twin.model.time_s, twin.offset_m()
+    covariance = twin.observer.covariance.copy()  # type: ignore[union-attr]
+    calibrated = dataclasses.replace(machine, boundary=dataclasses.replace(
+        machine.boundary, q_nut_w_per_m2=500.0))
+    path = tmp_path / 'model.yaml'
+    path.write_text(yaml.safe_dump(machine_to_mapping(calibrated)))
+    twin.reconfigure(dataclasses.replace(twin.params, machine_file=str(path)))
+    assert twin.machine.boundary.q_nut_w_per_m2 == 500.0
+    np.testing.assert_array_equal(twin.model.temperature_c, before)
+    assert twin.model.time_s == time_s and twin.offset_m() == pytest.approx(offset, abs=1e-12)
+    r = twin.observer.rates.size  # type: ignore[union-attr]
+    np.testing.assert_array_equal(twin.observer.covariance[:r, :r],  # type: ignore[union-attr]
+                                  covariance[:r, :r])
+    np.testing.assert_array_equal(twin.observer.flux, np.ones(3))  # type: ignore[union-attr]
+    for k, x in enumerate(traj_x[1500:], start=1500):
+        twin.on_joint_sample(100.0 + 0.2 * k, x, 0.0)
+    assert twin.update() and twin.resets == 0
+    assert twin.model.time_s == pytest.approx(100.0 + 0.2 * 2999)
+    # a screw of another length cannot take the state: refused, the running model unchanged
+    longer = dataclasses.replace(machine, screw=dataclasses.replace(machine.screw, length_m=2.0))
+    other = tmp_path / 'longer.yaml'
+    other.write_text(yaml.safe_dump(machine_to_mapping(longer)))
+    running = twin.model
+    with pytest.raises(ParameterError, match='machine_file: the new screw has 200 cells'):
+        twin.reconfigure(dataclasses.replace(twin.params, machine_file=str(other)))
+    assert twin.model is running and twin.params.machine_file == str(path)

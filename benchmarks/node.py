@@ -74,13 +74,15 @@ from benchmarks import make_parser, run
 
 WARMUP_S = 3.0
 #: What ``--executor`` measures: the node (lean or stock spin, or rate mode) or a floor.
-VARIANTS = ('bare', 'compiled', 'lean', 'stock', 'rate')
+VARIANTS = ('bare', 'compiled', 'lean', 'stock', 'rate', 'lean_observer_off')
 #: ``--json``: its names of the variants, measured in this order.
 JSON_VARIANTS = {'compiled_floor': 'compiled', 'python_floor': 'bare', 'per_sample': 'lean',
-                 'rate': 'rate'}
+                 'rate': 'rate', 'per_sample_observer_off': 'lean_observer_off'}
 #: Targets of ``--json``: rate mode's CPU [% of a core]; per_sample over the Python floor.
 RATE_CPU_TARGET = 2.0
 PER_SAMPLE_OVER_FLOOR_TARGET = 1.3
+#: The node with its observer (the default) over the node without, per_sample mode.
+OBSERVER_CPU_RATIO_TARGET = 1.5
 FLOOR_SOURCE = Path(__file__).with_name('floor_responder.c')
 
 
@@ -260,7 +262,9 @@ def run_bench(duration_s: float = 30.0, joint_rate_hz: float = 100.0,
     elif bare:
         proc = node_process('benchmarks.node', {'floor': 'python'}, log)
     else:
-        mode = {'offset_mode': 'rate'} if variant == 'rate' else {}
+        mode: dict[str, Any] = {'offset_mode': 'rate'} if variant == 'rate' else {}
+        if variant == 'lean_observer_off':
+            mode['observer'] = 'off'
         proc = thermal_model_process({'checkpoint_file': f'{tmp}/bench.npz',
                                       'lean_spin': variant != 'stock', **mode,
                                       **(node_params or {})}, log)
@@ -413,7 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
                    'floor (same inputs and loop, no model), the compiled floor (same inputs, '
                    'answered in C, no Python per message), rate (offset_mode: rate), both = '
                    'lean + stock, all = compiled + bare + lean + stock + rate, one after the '
-                   'other')
+                   'other; lean_observer_off: lean with observer off')
     p.add_argument('--json', action='store_true',
                    help='run compiled_floor, python_floor, per_sample and rate in one run and '
                    'print one JSON object with their figures and the targets')
@@ -447,12 +451,18 @@ def variants_json(figures: dict[str, dict[str, Any]]) -> dict[str, Any]:
     cpu = {name: v.get('cpu_percent') for name, v in out.items()}
     ratio = (cpu['per_sample'] / cpu['python_floor']
              if cpu.get('per_sample') is not None and cpu.get('python_floor') else None)
+    observer = (cpu['per_sample'] / cpu['per_sample_observer_off']
+                if cpu.get('per_sample') is not None and cpu.get('per_sample_observer_off')
+                else None)
     return {'variants': out, 'targets': {
         'rate_cpu_percent_max': RATE_CPU_TARGET,
         'rate_met': cpu.get('rate') is not None and cpu['rate'] <= RATE_CPU_TARGET,
         'per_sample_over_python_floor_max': PER_SAMPLE_OVER_FLOOR_TARGET,
         'per_sample_over_python_floor': None if ratio is None else round(ratio, 3),
-        'per_sample_met': ratio is not None and ratio <= PER_SAMPLE_OVER_FLOOR_TARGET}}
+        'per_sample_met': ratio is not None and ratio <= PER_SAMPLE_OVER_FLOOR_TARGET,
+        'observer_cpu_ratio_max': OBSERVER_CPU_RATIO_TARGET,
+        'observer_cpu_ratio': None if observer is None else round(observer, 3),
+        'observer_met': observer is not None and observer <= OBSERVER_CPU_RATIO_TARGET}}
 
 
 def cmd_node_bench(args: argparse.Namespace) -> int:

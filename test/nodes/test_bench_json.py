@@ -41,3 +41,13 @@ def test_variants_json_has_the_figures_and_judges_the_targets():
                            'rate': figures(2.3)})
     assert worse['variants']['compiled_floor'] == {'not_measured': 'no C compiler'}
     assert not worse['targets']['rate_met'] and not worse['targets']['per_sample_met']
+    assert worse['targets']['observer_cpu_ratio'] is None and not worse['targets']['observer_met']
+
+
+def test_variants_json_judges_the_observers_cpu():
+    base = {'python_floor': figures(3.3), 'per_sample': figures(4.2)}
+    out = variants_json({**base, 'per_sample_observer_off': figures(4.0)})
+    assert out['targets']['observer_cpu_ratio'] == round(4.2 / 4.0, 3)
+    assert out['targets']['observer_met']
+    out = variants_json({**base, 'per_sample_observer_off': figures(2.0)})
+    assert not out['targets']['observer_met']

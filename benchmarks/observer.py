@@ -201,8 +201,36 @@ def table(results: list[dict[str, Any]]) -> str:
     return '\n'.join(lines)
 
 
+def bounds_table(dx_m: float = 0.005, modes: tuple[int, ...] = (4, 8, 16, 32)) -> str:
+    """Tabulate the reduced model's error bound [K/W] and its share of the gain (Markdown)."""
+    from ballscrew_thermal.core.effects import front_end_cells
+    from ballscrew_thermal.core.observer import reference_heat_w, truncation_bound
+    from ballscrew_thermal.core.solver import ScrewModel
+
+    model = ScrewModel(load_machine(None), dx_m=dx_m, dt_s=30.0)
+    heat = reference_heat_w(model)
+    sources = {'motor (front end)': front_end_cells(model.faces_m), 'front bearing': heat[0],
+               'rear bearing': heat[1], 'nut (its travel)': heat[2]}
+    lines = ['| heat | sensor | gain K/W | ' + ' | '.join(f'bound, {n} modes' for n in modes)
+             + ' |',
+             '|---|---|---|' + '---|' * len(modes)]
+    for name, h in sources.items():
+        h = h / h.sum()
+        for sensor in ('front_bearing', 'rear_bearing'):
+            w = model.bearing_weights[sensor]
+            cells = [truncation_bound(model, n, h, w) for n in modes]
+            gain = cells[0][1]
+            lines.append(f'| {name} | {sensor} | {gain:.3g} | ' + ' | '.join(
+                f'{b:.3g}' + (f' ({b / abs(gain):.1%})' if abs(gain) > 0.1 else '')
+                for b, _ in cells) + ' |')
+    return '\n'.join(lines)
+
+
 def cmd_observer(args: argparse.Namespace) -> int:
     """Run the cases (in ``--workers`` processes) and print the figures."""
+    if args.bounds:
+        print(bounds_table())
+        return 0
     todo = cases(args.seed, args.clean, args.boundary, args.motor)
     with Pool(args.workers) as pool:
         results = pool.map(run_case, todo, chunksize=1)
@@ -227,6 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='data sets with x1..x4 off (4)')
     p.add_argument('--motor', type=positive_int, default=2, help='data sets with motor heat (2)')
     p.add_argument('--workers', type=positive_int, default=2, help='processes (2)')
+    p.add_argument('--bounds', action='store_true',
+                   help="only the reduced model's error bounds (5-mm cells)")
     return p
 
 

@@ -117,10 +117,11 @@ class _Banks:
         self.monitor = monitor
         self.n, self.m, self.r = obs.size, len(monitor.candidates), obs.rates.size
         self.onsets: list[float] = []
-        self.sig = np.zeros((0, self.n, self.m))
-        self.num = np.zeros((0, self.m))
-        self.den = np.zeros((0, self.m))
-        self.by_sensor = {name: np.zeros((0, self.m)) for name in obs.sensors}
+        #: every bank's recursions side by side: bank k in columns k m .. (k + 1) m
+        self.sig = np.zeros((self.n, 0))
+        self.num = np.zeros(0)
+        self.den = np.zeros(0)
+        self.by_sensor = {name: np.zeros(0) for name in obs.sensors}
         self.ambient = np.array([c.ambient for c in monitor.candidates])
         self.fluxes = [(j, c.flux) for j, c in enumerate(monitor.candidates) if c.flux is not None]
         self.gain_of = {name: np.array([c.gain_of == name for c in monitor.candidates])
@@ -128,36 +129,40 @@ class _Banks:
 
     def clear(self) -> None:
         self.onsets = []
-        self.sig = self.sig[:0]
+        self.sig = self.sig[:, :0]
         self.num, self.den = self.num[:0], self.den[:0]
         self.by_sensor = {k: v[:0] for k, v in self.by_sensor.items()}
 
     def start(self, onset_s: float, keep_s: float) -> None:
         """Start a bank at ``onset_s``; drop those older than ``keep_s``."""
+        m = self.m
         keep = [k for k, t in enumerate(self.onsets) if t >= onset_s - keep_s]
+        cols = np.concatenate([np.arange(k * m, (k + 1) * m) for k in keep] + [
+            np.zeros(0, dtype=int)])
         self.onsets = [self.onsets[k] for k in keep] + [onset_s]
-        self.sig = np.concatenate([self.sig[keep], np.zeros((1, self.n, self.m))])
-        self.num = np.concatenate([self.num[keep], np.zeros((1, self.m))])
-        self.den = np.concatenate([self.den[keep], np.zeros((1, self.m))])
-        self.by_sensor = {k: np.concatenate([v[keep], np.zeros((1, self.m))])
+        self.sig = np.concatenate([self.sig[:, cols], np.zeros((self.n, m))], axis=1)
+        self.num = np.concatenate([self.num[cols], np.zeros(m)])
+        self.den = np.concatenate([self.den[cols], np.zeros(m)])
+        self.by_sensor = {k: np.concatenate([v[cols], np.zeros(m)])
                           for k, v in self.by_sensor.items()}
 
     def step(self, innovations: Sequence[Innovation], rises: Mapping[str, float]) -> None:
         """Advance every bank over the observer's last prediction and update."""
-        if not self.onsets:
+        banks = len(self.onsets)
+        if not banks:
             return
-        obs, r = self.monitor.observer, self.r
+        obs, r, m = self.monitor.observer, self.r, self.m
         inputs = obs.last_gain @ self.monitor.heat_inputs
         inputs[:, self.ambient] += obs.last_ambient_column[:, None]
         for j, k in self.fluxes:
             inputs[:, j] += obs.last_source_columns[:, k]
-        sig = np.matmul(obs.last_transition, self.sig)
-        sig[:, :r, :] += inputs
+        sig = obs.last_transition @ self.sig
+        sig[:r].reshape(r, banks, m)[...] += inputs[:, None, :]
         for inn in innovations:
             h, gain = obs.last_gains[inn.sensor]
-            sv = np.einsum('i,kij->kj', h, sig)
-            sv[:, self.gain_of[inn.sensor]] += rises.get(inn.sensor, 0.0)
-            sig -= gain[None, :, None] * sv[:, None, :]
+            sv = h @ sig
+            sv.reshape(banks, m)[:, self.gain_of[inn.sensor]] += rises.get(inn.sensor, 0.0)
+            sig -= np.outer(gain, sv)
             weighted = sv * (inn.value_k / inn.variance_k2)
             self.num += weighted
             self.by_sensor[inn.sensor] += weighted
@@ -170,15 +175,18 @@ class _Banks:
         ok = [k for k, t in enumerate(self.onsets) if oldest_s <= t <= youngest_s]
         if not ok:
             return None
-        den = np.where(self.den[ok] > 0.0, self.den[ok], np.inf)
-        ratio = self.num[ok] ** 2 / den
+        shape = (len(self.onsets), self.m)
+        num, den = self.num.reshape(shape)[ok], self.den.reshape(shape)[ok]
+        den = np.where(den > 0.0, den, np.inf)
+        ratio = num ** 2 / den
         k_best = int(np.argmax(ratio.max(axis=1)))
         bank = ok[k_best]
-        ratios, amps = ratio[k_best], self.num[bank] / den[k_best]
+        ratios, amps = ratio[k_best], num[k_best] / den[k_best]
         order = np.argsort(-ratios)
         best = int(order[0])
         cands = self.monitor.candidates
-        channel = max(self.by_sensor, key=lambda name: abs(self.by_sensor[name][bank, best]))
+        channel = max(self.by_sensor, key=lambda name: abs(
+            self.by_sensor[name].reshape(shape)[bank, best]))
         return ([(cands[j].name, float(ratios[j]), float(amps[j])) for j in order], channel,
                 self.onsets[bank])
 
@@ -221,6 +229,8 @@ class ResidualMonitor:
                 self.heat_inputs[:, j] = observer.shapes.T @ cand.heat_w / observer.capacity
         self._nis: dict[str, deque[tuple[float, float, float]]] = {
             s: deque() for s in observer.sensors}
+        #: per sensor: the window's sums of NIS and of squared innovations
+        self._sums: dict[str, list[float]] = {s: [0.0, 0.0] for s in observer.sensors}
         self._since: dict[str, float | None] = dict.fromkeys(observer.sensors)
         self.flags: dict[str, Flag] = {}
         self.history: list[Flag] = []
@@ -235,6 +245,7 @@ class ResidualMonitor:
         """Forget everything (a restart of the model)."""
         for q in self._nis.values():
             q.clear()
+        self._sums = {s: [0.0, 0.0] for s in self._sums}
         self._since = dict.fromkeys(self._since)
         self.flags = {}
         self._banks.clear()
@@ -248,9 +259,8 @@ class ResidualMonitor:
         q = self._nis[sensor]
         if not q:
             return math.nan, math.nan, 0
-        nis = sum(v for _, v, _ in q) / len(q)
-        rms = math.sqrt(sum(e * e for _, _, e in q) / len(q))
-        return nis, rms, len(q)
+        nis, squares = self._sums[sensor]
+        return nis / len(q), math.sqrt(max(squares, 0.0) / len(q)), len(q)
 
     def add(self, stamp_s: float, innovations: Sequence[Innovation],
             rises: Mapping[str, float]) -> list[Flag]:
@@ -262,10 +272,16 @@ class ResidualMonitor:
         self._banks.step(innovations, rises)
         new = []
         for inn in innovations:
-            q = self._nis[inn.sensor]
+            q, sums = self._nis[inn.sensor], self._sums[inn.sensor]
             q.append((inn.stamp_s, inn.nis, inn.value_k))
+            sums[0] += inn.nis
+            sums[1] += inn.value_k * inn.value_k
             while q and q[0][0] <= inn.stamp_s - self.window_s:
-                q.popleft()
+                _, nis_out, value_out = q.popleft()
+                sums[0] -= nis_out
+                sums[1] -= value_out * value_out
+            if len(q) == 1:  # no rounding left over from the values gone
+                sums[0], sums[1] = q[0][1], q[0][2] * q[0][2]
             nis, rms, count = self.window(inn.sensor)
             full = count >= 2 and q[-1][0] - q[0][0] >= 0.5 * self.window_s
             if not (full and nis > self.threshold):

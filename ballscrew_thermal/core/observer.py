@@ -26,7 +26,9 @@ Reduced model. With ``C = c I`` the cells' capacity and ``K0`` the
 conduction and free convection matrix of Eqs 28-29 (the axis at rest), the
 modes ``K0 phi_i = c lambda_i phi_i`` (orthonormal) decouple the field. The
 filter keeps the ``r`` slowest. The convection of each update (forced while
-the axis moves) enters as ``Phi^T diag(G - G0) Phi / c``. For a heat input
+the axis moves; its mean coefficient over the free shaft and the end face)
+enters as ``Phi^T diag(G - G0) Phi / c`` (the cells under the nut, which do
+not convect, are taken to: 0.12 m of the shaft's 1.8). For a heat input
 ``b`` [W per cell] and a sensor's weights ``w``, the impulse response of the
 neglected modes is ``sum_{i>r} (w.phi_i)(phi_i.b) exp(-lambda_i t) / c``;
 its L1 norm bounds the peak error of the reduced response to any input
@@ -102,6 +104,24 @@ def rest_conductance_w_per_k(model: ScrewModel) -> FloatArray:
     cond = model.perimeter_m * model.dx_m * bc.h_free_w_per_m2_k * model.free_frac
     cond[-1] += bc.h_free_w_per_m2_k * model.area_m2
     return cond
+
+
+#: Below this norm of ``A dt`` the exponential is its Taylor series to the fourth power
+#: (error < TAYLOR_NORM^5 / 120, 3e-9); above, scipy's Pade approximant.
+TAYLOR_NORM = 0.05
+
+
+def _exp_and_integral(a: FloatArray, span_s: float) -> tuple[FloatArray, FloatArray]:
+    """``exp(-A dt)`` and its integral over ``[0, dt]`` (A symmetric positive definite)."""
+    m = a * span_s
+    if np.abs(m).sum(axis=0).max() < TAYLOR_NORM:  # one-second steps: a few products
+        eye = np.eye(a.shape[0])
+        m2 = m @ m
+        m3 = m2 @ m
+        fzz = eye - m + m2 / 2.0 - m3 / 6.0 + m3 @ m / 24.0
+        return fzz, span_s * (eye - m / 2.0 + m2 / 6.0 - m3 / 24.0 + m3 @ m / 120.0)
+    fzz = expm(-m)
+    return fzz, np.linalg.solve(a, np.eye(a.shape[0]) - fzz)
 
 
 def reference_heat_w(model: ScrewModel) -> FloatArray:
@@ -214,8 +234,14 @@ class Observer:
         self.rates, self.shapes = _modes(model, settings.n_modes)
         r = self.rates.size
         self.capacity = model.capacity_j_per_k
-        self.rest_projection = self.shapes.T @ (rest_conductance_w_per_k(model)[:, None]
-                                                * self.shapes) / self.capacity
+        # convection per unit h [W/m^2 K]: the free shaft and the rear end face (Eqs 27, 29)
+        per_h = model.perimeter_m * model.dx_m * model.free_frac
+        per_h[-1] += model.area_m2
+        self.convection_projection = self.shapes.T @ (per_h[:, None] * self.shapes) / self.capacity
+        self.convection_column = self.shapes.T @ per_h / self.capacity
+        self.front_column = self.shapes.T @ model.front_frac / self.capacity
+        self.rear_column = self.shapes.T @ model.rear_frac / self.capacity
+        self.h_free = model.machine.boundary.h_free_w_per_m2_k
         self.lags = {k: (tuple(float(t) for t in taus), float(gain))
                      for k, (taus, gain) in (lags or {}).items() if k in self.sensors}
         self.lag_index: dict[str, slice] = {}
@@ -334,14 +360,13 @@ class Observer:
         s = self.settings
         r = self.rates.size
         c = self.capacity
-        cond = record.conductance_j_per_k / span_s
-        a = np.diag(self.rates) + self.shapes.T @ (cond[:, None] * self.shapes) / c \
-            - self.rest_projection
-        a = 0.5 * (a + a.T)
-        fzz = expm(-a * span_s)
-        gain = np.linalg.solve(a, np.eye(r) - fzz)   # integral of exp(-a t) over the span
-        per_unit = record.heat_j / span_s / self.flux[:, None]  # W per cell per multiplier
-        columns = self.shapes.T @ per_unit.T / c     # (r, 3) K/s per unit multiplier
+        h = record.h_j_per_m2_k / span_s
+        a = np.diag(self.rates) + (h - self.h_free) * self.convection_projection
+        fzz, gain = _exp_and_integral(a, span_s)
+        columns = np.empty((r, 3))                   # K/s per unit multiplier
+        columns[:, 0] = (record.front_j / (span_s * self.flux[0])) * self.front_column
+        columns[:, 1] = (record.rear_j / (span_s * self.flux[1])) * self.rear_column
+        columns[:, 2] = self.shapes.T @ record.nut_j / (span_s * self.flux[2] * c)
         f = np.eye(self.size)
         f[:r, :r] = fzz
         for name, index in self.lag_index.items():
@@ -385,8 +410,7 @@ class Observer:
         self.last_transition = f
         self.last_gain = gain
         self.last_source_columns = gain @ columns
-        self.last_ambient_column = gain @ (self.shapes.T @ record.conductance_j_per_k) / (
-            span * self.capacity)
+        self.last_ambient_column = (record.h_j_per_m2_k / span) * (gain @ self.convection_column)
         record.clear()
 
     def update(self, stamp_s: float, readings: Mapping[str, Reading], nut_x_m: float
@@ -408,8 +432,7 @@ class Observer:
             nu = reading.value_c - reading.predicted_c - float(h @ dx)
             k = ph / s
             dx += k * nu
-            ikh = np.eye(self.size) - np.outer(k, h)
-            p = ikh @ p @ ikh.T + var * np.outer(k, k)
+            p = p - np.outer(k, ph)  # (I - k h) P; kept symmetric below
             innovations.append(Innovation(name, stamp_s, nu, s))
             self.last_gains[name] = (h, k)
         self.covariance = 0.5 * (p + p.T)

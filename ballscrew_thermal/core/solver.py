@@ -133,32 +133,27 @@ class SourceRecord:
     Time integrals of the three boundary heat sources and of the convection.
 
     Kept over the steps of an implicit model (:attr:`ScrewModel.record`) for
-    an observer: per cell, the heat of the front bearing, the rear bearing
-    and the nut [J] (Eqs 1-9 with their multipliers) and the convective
-    conductance times time [J/K].
+    an observer (Eqs 1-9 with their multipliers, Eq 29): the bearings' heat
+    [J per unit of ``front_frac``, ``rear_frac``], the nut's per cell [J], and
+    the convection coefficient of the free shaft times time [J/m^2 K].
     """
 
     def __init__(self, model: 'ScrewModel') -> None:
-        self._front = model.front_frac
-        self._rear = model.rear_frac
-        self.heat_j = np.zeros((3, model.s_m.size))
-        self.conductance_j_per_k = np.zeros(model.s_m.size)
-        self.span_s = 0.0
+        self.nut_j = np.zeros(model.s_m.size)
+        self.clear()
 
-    def clear(self, n_cells: int | None = None) -> None:
+    def clear(self) -> None:
         """Start the integrals afresh."""
-        n = self.heat_j.shape[1] if n_cells is None else n_cells
-        self.heat_j = np.zeros((3, n))
-        self.conductance_j_per_k = np.zeros(n)
-        self.span_s = 0.0
+        self.front_j = self.rear_j = self.h_j_per_m2_k = self.span_s = 0.0
+        self.nut_j.fill(0.0)
 
     def add(self, dt_s: float, front_w: float, rear_w: float, nut_w_per_m: float,
-            nut_m: FloatArray, conductance_w_per_k: FloatArray) -> None:
-        """Add one step of ``dt_s``: the sources' amplitudes and the nut's cells."""
-        self.heat_j[0] += (dt_s * front_w) * self._front
-        self.heat_j[1] += (dt_s * rear_w) * self._rear
-        self.heat_j[2] += (dt_s * nut_w_per_m) * nut_m
-        self.conductance_j_per_k += dt_s * conductance_w_per_k
+            nut_m: FloatArray, h_w_per_m2_k: float) -> None:
+        """Add one step of ``dt_s``: the sources' amplitudes, the nut's cells, the mean h."""
+        self.front_j += dt_s * front_w
+        self.rear_j += dt_s * rear_w
+        self.nut_j += (dt_s * nut_w_per_m) * nut_m
+        self.h_j_per_m2_k += dt_s * h_w_per_m2_k
         self.span_s += dt_s
 
 
@@ -409,7 +404,7 @@ class ScrewModel:
         if self.record is not None:
             self.record.add(dt, pdx * means[0] * scale[0] * bc.q_front_w_per_m2,
                             pdx * means[1] * scale[1] * bc.q_rear_w_per_m2,
-                            self.perimeter_m * bc.q_nut_w_per_m2 * scale[2], nut, cond)
+                            self.perimeter_m * bc.q_nut_w_per_m2 * scale[2], nut, h_mean)
         amb = ambient(ta_s, tb_s) if callable(ambient) else float(ambient)
         return StepForcing(heat_w, np.maximum(cond, 0.0), amb)
 

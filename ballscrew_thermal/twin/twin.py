@@ -535,21 +535,27 @@ class Twin:
         obs.predict(x_end)
         amb = self.ambient_c()
         readings, rises = {}, {}
-        x_nut = x_end
+        new = []
         for name in obs.sensors:
+            stamp = self.inputs[name].last_stamp_s
+            if self.inputs[name].accepted and stamp is not None \
+                    and stamp > self._taken.get(name, -math.inf):
+                new.append(name)
+        if not new:
+            return
+        x_nut = x_end
+        if 'nut' in new:
+            x_nut = float(np.interp(self.inputs['nut'].last_stamp_s, trajectory.t_s,
+                                    trajectory.x_m))
+        shafts = self.model.sensors_c(x_nut)
+        for name in new:
             health = self.inputs[name]
             stamp = health.last_stamp_s
-            if not health.accepted or stamp is None or stamp <= self._taken.get(name, -math.inf):
-                continue
-            if name == 'nut':
-                x_nut = float(np.interp(stamp, trajectory.t_s, trajectory.x_m))
-            shaft = self.model.sensors_c(x_nut)[name]
-            predicted = self.effects.sensor_c(name, self.model.time_s, shaft, amb)
+            assert stamp is not None
+            predicted = self.effects.sensor_c(name, self.model.time_s, shafts[name], amb)
             readings[name] = Reading(health.last_value, predicted, health.last_variance)
             rises[name] = predicted - amb
             self._taken[name] = stamp
-        if not readings:
-            return
         corr = obs.update(self.model.time_s, readings, x_nut)
         self.model.temperature_c = self.model.temperature_c + corr.field_k
         for name, shift in corr.lag_k.items():

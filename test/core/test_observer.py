@@ -24,8 +24,8 @@ from scipy.sparse.linalg import expm_multiply
 from ballscrew_thermal.core.effects import front_end_cells
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.observer import (
-    _modes, Observer, ObserverSettings, Reading, reference_heat_w, rest_conductance_w_per_k,
-    truncation_bound)
+    _exp_and_integral, _modes, Observer, ObserverSettings, Reading, reference_heat_w,
+    rest_conductance_w_per_k, truncation_bound)
 from ballscrew_thermal.core.params import load_machine
 from ballscrew_thermal.core.solver import ScrewModel
 
@@ -53,7 +53,7 @@ def test_two_mode_filter_by_hand(model: ScrewModel) -> None:
     model.record = obs.record
     obs.record.clear()
     obs.record.span_s = span        # the axis at rest: no heat, rest convection
-    obs.record.conductance_j_per_k = span * rest_conductance_w_per_k(model)
+    obs.record.h_j_per_m2_k = span * model.machine.boundary.h_free_w_per_m2_k
     obs.predict(0.0)
     lam = obs.rates
     f = np.diag(np.exp(-lam * span))
@@ -130,15 +130,27 @@ def test_transition_matches_expm_with_forced_convection(model: ScrewModel) -> No
     """While moving (forced convection), the modes move with exp of the projected operator."""
     obs = Observer(model, ['front_bearing'], settings=ObserverSettings(mode='state', n_modes=5))
     span = 120.0
-    cond = 3.0 * rest_conductance_w_per_k(model)
     obs.record.clear()
     obs.record.span_s = span
-    obs.record.conductance_j_per_k = span * cond
+    obs.record.h_j_per_m2_k = span * 3.0 * model.machine.boundary.h_free_w_per_m2_k
     f, _, _, _ = obs.transition(span, obs.record, 0.0)
     a_full = _operator(model) + np.diag(2.0 * rest_conductance_w_per_k(model)) / \
         model.capacity_j_per_k
     expected = obs.shapes.T @ a_full @ obs.shapes
     np.testing.assert_allclose(f, expm(-expected * span), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize('span_s', [1.0, 30.0, 3600.0])
+def test_exponential_and_its_integral(model: ScrewModel, span_s: float) -> None:
+    """The short-step series and the long-step Pade agree with quadrature of expm."""
+    from scipy.integrate import quad_vec
+
+    obs = Observer(model, ['front_bearing'], settings=ObserverSettings(mode='state'))
+    a = np.diag(obs.rates) + 4.0 * obs.convection_projection
+    fzz, integral = _exp_and_integral(a, span_s)
+    np.testing.assert_allclose(fzz, expm(-a * span_s), rtol=1e-8, atol=1e-12)
+    want, _ = quad_vec(lambda t: expm(-a * t), 0.0, span_s, epsrel=1e-10)
+    np.testing.assert_allclose(integral, want, rtol=1e-7, atol=1e-9 * span_s)
 
 
 def test_settings_and_sensors_are_checked(model: ScrewModel) -> None:

@@ -254,6 +254,18 @@ def test_dynamic_parameters_are_checked_and_taken_while_running(ros, tmp_path):
         assert not fixed.successful and node.twin.model.dx_m == 0.001
         described = node.describe_parameters(['dx_m', 'max_offset_m'])
         assert [d.read_only for d in described] == [True, False]
+        # a new machine file: taken with the running field; a missing one refused, named
+        field = node.twin.model.temperature_c
+        model_yaml = tmp_path / 'model.yaml'
+        model_yaml.write_text(default_config('dk1200_x_axis.yaml').read_text().replace(
+            'q_nut_w_per_m2: 605.7', 'q_nut_w_per_m2: 500.0', 1))
+        ok = node.set_parameters([Parameter('machine_file', value=str(model_yaml))])[0]
+        assert ok.successful, ok.reason
+        assert node.twin.machine.boundary.q_nut_w_per_m2 == 500.0
+        np.testing.assert_array_equal(node.twin.model.temperature_c, field)
+        bad = node.set_parameters([Parameter('machine_file', value='nowhere.yaml')])[0]
+        assert not bad.successful and 'nowhere.yaml' in bad.reason
+        assert node.params.machine_file == str(model_yaml)
     finally:
         node.destroy_node()
 

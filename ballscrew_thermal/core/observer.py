@@ -35,7 +35,9 @@ its L1 norm bounds the peak error of the reduced response to any input
 of peak 1 (:func:`truncation_bound`).
 
 Error state: ``[z (r modes) | lag stages of the lagged sensors | flux
-multipliers (state+fluxes)]``. Process noise is heat at the bearings
+multipliers (state+fluxes): x1..x3 and, when the machine file has effects
+that heat the screw (``motor_heat``, ``unexplained_source``), one on their
+heat]``. Process noise is heat at the bearings
 (``heat_sd`` of each one's heat at the reference feed, moving or not: heat
 the model lacks, a motor's, stays after the axis stops), at the nut
 (``heat_sd`` of its heat, where it went) and on the whole shaft
@@ -222,7 +224,8 @@ class Observer:
 
     def __init__(self, model: ScrewModel, sensors: Sequence[str],
                  lags: Mapping[str, tuple[Sequence[float], float]] | None = None,
-                 settings: ObserverSettings = ObserverSettings()) -> None:
+                 settings: ObserverSettings = ObserverSettings(), *,
+                 extra_heat: bool = False) -> None:
         if model.solver != 'implicit':
             raise ParameterError('observer: needs solver implicit')
         unknown = [s for s in sensors if s not in ('front_bearing', 'rear_bearing', 'nut')]
@@ -250,8 +253,10 @@ class Observer:
             if name in self.lags:
                 self.lag_index[name] = slice(n, n + len(self.lags[name][0]))
                 n += len(self.lags[name][0])
-        self.flux_index = slice(n, n + 3) if settings.fluxes else slice(n, n)
-        self.size = n + (3 if settings.fluxes else 0)
+        #: multipliers: x1..x3 and, with ``extra_heat``, the machine file's extra heat
+        self.multipliers = 3 + int(extra_heat)
+        self.flux_index = slice(n, n + self.multipliers) if settings.fluxes else slice(n, n)
+        self.size = n + (self.multipliers if settings.fluxes else 0)
         self.bearing_rows = {k: w @ self.shapes for k, w in model.bearing_weights.items()}
         floor = self.shapes.T @ np.full(model.s_m.size, 1.0 / model.s_m.size) / self.capacity
         bearings = self.shapes.T @ reference_heat_w(model)[:2].T / self.capacity
@@ -260,7 +265,7 @@ class Observer:
         self.heat_psd = s.heat_time_s * (s.heat_sd ** 2 * bearings @ bearings.T
                                          + s.floor_w ** 2 * np.outer(floor, floor))
         self.record = model.record = SourceRecord(model)
-        self.flux = np.ones(3)
+        self.flux = np.ones(self.multipliers)
         self.covariance = self.initial_covariance()
         #: the last prediction's transition, its integral over the span (modes), the
         #: sources' and the air's columns (per unit multiplier, per K), for the monitor
@@ -282,13 +287,13 @@ class Observer:
         p[:r, :r] = s.initial_sd_k ** 2 * np.outer(uniform, uniform) + np.diag(
             np.full(r, 1e-4 * s.initial_sd_k ** 2))
         if s.fluxes:
-            p[self.flux_index, self.flux_index] = np.eye(3) * s.flux_sd ** 2
+            p[self.flux_index, self.flux_index] = np.eye(self.multipliers) * s.flux_sd ** 2
         return p
 
     def reset(self, flux: Sequence[float] | None = None) -> None:
         """Start again: a cold covariance and the given (default: filed) multipliers."""
-        self.flux = np.ones(3) if flux is None else np.clip(np.array(flux, dtype=float),
-                                                            *FLUX_BOUNDS)
+        self.flux = np.ones(self.multipliers) if flux is None else np.clip(
+            np.array(flux, dtype=float), *FLUX_BOUNDS)
         self.covariance = self.initial_covariance()
         self.record.clear()
 
@@ -304,7 +309,7 @@ class Observer:
         except (TypeError, KeyError, ValueError):
             self.reset()
             return
-        if flux.shape != (3,) or cov.shape != (self.size, self.size) \
+        if flux.shape != (self.multipliers,) or cov.shape != (self.size, self.size) \
                 or not np.all(np.isfinite(cov)):
             self.reset()
             return
@@ -314,7 +319,7 @@ class Observer:
     def flux_sd(self) -> FloatArray:
         """Return the standard deviations of the multipliers (0 when not estimated)."""
         if not self.settings.fluxes:
-            return np.zeros(3)
+            return np.zeros(self.multipliers)
         return np.sqrt(np.maximum(np.diag(self.covariance)[self.flux_index], 0.0))
 
     def field_sd_k(self) -> FloatArray:
@@ -363,10 +368,12 @@ class Observer:
         h = record.h_j_per_m2_k / span_s
         a = np.diag(self.rates) + (h - self.h_free) * self.convection_projection
         fzz, gain = _exp_and_integral(a, span_s)
-        columns = np.empty((r, 3))                   # K/s per unit multiplier
+        columns = np.empty((r, self.multipliers))    # K/s per unit multiplier
         columns[:, 0] = (record.front_j / (span_s * self.flux[0])) * self.front_column
         columns[:, 1] = (record.rear_j / (span_s * self.flux[1])) * self.rear_column
         columns[:, 2] = self.shapes.T @ record.nut_j / (span_s * self.flux[2] * c)
+        if self.multipliers > 3:
+            columns[:, 3] = self.shapes.T @ record.extra_j / (span_s * self.flux[3] * c)
         f = np.eye(self.size)
         f[:r, :r] = fzz
         for name, index in self.lag_index.items():
@@ -390,7 +397,7 @@ class Observer:
         psd = self.heat_psd + s.heat_sd ** 2 * s.heat_time_s * np.outer(nut, nut)
         q[:r, :r] = gain @ psd @ gain.T / span_s
         if s.fluxes:
-            q[self.flux_index, self.flux_index] = np.eye(3) * (
+            q[self.flux_index, self.flux_index] = np.eye(self.multipliers) * (
                 s.flux_walk_per_sqrt_h ** 2 * span_s / 3600.0)
         return f, gain, columns, q
 

@@ -134,22 +134,27 @@ class SourceRecord:
 
     Kept over the steps of an implicit model (:attr:`ScrewModel.record`) for
     an observer (Eqs 1-9 with their multipliers, Eq 29): the bearings' heat
-    [J per unit of ``front_frac``, ``rear_frac``], the nut's per cell [J], and
-    the convection coefficient of the free shaft times time [J/m^2 K].
+    [J per unit of ``front_frac``, ``rear_frac``], the nut's per cell [J], the
+    convection coefficient of the free shaft times time [J/m^2 K], and the
+    heat of ``extra_heat_fn`` (effects) per cell [J].
     """
 
     def __init__(self, model: 'ScrewModel') -> None:
         self.nut_j = np.zeros(model.s_m.size)
+        self.extra_j = np.zeros(model.s_m.size)
         self.clear()
 
     def clear(self) -> None:
         """Start the integrals afresh."""
         self.front_j = self.rear_j = self.h_j_per_m2_k = self.span_s = 0.0
         self.nut_j.fill(0.0)
+        self.extra_j.fill(0.0)
 
     def add(self, dt_s: float, front_w: float, rear_w: float, nut_w_per_m: float,
-            nut_m: FloatArray, h_w_per_m2_k: float) -> None:
-        """Add one step of ``dt_s``: the sources' amplitudes, the nut's cells, the mean h."""
+            nut_m: FloatArray, h_w_per_m2_k: float, extra_w: FloatArray | None = None) -> None:
+        """Add one step of ``dt_s``: the sources, the nut's cells, the mean h, extra heat."""
+        if extra_w is not None:
+            self.extra_j += dt_s * extra_w
         self.front_j += dt_s * front_w
         self.rear_j += dt_s * rear_w
         self.nut_j += (dt_s * nut_w_per_m) * nut_m
@@ -397,14 +402,16 @@ class ScrewModel:
             self.temperature_c, dt, nut)
         heat_w = pdx * (means[0] * scale[0] * bc.q_front_w_per_m2 * self.front_frac
                         + means[1] * scale[1] * bc.q_rear_w_per_m2 * self.rear_frac)
-        if self.extra_heat_fn is not None:
-            heat_w += self.extra_heat_fn(ta_s, tb_s)
+        extra = None if self.extra_heat_fn is None else self.extra_heat_fn(ta_s, tb_s)
+        if extra is not None:
+            heat_w += extra
         heat_w += (self.perimeter_m * bc.q_nut_w_per_m2 * scale[2]) * nut
         cond[-1] += h_mean * self.area_m2  # rear end face, Eq 27
         if self.record is not None:
             self.record.add(dt, pdx * means[0] * scale[0] * bc.q_front_w_per_m2,
                             pdx * means[1] * scale[1] * bc.q_rear_w_per_m2,
-                            self.perimeter_m * bc.q_nut_w_per_m2 * scale[2], nut, h_mean)
+                            self.perimeter_m * bc.q_nut_w_per_m2 * scale[2], nut, h_mean,
+                            extra)
         amb = ambient(ta_s, tb_s) if callable(ambient) else float(ambient)
         return StepForcing(heat_w, np.maximum(cond, 0.0), amb)
 

@@ -83,6 +83,8 @@ COMPENSATION_LABELS = ('offset_at_reference_m', 'slope_m_per_m', 'reference_posi
 #: The observer's estimates of the boundary fluxes and their standard deviations [W/m^2].
 FLUX_LABELS = ('q_front_w_per_m2', 'q_rear_w_per_m2', 'q_nut_w_per_m2',
                'q_front_sd', 'q_rear_sd', 'q_nut_sd')
+#: After them, when the machine file has effects that heat: the multiplier of that heat.
+EXTRA_LABELS = ('effects_heat_multiplier', 'effects_heat_multiplier_sd')
 FLUX_TOPIC = 'observer/fluxes'
 #: The stamped outputs (under the output prefix), published beside the Float64 ones.
 STAMPED_TYPES = {
@@ -293,6 +295,11 @@ def diagnostic_array(kit: MessageKit, t_s: float, statuses: Iterable[DiagStatus]
     return kit.new(DIAGNOSTIC_ARRAY, header=header(kit, t_s), status=status)
 
 
+def flux_label(values: Any) -> str:
+    """Return the dimension label of the observer's flux estimates (6 or 8 values)."""
+    return ','.join(FLUX_LABELS + (EXTRA_LABELS if len(values) > len(FLUX_LABELS) else ()))
+
+
 def output_topics(params: TwinParams, sensors: Iterable[str],
                   stamped: bool = True) -> dict[str, str]:
     """Every output topic of the twin and its type (``stamped``: with the stamped ones)."""
@@ -338,7 +345,7 @@ def output_messages(kit: MessageKit, params: TwinParams, outputs: Outputs,
                     temperature(kit, outputs.stamp_s, sensor, value)))
     if outputs.fluxes is not None:
         out.append((params.topic(FLUX_TOPIC),
-                    float_array(kit, outputs.fluxes, ','.join(FLUX_LABELS))))
+                    float_array(kit, outputs.fluxes, flux_label(outputs.fluxes))))
     return out
 
 

@@ -212,7 +212,6 @@ class _OutputEncoder:
         self.line_names = messages.compensation_names(self.joint)
         self.predicted = {s: topic(f'predicted/{s}') for s in predicted_sensors()}
         self.fluxes = topic(messages.FLUX_TOPIC)
-        self.flux_label = ','.join(messages.FLUX_LABELS)
         self.cells: tuple[str, int, bytes] | None = (
             topic('cell_positions'), 0, cdr.float_array(s_m, 's_m'))
 
@@ -243,8 +242,8 @@ class _OutputEncoder:
             batch.append((self.predicted[sensor], stamp_ns,
                           cdr.temperature(sec, nanosec, sensor, value)))
         if outputs.fluxes is not None:
-            batch.append((self.fluxes, stamp_ns, cdr.float_array(outputs.fluxes,
-                                                                 self.flux_label)))
+            batch.append((self.fluxes, stamp_ns, cdr.float_array(
+                outputs.fluxes, messages.flux_label(outputs.fluxes))))
         batch.append(('/diagnostics', stamp_ns, cdr.diagnostic_array(
             sec, nanosec, twin.diagnostics(outputs.stamp_s, 'replay'), 'ballscrew')))
         if self.cells is not None:  # latched: once, with the first outputs

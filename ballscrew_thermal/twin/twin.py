@@ -303,8 +303,10 @@ class Twin:
         """Build the filter and the monitor; with fluxes, the heat takes their multipliers."""
         p = self.params
         sensors = [s for s in SENSORS if s in p.sensors]
+        extra = self.model.extra_heat_fn
         obs = self.observer = Observer(self.model, sensors, self.effects.lags(sensors),
-                                       ObserverSettings(mode=p.observer))
+                                       ObserverSettings(mode=p.observer),
+                                       extra_heat=extra is not None)
         self.monitor = ResidualMonitor(obs, window_s=p.monitor_window_s,
                                        hold_s=p.monitor_hold_s, threshold=p.monitor_nis)
         if obs.settings.fluxes:
@@ -317,6 +319,9 @@ class Twin:
                 return s[0] * float(f[0]), s[1] * float(f[1]), s[2] * float(f[2])
 
             self.model.heat_scale = scaled
+            if extra is not None:
+                base_extra = extra
+                self.model.extra_heat_fn = lambda ta, tb: float(obs.flux[3]) * base_extra(ta, tb)
 
     def _apply_limits(self) -> None:
         """Set what follows from the parameters' limits (at start and on reconfigure)."""
@@ -759,7 +764,10 @@ class Twin:
         if obs is None or not obs.settings.fluxes:
             return None
         filed = np.array([getattr(self.machine.boundary, k) for k in FLUXES])
-        return np.concatenate([filed * obs.flux, filed * obs.flux_sd()])
+        out = [filed * obs.flux[:3], filed * obs.flux_sd()[:3]]
+        if obs.multipliers > 3:  # the effects' heat: its multiplier
+            out.append(np.array([obs.flux[3], obs.flux_sd()[3]]))
+        return np.concatenate(out)
 
     def predicted_sensors_c(self, x_m: float) -> dict[str, float]:
         """Return what the sensors should read now (``sensor_lag`` applied) [degC]."""
@@ -894,6 +902,9 @@ class Twin:
         for name, mult, sd in zip(FLUXES, obs.flux, obs.flux_sd()):
             filed = getattr(bc, name)
             values += ((name, f'{filed * mult:.6g}'), (f'{name}_sd', f'{filed * sd:.3g}'))
+        if obs.multipliers > 3:
+            values += (('effects_heat_multiplier', f'{obs.flux[3]:.4g}'),
+                       ('effects_heat_multiplier_sd', f'{obs.flux_sd()[3]:.3g}'))
         for sensor in obs.sensors:
             nis, rms, _ = monitor.window(sensor)
             values += ((f'{sensor}_window_nis', f'{nis:.3g}'),

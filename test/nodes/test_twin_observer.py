@@ -206,3 +206,22 @@ def test_a_new_machine_file_keeps_the_state(tmp_path: Any, machine: MachineModel
     with pytest.raises(ParameterError, match='machine_file: the new screw has 200 cells'):
         twin.reconfigure(dataclasses.replace(twin.params, machine_file=str(other)))
     assert twin.model is running and twin.params.machine_file == str(path)
+
+
+def test_the_machine_files_effect_heat_adapts(machine: MachineModel) -> None:
+    """A file's source at half the plant's: its multiplier goes to 2, published with its sd."""
+    def source(q: float) -> dict[str, dict[str, float]]:
+        return {'unexplained_source': {'start_m': 0.8, 'step_m': 0.1, 'q_00': 0.0, 'q_01': q,
+                                       'q_02': 0.0}}
+
+    data = _dataset(machine, source(40.0), seed=8)
+    twin, rmse = _replay(data, dataclasses.replace(machine, effects=source(20.0)), 'state+fluxes')
+    assert twin.observer is not None and twin.observer.multipliers == 4
+    est, sd = twin.observer.flux, twin.observer.flux_sd()
+    assert abs(est[3] - 2.0) < 0.1 and abs(est[3] - 2.0) < 2.5 * sd[3], (est, sd)
+    assert np.all(np.abs(est[:3] - 1.0) < 0.05), (est, sd)
+    published = twin.flux_estimates()
+    assert published is not None and published.size == 8
+    assert published[6] == est[3] and published[7] == sd[3]
+    _, off = _replay(data, dataclasses.replace(machine, effects=source(20.0)), 'off')
+    assert rmse < 0.7 * off, (rmse, off)

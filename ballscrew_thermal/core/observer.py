@@ -43,7 +43,7 @@ the model lacks, a motor's, stays after the axis stops), at the nut
 (``heat_sd`` of its heat, where it went) and on the whole shaft
 (``floor_w``), white over ``heat_time_s``; the multipliers walk at
 ``flux_walk_per_sqrt_h``. Readings are taken one sensor at a time (scalar
-updates, Joseph form).
+updates, symmetrised).
 """
 
 from __future__ import annotations
@@ -124,6 +124,23 @@ def _exp_and_integral(a: FloatArray, span_s: float) -> tuple[FloatArray, FloatAr
         return fzz, span_s * (eye - m / 2.0 + m2 / 6.0 - m3 / 24.0 + m3 @ m / 120.0)
     fzz = expm(-m)
     return fzz, np.linalg.solve(a, np.eye(a.shape[0]) - fzz)
+
+
+def _noise_integral(a: FloatArray, psd: FloatArray, span_s: float, gain: FloatArray
+                    ) -> FloatArray:
+    """
+    Return ``int_0^dt exp(-A s) W exp(-A s) ds`` for white noise of PSD ``W`` (A symmetric).
+
+    A short step takes ``G W G / dt`` with ``G`` the integral of ``exp(-A s)``
+    (equal to first order); a long one the exact integral in A's eigenbasis
+    (the short form falls towards 0 as the step grows: 56 % of it at 1 h).
+    """
+    if np.abs(a * span_s).sum(axis=0).max() < TAYLOR_NORM:
+        return gain @ psd @ gain.T / span_s
+    rates, vectors = np.linalg.eigh(a)
+    w = vectors.T @ psd @ vectors
+    total = rates[:, None] + rates[None, :]
+    return vectors @ (w * (-np.expm1(-total * span_s) / total)) @ vectors.T
 
 
 def reference_heat_w(model: ScrewModel) -> FloatArray:
@@ -395,7 +412,7 @@ class Observer:
         q = np.zeros((self.size, self.size))
         nut = columns[:, 2] * self.flux[2]          # the nut's heat where it went
         psd = self.heat_psd + s.heat_sd ** 2 * s.heat_time_s * np.outer(nut, nut)
-        q[:r, :r] = gain @ psd @ gain.T / span_s
+        q[:r, :r] = _noise_integral(a, psd, span_s, gain)
         if s.fluxes:
             q[self.flux_index, self.flux_index] = np.eye(self.multipliers) * (
                 s.flux_walk_per_sqrt_h ** 2 * span_s / 3600.0)

@@ -38,6 +38,8 @@ from ballscrew_thermal.io.bag import BagWriter
 from ballscrew_thermal.io.dataset import write_description
 
 ROLLING = 'rolling'
+#: Splits per merge: with 5-s splits, files of 1 min, then of 12 min, never longer.
+MERGE_EVERY = 12
 #: Earlier runs' rolling bags kept at start.
 PREVIOUS_KEPT = 2
 
@@ -53,7 +55,7 @@ class InputBuffer:
     topics
         Topic -> message type of every input.
     keep_s
-        Stamp seconds of inputs kept (whole files: up to a few minutes more).
+        Stamp seconds of inputs kept (whole files: up to 12 ``split_s`` x 12 more).
     split_s
         Wall seconds after which received messages are on disk.
     machine_file
@@ -69,7 +71,7 @@ class InputBuffer:
         self.machine_file = machine_file
         self.previous = self._set_aside()
         self.writer = BagWriter(self.root / ROLLING, split_s=split_s, consolidate=False,
-                                merge_every=12, keep_s=keep_s)
+                                merge_every=MERGE_EVERY, max_level=2, keep_s=keep_s)
         self.writer.start()
         for topic, msgtype in topics.items():
             self.writer.add_topic(topic, msgtype)

@@ -64,7 +64,7 @@ import numpy as np
 
 from ballscrew_thermal.core.duty import Trajectory
 from ballscrew_thermal.core.effects import LiveEffects
-from ballscrew_thermal.core.errors import ParameterError
+from ballscrew_thermal.core.errors import BagError, ParameterError
 from ballscrew_thermal.core.growth import deviation_positions_m, growth_at_m
 from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
 from ballscrew_thermal.core.monitor import Flag, ResidualMonitor
@@ -275,6 +275,10 @@ class Twin:
 
         """
         old_model, old_effects, old_observer = self.model, self.effects, self.observer
+        built = ('machine', 'effects', 'model', 'fingerprint', 'observer', 'monitor',
+                 '_targets_m', '_target_s_m', '_targets_mean_m', '_fit_weights', '_s_at_x0',
+                 '_faces')
+        before = {name: getattr(self, name) for name in built}
         faces = Grid.from_dx(machine.screw.length_m, self.params.dx_m).faces_m
         if faces.shape != old_model.faces_m.shape or not np.allclose(faces, old_model.faces_m):
             raise ParameterError(
@@ -283,8 +287,10 @@ class Twin:
                 f'{old_model.s_m.size}: the state cannot go on (restart the node)')
         try:
             self._build(machine)
-        except ParameterError:
-            self.model, self.effects, self.observer = old_model, old_effects, old_observer
+        except BaseException:
+            for name, value in before.items():
+                setattr(self, name, value)
+            self._view = self._outputs = None
             raise
         self.model.reset(old_model.temperature_c, time_s=old_model.time_s)
         self.model.initial_c = old_model.initial_c
@@ -546,7 +552,8 @@ class Twin:
             if self.inputs[name].accepted and stamp is not None \
                     and stamp > self._taken.get(name, -math.inf):
                 new.append(name)
-        if not new:
+        if not new:  # the signatures must still follow the span
+            self.monitor.add(self.model.time_s, (), {})
             return
         x_nut = x_end
         if 'nut' in new:
@@ -575,10 +582,13 @@ class Twin:
             return
         name = f'flagged_{time.strftime("%Y%m%dT%H%M%S", time.gmtime(flag.flagged_s))}_' \
             f'{flag.sensor}'
+        taken = {path.name for path in self.buffer.root.iterdir()}
+        name = next(f'{name}_{k}' if k else name for k in range(len(taken) + 2)
+                    if (f'{name}_{k}' if k else name) not in taken)
         try:
             path = self.buffer.keep(name, 'thermal_model inputs up to a flag of the residual '
                                     f'monitor: {flag.text()}')
-        except OSError as err:
+        except (OSError, BagError) as err:
             self._log('error', 'buffer/keep', f'cannot keep the inputs as {name}: {err}')
             return
         self._log('warn', 'buffer/keep', f'inputs of the last '
@@ -651,13 +661,15 @@ class Twin:
         self._start_at(self.machine.initial_temperature_c, stamp_s)
         if self._cold_air:
             for name in self.params.ambient_sensors:
-                if self.inputs[name].accepted:
-                    self._take_air(self.inputs[name].last_value, stamp_s)
+                health = self.inputs[name]
+                if health.accepted and health.last_stamp_s is not None \
+                        and abs(health.last_stamp_s - stamp_s) <= COLD_AIR_WAIT_S:
+                    self._take_air(health.last_value, stamp_s)
 
     def _take_air(self, value_c: float, stamp_s: float) -> None:
         """Move the cold field and its reference to the mean air reading since the start."""
-        if stamp_s - self._anchor_start_s > COLD_AIR_WAIT_S:
-            self._cold_air = False
+        if max(stamp_s, self.model.time_s) - self._anchor_start_s > COLD_AIR_WAIT_S:
+            self._cold_air = False  # by either clock (a sensor's may lag the axis's)
             return
         total, count = self._air_sum
         self._air_sum = (total + value_c, count + 1)
@@ -677,7 +689,9 @@ class Twin:
             return
         self.observer.restore(state)
         self.monitor.clear()
-        self._taken = {}
+        # readings of before the restart are not news to the new state
+        self._taken = {name: self.inputs[name].last_stamp_s for name in self.observer.sensors
+                       if self.inputs[name].last_stamp_s is not None}
 
     def update(self, min_span_s: float = 0.0) -> bool:
         """

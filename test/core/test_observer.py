@@ -76,6 +76,48 @@ def test_two_mode_filter_by_hand(model: ScrewModel) -> None:
     assert shift == pytest.approx(nu * (h @ p1 @ h) / s, rel=1e-9)
 
 
+def test_two_sensors_one_after_the_other_by_hand(model: ScrewModel) -> None:
+    """The second reading's innovation is taken after the first one's correction."""
+    obs = Observer(model, ['front_bearing', 'rear_bearing'],
+                   settings=ObserverSettings(mode='state', n_modes=2))
+    p = np.array([[0.3, 0.1], [0.1, 0.2]])
+    obs.covariance = p.copy()
+    h1 = model.bearing_weights['front_bearing'] @ obs.shapes
+    h2 = model.bearing_weights['rear_bearing'] @ obs.shapes
+    r1, r2 = 0.04 ** 2, 0.05 ** 2
+    corr = obs.update(0.0, {'front_bearing': Reading(20.7, 20.0, r1),
+                            'rear_bearing': Reading(20.2, 20.0, r2)}, 0.0)
+    k1 = p @ h1 / (h1 @ p @ h1 + r1)
+    x1 = k1 * 0.7
+    p1 = p - np.outer(k1, h1 @ p)
+    nu2 = 0.2 - h2 @ x1
+    s2 = h2 @ p1 @ h2 + r2
+    k2 = p1 @ h2 / s2
+    assert corr.innovations[1].value_k == pytest.approx(nu2, rel=1e-9)
+    assert corr.innovations[1].variance_k2 == pytest.approx(s2, rel=1e-9)
+    np.testing.assert_allclose(corr.field_k, obs.shapes @ (x1 + k2 * nu2), rtol=1e-9)
+    np.testing.assert_allclose(obs.covariance, p1 - np.outer(k2, h2 @ p1), rtol=1e-9,
+                               atol=1e-15)
+
+
+@pytest.mark.parametrize('span_s', [60.0, 3600.0, 86400.0])
+def test_process_noise_is_the_integral_of_the_white_heat(
+        model: ScrewModel, span_s: float) -> None:
+    """Q over a span is int exp(-As) W exp(-As) ds (quadrature), short spans and long."""
+    from scipy.integrate import quad_vec
+
+    obs = Observer(model, ['front_bearing'], settings=ObserverSettings(mode='state', n_modes=6))
+    obs.record.clear()
+    obs.record.span_s = span_s
+    obs.record.h_j_per_m2_k = span_s * model.machine.boundary.h_free_w_per_m2_k
+    _, _, _, q = obs.transition(span_s, obs.record, 0.0)
+    a = np.diag(obs.rates)
+    want, _ = quad_vec(lambda t: expm(-a * t) @ obs.heat_psd @ expm(-a * t), 0.0, span_s,
+                       epsrel=1e-9)
+    np.testing.assert_allclose(q, want, rtol=0.01 if span_s < 100 else 1e-6,
+                               atol=1e-6 * np.abs(want).max())
+
+
 def test_modes_are_those_of_the_operator(model: ScrewModel) -> None:
     """The reduced model's rates and shapes solve the full eigenproblem."""
     a = _operator(model)
@@ -178,3 +220,57 @@ def test_checkpoint_state_round_trip(model: ScrewModel) -> None:
     other.restore({'flux': [1.0, 1.0], 'covariance': []})
     np.testing.assert_array_equal(other.flux, np.ones(3))
     np.testing.assert_allclose(other.covariance, other.initial_covariance())
+    # a state of another size of either part is a cold start too
+    other.restore({'flux': [1.2, 0.9], 'covariance': state['covariance']})
+    np.testing.assert_array_equal(other.flux, np.ones(3))
+    np.testing.assert_allclose(other.covariance, other.initial_covariance())
+    other.restore({'flux': state['flux'], 'covariance': [[1.0]]})
+    np.testing.assert_array_equal(other.flux, np.ones(3))
+
+
+def test_the_monitor_names_a_source_and_its_power() -> None:
+    """
+    A 4-W band source switched on under a moving nut: its signature fits best.
+
+    Plant and model are the same FDM, the plant with the source; exact readings
+    with 0.03 K of noise every second; the source's place and power come back.
+    """
+    from ballscrew_thermal.core.duty import Trajectory
+    from ballscrew_thermal.core.monitor import ResidualMonitor
+
+    machine = load_machine()
+    plant = ScrewModel(machine, dx_m=0.01, dt_s=1.0)
+    faces = plant.faces_m
+    band = np.clip(faces[1:], 0.85, 0.95) - np.clip(faces[:-1], 0.85, 0.95)
+    heat = 4.0 * band / band.sum()
+    onset = 600.0
+    plant.extra_heat_fn = lambda ta, tb: heat * max(0.0, tb - max(ta, onset)) / (tb - ta)
+    model = ScrewModel(machine, dx_m=0.01, dt_s=1.0)
+    obs = Observer(model, ['front_bearing', 'rear_bearing', 'nut'])
+    monitor = ResidualMonitor(obs)
+    rng = np.random.default_rng(0)
+
+    def position(t: float) -> float:  # 0 .. 0.8 m and back at 5.4 m/min
+        phase = (t * 0.09) % 1.6
+        return phase if phase <= 0.8 else 1.6 - phase
+
+    for t in np.arange(1.0, 2400.0):
+        x = position(t)
+        trajectory = Trajectory(np.array([t - 1.0, t]), np.array([position(t - 1.0), x]))
+        plant.advance(trajectory, t)
+        model.advance(trajectory, t)
+        obs.predict(x)
+        truth, predicted = plant.sensors_c(x), model.sensors_c(x)
+        readings = {k: Reading(truth[k] + rng.normal(0.0, 0.03), predicted[k], 0.03 ** 2)
+                    for k in obs.sensors}
+        corr = obs.update(t, readings, x)
+        model.temperature_c = model.temperature_c + corr.field_k
+        monitor.add(t, corr.innovations, {k: predicted[k] - 20.0 for k in obs.sensors})
+    found = monitor.ranking(2399.0)
+    assert found is not None
+    (name, ratio, amplitude), *rest = found[0]
+    assert name == 'unexplained_source at s = 0.9 m', found[0][:3]
+    neighbours = ('unexplained_source at s = 0.85 m', 'unexplained_source at s = 0.95 m')
+    assert ratio > max(r for n, r, _ in rest if n not in neighbours)
+    assert 3.0 < amplitude < 5.0
+    assert ratio > monitor.glr_threshold

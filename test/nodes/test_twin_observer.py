@@ -143,9 +143,14 @@ def test_checkpoint_keeps_the_fluxes(tmp_path: Any, replays: dict[str, tuple[Twi
     saved = twin.save()
     assert saved is not None
     again = Twin(twin.params, machine, checkpoint_path=tmp_path / 'ckpt.npz')
-    again.on_joint_sample(saved.time_s + 5.0, saved.x_m, 0.0)
+    again.on_joint_sample(saved.time_s + 0.01, saved.x_m, 0.0)  # 10 ms of prediction since
     assert again.observer is not None
     np.testing.assert_allclose(again.observer.flux, twin.observer.flux)
+    scale = np.abs(twin.observer.covariance).max()
+    np.testing.assert_allclose(again.observer.covariance, twin.observer.covariance,
+                               rtol=0.1, atol=0.01 * scale)
+    assert np.abs(again.observer.initial_covariance() - twin.observer.covariance).max() \
+        > 10.0 * scale  # a cold start would be far off
     assert again.state_origin.startswith('checkpoint')
 
 
@@ -154,15 +159,15 @@ def test_cold_start_takes_the_air(machine: MachineModel) -> None:
     twin = Twin(TwinParams(dx_m=0.01), machine)
     twin.on_joint_sample(100.0, 0.1, 0.0)
     assert twin.model.initial_c == machine.ambient_c
-    for k, value in enumerate((21.3, 21.4, 21.2, 21.3)):
+    for k, value in enumerate((21.0, 21.6, 21.3, 21.5)):  # the mean, not one of them
         twin.on_temperature('ambient_1', 'ambient_1', 100.0 + k, value, 0.0)
         twin.on_joint_sample(100.5 + k, 0.1, 0.0)
         twin.update()
-    assert twin.model.initial_c == pytest.approx(21.3)
+    assert twin.model.initial_c == pytest.approx(21.35)
     assert twin.offset_m() == pytest.approx(0.0, abs=1e-9)
     twin.on_temperature('ambient_1', 'ambient_1', 200.0, 25.0, 0.0)  # after the minute
     twin.on_joint_sample(200.5, 0.1, 0.0)
-    assert twin.model.initial_c == pytest.approx(21.3)
+    assert twin.model.initial_c == pytest.approx(21.35)
 
 
 def test_a_new_machine_file_keeps_the_state(tmp_path: Any, machine: MachineModel) -> None:
@@ -194,6 +199,15 @@ def test_a_new_machine_file_keeps_the_state(tmp_path: Any, machine: MachineModel
     np.testing.assert_array_equal(twin.observer.covariance[:r, :r],  # type: ignore[union-attr]
                                   covariance[:r, :r])
     np.testing.assert_array_equal(twin.observer.flux, np.ones(3))  # type: ignore[union-attr]
+    obs = twin.observer
+    assert obs is not None
+    fluxes = obs.flux_index
+    np.testing.assert_array_equal(obs.covariance[fluxes, fluxes],
+                                  obs.initial_covariance()[fluxes, fluxes])
+    obs.flux[0] = 2.0  # the new model's heat takes the new observer's multipliers
+    assert twin.model.heat_scale is not None
+    assert twin.model.heat_scale(twin.model.temperature_c, 1.0, np.zeros(1))[0] == 2.0
+    obs.flux[0] = 1.0
     for k, x in enumerate(traj_x[1500:], start=1500):
         twin.on_joint_sample(100.0 + 0.2 * k, x, 0.0)
     assert twin.update() and twin.resets == 0
@@ -225,3 +239,25 @@ def test_the_machine_files_effect_heat_adapts(machine: MachineModel) -> None:
     assert published[6] == est[3] and published[7] == sd[3]
     _, off = _replay(data, dataclasses.replace(machine, effects=source(20.0)), 'off')
     assert rmse < 0.7 * off, (rmse, off)
+
+
+def test_the_signatures_follow_every_span(machine: MachineModel) -> None:
+    """Readings every 5 s, model steps every second: the monitor's banks take all steps."""
+    twin = Twin(TwinParams(dx_m=0.01), machine)
+    assert twin.observer is not None and twin.monitor is not None
+    steps = []
+    banks = twin.monitor._banks
+    step = banks.step
+    banks.step = lambda inn, rises: (steps.append(len(inn)), step(inn, rises))[1]  # type: ignore
+    predicts = []
+    predict = twin.observer.predict
+    twin.observer.predict = lambda x: (predicts.append(x), predict(x))[1]  # type: ignore
+    for k in range(300):
+        t = 100.0 + 0.2 * k
+        twin.on_joint_sample(t, 0.2 + 0.001 * k, 0.0)
+        if k % 25 == 0:
+            twin.on_temperature('nut', 'nut', t, 20.1, 0.0)
+        if k % 5 == 0:
+            twin.update()
+    assert len(predicts) > 50 and len(steps) == len(predicts)
+    assert 0 < sum(1 for n in steps if n) < len(steps) // 3

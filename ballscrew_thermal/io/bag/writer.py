@@ -329,6 +329,9 @@ class BagWriter:
         ``keep_s`` of stamp time older than the newest written, the file is
         dropped (whole files: the bag keeps ``keep_s`` plus up to one file).
         :meth:`snapshot` links the bag as it is into a new one.
+    max_level
+        Files of this merge level are not merged further (None: no limit):
+        a rolling bag drops at most one such file's span at a time.
     typestore
         rosbags typestore for message types and for serialising message
         objects; default Jazzy.
@@ -351,6 +354,7 @@ class BagWriter:
         consolidate: bool = True,
         merge_every: int = 60,
         keep_s: float | None = None,
+        max_level: int | None = None,
         typestore: Typestore | None = None,
     ) -> None:
         """Set the writer up; nothing is created before :meth:`start`."""
@@ -373,6 +377,7 @@ class BagWriter:
             msg = f'keep_s must be positive, got {keep_s!r}.'
             raise BagError(msg)
         self.keep_ns = None if keep_s is None else int(keep_s * 1e9)
+        self.max_level = max_level
         self._files_lock = threading.Lock()  # the listed files: held to change or link them
         self.typestore = typestore if typestore is not None else jazzy_typestore()
         self._topics: dict[str, _TopicMeta] = {}
@@ -385,7 +390,8 @@ class BagWriter:
         self._pending: list[tuple[str, int, bytes]] = []
         self._written: Counter[str] = Counter()
         self._deadline = 0.0
-        self._splits_done = 0
+        self._splits_taken = 0  # splits the thread has taken from _pending
+        self._splits_done = 0   # and installed
         self._cond = threading.Condition()
         self._thread: threading.Thread | None = None
         self._state = 'new'  # new -> open -> closing -> closed
@@ -635,6 +641,7 @@ class BagWriter:
                     return  # close() writes what is left
                 batch, self._pending = self._pending, []
                 topics = dict(self._topics)
+                self._splits_taken += 1
             try:
                 self._flush(batch, topics)
             except Exception as err:  # reported by the next write() or close()
@@ -701,16 +708,22 @@ class BagWriter:
     def flush(self, timeout_s: float = 30.0) -> None:
         """Write what is pending as a split now; return once it is in the bag."""
         with self._cond:
-            if self._state != 'open' or not self._pending:
+            if self._state != 'open':
                 return
-            target = self._splits_done + 1
+            target = self._splits_taken + (1 if self._pending else 0)
+            if target <= self._splits_done:
+                return
             self._deadline = 0.0
             self._cond.notify_all()
             end = time.monotonic() + timeout_s
             while (self._splits_done < target and self._failure is None
                    and self._state == 'open' and time.monotonic() < end):
                 self._cond.wait(0.5)
+            late = self._splits_done < target and self._failure is None
         self._raise_failure()
+        if late:
+            msg = f'{self.path}: the split asked for was not written within {timeout_s:g} s'
+            raise BagError(msg)
 
     def snapshot(self, path: str | os.PathLike[str]) -> Path:
         """
@@ -756,7 +769,8 @@ class BagWriter:
                 if info.level != level:
                     break
                 run += 1
-            if run < self.merge_every:
+            if run < self.merge_every or (self.max_level is not None
+                                          and level >= self.max_level):
                 return
             parts = self._files[-self.merge_every:]
             self._merge(parts, f'{self.path.name}_{parts[0].first}-{parts[-1].last}',

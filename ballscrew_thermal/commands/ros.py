@@ -40,7 +40,8 @@ from ballscrew_thermal.commands import add_command
 from ballscrew_thermal.commands.argtypes import positive_float, positive_int
 from ballscrew_thermal.core.errors import BagError, ParameterError
 from ballscrew_thermal.core.observer import MODES as OBSERVER_MODES
-from ballscrew_thermal.core.params import default_config, load_machine, shipped_config_dir
+from ballscrew_thermal.core.params import (
+    default_config, DEFAULT_MACHINE_FILE, load_machine, shipped_config_dir)
 from ballscrew_thermal.io.bag import RECORD_DEPTH
 from ballscrew_thermal.nodes.process import Child, node_argv, read_params_file
 
@@ -180,7 +181,7 @@ def sim_machine_file(sim_params: Sequence[str | Path]) -> str:
     name = ''
     for path in sim_params:
         name = str(read_params_file(path, 'duty_cycle_sim').get('machine_file', name))
-    return name or 'dk1200_x_axis.yaml'
+    return name or DEFAULT_MACHINE_FILE
 
 
 def record_depth(sim_params: Sequence[str | Path], time_scale: float) -> int:

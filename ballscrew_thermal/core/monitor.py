@@ -40,6 +40,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
+from ballscrew_thermal.core.duty import overlap_m
 from ballscrew_thermal.core.effects import front_end_cells
 from ballscrew_thermal.core.observer import Innovation, Observer
 
@@ -96,7 +97,7 @@ def candidates(observer: Observer) -> list[Candidate]:
     length = model.machine.screw.length_m
     for at in np.arange(SOURCE_STEP_M, length - 0.5 * SOURCE_STEP_M, SOURCE_STEP_M).round(6):
         lo, hi = at - 0.5 * SOURCE_WIDTH_M, at + 0.5 * SOURCE_WIDTH_M
-        w = np.clip(faces[1:], lo, hi) - np.clip(faces[:-1], lo, hi)
+        w = overlap_m(lo, hi - lo, faces[:-1], faces[1:])
         out.append(Candidate(f'unexplained_source at s = {at:g} m', 'W', heat_w=w / w.sum()))
     for sensor in observer.sensors:
         out.append(Candidate(f'sensor_lag gain of {sensor}', 'x rise', gain_of=sensor))

@@ -56,8 +56,9 @@ import numpy as np
 import numpy.typing as npt
 from scipy.linalg import eigh_tridiagonal, expm
 
+from ballscrew_thermal.core.duty import overlap_m
 from ballscrew_thermal.core.errors import ParameterError
-from ballscrew_thermal.core.solver import ScrewModel, SourceRecord
+from ballscrew_thermal.core.solver import nut_window, ScrewModel, SourceRecord
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -100,12 +101,16 @@ class ObserverSettings:
         return self.mode == 'state+fluxes'
 
 
+def convection_per_h(model: ScrewModel) -> FloatArray:
+    """Return each cell's convecting area: free shaft, rear end face (Eqs 27, 29) [m^2]."""
+    area = model.perimeter_m * model.dx_m * model.free_frac
+    area[-1] += model.area_m2
+    return area
+
+
 def rest_conductance_w_per_k(model: ScrewModel) -> FloatArray:
     """Return the convective conductance of each cell at rest (Eqs 27, 29) [W/K]."""
-    bc = model.machine.boundary
-    cond = model.perimeter_m * model.dx_m * bc.h_free_w_per_m2_k * model.free_frac
-    cond[-1] += bc.h_free_w_per_m2_k * model.area_m2
-    return cond
+    return model.machine.boundary.h_free_w_per_m2_k * convection_per_h(model)
 
 
 #: Below this norm of ``A dt`` the exponential is its Taylor series to the fourth power
@@ -155,7 +160,7 @@ def reference_heat_w(model: ScrewModel) -> FloatArray:
     lo = m.screw.travel_start_m
     hi = lo + m.screw.travel_m + m.nut.length_m
     faces = model.faces_m
-    swept = np.clip(faces[1:], lo, hi) - np.clip(faces[:-1], lo, hi)
+    swept = overlap_m(lo, hi - lo, faces[:-1], faces[1:])
     nut = bc.q_nut_w_per_m2 * model.perimeter_m * m.nut.length_m * swept / swept.sum()
     return np.array([pdx * bc.q_front_w_per_m2 * model.front_frac,
                      pdx * bc.q_rear_w_per_m2 * model.rear_frac, nut])
@@ -254,9 +259,7 @@ class Observer:
         self.rates, self.shapes = _modes(model, settings.n_modes)
         r = self.rates.size
         self.capacity = model.capacity_j_per_k
-        # convection per unit h [W/m^2 K]: the free shaft and the rear end face (Eqs 27, 29)
-        per_h = model.perimeter_m * model.dx_m * model.free_frac
-        per_h[-1] += model.area_m2
+        per_h = convection_per_h(model)
         self.convection_projection = self.shapes.T @ (per_h[:, None] * self.shapes) / self.capacity
         self.convection_column = self.shapes.T @ per_h / self.capacity
         self.front_column = self.shapes.T @ model.front_frac / self.capacity
@@ -351,14 +354,8 @@ class Observer:
         """Return the modes' contribution to a sensor's shaft temperature (no lag)."""
         if sensor != 'nut':
             return self.bearing_rows[sensor]
-        m = self.model
-        u, ln = m.machine.screw.travel_start_m + nut_x_m, m.machine.nut.length_m
-        faces = m.faces_m
-        lo = max(0, int(np.searchsorted(faces, u)) - 1)
-        hi = int(np.searchsorted(faces, u + ln)) + 1
-        w = np.clip(np.minimum(faces[lo + 1:hi + 1], u + ln) - np.maximum(faces[lo:hi], u),
-                    0.0, None)
-        return (w @ self.shapes[lo:hi]) / w.sum()
+        lo, hi, w = nut_window(self.model, nut_x_m)
+        return w @ self.shapes[lo:hi]
 
     def measurement_row(self, sensor: str, nut_x_m: float) -> FloatArray:
         """Return the error state's contribution to a sensor's reading."""

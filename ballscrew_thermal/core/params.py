@@ -478,9 +478,13 @@ def default_config(name: str) -> Path:
     return path
 
 
+#: The shipped machine file every default refers to (the DK-1200 X axis).
+DEFAULT_MACHINE_FILE = 'dk1200_x_axis.yaml'
+
+
 def load_machine(path: str | Path | None = None) -> MachineModel:
     """Load and validate a machine parameter file (default: the DK-1200 X axis)."""
-    path = Path(path) if path is not None else default_config('dk1200_x_axis.yaml')
+    path = Path(path) if path is not None else default_config(DEFAULT_MACHINE_FILE)
     return machine_from_mapping(_read_yaml(path), str(path))
 
 

@@ -617,15 +617,20 @@ class ScrewModel:
 def sensor_temperatures(model: ScrewModel, temperature_c: FloatArray,
                         nut_x_m: float) -> dict[str, float]:
     """Mean temperature under the front bearing, the rear bearing and the nut [degC]."""
-    m = model.machine
-    a, b = model.faces_m[:-1], model.faces_m[1:]
     out = {name: float(w @ temperature_c) for name, w in model.bearing_weights.items()}
-    u, ln = m.screw.travel_start_m + nut_x_m, m.nut.length_m
-    lo = max(0, int(np.searchsorted(model.faces_m, u)) - 1)  # the cells under the nut
-    hi = int(np.searchsorted(model.faces_m, u + ln)) + 1
-    w = overlap_m(u, ln, a[lo:hi], b[lo:hi])
-    out['nut'] = float(w @ temperature_c[lo:hi] / w.sum())
+    lo, hi, w = nut_window(model, nut_x_m)
+    out['nut'] = float(w @ temperature_c[lo:hi])
     return out
+
+
+def nut_window(model: ScrewModel, nut_x_m: float) -> tuple[int, int, FloatArray]:
+    """Return the cells ``lo:hi`` under the nut at axis position x, their weights (sum 1)."""
+    m = model.machine
+    u, ln = m.screw.travel_start_m + nut_x_m, m.nut.length_m
+    lo = max(0, int(np.searchsorted(model.faces_m, u)) - 1)
+    hi = int(np.searchsorted(model.faces_m, u + ln)) + 1
+    w = overlap_m(u, ln, model.faces_m[lo:hi], model.faces_m[lo + 1:hi + 1])
+    return lo, hi, w / w.sum()
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,8 @@ import numpy as np
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.observer import MODES as OBSERVER_MODES
 from ballscrew_thermal.core.params import (
-    CELL_SIZE_M, from_mapping, option, quantity, shipped_config_dir)
+    CELL_SIZE_M, default_config, DEFAULT_MACHINE_FILE, from_mapping, option, quantity,
+    shipped_config_dir)
 from ballscrew_thermal.core.response import TRAVEL_MARGIN_M
 from ballscrew_thermal.core.solver import SOLVERS
 from ballscrew_thermal.io.dataset import KNOWN_SENSORS
@@ -66,6 +67,11 @@ def machine_path(name: str) -> str | None:
         raise ParameterError(f'{name}: no such file (looked for {path.absolute()} and in '
                              f'{shipped.parent})')
     return str(shipped)
+
+
+def machine_file_path(name: str) -> Path:
+    """Return the absolute path of the machine file a ``machine_file`` parameter names."""
+    return Path(machine_path(name) or default_config(DEFAULT_MACHINE_FILE)).resolve()
 
 
 @dataclass(frozen=True)

@@ -69,7 +69,7 @@ from ballscrew_thermal.core.growth import deviation_positions_m, growth_at_m
 from ballscrew_thermal.core.guard import GuardLimits, GuardVerdict, OffsetGuard
 from ballscrew_thermal.core.monitor import Flag, ResidualMonitor
 from ballscrew_thermal.core.observer import FLUXES, Observer, ObserverSettings, Reading
-from ballscrew_thermal.core.params import default_config, load_machine, MachineModel
+from ballscrew_thermal.core.params import load_machine, MachineModel
 from ballscrew_thermal.core.solver import Grid, ScrewModel, SENSORS
 from ballscrew_thermal.io.dataset import (
     decode_joint_state, decode_temperature, JOINT_STATE_TYPE, KNOWN_SENSORS, TEMPERATURE_TYPE)
@@ -78,7 +78,8 @@ from ballscrew_thermal.twin.checkpoint import (
     Checkpoint, load_checkpoint, model_fingerprint, save_checkpoint)
 from ballscrew_thermal.twin.health import (
     DiagStatus, ERROR, InputHealth, JOINT_INPUT, missed, OK, OutputHealth, STALE, Verdict, WARN)
-from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, machine_path, TwinParams
+from ballscrew_thermal.twin.params import (
+    DYNAMIC_PARAMS, machine_file_path, machine_path, TwinParams)
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -200,9 +201,7 @@ class Twin:
             topics.update({params.temperature_prefix + s: TEMPERATURE_TYPE
                            for s in params.sensors})
             self.buffer = InputBuffer(params.buffer_dir, topics, keep_s=params.buffer_keep_s,
-                                      machine_file=str(Path(machine_path(
-                                          params.machine_file) or default_config(
-                                          'dk1200_x_axis.yaml')).resolve()))
+                                      machine_file=str(machine_file_path(params.machine_file)))
         self._monotonic = monotonic
         self._log_last: dict[str, tuple[float, int]] = {}
         self.inputs = {JOINT_INPUT: InputHealth(JOINT_INPUT)}
@@ -362,8 +361,7 @@ class Twin:
                 raise ParameterError(f'machine_file: {err}') from None
             self.reload(machine)
             if self.buffer is not None:
-                self.buffer.machine_file = str(Path(machine_path(
-                    params.machine_file) or default_config('dk1200_x_axis.yaml')).resolve())
+                self.buffer.machine_file = str(machine_file_path(params.machine_file))
         self.params = params
         if self.monitor is not None:
             self.monitor.window_s = params.monitor_window_s
@@ -778,9 +776,10 @@ class Twin:
         if obs is None or not obs.settings.fluxes:
             return None
         filed = np.array([getattr(self.machine.boundary, k) for k in FLUXES])
-        out = [filed * obs.flux[:3], filed * obs.flux_sd()[:3]]
+        sd = obs.flux_sd()
+        out = [filed * obs.flux[:3], filed * sd[:3]]
         if obs.multipliers > 3:  # the effects' heat: its multiplier
-            out.append(np.array([obs.flux[3], obs.flux_sd()[3]]))
+            out.append(np.array([obs.flux[3], sd[3]]))
         return np.concatenate(out)
 
     def predicted_sensors_c(self, x_m: float) -> dict[str, float]:
@@ -913,12 +912,13 @@ class Twin:
         assert obs is not None and monitor is not None
         bc = self.machine.boundary
         values: tuple[tuple[str, str], ...] = (('mode', obs.settings.mode),)
-        for name, mult, sd in zip(FLUXES, obs.flux, obs.flux_sd()):
+        sds = obs.flux_sd()
+        for name, mult, sd in zip(FLUXES, obs.flux, sds):
             filed = getattr(bc, name)
             values += ((name, f'{filed * mult:.6g}'), (f'{name}_sd', f'{filed * sd:.3g}'))
         if obs.multipliers > 3:
             values += (('effects_heat_multiplier', f'{obs.flux[3]:.4g}'),
-                       ('effects_heat_multiplier_sd', f'{obs.flux_sd()[3]:.3g}'))
+                       ('effects_heat_multiplier_sd', f'{sds[3]:.3g}'))
         for sensor in obs.sensors:
             nis, rms, _ = monitor.window(sensor)
             values += ((f'{sensor}_window_nis', f'{nis:.3g}'),

@@ -200,8 +200,14 @@ class Twin:
             topics = {params.joint_topic: JOINT_STATE_TYPE}
             topics.update({params.temperature_prefix + s: TEMPERATURE_TYPE
                            for s in params.sensors})
-            self.buffer = InputBuffer(params.buffer_dir, topics, keep_s=params.buffer_keep_s,
-                                      machine_file=str(machine_file_path(params.machine_file)))
+            try:
+                self.buffer = InputBuffer(params.buffer_dir, topics,
+                                          keep_s=params.buffer_keep_s,
+                                          machine_file=str(machine_file_path(
+                                              params.machine_file)))
+            except (OSError, BagError) as err:
+                raise ParameterError(f'{source}buffer_dir: {params.buffer_dir}: cannot write '
+                                     f'the rolling bag there ({err})') from None
         self._monotonic = monotonic
         self._log_last: dict[str, tuple[float, int]] = {}
         self.inputs = {JOINT_INPUT: InputHealth(JOINT_INPUT)}

@@ -123,3 +123,12 @@ def test_a_flag_keeps_the_inputs(tmp_path: Path) -> None:
     assert 'motor_heat' in (kept / 'dataset.yaml').read_text()
     with pytest.raises(FileExistsError):
         twin.buffer.keep(kept.name, 'again')
+
+
+def test_an_unwritable_buffer_dir_is_named(tmp_path: Path) -> None:
+    from ballscrew_thermal.core.errors import ParameterError
+
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('')
+    with pytest.raises(ParameterError, match='buffer_dir: .*a_file/inputs: cannot write'):
+        Twin(TwinParams(dx_m=0.01, buffer_dir=str(blocker / 'inputs')))

@@ -46,7 +46,10 @@ JointState to the stamped offset answering it (``offset_stamped`` carries
 the sample's stamp), over the samples answered. ``--json`` runs the four
 variants a controller chooses between in one run and prints one JSON object
 (:func:`variants_json`) with the targets: rate <= 2.0 % of a core,
-per_sample <= 1.3 times the Python floor of the same run.
+per_sample <= 1.3 times the Python floor of the same run. With ``--repeat N``
+the variants take turns N times (each round in another order) and the
+targets are judged on the medians (:func:`median_rounds`): one round's CPU
+share moves by a quarter with what else runs on a shared machine.
 """
 
 from __future__ import annotations
@@ -67,7 +70,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ballscrew_thermal.commands.argtypes import positive_float
+from ballscrew_thermal.commands.argtypes import positive_float, positive_int
 from ballscrew_thermal.commands.progress import bar
 
 from benchmarks import make_parser, run
@@ -407,7 +410,7 @@ def build_parser() -> argparse.ArgumentParser:
         'node',
         'Feed thermal_model (in a process of its own) JointState and 8 temperatures; print '
         'its CPU share, the JointState -> offset latency and the counts.',
-        '--duration 30 --executor all')
+        '--duration 30 --executor all', '--json --duration 20 --repeat 3')
     p.add_argument('--duration', type=positive_float, default=30.0,
                    help='seconds measured (30)')
     p.add_argument('--joint-rate', type=positive_float, default=100.0,
@@ -423,7 +426,48 @@ def build_parser() -> argparse.ArgumentParser:
                    'print one JSON object with their figures and the targets')
     p.add_argument('--temperature-rate', type=positive_float, default=1.0,
                    help='Hz per temperature sensor (8 sensors)')
+    p.add_argument('--repeat', type=positive_int, default=1, metavar='N',
+                   help='--json: the variants take turns N times, each round in another '
+                   'order; the targets are judged on the medians (1)')
     return p
+
+
+#: Figures of a round that :func:`median_rounds` takes the median of.
+MEDIAN_KEYS = ('cpu_percent_of_one_core', 'cpu_percent_spin_thread', 'latency_ms_median',
+               'latency_ms_p99', 'latency_ms_max', 'machine_load_average_1min')
+
+
+def round_order(names: Sequence[str], k: int) -> list[str]:
+    """Order of the variants in round ``k``: rotated by ``k`` (none always first or last)."""
+    shift = k % len(names)
+    return list(names[shift:]) + list(names[:shift])
+
+
+def median_rounds(rounds: Sequence[dict[str, dict[str, Any]]]) -> dict[str, dict[str, Any]]:
+    """
+    Merge rounds of :func:`run_bench` figures by variant: the median of :data:`MEDIAN_KEYS`.
+
+    Counts (sent, accepted, received) are summed; each variant keeps its CPU
+    share of every round as ``cpu_percent_rounds``. A variant not measured in
+    some round keeps the reason.
+    """
+    merged: dict[str, dict[str, Any]] = {}
+    for name in rounds[0]:
+        runs = [r[name] for r in rounds]
+        failed = [f for f in runs if 'not measured' in f]
+        if failed:
+            merged[name] = failed[0]
+            continue
+        out = dict(runs[0])
+        for key in MEDIAN_KEYS:
+            values = [f[key] for f in runs if isinstance(f.get(key), (int, float))]
+            if values:
+                out[key] = round(float(np.median(values)), 3)
+        for key in ('joint_states_sent', 'joint_states_accepted_by_node', 'offsets_received'):
+            out[key] = sum(int(f[key]) for f in runs)
+        out['cpu_percent_rounds'] = [f['cpu_percent_of_one_core'] for f in runs]
+        merged[name] = out
+    return merged
 
 
 def variants_json(figures: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -448,9 +492,15 @@ def variants_json(figures: dict[str, dict[str, Any]]) -> dict[str, Any]:
                      'machine_load_average_1min': f['machine_load_average_1min']}
         if 'cpu_percent_spin_thread' in f:
             out[name]['spin_thread_cpu_percent'] = f['cpu_percent_spin_thread']
+        if 'cpu_percent_rounds' in f:
+            out[name]['cpu_percent_rounds'] = f['cpu_percent_rounds']
     cpu = {name: v.get('cpu_percent') for name, v in out.items()}
     ratio = (cpu['per_sample'] / cpu['python_floor']
              if cpu.get('per_sample') is not None and cpu.get('python_floor') else None)
+    rounds = {name: out.get(name, {}).get('cpu_percent_rounds')
+              for name in ('per_sample', 'python_floor')}
+    by_round = (None if None in rounds.values() else
+                [round(a / b, 3) for a, b in zip(rounds['per_sample'], rounds['python_floor'])])
     observer = (cpu['per_sample'] / cpu['per_sample_observer_off']
                 if cpu.get('per_sample') is not None and cpu.get('per_sample_observer_off')
                 else None)
@@ -459,6 +509,7 @@ def variants_json(figures: dict[str, dict[str, Any]]) -> dict[str, Any]:
         'rate_met': cpu.get('rate') is not None and cpu['rate'] <= RATE_CPU_TARGET,
         'per_sample_over_python_floor_max': PER_SAMPLE_OVER_FLOOR_TARGET,
         'per_sample_over_python_floor': None if ratio is None else round(ratio, 3),
+        **({} if by_round is None else {'per_sample_over_python_floor_rounds': by_round}),
         'per_sample_met': ratio is not None and ratio <= PER_SAMPLE_OVER_FLOOR_TARGET,
         'observer_cpu_ratio_max': OBSERVER_CPU_RATIO_TARGET,
         'observer_cpu_ratio': None if observer is None else round(observer, 3),
@@ -468,16 +519,19 @@ def variants_json(figures: dict[str, dict[str, Any]]) -> dict[str, Any]:
 def cmd_node_bench(args: argparse.Namespace) -> int:
     """Measure thermal_model's CPU share and JointState -> offset latency; print them."""
     if args.json:
-        measured: dict[str, dict[str, Any]] = {}
-        for name in bar(list(JSON_VARIANTS), 'variant'):
+        names = list(JSON_VARIANTS)
+        rounds: list[dict[str, dict[str, Any]]] = [{} for _ in range(args.repeat)]
+        turns = [(k, name) for k in range(args.repeat) for name in round_order(names, k)]
+        for k, name in bar(turns, 'variant'):
             try:
-                measured[name] = run_bench(args.duration, args.joint_rate,
-                                           args.temperature_rate, variant=JSON_VARIANTS[name])
+                rounds[k][name] = run_bench(args.duration, args.joint_rate,
+                                            args.temperature_rate, variant=JSON_VARIANTS[name])
             except RuntimeError as err:  # the compiled floor needs a compiler and rcl headers
                 if name != 'compiled_floor':
                     raise
-                measured[name] = {'not measured': str(err)}
-        print(json.dumps(variants_json(measured)))
+                rounds[k][name] = {'not measured': str(err)}
+        measured = median_rounds([{name: r[name] for name in names} for r in rounds])
+        print(json.dumps(variants_json(measured if args.repeat > 1 else rounds[0])))
         return 0
     variants = {'both': ['lean', 'stock'],
                 'all': ['compiled', 'bare', 'lean', 'stock', 'rate']}.get(

@@ -16,7 +16,7 @@
 
 from __future__ import annotations
 
-from benchmarks.node import variants_json
+from benchmarks.node import median_rounds, round_order, variants_json
 
 
 def figures(cpu: float) -> dict:
@@ -51,3 +51,27 @@ def test_variants_json_judges_the_observers_cpu():
     assert out['targets']['observer_met']
     out = variants_json({**base, 'per_sample_observer_off': figures(2.0)})
     assert not out['targets']['observer_met']
+
+
+def test_rounds_take_turns_and_the_targets_are_judged_on_medians():
+    """Three rounds: each variant first once; the medians judge, every round's share kept."""
+    names = ['compiled_floor', 'python_floor', 'per_sample']
+    orders = [round_order(names, k) for k in range(3)]
+    assert [order[0] for order in orders] == names
+    assert all(sorted(order) == sorted(names) for order in orders)
+    cpu = {'python_floor': [3.0, 4.0, 5.0], 'per_sample': [4.5, 6.5, 5.0],
+           'rate': [1.9, 2.4, 1.8]}
+    rounds = [{name: figures(values[k]) for name, values in cpu.items()} for k in range(3)]
+    rounds[1]['rate']['latency_ms_p99'] = 40.0
+    merged = median_rounds(rounds)
+    assert merged['per_sample']['cpu_percent_of_one_core'] == 5.0  # not the mean, 5.33
+    assert merged['rate']['latency_ms_p99'] == 3.0
+    assert merged['rate']['joint_states_sent'] == 6000
+    out = variants_json(merged)
+    assert out['variants']['per_sample']['cpu_percent_rounds'] == [4.5, 6.5, 5.0]
+    targets = out['targets']
+    assert targets['per_sample_over_python_floor'] == 1.25  # 5.0 / 4.0: medians
+    assert targets['per_sample_over_python_floor_rounds'] == [1.5, 1.625, 1.0]
+    assert targets['per_sample_met'] and targets['rate_met']  # 1.9: the median of the three
+    failed = median_rounds([{'compiled_floor': {'not measured': 'no compiler'}}] * 2)
+    assert failed['compiled_floor'] == {'not measured': 'no compiler'}

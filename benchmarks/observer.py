@@ -25,13 +25,22 @@ carry 0.5 um of interferometer noise). Cases:
 * ``clean``: the machine as filed (10 seeds, conditions 1-5 in turn);
 * ``boundary``: x1..x4 each 5-25 % off the machine file (random signs);
 * ``motor``: a motor heating the front end (``motor_heat``, 5-15 W);
-* ``source``: a 4-W source at s = 0.9 m switched on after 1 h of running.
+* ``source``: a 4-W source at s = 0.9 m switched on after 1 h of running;
+* ``family`` (``--families N``): machines of
+  :mod:`~ballscrew_thermal.core.plant_families`, a plant of other code and
+  other forms (x1..x4 anywhere in Eq 35's box, a drifting hall, the
+  effects' families at the loop bench's frequencies, channels missing).
 
 Per case it prints the scores, the mean NIS per sensor and overall, the
 residual monitor's flags and the observer's mean step time; then the
 targets: state+fluxes cuts the score by >= 50 % on boundary and motor cases,
 is within 10 % of off on clean ones with mean NIS in 0.5-2, flags the source
-within 30 min and no clean case.
+within 30 min and no clean case. The family cases are reported by what
+their machine holds (no target is set from them but one: state+fluxes is
+never worse than off by more than 10 %): part of their error, a structure's
+growth or an air the sensors do not read, is outside what the shaft's
+sensors can show. Each is replayed twice: with the file as shipped, and with
+the model ``close-loop`` makes of the machine's other data sets.
 """
 
 from __future__ import annotations
@@ -46,7 +55,8 @@ from typing import Any
 
 import numpy as np
 
-from ballscrew_thermal.commands.argtypes import positive_int
+from ballscrew_thermal.commands.argtypes import nonnegative_int, positive_int
+from ballscrew_thermal.core import plant_families
 from ballscrew_thermal.core.params import load_conditions, load_machine, MachineModel
 from ballscrew_thermal.core.plant import EPOCH_S, run_plant
 from ballscrew_thermal.io.dataset import Dataset, dataset_in_memory
@@ -66,7 +76,8 @@ NIS_RANGE = (0.5, 2.0)
 FLAG_WITHIN_S = 1800.0
 
 
-def cases(seed: int, n_clean: int, n_boundary: int, n_motor: int) -> list[dict[str, Any]]:
+def cases(seed: int, n_clean: int, n_boundary: int, n_motor: int, n_family: int = 0
+          ) -> list[dict[str, Any]]:
     """Return the cases: name, condition, boundary factors, effects, the plant's seed."""
     rng = np.random.default_rng(seed)
     out: list[dict[str, Any]] = []
@@ -88,7 +99,41 @@ def cases(seed: int, n_clean: int, n_boundary: int, n_motor: int) -> list[dict[s
                 'effects': {'unexplained_source': {
                     'start_m': SOURCE_AT_M - 0.1, 'step_m': 0.1, 'q_00': 0.0, 'q_01': q,
                     'q_02': 0.0, 'on_s': SOURCE_ON_S}}})
+    for k in range(n_family):
+        out.append({'case': f'family_{k}', 'condition': str(1 + k % 5),
+                    'family_seed': seed + 400 + k})
     return out
+
+
+def family_case(case: dict[str, Any], machine: MachineModel) -> dict[str, Any]:
+    """
+    Replay a family case with the file as shipped and with close-loop's model of it.
+
+    The loop is trained on the machine's data sets of conditions 1, 2, 4
+    and tested on 3 and 5 (as ``loop-bench --randomised``); the replayed
+    data set is another run of the case's condition, seen by neither.
+    """
+    from ballscrew_thermal.commands.loop import BENCH_CONDITIONS, loop_on_datas
+
+    d = plant_families.draw(np.random.default_rng(case['family_seed']), machine)
+    conditions = load_conditions(None)
+    datas = {c: plant_families.run_draw(machine, conditions[c], d,
+                                        seed=plant_families.dataset_seed(d, c))
+             for c in BENCH_CONDITIONS}
+    model: list[MachineModel] = []
+    report, _, cpu_s = loop_on_datas(machine, datas, True, 1, model=model)
+    live = dataset_in_memory(plant_families.run_draw(
+        machine, conditions[case['condition']], d,
+        seed=plant_families.dataset_seed(d, f"{case['condition']}/live")))
+    truth = {'effects': {k: v['form'] for k, v in d.effects.items()},
+             'boundary_over_file': {k: round(v / getattr(machine.boundary, k), 3)
+                                    for k, v in d.boundary.items()},
+             'missing': list(d.missing_channels),
+             'loop_found': [e['name'] for e in report['effects']],
+             'loop_cpu_s': round(cpu_s, 1)}
+    return {**case, 'truth': truth,
+            **{mode: replay_score(live, machine, mode) for mode in MODES},
+            'calibrated': {mode: replay_score(live, model[0], mode) for mode in MODES}}
 
 
 def replay_score(dataset: Dataset, machine: MachineModel, mode: str) -> dict[str, Any]:
@@ -146,6 +191,8 @@ def replay_score(dataset: Dataset, machine: MachineModel, mode: str) -> dict[str
 def run_case(case: dict[str, Any]) -> dict[str, Any]:
     """Make the case's data set and replay it in the three modes."""
     machine = load_machine(None)
+    if 'family_seed' in case:
+        return family_case(case, machine)
     truth = machine
     if 'boundary' in case:
         truth = dataclasses.replace(machine, boundary=dataclasses.replace(
@@ -163,6 +210,7 @@ def judge(results: list[dict[str, Any]]) -> dict[str, Any]:
         return 1.0 - r['state+fluxes']['rmse_um'] / r['off']['rmse_um']
 
     clean = [r for r in results if r['case'].startswith('clean')]
+    family = [r for r in results if r['case'].startswith('family')]
     off_nominal = [r for r in results if r['case'].startswith(('boundary', 'motor'))]
     source = [r for r in results if r['case'] == 'source']
     flag_s = [min((f['after_s'] for f in r['state+fluxes']['flags']), default=None)
@@ -182,6 +230,17 @@ def judge(results: list[dict[str, Any]]) -> dict[str, Any]:
                           for t in flag_s),
         'step_ms_p99_max': max(r[m]['observer_step_ms']['p99'] for r in results
                                for m in MODES[1:]),
+        **({} if not family else {
+            'family_cuts': [round(cut(r), 3) for r in family],
+            'family_cut_median': round(float(np.median([cut(r) for r in family])), 3),
+            'family_worse_max': round(max(-cut(r) for r in family), 3),
+            'family_met': all(-cut(r) <= CLEAN_WORSE_MAX for r in family),
+            'family_nis': [r['state+fluxes']['mean_nis_all'] for r in family],
+            'calibrated_cuts': [round(cut(r['calibrated']), 3) for r in family],
+            'calibrated_worse_max': round(max(-cut(r['calibrated']) for r in family), 3),
+            'calibrated_met': all(-cut(r['calibrated']) <= CLEAN_WORSE_MAX for r in family),
+            'calibrated_nis': [r['calibrated']['state+fluxes']['mean_nis_all']
+                               for r in family]}),
     }
 
 
@@ -189,16 +248,32 @@ def table(results: list[dict[str, Any]]) -> str:
     """Markdown table of the cases."""
     lines = ['| case | off um | state um | state+fluxes um | cut | NIS | flux x | flags |',
              '|---|---|---|---|---|---|---|---|']
+    rows = []
     for r in results:
+        held = r.get('truth')
+        rows.append((r['case'] if held is None else f"{r['case']} ({family_label(held)})", r))
+        if 'calibrated' in r:
+            found = ', '.join(held['loop_found']) or 'no effect'
+            rows.append((f"{r['case']}, close-loop's model ({found})", r['calibrated']))
+    for name, r in rows:
         sf = r['state+fluxes']
         flags = '; '.join(f"{f['sensor']} at {f['after_s']:.0f} s: {f['effect']}"
                           for f in sf['flags']) or '-'
-        lines.append(f"| {r['case']} | {r['off']['rmse_um']:.2f} | {r['state']['rmse_um']:.2f} "
+        lines.append(f"| {name} | {r['off']['rmse_um']:.2f} | {r['state']['rmse_um']:.2f} "
                      f"| {sf['rmse_um']:.2f} | {1 - sf['rmse_um'] / r['off']['rmse_um']:+.0%} "
                      f"| {sf['mean_nis_all']:.2f} "
                      f"| {', '.join(f'{v:.2f}' for v in sf['flux_multipliers'])} "
                      f'| {flags} |')
     return '\n'.join(lines)
+
+
+def family_label(held: dict[str, Any]) -> str:
+    """Short text of what a family case's machine holds: effects, boundary, missing."""
+    parts = [f'{k} {v}' for k, v in held['effects'].items()] or ['no effect']
+    far = {k: v for k, v in held['boundary_over_file'].items() if abs(v - 1.0) > 0.25}
+    parts += [f"{k.split('_')[1]} x{v:.2f}" for k, v in far.items()]
+    parts += [f'no {s}' for s in held['missing']]
+    return ', '.join(parts)
 
 
 def bounds_table(dx_m: float = 0.005, modes: tuple[int, ...] = (4, 8, 16, 32)) -> str:
@@ -231,7 +306,7 @@ def cmd_observer(args: argparse.Namespace) -> int:
     if args.bounds:
         print(bounds_table())
         return 0
-    todo = cases(args.seed, args.clean, args.boundary, args.motor)
+    todo = cases(args.seed, args.clean, args.boundary, args.motor, args.families)
     with Pool(args.workers) as pool:
         results = pool.map(run_case, todo, chunksize=1)
     verdict = judge(results)
@@ -247,13 +322,15 @@ def build_parser() -> argparse.ArgumentParser:
     """Parser of ``python -m benchmarks.observer``."""
     p = make_parser('observer', 'The twin with observer off, state and state+fluxes over plant '
                     'data sets: deviation scores, NIS, monitor flags, step times.',
-                    '--json', '--clean 2 --boundary 1 --motor 1')
+                    '--json', '--clean 2 --boundary 1 --motor 1', '--families 10 --json')
     p.add_argument('--json', action='store_true', help='one JSON object: cases and targets')
     p.add_argument('--seed', type=int, default=1, help='seed of the cases (default 1)')
     p.add_argument('--clean', type=positive_int, default=10, help='clean data sets (10)')
     p.add_argument('--boundary', type=positive_int, default=4,
                    help='data sets with x1..x4 off (4)')
     p.add_argument('--motor', type=positive_int, default=2, help='data sets with motor heat (2)')
+    p.add_argument('--families', type=nonnegative_int, default=0, metavar='N',
+                   help='machines drawn from core.plant_families, other forms (0)')
     p.add_argument('--workers', type=positive_int, default=2, help='processes (2)')
     p.add_argument('--bounds', action='store_true',
                    help="only the reduced model's error bounds (5-mm cells)")

@@ -33,15 +33,24 @@ def positive_float(text: str) -> float:
     return value
 
 
-def positive_int(text: str) -> int:
-    """Argparse type: a positive integer."""
+def _integer(text: str, least: int, must: str) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f'{text!r} must be positive')
+    if value < least:
+        raise argparse.ArgumentTypeError(f'{text!r} must be {must}')
     return value
+
+
+def positive_int(text: str) -> int:
+    """Argparse type: a positive integer."""
+    return _integer(text, 1, 'positive')
+
+
+def nonnegative_int(text: str) -> int:
+    """Argparse type: an integer of 0 or more."""
+    return _integer(text, 0, '0 or more')
 
 
 #: Suffixes --times accepts, in seconds.

@@ -504,12 +504,14 @@ def cpu_seconds() -> float:
 
 
 def loop_on_datas(machine: Any, datas: dict[str, dict[str, Any]], in_memory: bool,
-                  workers: int | None = None) -> tuple[dict[str, Any], float, float]:
+                  workers: int | None = None, *, model: list[Any] | None = None
+                  ) -> tuple[dict[str, Any], float, float]:
     """
     Run the loop on plant data sets of conditions 1, 2, 4 (train) and 3, 5 (test).
 
     Returns the report and the loop's wall-clock and CPU seconds (the CPU
-    figure is the one a shared machine does not inflate).
+    figure is the one a shared machine does not inflate). ``model``, if
+    given, receives the final machine (what ``close-loop`` writes as model.yaml).
     """
     from ballscrew_thermal.core import diagnosis
     from ballscrew_thermal.io.dataset import dataset_in_memory, load_dataset, write_dataset
@@ -524,8 +526,10 @@ def loop_on_datas(machine: Any, datas: dict[str, dict[str, Any]], in_memory: boo
             ds = dataset_in_memory(d, f'cond{n}') if in_memory else load_dataset(paths[n])
             resp[n] = Responses(machine, observations_from_dataset(ds, machine),
                                 dx_m=MODEL_DX_M, dt_s=MODEL_DT_S)
-        report, _, _ = diagnosis.close_loop([resp['1'], resp['2'], resp['4']],
-                                            [resp['3'], resp['5']], workers=workers)
+        report, _, final = diagnosis.close_loop([resp['1'], resp['2'], resp['4']],
+                                                [resp['3'], resp['5']], workers=workers)
+        if model is not None:
+            model.append(final.machine(machine))
         return report, time.perf_counter() - t0, cpu_seconds() - c0
 
 

@@ -41,6 +41,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ballscrew_thermal.core.duty import overlap_m
+from ballscrew_thermal.core.effect_specs import HOUSINGS
 from ballscrew_thermal.core.effects import front_end_cells
 from ballscrew_thermal.core.observer import Innovation, Observer
 
@@ -61,7 +62,7 @@ class Candidate:
     heat_w: FloatArray | None = None  #: heat per cell per unit amplitude [W]
     flux: int | None = None         #: index of a boundary flux (amplitude: multiplier change)
     ambient: bool = False           #: an offset of the air [K]
-    gain_of: str = ''               #: a gain error of this sensor's rise
+    gain_of: tuple[str, ...] = ()   #: a gain error of these sensors' rises, the same for all
 
 
 @dataclass(frozen=True)
@@ -100,7 +101,11 @@ def candidates(observer: Observer) -> list[Candidate]:
         w = overlap_m(lo, hi - lo, faces[:-1], faces[1:])
         out.append(Candidate(f'unexplained_source at s = {at:g} m', 'W', heat_w=w / w.sum()))
     for sensor in observer.sensors:
-        out.append(Candidate(f'sensor_lag gain of {sensor}', 'x rise', gain_of=sensor))
+        out.append(Candidate(f'sensor_lag gain of {sensor}', 'x rise', gain_of=(sensor,)))
+    housings = tuple(s for s in HOUSINGS if s in observer.sensors)
+    if len(housings) > 1:  # sensors on the housings, not the shaft: all reading a part of it
+        out.append(Candidate('sensor_lag gain of every housing sensor', 'x rise',
+                             gain_of=housings))
     return out
 
 
@@ -125,7 +130,7 @@ class _Banks:
         self.by_sensor = {name: np.zeros(0) for name in obs.sensors}
         self.ambient = np.array([c.ambient for c in monitor.candidates])
         self.fluxes = [(j, c.flux) for j, c in enumerate(monitor.candidates) if c.flux is not None]
-        self.gain_of = {name: np.array([c.gain_of == name for c in monitor.candidates])
+        self.gain_of = {name: np.array([name in c.gain_of for c in monitor.candidates])
                         for name in obs.sensors}
 
     def clear(self) -> None:

@@ -16,6 +16,8 @@
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 import pytest
 from scipy.linalg import expm
@@ -228,24 +230,18 @@ def test_checkpoint_state_round_trip(model: ScrewModel) -> None:
     np.testing.assert_array_equal(other.flux, np.ones(3))
 
 
-def test_the_monitor_names_a_source_and_its_power() -> None:
+def _monitored(plant: ScrewModel, read: Callable[[float, dict], dict],
+               until_s: float = 2400.0) -> tuple[list, float]:
     """
-    A 4-W band source switched on under a moving nut: its signature fits best.
+    Run the monitor on a filter of ``plant``'s FDM over a moving nut; return its ranking.
 
-    Plant and model are the same FDM, the plant with the source; exact readings
-    with 0.03 K of noise every second; the source's place and power come back.
+    ``read(t, truth)`` turns the plant's sensors into readings; 0.03 K of
+    noise every second is added.
     """
     from ballscrew_thermal.core.duty import Trajectory
     from ballscrew_thermal.core.monitor import ResidualMonitor
 
-    machine = load_machine()
-    plant = ScrewModel(machine, dx_m=0.01, dt_s=1.0)
-    faces = plant.faces_m
-    band = np.clip(faces[1:], 0.85, 0.95) - np.clip(faces[:-1], 0.85, 0.95)
-    heat = 4.0 * band / band.sum()
-    onset = 600.0
-    plant.extra_heat_fn = lambda ta, tb: heat * max(0.0, tb - max(ta, onset)) / (tb - ta)
-    model = ScrewModel(machine, dx_m=0.01, dt_s=1.0)
+    model = ScrewModel(plant.machine, dx_m=plant.dx_m, dt_s=plant.dt_s)
     obs = Observer(model, ['front_bearing', 'rear_bearing', 'nut'])
     monitor = ResidualMonitor(obs)
     rng = np.random.default_rng(0)
@@ -254,23 +250,63 @@ def test_the_monitor_names_a_source_and_its_power() -> None:
         phase = (t * 0.09) % 1.6
         return phase if phase <= 0.8 else 1.6 - phase
 
-    for t in np.arange(1.0, 2400.0):
+    for t in np.arange(1.0, until_s):
         x = position(t)
         trajectory = Trajectory(np.array([t - 1.0, t]), np.array([position(t - 1.0), x]))
         plant.advance(trajectory, t)
         model.advance(trajectory, t)
         obs.predict(x)
-        truth, predicted = plant.sensors_c(x), model.sensors_c(x)
+        truth, predicted = read(t, plant.sensors_c(x)), model.sensors_c(x)
         readings = {k: Reading(truth[k] + rng.normal(0.0, 0.03), predicted[k], 0.03 ** 2)
                     for k in obs.sensors}
         corr = obs.update(t, readings, x)
         model.temperature_c = model.temperature_c + corr.field_k
         monitor.add(t, corr.innovations, {k: predicted[k] - 20.0 for k in obs.sensors})
-    found = monitor.ranking(2399.0)
+    found = monitor.ranking(until_s - 1.0)
     assert found is not None
-    (name, ratio, amplitude), *rest = found[0]
-    assert name == 'unexplained_source at s = 0.9 m', found[0][:3]
+    return found[0], monitor.glr_threshold
+
+
+def test_the_monitor_names_a_source_and_its_power() -> None:
+    """
+    A 4-W band source switched on under a moving nut: its signature fits best.
+
+    Plant and model are the same FDM, the plant with the source; exact readings
+    with 0.03 K of noise every second; the source's place and power come back.
+    """
+    plant = ScrewModel(load_machine(), dx_m=0.01, dt_s=1.0)
+    faces = plant.faces_m
+    band = np.clip(faces[1:], 0.85, 0.95) - np.clip(faces[:-1], 0.85, 0.95)
+    heat = 4.0 * band / band.sum()
+    onset = 600.0
+    plant.extra_heat_fn = lambda ta, tb: heat * max(0.0, tb - max(ta, onset)) / (tb - ta)
+    ranking, threshold = _monitored(plant, lambda t, truth: truth)
+    (name, ratio, amplitude), *rest = ranking
+    assert name == 'unexplained_source at s = 0.9 m', ranking[:3]
     neighbours = ('unexplained_source at s = 0.85 m', 'unexplained_source at s = 0.95 m')
     assert ratio > max(r for n, r, _ in rest if n not in neighbours)
     assert 3.0 < amplitude < 5.0
-    assert ratio > monitor.glr_threshold
+    assert ratio > threshold
+
+
+def test_the_monitor_names_housing_sensors_that_read_a_part_of_the_rise() -> None:
+    """
+    From 600 s on, all three housing sensors read 0.8 of their rise above the air.
+
+    The filter takes them for the shaft; 600 s later the signature of one gain
+    on every housing fits better than any single sensor's gain, the air or a
+    source, its amplitude of the gain error's sign and at most its size (-0.2;
+    the filter has taken a part of it into the field and the fluxes).
+    """
+    plant = ScrewModel(load_machine(), dx_m=0.01, dt_s=1.0)
+    air = plant.machine.ambient_c
+
+    def read(t: float, truth: dict) -> dict:
+        gain = 0.8 if t >= 600.0 else 1.0
+        return {k: air + gain * (v - air) for k, v in truth.items()}
+
+    ranking, threshold = _monitored(plant, read, until_s=1200.0)
+    (name, ratio, amplitude), *_ = ranking
+    assert name == 'sensor_lag gain of every housing sensor', ranking[:6]
+    assert ratio > threshold
+    assert -0.25 < amplitude < -0.05

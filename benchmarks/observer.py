@@ -33,14 +33,15 @@ carry 0.5 um of interferometer noise). Cases:
 
 Per case it prints the scores, the mean NIS per sensor and overall, the
 residual monitor's flags and the observer's mean step time; then the
-targets: state+fluxes cuts the score by >= 50 % on boundary and motor cases,
-is within 10 % of off on clean ones with mean NIS in 0.5-2, flags the source
-within 30 min and no clean case. The family cases are reported by what
-their machine holds (no target is set from them but one: state+fluxes is
-never worse than off by more than 10 %): part of their error, a structure's
-growth or an air the sensors do not read, is outside what the shaft's
-sensors can show. Each is replayed twice: with the file as shipped, and with
-the model ``close-loop`` makes of the machine's other data sets.
+targets, judged on the twin's default mode: it cuts the score by >= 50 % on
+boundary and motor cases, is within 10 % of off on clean ones with mean NIS
+in 0.5-2, flags the source within 30 min and no clean case. The family
+cases are reported by what their machine holds, with one target: the
+default mode is never worse than off by more than 10 % (part of their
+error, a structure's growth or an air the sensors do not read, is outside
+what the shaft's sensors can show). Each is replayed twice: with the file
+as shipped, and with the model ``close-loop`` makes of the machine's other
+data sets.
 """
 
 from __future__ import annotations
@@ -67,6 +68,8 @@ from ballscrew_thermal.twin.twin import Twin
 from benchmarks import make_parser, run
 
 MODES = ('off', 'state', 'state+fluxes')
+#: The mode the targets judge: the twin's default.
+DEFAULT_MODE = TwinParams().observer
 SOURCE_ON_S = 3600.0
 SOURCE_AT_M = 0.9
 #: The targets of the observer.
@@ -207,23 +210,23 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
 def judge(results: list[dict[str, Any]]) -> dict[str, Any]:
     """Judge the targets over all cases."""
     def cut(r: dict[str, Any]) -> float:
-        return 1.0 - r['state+fluxes']['rmse_um'] / r['off']['rmse_um']
+        return 1.0 - r[DEFAULT_MODE]['rmse_um'] / r['off']['rmse_um']
 
     clean = [r for r in results if r['case'].startswith('clean')]
     family = [r for r in results if r['case'].startswith('family')]
     off_nominal = [r for r in results if r['case'].startswith(('boundary', 'motor'))]
     source = [r for r in results if r['case'] == 'source']
-    flag_s = [min((f['after_s'] for f in r['state+fluxes']['flags']), default=None)
+    flag_s = [min((f['after_s'] for f in r[DEFAULT_MODE]['flags']), default=None)
               for r in source]
     return {
         'cut_min': round(min(cut(r) for r in off_nominal), 3) if off_nominal else None,
         'cut_met': all(cut(r) >= CUT_MIN for r in off_nominal),
         'clean_worse_max': round(max(-cut(r) for r in clean), 3) if clean else None,
         'clean_met': all(-cut(r) <= CLEAN_WORSE_MAX for r in clean),
-        'clean_nis': [r['state+fluxes']['mean_nis_all'] for r in clean],
-        'nis_met': all(NIS_RANGE[0] <= r['state+fluxes']['mean_nis_all'] <= NIS_RANGE[1]
+        'clean_nis': [r[DEFAULT_MODE]['mean_nis_all'] for r in clean],
+        'nis_met': all(NIS_RANGE[0] <= r[DEFAULT_MODE]['mean_nis_all'] <= NIS_RANGE[1]
                        for r in clean),
-        'clean_flagged': sum(bool(r['state+fluxes']['flags']) for r in clean),
+        'clean_flagged': sum(bool(r[DEFAULT_MODE]['flags']) for r in clean),
         'source_flag_after_on_s': [None if t is None else round(t - SOURCE_ON_S, 1)
                                    for t in flag_s],
         'source_met': all(t is not None and 0.0 <= t - SOURCE_ON_S <= FLAG_WITHIN_S
@@ -235,18 +238,19 @@ def judge(results: list[dict[str, Any]]) -> dict[str, Any]:
             'family_cut_median': round(float(np.median([cut(r) for r in family])), 3),
             'family_worse_max': round(max(-cut(r) for r in family), 3),
             'family_met': all(-cut(r) <= CLEAN_WORSE_MAX for r in family),
-            'family_nis': [r['state+fluxes']['mean_nis_all'] for r in family],
+            'family_nis': [r[DEFAULT_MODE]['mean_nis_all'] for r in family],
             'calibrated_cuts': [round(cut(r['calibrated']), 3) for r in family],
             'calibrated_worse_max': round(max(-cut(r['calibrated']) for r in family), 3),
             'calibrated_met': all(-cut(r['calibrated']) <= CLEAN_WORSE_MAX for r in family),
-            'calibrated_nis': [r['calibrated']['state+fluxes']['mean_nis_all']
+            'calibrated_nis': [r['calibrated'][DEFAULT_MODE]['mean_nis_all']
                                for r in family]}),
     }
 
 
 def table(results: list[dict[str, Any]]) -> str:
-    """Markdown table of the cases."""
-    lines = ['| case | off um | state um | state+fluxes um | cut | NIS | flux x | flags |',
+    """Markdown table of the cases: scores of the modes; cut, NIS and flags of the default."""
+    lines = [f'| case | off um | state um | state+fluxes um | cut ({DEFAULT_MODE}) | NIS '
+             f'| flux x (state+fluxes) | flags ({DEFAULT_MODE}) |',
              '|---|---|---|---|---|---|---|---|']
     rows = []
     for r in results:
@@ -256,12 +260,12 @@ def table(results: list[dict[str, Any]]) -> str:
             found = ', '.join(held['loop_found']) or 'no effect'
             rows.append((f"{r['case']}, close-loop's model ({found})", r['calibrated']))
     for name, r in rows:
-        sf = r['state+fluxes']
+        sf, mode = r['state+fluxes'], r[DEFAULT_MODE]
         flags = '; '.join(f"{f['sensor']} at {f['after_s']:.0f} s: {f['effect']}"
-                          for f in sf['flags']) or '-'
+                          for f in mode['flags']) or '-'
         lines.append(f"| {name} | {r['off']['rmse_um']:.2f} | {r['state']['rmse_um']:.2f} "
-                     f"| {sf['rmse_um']:.2f} | {1 - sf['rmse_um'] / r['off']['rmse_um']:+.0%} "
-                     f"| {sf['mean_nis_all']:.2f} "
+                     f"| {sf['rmse_um']:.2f} | {1 - mode['rmse_um'] / r['off']['rmse_um']:+.0%} "
+                     f"| {mode['mean_nis_all']:.2f} "
                      f"| {', '.join(f'{v:.2f}' for v in sf['flux_multipliers'])} "
                      f'| {flags} |')
     return '\n'.join(lines)

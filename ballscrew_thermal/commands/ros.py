@@ -163,7 +163,7 @@ def register(subparsers: Any) -> None:
                       help='instead: stamp seconds between profiles (default 10)')
     p.add_argument('--observer', choices=OBSERVER_MODES,
                    help="the twin's observer (default: the params file's, else "
-                   'state+fluxes, which also writes its flux estimates)')
+                   'state; state+fluxes also writes its flux estimates)')
     p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
                    help='storage format (default mcap)')
     p.set_defaults(func=cmd_replay)

@@ -39,7 +39,7 @@
     max_offset_m: 0.0003            # [dynamic] published offset magnitude is clamped to this (m)
     max_offset_rate_m_per_s: 0.00005  # [dynamic] and its change per stamp second (slew limit, m/s)
     lean_spin: true                 # false: rclpy's SingleThreadedExecutor (more CPU)
-    observer: state+fluxes          # off | state | state+fluxes: Kalman filter on the bearing and nut sensors
+    observer: state                 # off | state | state+fluxes: Kalman filter on the bearing and nut sensors
     monitor_window_s: 600.0         # [dynamic] window of the residual monitor's NIS and signatures
     monitor_hold_s: 300.0           # [dynamic] a failing test this long is flagged (WARN in /diagnostics)
     monitor_nis: 4.0                # [dynamic] window mean NIS above this: inconsistent (1: consistent)

@@ -141,7 +141,7 @@ class TwinParams:
         '(slew limit; includes the change from axis motion)', default=50e-6)
     observer: str = option(
         "Kalman filter on the bearing and nut sensors: 'off', 'state' (the field) or "
-        "'state+fluxes' (and the three boundary fluxes)", 'state+fluxes', false_is='off')
+        "'state+fluxes' (and the three boundary fluxes)", 'state', false_is='off')
     monitor_window_s: float = quantity('s', 10.0, 86400.0,
                                        'window of the residual monitor', default=600.0)
     monitor_hold_s: float = quantity(

@@ -491,12 +491,13 @@ def test_replay_writes_all_outputs(tmp_path, capsys):
     profile = np.asarray(last['/axis/thermal/temperature_profile'].data)
     assert np.max(np.abs(profile - ref.temperature_c[-1])) < 0.15
     assert cli_main(['replay', str(tmp_path / 'ds'), '--out', str(out)]) == 1
-    # the shipped params run the observer: it writes its flux estimates and pulls the
-    # field toward the nut's readings
+    # the observer (state+fluxes here; the shipped params run state) writes its flux
+    # estimates and pulls the field toward the nut's readings
     assert '/axis/thermal/observer/fluxes' not in topics
     observed = tmp_path / 'observed'
     assert cli_main(['replay', str(tmp_path / 'ds'), '--out', str(observed), '--params',
-                     str(default_config('thermal_model.yaml'))]) == 0
+                     str(default_config('thermal_model.yaml')),
+                     '--observer', 'state+fluxes']) == 0
     last = {m.topic: m.data for m in read_bag(observed, topics=[
         '/axis/thermal/observer/fluxes', '/axis/thermal/predicted/nut'])}
     fluxes = np.asarray(last['/axis/thermal/observer/fluxes'].data)

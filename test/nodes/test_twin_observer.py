@@ -177,7 +177,7 @@ def test_a_new_machine_file_keeps_the_state(tmp_path: Any, machine: MachineModel
     from ballscrew_thermal.core.errors import ParameterError
     from ballscrew_thermal.core.params import machine_to_mapping
 
-    twin = Twin(TwinParams(dx_m=0.01, log_period_s=0.0), machine)
+    twin = Twin(TwinParams(dx_m=0.01, log_period_s=0.0, observer='state+fluxes'), machine)
     traj_x = [0.1 + 0.3 * abs(((k * 0.2 * 0.09) % 1.6) - 0.8) for k in range(3000)]
     for k, x in enumerate(traj_x[:1500]):
         twin.on_joint_sample(100.0 + 0.2 * k, x, 0.0)

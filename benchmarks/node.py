@@ -48,8 +48,9 @@ variants a controller chooses between in one run and prints one JSON object
 (:func:`variants_json`) with the targets: rate <= 2.0 % of a core,
 per_sample <= 1.3 times the Python floor of the same run. With ``--repeat N``
 the variants take turns N times (each round in another order) and the
-targets are judged on the medians (:func:`median_rounds`): one round's CPU
-share moves by a quarter with what else runs on a shared machine.
+targets are judged on the medians (:func:`median_rounds`; per_sample's on the
+median of its ratio to the floor round by round): one round's CPU share moves
+by a quarter with what else runs on a shared machine.
 """
 
 from __future__ import annotations
@@ -432,9 +433,13 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-#: Figures of a round that :func:`median_rounds` takes the median of.
+#: Figures of a round that :func:`median_rounds` takes the median of, and those it sums.
 MEDIAN_KEYS = ('cpu_percent_of_one_core', 'cpu_percent_spin_thread', 'latency_ms_median',
                'latency_ms_p99', 'latency_ms_max', 'machine_load_average_1min')
+SUMMED_KEYS = ('duration_s', 'joint_states_sent', 'joint_states_accepted_by_node',
+               'joint_states_lost', 'temperatures_sent', 'temperatures_accepted_by_node',
+               'temperatures_lost', 'offsets_received', 'offsets_lost_on_the_way',
+               'latency_samples')
 
 
 def round_order(names: Sequence[str], k: int) -> list[str]:
@@ -447,9 +452,10 @@ def median_rounds(rounds: Sequence[dict[str, dict[str, Any]]]) -> dict[str, dict
     """
     Merge rounds of :func:`run_bench` figures by variant: the median of :data:`MEDIAN_KEYS`.
 
-    Counts (sent, accepted, received) are summed; each variant keeps its CPU
-    share of every round as ``cpu_percent_rounds``. A variant not measured in
-    some round keeps the reason.
+    Counts are summed over the rounds, memory is the largest; each variant
+    keeps its CPU share of every round (``cpu_percent_rounds``) and the number
+    of rounds its latency median is of (a round that matched none has text
+    there). A variant not measured in some round keeps the reason.
     """
     merged: dict[str, dict[str, Any]] = {}
     for name in rounds[0]:
@@ -458,13 +464,16 @@ def median_rounds(rounds: Sequence[dict[str, dict[str, Any]]]) -> dict[str, dict
         if failed:
             merged[name] = failed[0]
             continue
-        out = dict(runs[0])
+        out: dict[str, Any] = {'rounds': len(runs)}
         for key in MEDIAN_KEYS:
             values = [f[key] for f in runs if isinstance(f.get(key), (int, float))]
-            if values:
-                out[key] = round(float(np.median(values)), 3)
-        for key in ('joint_states_sent', 'joint_states_accepted_by_node', 'offsets_received'):
-            out[key] = sum(int(f[key]) for f in runs)
+            out[key] = round(float(np.median(values)), 3) if values else runs[0].get(key)
+        out['latency_rounds'] = sum(isinstance(f.get('latency_ms_median'), (int, float))
+                                    for f in runs)
+        for key in SUMMED_KEYS:
+            values = [f[key] for f in runs if isinstance(f.get(key), (int, float))]
+            out[key] = sum(values) if values else runs[0].get(key)
+        out['rss_mb_max'] = max(f['rss_mb_max'] for f in runs)
         out['cpu_percent_rounds'] = [f['cpu_percent_of_one_core'] for f in runs]
         merged[name] = out
     return merged
@@ -501,6 +510,9 @@ def variants_json(figures: dict[str, dict[str, Any]]) -> dict[str, Any]:
               for name in ('per_sample', 'python_floor')}
     by_round = (None if None in rounds.values() else
                 [round(a / b, 3) for a, b in zip(rounds['per_sample'], rounds['python_floor'])])
+    of_medians = ratio
+    if by_round:  # the rounds are pairs measured minutes apart: judge their median ratio
+        ratio = float(np.median(by_round))
     observer = (cpu['per_sample'] / cpu['per_sample_observer_off']
                 if cpu.get('per_sample') is not None and cpu.get('per_sample_observer_off')
                 else None)
@@ -509,7 +521,10 @@ def variants_json(figures: dict[str, dict[str, Any]]) -> dict[str, Any]:
         'rate_met': cpu.get('rate') is not None and cpu['rate'] <= RATE_CPU_TARGET,
         'per_sample_over_python_floor_max': PER_SAMPLE_OVER_FLOOR_TARGET,
         'per_sample_over_python_floor': None if ratio is None else round(ratio, 3),
-        **({} if by_round is None else {'per_sample_over_python_floor_rounds': by_round}),
+        **({} if by_round is None else {
+            'per_sample_over_python_floor_rounds': by_round,
+            'per_sample_over_python_floor_of_medians': round(of_medians, 3)
+            if of_medians is not None else None}),
         'per_sample_met': ratio is not None and ratio <= PER_SAMPLE_OVER_FLOOR_TARGET,
         'observer_cpu_ratio_max': OBSERVER_CPU_RATIO_TARGET,
         'observer_cpu_ratio': None if observer is None else round(observer, 3),

@@ -120,9 +120,7 @@ def family_case(case: dict[str, Any], machine: MachineModel) -> dict[str, Any]:
 
     d = plant_families.draw(np.random.default_rng(case['family_seed']), machine)
     conditions = load_conditions(None)
-    datas = {c: plant_families.run_draw(machine, conditions[c], d,
-                                        seed=plant_families.dataset_seed(d, c))
-             for c in BENCH_CONDITIONS}
+    datas = plant_families.run_draws(machine, conditions, d, BENCH_CONDITIONS)
     model: list[MachineModel] = []
     report, _, cpu_s = loop_on_datas(machine, datas, True, 1, model=model)
     live = dataset_in_memory(plant_families.run_draw(
@@ -231,25 +229,28 @@ def judge(results: list[dict[str, Any]]) -> dict[str, Any]:
                                    for t in flag_s],
         'source_met': all(t is not None and 0.0 <= t - SOURCE_ON_S <= FLAG_WITHIN_S
                           for t in flag_s),
-        'step_ms_p99_max': max(r[m]['observer_step_ms']['p99'] for r in results
-                               for m in MODES[1:]),
+        'step_ms_p99_max': max(s[m]['observer_step_ms']['p99'] for r in results
+                               for s in (r, r.get('calibrated', r)) for m in MODES[1:]),
         **({} if not family else {
-            'family_cuts': [round(cut(r), 3) for r in family],
-            'family_cut_median': round(float(np.median([cut(r) for r in family])), 3),
-            'family_worse_max': round(max(-cut(r) for r in family), 3),
-            'family_met': all(-cut(r) <= CLEAN_WORSE_MAX for r in family),
-            'family_nis': [r[DEFAULT_MODE]['mean_nis_all'] for r in family],
-            'calibrated_cuts': [round(cut(r['calibrated']), 3) for r in family],
-            'calibrated_worse_max': round(max(-cut(r['calibrated']) for r in family), 3),
-            'calibrated_met': all(-cut(r['calibrated']) <= CLEAN_WORSE_MAX for r in family),
-            'calibrated_nis': [r['calibrated'][DEFAULT_MODE]['mean_nis_all']
-                               for r in family]}),
+            **against_off('family', family, cut),
+            **against_off('calibrated', [r['calibrated'] for r in family], cut)}),
     }
+
+
+def against_off(prefix: str, scores: list[dict[str, Any]], cut: Any) -> dict[str, Any]:
+    """Return the default mode's cuts on ``scores``, the worst, and the target (within 10 %)."""
+    cuts = [cut(r) for r in scores]
+    return {f'{prefix}_cuts': [round(c, 3) for c in cuts],
+            f'{prefix}_cut_median': round(float(np.median(cuts)), 3),
+            f'{prefix}_worse_max': round(max(-c for c in cuts), 3),
+            f'{prefix}_met': all(-c <= CLEAN_WORSE_MAX for c in cuts),
+            f'{prefix}_nis': [r[DEFAULT_MODE]['mean_nis_all'] for r in scores]}
 
 
 def table(results: list[dict[str, Any]]) -> str:
     """Markdown table of the cases: scores of the modes; cut, NIS and flags of the default."""
-    lines = [f'| case | off um | state um | state+fluxes um | cut ({DEFAULT_MODE}) | NIS '
+    lines = [f'| case | off um | state um | state+fluxes um | cut ({DEFAULT_MODE}) '
+             f'| NIS ({DEFAULT_MODE}) '
              f'| flux x (state+fluxes) | flags ({DEFAULT_MODE}) |',
              '|---|---|---|---|---|---|---|---|']
     rows = []

@@ -592,9 +592,7 @@ def randomised_bench(n: int, seed: int, in_memory: bool, workers: int | None = N
     cases = []
     for k in _progress(range(n), progress, 'draws'):
         draw = plant_families.draw(rng, machine)
-        datas = {c: plant_families.run_draw(machine, conditions[c], draw,
-                                            seed=plant_families.dataset_seed(draw, c))
-                 for c in BENCH_CONDITIONS}
+        datas = plant_families.run_draws(machine, conditions, draw, BENCH_CONDITIONS)
         report, seconds, cpu = loop_on_datas(machine, datas, in_memory, workers)
         case = judge_draw(draw, report)
         case['draw'] = k

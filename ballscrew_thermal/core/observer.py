@@ -73,7 +73,7 @@ FLUX_BOUNDS = (0.1, 10.0)
 class ObserverSettings:
     """Tuning of the filter (SI units; relative values are fractions)."""
 
-    mode: str = 'state+fluxes'
+    mode: str = 'state+fluxes'      #: the filter's full form (the twin's default: its params')
     n_modes: int = 16               #: slow modes kept
     initial_sd_k: float = 0.5       #: sd of the initial field [K] (uniform part)
     heat_sd: float = 0.1            #: relative sd of each source's heat

@@ -627,6 +627,12 @@ def _structure_um(params: Mapping[str, Any], targets_m: FloatArray, beam_k: Floa
     return params['k_beam_um_per_m_k'] * arm * b + params['c_slide_um_per_k'] * s
 
 
+def run_draws(machine: MachineModel, conditions: Mapping[str, Condition], d: Draw,
+              names: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Simulate a draw's data set of each condition in ``names`` (:func:`run_draw`), by name."""
+    return {c: run_draw(machine, conditions[c], d, seed=dataset_seed(d, c)) for c in names}
+
+
 def run_draw(machine: MachineModel, condition: Condition, d: Draw, *, seed: int,
              settings: PlantSettings = PlantSettings()) -> dict[str, Any]:
     """

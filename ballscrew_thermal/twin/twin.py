@@ -913,18 +913,17 @@ class Twin:
         return out
 
     def _observer_status(self, prefix: str) -> DiagStatus:
-        """Return the filter's fluxes and the monitor: WARN with each flagged finding."""
+        """Return the filter's fluxes (when estimated) and the monitor: WARN per finding."""
         obs, monitor = self.observer, self.monitor
         assert obs is not None and monitor is not None
-        bc = self.machine.boundary
         values: tuple[tuple[str, str], ...] = (('mode', obs.settings.mode),)
-        sds = obs.flux_sd()
-        for name, mult, sd in zip(FLUXES, obs.flux, sds):
-            filed = getattr(bc, name)
-            values += ((name, f'{filed * mult:.6g}'), (f'{name}_sd', f'{filed * sd:.3g}'))
-        if obs.multipliers > 3:
-            values += (('effects_heat_multiplier', f'{obs.flux[3]:.4g}'),
-                       ('effects_heat_multiplier_sd', f'{sds[3]:.3g}'))
+        estimates = self.flux_estimates()
+        if estimates is not None:
+            values += tuple((k, f'{v:.6g}') for k, v in zip(FLUXES, estimates[:3]))
+            values += tuple((f'{k}_sd', f'{v:.3g}') for k, v in zip(FLUXES, estimates[3:6]))
+            if estimates.size > 6:
+                values += (('effects_heat_multiplier', f'{estimates[6]:.4g}'),
+                           ('effects_heat_multiplier_sd', f'{estimates[7]:.3g}'))
         for sensor in obs.sensors:
             nis, rms, _ = monitor.window(sensor)
             values += ((f'{sensor}_window_nis', f'{nis:.3g}'),

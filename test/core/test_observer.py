@@ -231,7 +231,7 @@ def test_checkpoint_state_round_trip(model: ScrewModel) -> None:
 
 
 def _monitored(plant: ScrewModel, read: Callable[[float, dict], dict],
-               until_s: float = 2400.0) -> tuple[list, float]:
+               until_s: float = 2400.0, mode: str = 'state+fluxes') -> tuple[list, float]:
     """
     Run the monitor on a filter of ``plant``'s FDM over a moving nut; return its ranking.
 
@@ -242,7 +242,8 @@ def _monitored(plant: ScrewModel, read: Callable[[float, dict], dict],
     from ballscrew_thermal.core.monitor import ResidualMonitor
 
     model = ScrewModel(plant.machine, dx_m=plant.dx_m, dt_s=plant.dt_s)
-    obs = Observer(model, ['front_bearing', 'rear_bearing', 'nut'])
+    obs = Observer(model, ['front_bearing', 'rear_bearing', 'nut'],
+                   settings=ObserverSettings(mode))
     monitor = ResidualMonitor(obs)
     rng = np.random.default_rng(0)
 
@@ -289,14 +290,16 @@ def test_the_monitor_names_a_source_and_its_power() -> None:
     assert ratio > threshold
 
 
-def test_the_monitor_names_housing_sensors_that_read_a_part_of_the_rise() -> None:
+@pytest.mark.parametrize('mode', ['state', 'state+fluxes'])
+def test_the_monitor_names_housing_sensors_that_read_a_part_of_the_rise(mode: str) -> None:
     """
     From 600 s on, all three housing sensors read 0.8 of their rise above the air.
 
     The filter takes them for the shaft; 600 s later the signature of one gain
     on every housing fits better than any single sensor's gain, the air or a
-    source, its amplitude of the gain error's sign and at most its size (-0.2;
-    the filter has taken a part of it into the field and the fluxes).
+    source (or, in ``state``, a flux), its amplitude of the gain error's sign
+    and at most its size (-0.2; the filter has taken a part of it into the
+    field and the fluxes).
     """
     plant = ScrewModel(load_machine(), dx_m=0.01, dt_s=1.0)
     air = plant.machine.ambient_c
@@ -305,7 +308,7 @@ def test_the_monitor_names_housing_sensors_that_read_a_part_of_the_rise() -> Non
         gain = 0.8 if t >= 600.0 else 1.0
         return {k: air + gain * (v - air) for k, v in truth.items()}
 
-    ranking, threshold = _monitored(plant, read, until_s=1200.0)
+    ranking, threshold = _monitored(plant, read, until_s=1200.0, mode=mode)
     (name, ratio, amplitude), *_ = ranking
     assert name == 'sensor_lag gain of every housing sensor', ranking[:6]
     assert ratio > threshold

@@ -17,7 +17,7 @@
 
 from __future__ import annotations
 
-from benchmarks.observer import cases, family_label, judge
+from benchmarks.observer import cases, DEFAULT_MODE, family_label, judge
 
 
 def score(rmse_um: float, nis: float = 1.0) -> dict:
@@ -41,10 +41,13 @@ def test_family_label_names_effects_far_boundaries_and_missing_channels():
 
 
 def test_judge_reports_the_family_cuts_and_worst_case():
+    assert DEFAULT_MODE == 'state'  # the twin's default: the mode the targets judge
     def case(name: str, off: float, sf: float) -> dict:
-        scores = {'off': score(off), 'state': score(sf), 'state+fluxes': score(sf)}
-        if name.startswith('family'):  # after close-loop: half the error, the same cut
-            scores['calibrated'] = {k: score(v['rmse_um'] / 2) for k, v in scores.items()}
+        # the default (state) scores sf; state+fluxes is three times off: judged, it fails all
+        scores = {'off': score(off), 'state': score(sf), 'state+fluxes': score(3.0 * off)}
+        if name.startswith('family'):  # after close-loop: off halved, the default at off
+            scores['calibrated'] = {'off': score(off / 2), 'state': score(off / 2),
+                                    'state+fluxes': score(3.0 * off)}
         return {'case': name, **scores}
 
     results = [case('clean_0', 1.0, 1.05), case('motor_0', 4.0, 1.0),
@@ -54,7 +57,7 @@ def test_judge_reports_the_family_cuts_and_worst_case():
     assert verdict['family_cuts'] == [0.8, -0.05, 0.5]
     assert verdict['family_cut_median'] == 0.5
     assert verdict['family_worse_max'] == 0.05 and verdict['family_met']
-    assert verdict['calibrated_cuts'] == [0.8, -0.05, 0.5] and verdict['calibrated_met']
+    assert verdict['calibrated_cuts'] == [0.0, 0.0, 0.0] and verdict['calibrated_met']
     assert verdict['cut_met'] and verdict['clean_met']
     worse = judge(results + [case('family_3', 2.0, 2.4)])
     assert worse['family_worse_max'] == 0.2 and not worse['family_met']

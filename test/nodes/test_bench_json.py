@@ -23,7 +23,7 @@ def figures(cpu: float) -> dict:
     return {'cpu_percent_of_one_core': cpu, 'latency_ms_median': 1.0, 'latency_ms_p99': 3.0,
             'latency_ms_max': 9.0, 'joint_states_sent': 2000,
             'joint_states_accepted_by_node': 2000, 'offsets_received': 2000,
-            'machine_load_average_1min': 1.5}
+            'machine_load_average_1min': 1.5, 'rss_mb_max': 80.0}
 
 
 def test_variants_json_has_the_figures_and_judges_the_targets():
@@ -67,11 +67,15 @@ def test_rounds_take_turns_and_the_targets_are_judged_on_medians():
     assert merged['per_sample']['cpu_percent_of_one_core'] == 5.0  # not the mean, 5.33
     assert merged['rate']['latency_ms_p99'] == 3.0
     assert merged['rate']['joint_states_sent'] == 6000
+    assert merged['rate']['rounds'] == 3 and merged['rate']['latency_rounds'] == 3
     out = variants_json(merged)
     assert out['variants']['per_sample']['cpu_percent_rounds'] == [4.5, 6.5, 5.0]
     targets = out['targets']
-    assert targets['per_sample_over_python_floor'] == 1.25  # 5.0 / 4.0: medians
     assert targets['per_sample_over_python_floor_rounds'] == [1.5, 1.625, 1.0]
-    assert targets['per_sample_met'] and targets['rate_met']  # 1.9: the median of the three
+    assert targets['per_sample_over_python_floor'] == 1.5  # the rounds' median ratio
+    assert targets['per_sample_over_python_floor_of_medians'] == 1.25  # 5.0 / 4.0
+    assert not targets['per_sample_met'] and targets['rate_met']  # rate: 1.9, the median
+    rounds[2]['rate']['latency_ms_median'] = 'no stamped offset received'
+    assert median_rounds(rounds)['rate']['latency_rounds'] == 2
     failed = median_rounds([{'compiled_floor': {'not measured': 'no compiler'}}] * 2)
     assert failed['compiled_floor'] == {'not measured': 'no compiler'}

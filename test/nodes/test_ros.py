@@ -491,21 +491,21 @@ def test_replay_writes_all_outputs(tmp_path, capsys):
     profile = np.asarray(last['/axis/thermal/temperature_profile'].data)
     assert np.max(np.abs(profile - ref.temperature_c[-1])) < 0.15
     assert cli_main(['replay', str(tmp_path / 'ds'), '--out', str(out)]) == 1
-    # the observer (state+fluxes here; the shipped params run state) writes its flux
-    # estimates and pulls the field toward the nut's readings
-    assert '/axis/thermal/observer/fluxes' not in topics
-    observed = tmp_path / 'observed'
-    assert cli_main(['replay', str(tmp_path / 'ds'), '--out', str(observed), '--params',
-                     str(default_config('thermal_model.yaml')),
-                     '--observer', 'state+fluxes']) == 0
-    last = {m.topic: m.data for m in read_bag(observed, topics=[
-        '/axis/thermal/observer/fluxes', '/axis/thermal/predicted/nut'])}
-    fluxes = np.asarray(last['/axis/thermal/observer/fluxes'].data)
-    assert fluxes.shape == (6,) and np.all(fluxes[3:] > 0.0)
+    # the shipped params' observer (state) pulls the field toward the nut's readings and
+    # writes no flux estimates; state+fluxes writes them too
     off = {m.topic: m.data for m in read_bag(out, topics=['/axis/thermal/predicted/nut'])}
     reading = 20.0 + 0.001 * (tt[-1] - t0)
-    assert abs(last['/axis/thermal/predicted/nut'].temperature - reading) < \
-        abs(off['/axis/thermal/predicted/nut'].temperature - reading)
+    for mode, topic_there in (('', False), ('state+fluxes', True)):
+        observed = tmp_path / f'observed{mode}'
+        assert cli_main(['replay', str(tmp_path / 'ds'), '--out', str(observed), '--params',
+                         str(default_config('thermal_model.yaml'))]
+                        + (['--observer', mode] if mode else [])) == 0
+        last = {m.topic: m.data for m in read_bag(observed)}
+        assert ('/axis/thermal/observer/fluxes' in last) is topic_there
+        assert abs(last['/axis/thermal/predicted/nut'].temperature - reading) < \
+            abs(off['/axis/thermal/predicted/nut'].temperature - reading)
+    fluxes = np.asarray(last['/axis/thermal/observer/fluxes'].data)
+    assert fluxes.shape == (6,) and np.all(fluxes[3:] > 0.0)
     assert 'exists already' in capsys.readouterr().err
 
 

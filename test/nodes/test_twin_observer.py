@@ -261,3 +261,23 @@ def test_the_signatures_follow_every_span(machine: MachineModel) -> None:
             twin.update()
     assert len(predicts) > 50 and len(steps) == len(predicts)
     assert 0 < sum(1 for n in steps if n) < len(steps) // 3
+
+
+@pytest.mark.parametrize('mode', ['state', 'state+fluxes'])
+def test_the_observer_status_has_fluxes_only_when_estimated(mode: str) -> None:
+    """In state the fluxes are the file's, not estimates: /diagnostics leaves them out."""
+    twin = Twin(TwinParams(dx_m=0.01, observer=mode))
+    twin.on_joint_sample(EPOCH_S, 0.3, EPOCH_S)
+    twin.on_joint_sample(EPOCH_S + 1.0, 0.31, EPOCH_S + 1.0)
+    twin.update()
+    status = next(s for s in twin.diagnostics(EPOCH_S + 1.0) if s.name.endswith('observer'))
+    values = dict(status.values)
+    assert values['mode'] == mode
+    if mode == 'state':
+        assert not any(k.startswith('q_') for k in values)
+        assert twin.flux_estimates() is None
+    else:
+        estimates = twin.flux_estimates()
+        assert estimates is not None
+        assert float(values['q_front_w_per_m2']) == pytest.approx(estimates[0], rel=1e-5)
+        assert float(values['q_nut_w_per_m2_sd']) == pytest.approx(estimates[5], rel=1e-2)

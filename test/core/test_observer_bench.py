@@ -42,6 +42,7 @@ def test_family_label_names_effects_far_boundaries_and_missing_channels():
 
 def test_judge_reports_the_family_cuts_and_worst_case():
     assert DEFAULT_MODE == 'state'  # the twin's default: the mode the targets judge
+
     def case(name: str, off: float, sf: float) -> dict:
         # the default (state) scores sf; state+fluxes is three times off: judged, it fails all
         scores = {'off': score(off), 'state': score(sf), 'state+fluxes': score(3.0 * off)}

@@ -132,3 +132,22 @@ def test_an_unwritable_buffer_dir_is_named(tmp_path: Path) -> None:
     blocker.write_text('')
     with pytest.raises(ParameterError, match='buffer_dir: .*a_file/inputs: cannot write'):
         Twin(TwinParams(dx_m=0.01, buffer_dir=str(blocker / 'inputs')))
+
+
+def test_a_clock_that_jumps_back_keeps_the_newest_inputs(tmp_path: Path) -> None:
+    """A receive clock 1000 s back (a simulated clock restarted): the newest 10 s stay."""
+    bag = tmp_path / 'rolling'
+    with BagWriter(bag, split_s=0.05, consolidate=False, merge_every=4, keep_s=10.0) as w:
+        w.add_topic('/axis/temperature/nut', 'sensor_msgs/msg/Temperature')
+        for epoch in (1000, 0):
+            for k in range(30):
+                t = epoch + k
+                w.write('/axis/temperature/nut', t * 10**9, cdr.temperature(t, 0, 'nut', 20.0))
+                if k % 3 == 2:
+                    time.sleep(0.12)
+    stamps = _stamps(bag)
+    new = [s for s in stamps if s < 1000 * 10**9]
+    assert new[-1] == 29 * 10**9
+    assert new[0] <= 19 * 10**9  # 10 s of the new clock kept, the files before it dropped
+    assert new == list(range(new[0], 30 * 10**9, 10**9))  # nothing missing in between
+    assert all(s >= 1020 * 10**9 for s in stamps if s >= 1000 * 10**9)  # 10 s back at most

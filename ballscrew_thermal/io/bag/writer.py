@@ -120,6 +120,28 @@ class _FileInfo:
         return sum(self.counts.values())
 
 
+def _ages_ns(files: list[_FileInfo]) -> list[int]:
+    """
+    Stamp time [ns] from each file's newest message to the newest written, file by file.
+
+    ``files`` in the order written. A step from one file to the next is the
+    difference of their newest stamps, or the newer file's own span when its
+    stamps are behind (a clock that jumped back); empty files add nothing.
+    """
+    ages = [0] * len(files)
+    newer: _FileInfo | None = None
+    age = 0
+    for k in range(len(files) - 1, -1, -1):
+        f = files[k]
+        if f.message_count:
+            if newer is not None:
+                step = newer.end_ns - f.end_ns
+                age += step if step >= 0 else max(0, newer.end_ns - newer.start_ns)
+            newer = f
+        ages[k] = age
+    return ages
+
+
 def write_messages(writer: Writer, conns: dict[str, Any],
                    batch: Sequence[tuple[str, int, bytes]]) -> None:
     """
@@ -328,6 +350,9 @@ class BagWriter:
         A rolling bag: once a storage file's newest message is more than
         ``keep_s`` of stamp time older than the newest written, the file is
         dropped (whole files: the bag keeps ``keep_s`` plus up to one file).
+        Age is counted back in the order written: across a receive clock that
+        jumps back (a simulated clock restarted) only the newer file's own span
+        counts, so the newest inputs are never the ones dropped.
         :meth:`snapshot` links the bag as it is into a new one.
     max_level
         Files of this merge level are not merged further (None: no limit):
@@ -695,8 +720,8 @@ class BagWriter:
         """Drop the files a rolling bag no longer keeps (listed out first, then unlinked)."""
         if self.keep_ns is None or len(self._files) < 2:
             return
-        newest = max(f.end_ns for f in self._files if f.message_count)
-        old = [f for f in self._files[:-1] if f.message_count and f.end_ns < newest - self.keep_ns]
+        old = [f for f, age in zip(self._files[:-1], _ages_ns(self._files))
+               if f.message_count and age > self.keep_ns]
         if not old:
             return
         with self._files_lock:

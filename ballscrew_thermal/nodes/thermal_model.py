@@ -156,8 +156,11 @@ class ThermalModel(Node):
         self.get_logger().info(
             f'{self.twin.model.s_m.size} cells of {self.twin.model.dx_m * 1e3:g} mm, '
             f'solver {p.solver}; axis {p.joint_topic} joint {p.joint_name!r}; sensors '
-            f'{", ".join(p.sensors)}; inputs {rp.input_reliability}; observer {p.observer}; '
-            f'checkpoint {path}'
+            f'{", ".join(p.sensors)}; inputs {rp.input_reliability}; observer {p.observer}'
+            + (" on the package's machine file (the DK-1200 X axis; for another machine, "
+               "close-loop first: the observer trusts the file's sensor model)"
+               if p.observer != 'off' and not p.machine_file else '')
+            + f'; checkpoint {path}'
             + (' (found, restored if it fits the first stamp)' if self.twin.saved else ''))
 
     def checkpoint_name(self) -> str:

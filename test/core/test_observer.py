@@ -290,6 +290,18 @@ def test_the_monitor_names_a_source_and_its_power() -> None:
     assert ratio > threshold
 
 
+def test_one_gain_of_every_housing_needs_two_housing_sensors(model: ScrewModel) -> None:
+    from ballscrew_thermal.core.monitor import candidates
+
+    def names(sensors: list[str]) -> list[str]:
+        return [c.name for c in candidates(Observer(model, sensors)) if 'every' in c.name]
+
+    assert names(['nut']) == []
+    assert names(['front_bearing', 'nut']) == ['sensor_lag gain of every housing sensor']
+    both = candidates(Observer(model, ['front_bearing', 'nut']))[-1]
+    assert both.gain_of == ('front_bearing', 'nut')
+
+
 @pytest.mark.parametrize('mode', ['state', 'state+fluxes'])
 def test_the_monitor_names_housing_sensors_that_read_a_part_of_the_rise(mode: str) -> None:
     """

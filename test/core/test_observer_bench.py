@@ -38,6 +38,8 @@ def test_family_label_names_effects_far_boundaries_and_missing_channels():
             'boundary_over_file': {'q_front_w_per_m2': 1.1, 'h_forced_w_per_m2_k': 0.7}}
     assert family_label(held) == 'motor_heat idle_run, forced x0.70, no motor'
     assert family_label({'effects': {}, 'missing': [], 'boundary_over_file': {}}) == 'no effect'
+    at_edge = {'effects': {}, 'missing': [], 'boundary_over_file': {'h_forced_w_per_m2_k': 0.75}}
+    assert family_label(at_edge) == 'no effect'  # 25 % off is not far off
 
 
 def test_judge_reports_the_family_cuts_and_worst_case():
@@ -45,7 +47,8 @@ def test_judge_reports_the_family_cuts_and_worst_case():
 
     def case(name: str, off: float, sf: float) -> dict:
         # the default (state) scores sf; state+fluxes is three times off: judged, it fails all
-        scores = {'off': score(off), 'state': score(sf), 'state+fluxes': score(3.0 * off)}
+        scores = {'off': score(off), 'state': score(sf, nis=1.3),
+                  'state+fluxes': score(3.0 * off)}
         if name.startswith('family'):  # after close-loop: off halved, the default at off
             scores['calibrated'] = {'off': score(off / 2), 'state': score(off / 2),
                                     'state+fluxes': score(3.0 * off)}
@@ -58,6 +61,7 @@ def test_judge_reports_the_family_cuts_and_worst_case():
     assert verdict['family_cuts'] == [0.8, -0.05, 0.5]
     assert verdict['family_cut_median'] == 0.5
     assert verdict['family_worse_max'] == 0.05 and verdict['family_met']
+    assert verdict['family_nis'] == [1.3, 1.3, 1.3]  # the default mode's
     assert verdict['calibrated_cuts'] == [0.0, 0.0, 0.0] and verdict['calibrated_met']
     assert verdict['cut_met'] and verdict['clean_met']
     worse = judge(results + [case('family_3', 2.0, 2.4)])

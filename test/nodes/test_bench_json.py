@@ -79,3 +79,8 @@ def test_rounds_take_turns_and_the_targets_are_judged_on_medians():
     assert median_rounds(rounds)['rate']['latency_rounds'] == 2
     failed = median_rounds([{'compiled_floor': {'not measured': 'no compiler'}}] * 2)
     assert failed['compiled_floor'] == {'not measured': 'no compiler'}
+    # a variant that failed in a later round only keeps the reason
+    later = median_rounds([{'x': figures(1.0)}, {'x': {'not measured': 'r'}}])
+    assert later['x'] == {'not measured': 'r'}
+    rounds[1]['rate']['rss_mb_max'] = 120.0
+    assert median_rounds(rounds)['rate']['rss_mb_max'] == 120.0  # the largest, any round

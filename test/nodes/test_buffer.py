@@ -22,6 +22,7 @@ import signal
 import subprocess
 import sys
 import time
+from typing import Any
 
 import pytest
 from rosbags.highlevel import AnyReader
@@ -151,3 +152,30 @@ def test_a_clock_that_jumps_back_keeps_the_newest_inputs(tmp_path: Path) -> None
     assert new[0] <= 19 * 10**9  # 10 s of the new clock kept, the files before it dropped
     assert new == list(range(new[0], 30 * 10**9, 10**9))  # nothing missing in between
     assert all(s >= 1020 * 10**9 for s in stamps if s >= 1000 * 10**9)  # 10 s back at most
+
+
+def _file(start_s: int, end_s: int, count: int = 1) -> Any:
+    from ballscrew_thermal.io.bag.writer import _FileInfo
+    return _FileInfo('f', start_s * 10**9, end_s * 10**9, {'/t': count})
+
+
+def test_file_ages_count_back_in_the_order_written() -> None:
+    """Steps between newest stamps; across a jump back the newer file's own span; empty: 0."""
+    from ballscrew_thermal.io.bag.writer import _ages_ns
+    s = 10**9
+    assert _ages_ns([_file(0, 2), _file(3, 5), _file(0, 0, count=0), _file(6, 8)]) == [
+        6 * s, 3 * s, 0, 0]
+    assert _ages_ns([_file(1000, 1029), _file(0, 2), _file(3, 5)]) == [5 * s, 3 * s, 0]
+
+
+def test_a_file_exactly_keep_s_old_stays(tmp_path: Path) -> None:
+    """Dropped when older than keep_s, each file by its own age; the newest never."""
+    writer = BagWriter(tmp_path / 'bag', keep_s=10.0)
+    writer.path.mkdir()
+    writer._files = [_file(0, 1), _file(1, 2), _file(11, 12)]
+    for info, name in zip(writer._files, ['a.mcap', 'b.mcap', 'c.mcap']):
+        info.name = name
+        (writer.path / name).write_bytes(b'')
+    writer._drop_old({})
+    assert [f.name for f in writer._files] == ['b.mcap', 'c.mcap']  # a: 11 s old, b: 10 s
+    assert sorted(p.name for p in writer.path.glob('*.mcap')) == ['b.mcap', 'c.mcap']

@@ -237,6 +237,10 @@ def test_the_machine_files_effect_heat_adapts(machine: MachineModel) -> None:
     published = twin.flux_estimates()
     assert published is not None and published.size == 8
     assert published[6] == est[3] and published[7] == sd[3]
+    status = next(s for s in twin.diagnostics(twin.model.time_s) if s.name.endswith('observer'))
+    values = dict(status.values)
+    assert values['effects_heat_multiplier'] == f'{est[3]:.4g}'
+    assert values['effects_heat_multiplier_sd'] == f'{sd[3]:.3g}'
     _, off = _replay(data, dataclasses.replace(machine, effects=source(20.0)), 'off')
     assert rmse < 0.7 * off, (rmse, off)
 

@@ -69,7 +69,7 @@ from ballscrew_thermal.nodes.ros_params import (
 from ballscrew_thermal.nodes.runtime import run_node
 from ballscrew_thermal.twin.checkpoint import default_checkpoint_path
 from ballscrew_thermal.twin.health import JOINT_INPUT
-from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, TwinParams
+from ballscrew_thermal.twin.params import DYNAMIC_PARAMS, machine_file_path, TwinParams
 from ballscrew_thermal.twin.twin import predicted_sensors, Twin
 
 #: Queue depth of the inputs: a burst of this many messages is not dropped.
@@ -159,7 +159,8 @@ class ThermalModel(Node):
             f'{", ".join(p.sensors)}; inputs {rp.input_reliability}; observer {p.observer}'
             + (" on the package's machine file (the DK-1200 X axis; for another machine, "
                "close-loop first: the observer trusts the file's sensor model)"
-               if p.observer != 'off' and not p.machine_file else '')
+               if p.observer != 'off' and machine_file_path(p.machine_file)
+               == machine_file_path('') else '')
             + f'; checkpoint {path}'
             + (' (found, restored if it fits the first stamp)' if self.twin.saved else ''))
 

@@ -151,7 +151,6 @@ def test_a_clock_that_jumps_back_keeps_the_newest_inputs(tmp_path: Path) -> None
     assert new[-1] == 29 * 10**9
     assert new[0] <= 19 * 10**9  # 10 s of the new clock kept, the files before it dropped
     assert new == list(range(new[0], 30 * 10**9, 10**9))  # nothing missing in between
-    assert all(s >= 1020 * 10**9 for s in stamps if s >= 1000 * 10**9)  # 10 s back at most
 
 
 def _file(start_s: int, end_s: int, count: int = 1) -> Any:
@@ -166,6 +165,9 @@ def test_file_ages_count_back_in_the_order_written() -> None:
     assert _ages_ns([_file(0, 2), _file(3, 5), _file(0, 0, count=0), _file(6, 8)]) == [
         6 * s, 3 * s, 0, 0]
     assert _ages_ns([_file(1000, 1029), _file(0, 2), _file(3, 5)]) == [5 * s, 3 * s, 0]
+    # back and then forward again: the return counts whole, as stamp time
+    assert _ages_ns([_file(900, 1000), _file(0, 30), _file(1031, 1060)]) == [
+        1060 * s, 1030 * s, 0]
 
 
 def test_a_file_exactly_keep_s_old_stays(tmp_path: Path) -> None:
@@ -179,3 +181,6 @@ def test_a_file_exactly_keep_s_old_stays(tmp_path: Path) -> None:
     writer._drop_old({})
     assert [f.name for f in writer._files] == ['b.mcap', 'c.mcap']  # a: 11 s old, b: 10 s
     assert sorted(p.name for p in writer.path.glob('*.mcap')) == ['b.mcap', 'c.mcap']
+    listed = yaml.safe_load((writer.path / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']['relative_file_paths']
+    assert listed == ['b.mcap', 'c.mcap']

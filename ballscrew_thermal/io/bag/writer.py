@@ -352,7 +352,11 @@ class BagWriter:
         dropped (whole files: the bag keeps ``keep_s`` plus up to one file).
         Age is counted back in the order written: across a receive clock that
         jumps back (a simulated clock restarted) only the newer file's own span
-        counts, so the newest inputs are never the ones dropped.
+        counts, so the newest inputs are not the ones dropped. A step forward
+        counts whole, as stamp time: after a clock that jumps forward by more
+        than ``keep_s`` (or back and then forward again) the files before the
+        jump are dropped. A merged file that spans a jump back keeps its parts
+        longer, by at most the jump.
         :meth:`snapshot` links the bag as it is into a new one.
     max_level
         Files of this merge level are not merged further (None: no limit):

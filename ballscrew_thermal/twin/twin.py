@@ -280,10 +280,7 @@ class Twin:
 
         """
         old_model, old_effects, old_observer = self.model, self.effects, self.observer
-        built = ('machine', 'effects', 'model', 'fingerprint', 'observer', 'monitor',
-                 '_targets_m', '_target_s_m', '_targets_mean_m', '_fit_weights', '_s_at_x0',
-                 '_faces')
-        before = {name: getattr(self, name) for name in built}
+        before = dict(vars(self))  # all that _build sets, whatever it sets
         faces = Grid.from_dx(machine.screw.length_m, self.params.dx_m).faces_m
         if faces.shape != old_model.faces_m.shape or not np.allclose(faces, old_model.faces_m):
             raise ParameterError(
@@ -293,8 +290,7 @@ class Twin:
         try:
             self._build(machine)
         except BaseException:
-            for name, value in before.items():
-                setattr(self, name, value)
+            vars(self).update(before)
             self._view = self._outputs = None
             raise
         self.model.reset(old_model.temperature_c, time_s=old_model.time_s)

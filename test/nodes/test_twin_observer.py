@@ -285,3 +285,22 @@ def test_the_observer_status_has_fluxes_only_when_estimated(mode: str) -> None:
         assert estimates is not None
         assert float(values['q_front_w_per_m2']) == pytest.approx(estimates[0], rel=1e-5)
         assert float(values['q_nut_w_per_m2_sd']) == pytest.approx(estimates[5], rel=1e-2)
+
+
+def test_a_reload_that_fails_half_way_leaves_the_running_twin(machine: MachineModel) -> None:
+    """A failure after the new model is built: machine, model, observer and geometry as before."""
+    from ballscrew_thermal.core.errors import ParameterError
+
+    twin = Twin(TwinParams(dx_m=0.01), machine)
+    before = dict(vars(twin))
+
+    def fail() -> None:
+        raise ParameterError('observer: cannot start')
+
+    twin._start_observer = fail  # type: ignore[method-assign]
+    with pytest.raises(ParameterError, match='cannot start'):
+        twin.reload(dataclasses.replace(machine, ambient_c=machine.ambient_c + 1.0))
+    del twin._start_observer
+    for name in ('machine', 'effects', 'model', 'fingerprint', 'observer', 'monitor',
+                 '_targets_m', '_fit_weights', '_s_at_x0', '_faces'):
+        assert getattr(twin, name) is before[name], name

@@ -580,11 +580,13 @@ class Twin:
         """Keep the buffered inputs as a data set for ``close-loop`` (when buffering)."""
         if self.buffer is None:
             return
-        name = f'flagged_{time.strftime("%Y%m%dT%H%M%S", time.gmtime(flag.flagged_s))}_' \
+        base = f'flagged_{time.strftime("%Y%m%dT%H%M%S", time.gmtime(flag.flagged_s))}_' \
             f'{flag.sensor}'
         taken = {path.name for path in self.buffer.root.iterdir()}
-        name = next(f'{name}_{k}' if k else name for k in range(len(taken) + 2)
-                    if (f'{name}_{k}' if k else name) not in taken)
+        name, k = base, 0
+        while name in taken:  # two flags in one second: _1, _2, ...
+            k += 1
+            name = f'{base}_{k}'
         try:
             path = self.buffer.keep(name, 'thermal_model inputs up to a flag of the residual '
                                     f'monitor: {flag.text()}')

@@ -117,10 +117,12 @@ def test_a_flag_keeps_the_inputs(tmp_path: Path) -> None:
     twin.on_temperature_cdr('nut', cdr.temperature(400, 0, 'nut', 21.0), 400.0)
     from ballscrew_thermal.core.monitor import Flag
     flag = Flag('nut', 100.0, 400.0, 9.0, 0.3, 'motor_heat', 4.0, 'W', (('motor_heat', 50.0),))
-    twin._keep_inputs(flag)
+    for _ in range(3):  # three flags in one second: three data sets
+        twin._keep_inputs(flag)
     twin.close()
-    (kept,) = twin.buffer.kept
+    kept, *again = twin.buffer.kept
     assert kept.name == 'flagged_19700101T000640_nut'
+    assert [p.name for p in again] == [f'{kept.name}_1', f'{kept.name}_2']
     assert 'motor_heat' in (kept / 'dataset.yaml').read_text()
     with pytest.raises(FileExistsError):
         twin.buffer.keep(kept.name, 'again')

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -269,9 +269,31 @@ def overlap_m(u_m: npt.ArrayLike, nut_length_m: float, a_m: FloatArray,
             - np.minimum(np.maximum(u, a_m), b_m))
 
 
-def _ramp2(z: FloatArray) -> FloatArray:
-    r = np.maximum(z, 0.0)
-    return r * r
+def _mean_clip_m(p: FloatArray, r: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    """
+    Mean of ``clip(v, a, b) - a`` over ``v`` from p to r (p <= r; its value at p == r).
+
+    The parts of [p, r] above b and inside [a, b] enter by their shares of
+    its length, ratios of differences of nearby numbers: exact to rounding
+    however short the interval, where the difference quotient of an
+    antiderivative loses digits as ``r - p`` shrinks.
+    """
+    d = r - p
+    lo, hi = np.maximum(p, a), np.minimum(r, b)
+    moving = d > 0.0
+    mean = ((b - a) * np.maximum(r - np.maximum(p, b), 0.0)
+            + np.maximum(hi - lo, 0.0) * (0.5 * (lo + hi) - a)) / np.where(moving, d, 1.0)
+    if moving.all():
+        return mean
+    return np.where(moving, mean, np.minimum(lo, b) - a)
+
+
+def _swept_mean_m(u0: FloatArray, u1: FloatArray, nut_length_m: float, a: FloatArray,
+                  b: FloatArray) -> FloatArray:
+    """:func:`swept_overlap_m` on broadcast arrays: the front end's mean clip less the rear's."""
+    lo, hi = np.minimum(u0, u1), np.maximum(u0, u1)
+    return (_mean_clip_m(lo + nut_length_m, hi + nut_length_m, a, b)
+            - _mean_clip_m(lo, hi, a, b))
 
 
 def swept_overlap_m(u0_m: FloatArray, u1_m: FloatArray, nut_length_m: float,
@@ -279,22 +301,56 @@ def swept_overlap_m(u0_m: FloatArray, u1_m: FloatArray, nut_length_m: float,
     """
     Mean overlap [m] of each cell [a, b] with the nut while it moves u0 -> u1.
 
-    The overlap ``g(u) = clip(u + L, a, b) - clip(u, a, b)`` has the
-    antiderivative ``G(u) = (Q(u + L) - Q(u)) / 2 + const`` with
-    ``Q(z) = max(z - a, 0)^2 - max(z - b, 0)^2``, so the mean over a linear
-    motion is ``(G(u1) - G(u0)) / (u1 - u0)``, exact. Returns shape
-    ``(pieces, cells)``.
+    The overlap is ``g(u) = clip(u + L, a, b) - clip(u, a, b)``. Over a
+    linear motion, each clip's mean is that of a piecewise linear function,
+    exact: the share of the swept interval below ``a`` gives ``a``, the share
+    above ``b`` gives ``b``, the share inside gives its midpoint. Returns
+    shape ``(pieces, cells)``.
     """
     u0 = np.asarray(u0_m, dtype=float)[:, None]
     u1 = np.asarray(u1_m, dtype=float)[:, None]
-    du = u1 - u0
-    moving = np.abs(du) > 1e-9
-    safe = np.where(moving, du, 1.0)
-    # Q at the four ends in one pass: (u1 + L, u0 + L, u1, u0)
-    z = np.stack((u1 + nut_length_m, u0 + nut_length_m, u1, u0))
-    q = _ramp2(z - a_m) - _ramp2(z - b_m)
-    mean = 0.5 * (q[0] - q[1] - q[2] + q[3]) / safe
-    if moving.all():
-        return mean
-    static = overlap_m(0.5 * (u0[:, 0] + u1[:, 0]), nut_length_m, a_m, b_m)
-    return np.where(moving, mean, static)
+    return _swept_mean_m(u0, u1, nut_length_m, a_m, b_m)
+
+
+def swept_overlap_sum_m(u0_m: FloatArray, u1_m: FloatArray, weights: npt.ArrayLike,
+                        nut_length_m: float, faces_m: FloatArray) -> FloatArray:
+    """
+    ``weights @ swept_overlap_m(u0, u1, L, faces[:-1], faces[1:])``, in work per piece.
+
+    A cell the nut covers during the whole piece has the cell's width as its
+    mean overlap, one outside its reach none; only the cells the nut's two
+    ends pass over take the formula of :func:`swept_overlap_m`. So the
+    work is a few cells per piece, not the pieces' whole span of cells each.
+    ``weights`` has shape ``(rows, pieces)``; returns ``(rows, cells)``.
+    """
+    u0 = np.asarray(u0_m, dtype=float)
+    u1 = np.asarray(u1_m, dtype=float)
+    w = np.atleast_2d(np.asarray(weights, dtype=float))
+    faces = np.asarray(faces_m, dtype=float)
+    n = faces.size - 1
+    lo_u, hi_u = np.minimum(u0, u1), np.maximum(u0, u1)
+    ln = nut_length_m
+
+    def cell(x: FloatArray, side: Literal['left', 'right'], shift: int
+             ) -> npt.NDArray[np.int_]:
+        return np.minimum(np.maximum(np.searchsorted(faces, x, side=side) + shift, 0), n)
+
+    # covered throughout: the cells with a >= max(u0, u1) and b <= min(u0, u1) + L
+    full0, full1 = cell(hi_u, 'left', 0), cell(lo_u + ln, 'right', -1)
+    # the cells the nut's rear end passes, then those its front end passes (not again)
+    lo1, hi1 = cell(lo_u, 'right', -1), full0
+    lo2, hi2 = np.maximum(full1, hi1), cell(hi_u + ln, 'left', 0)
+    lo = np.concatenate((lo1, lo2))
+    count = np.maximum(np.concatenate((hi1, hi2)) - lo, 0)
+    piece = np.repeat(np.tile(np.arange(u0.size), 2), count)
+    ends = np.cumsum(count)
+    cells = np.repeat(lo - (ends - count), count) + np.arange(int(ends[-1]) if ends.size else 0)
+    mean = _swept_mean_m(u0[piece], u1[piece], ln, faces[cells], faces[cells + 1])
+    width = np.diff(faces)
+    covered = full1 > full0
+    out = np.empty((w.shape[0], n))
+    for row, wr in zip(out, w):
+        edges = (np.bincount(full0[covered], wr[covered], n + 1)
+                 - np.bincount(full1[covered], wr[covered], n + 1))
+        row[:] = np.cumsum(edges[:n]) * width + np.bincount(cells, wr[piece] * mean, n)
+    return out

@@ -56,7 +56,8 @@ from scipy.linalg import lapack
 
 from ballscrew_thermal.core import convection, heat
 from ballscrew_thermal.core.contract import MODEL_SENSORS
-from ballscrew_thermal.core.duty import overlap_m, Pieces, swept_overlap_m, Trajectory
+from ballscrew_thermal.core.duty import (
+    overlap_m, Pieces, swept_overlap_m, swept_overlap_sum_m, Trajectory)
 from ballscrew_thermal.core.errors import ParameterError, StabilityError
 from ballscrew_thermal.core.growth import (
     deviation_positions_m, free_growth_faces_m, growth_at_m, installed_growth_faces_m)
@@ -436,9 +437,11 @@ class ScrewModel:
                 cond[lo:hi] -= wc * mo
         if part.size:
             start = self.machine.screw.travel_start_m
-            lo, hi, mo = self._mean_overlap(start + pcs.x0_m[part], start + pcs.x1_m[part])
-            heat[lo:hi] += w_heat[part] @ mo
-            cond[lo:hi] -= w_conv[part] @ mo
+            share = swept_overlap_sum_m(start + pcs.x0_m[part], start + pcs.x1_m[part],
+                                        (w_heat[part], w_conv[part]),
+                                        self.machine.nut.length_m, self.faces_m)
+            heat += share[0]
+            cond -= share[1]
 
     def prepare(self, trajectory: Trajectory, edges_s: npt.ArrayLike) -> None:
         """

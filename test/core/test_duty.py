@@ -17,11 +17,13 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
 from ballscrew_thermal.core.duty import (
-    overlap_m, swept_overlap_m, Trajectory, triangle_position_m)
+    overlap_m, swept_overlap_m, swept_overlap_sum_m, Trajectory, triangle_position_m)
 from ballscrew_thermal.core.errors import ParameterError
 from ballscrew_thermal.core.params import Condition, load_conditions, Segment
 
@@ -154,3 +156,49 @@ def test_swept_overlap_of_a_resting_nut():
     got = swept_overlap_m(np.array([0.25]), np.array([0.25]), 0.12, faces[:-1], faces[1:])[0]
     assert got[2] == pytest.approx(0.05) and got[3] == pytest.approx(0.07)
     assert got.sum() == pytest.approx(0.12)
+
+
+def _exact_mean_overlap(u0: Fraction, u1: Fraction, a: Fraction, b: Fraction,
+                        length: Fraction) -> Fraction:
+    """Return the nut's mean overlap with [a, b] over u0 -> u1, in rational arithmetic."""
+    def q(z: Fraction) -> Fraction:
+        return max(z - a, Fraction(0)) ** 2 - max(z - b, Fraction(0)) ** 2
+
+    def antiderivative(u: Fraction) -> Fraction:
+        return (q(u + length) - q(u)) / 2
+
+    if abs(u1 - u0) > Fraction(1, 10 ** 9):
+        return (antiderivative(u1) - antiderivative(u0)) / (u1 - u0)
+    mid = (u0 + u1) / 2
+    return min(max(mid + length, a), b) - min(max(mid, a), b)
+
+
+def test_swept_overlap_sum_is_exact_over_random_pieces():
+    """The weighted sum over pieces matches rational arithmetic cell by cell, and keeps L."""
+    faces = np.linspace(0.0, 1.8, 1801)
+    rng = np.random.default_rng(11)
+    length = 0.12
+    for draw in range(40):
+        size = int(rng.integers(1, 40))
+        u0 = rng.uniform(-0.2, 1.9, size)
+        if draw % 3 == 0:
+            u0 = np.round(u0, 3)  # ends on faces
+        u1 = u0 + rng.choice([0.0, 1e-6, 1e-3, 0.05, 0.3, 1.0], size) * rng.uniform(-1, 1, size)
+        weights = rng.uniform(0.0, 1.0, (2, size))
+        got = swept_overlap_sum_m(u0, u1, weights, length, faces)
+        assert got.shape == (2, 1800)
+        # every cell with any share, and a sample of the others, against the exact sum
+        cells = np.union1d(np.flatnonzero(np.abs(got).sum(axis=0) > 0.0),
+                           rng.integers(0, 1800, 20))
+        for i in cells[rng.permutation(cells.size)[:60]]:
+            a, b = Fraction(faces[i]), Fraction(faces[i + 1])
+            for row in range(2):
+                want = sum(Fraction(weights[row, p]) * _exact_mean_overlap(
+                    Fraction(u0[p]), Fraction(u1[p]), a, b, Fraction(length))
+                    for p in range(size))
+                assert abs(float(Fraction(got[row, i]) - want)) < 1e-15, (draw, i)
+        # a nut wholly on the screw puts its whole length on the cells
+        on = (np.minimum(u0, u1) >= 0.0) & (np.maximum(u0, u1) + length <= 1.8)
+        whole = swept_overlap_sum_m(u0[on], u1[on], weights[:, on], length, faces)
+        assert whole.sum(axis=1) == pytest.approx(weights[:, on].sum(axis=1) * length,
+                                                  rel=1e-12, abs=1e-15)

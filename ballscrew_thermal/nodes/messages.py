@@ -55,7 +55,7 @@ import array
 import importlib
 import math
 import struct
-from typing import Any, Callable, Iterable, Mapping, NamedTuple, TYPE_CHECKING
+from typing import Any, Callable, Container, Iterable, Mapping, NamedTuple, TYPE_CHECKING
 
 import numpy as np
 
@@ -313,39 +313,46 @@ def output_topics(params: TwinParams, sensors: Iterable[str],
 
 
 def output_messages(kit: MessageKit, params: TwinParams, outputs: Outputs,
-                    validity: Mapping[str, str] | None = None) -> list[tuple[str, Any]]:
+                    validity: Mapping[str, str] | None = None,
+                    topics: Container[str] | None = None) -> list[tuple[str, Any]]:
     """
     Build the periodic output messages of one model state, as (topic, message).
 
     An offset or compensation the guard withheld (None) gets no Float64
     message. ``validity`` maps ``'offset'`` and ``'linear_compensation'``
     to their validity words: each one named gets its stamped message too
-    (a withheld one with an empty ``position``).
+    (a withheld one with an empty ``position``). With ``topics``, only the
+    messages of those topics are built.
     """
-    out = [
-        (params.topic('temperature_profile'), float_array(kit, outputs.temperature_c, 'cell')),
-        (params.topic('growth_profile'), float_array(kit, outputs.growth_m, 'cell')),
-    ]
-    if outputs.offset_m is not None:
-        out.append((params.topic('offset'), float64(kit, outputs.offset_m)))
-    if outputs.compensation is not None:
-        out.append((params.topic('linear_compensation'),
-                    float_array(kit, outputs.compensation, ','.join(COMPENSATION_LABELS))))
+    out: list[tuple[str, Any]] = []
+
+    def wanted(name: str) -> str | None:
+        topic = params.topic(name)
+        return topic if topics is None or topic in topics else None
+
+    if topic := wanted('temperature_profile'):
+        out.append((topic, float_array(kit, outputs.temperature_c, 'cell')))
+    if topic := wanted('growth_profile'):
+        out.append((topic, float_array(kit, outputs.growth_m, 'cell')))
+    if outputs.offset_m is not None and (topic := wanted('offset')):
+        out.append((topic, float64(kit, outputs.offset_m)))
+    if outputs.compensation is not None and (topic := wanted('linear_compensation')):
+        out.append((topic, float_array(kit, outputs.compensation,
+                                       ','.join(COMPENSATION_LABELS))))
     validity = validity or {}
-    if 'offset' in validity:
+    if 'offset' in validity and (topic := wanted('offset_stamped')):
         sec, nanosec = stamp_parts(outputs.stamp_s)
-        out.append((params.topic('offset_stamped'), offset_stamped(
-            kit, sec, nanosec, params.joint_name, outputs.offset_m, validity['offset'])))
-    if 'linear_compensation' in validity:
-        out.append((params.topic('linear_compensation_stamped'), compensation_stamped(
-            kit, outputs.stamp_s, params.joint_name, outputs.compensation,
-            validity['linear_compensation'])))
+        out.append((topic, offset_stamped(kit, sec, nanosec, params.joint_name,
+                                          outputs.offset_m, validity['offset'])))
+    if 'linear_compensation' in validity and (topic := wanted('linear_compensation_stamped')):
+        out.append((topic, compensation_stamped(kit, outputs.stamp_s, params.joint_name,
+                                                outputs.compensation,
+                                                validity['linear_compensation'])))
     for sensor, value in outputs.predicted_c.items():
-        out.append((params.topic(f'predicted/{sensor}'),
-                    temperature(kit, outputs.stamp_s, sensor, value)))
-    if outputs.fluxes is not None:
-        out.append((params.topic(FLUX_TOPIC),
-                    float_array(kit, outputs.fluxes, flux_label(outputs.fluxes))))
+        if topic := wanted(f'predicted/{sensor}'):
+            out.append((topic, temperature(kit, outputs.stamp_s, sensor, value)))
+    if outputs.fluxes is not None and (topic := wanted(FLUX_TOPIC)):
+        out.append((topic, float_array(kit, outputs.fluxes, flux_label(outputs.fluxes))))
     return out
 
 

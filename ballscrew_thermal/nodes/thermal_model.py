@@ -117,6 +117,8 @@ class ThermalModel(Node):
             self._pubs[topic] = self.create_publisher(
                 messages.rclpy_type(typename), topic, qos, event_callbacks=QUIET_PUB)
         self._offset_pub = self._pubs[p.topic('offset')]
+        self._periodic = [(topic, pub) for topic, pub in self._pubs.items()
+                          if topic != p.topic('cell_positions')]
         self._stamped_pub = self._pubs.get(p.topic('offset_stamped'))
         #: the offset per JointState goes out as CDR bytes cut from templates
         self._offset_cdr = messages.OffsetCdr(jazzy_typestore(), p.joint_name, VALIDITIES)
@@ -125,6 +127,7 @@ class ThermalModel(Node):
         self._validity: dict[str, str] = {}
         self._outputs: Any = None
         self._output_msgs: list[tuple[Any, Any]] = []
+        self._heard: frozenset[str] = frozenset()  # the output topics with subscribers
         self._diagnostics = self.create_publisher(
             messages.rclpy_type(messages.DIAGNOSTIC_ARRAY), '/diagnostics', 10,
             event_callbacks=QUIET_PUB)
@@ -261,14 +264,16 @@ class ThermalModel(Node):
         if outputs is None:
             return
         marks = self.output_validity(outputs)
-        if outputs is not self._outputs or marks != self._validity:  # else the same again
-            self._outputs, self._validity = outputs, marks
+        # nobody listens: no message built, no copy into DDS
+        heard = frozenset(topic for topic, pub in self._periodic if pub.get_subscription_count())
+        if (outputs is not self._outputs or marks != self._validity
+                or heard != self._heard):  # else the same again
+            self._outputs, self._validity, self._heard = outputs, marks, heard
             self._output_msgs = [(self._pubs[topic], msg) for topic, msg in
                                  messages.output_messages(self.kit, self.params, outputs,
-                                                          marks)]
+                                                          marks, heard)]
         for pub, msg in self._output_msgs:
-            if pub.get_subscription_count():  # nobody listens: no copy into DDS
-                pub.publish(msg)
+            pub.publish(msg)
 
     def output_validity(self, outputs: Any) -> dict[str, str]:
         """Return the validity words of the periodic stamped outputs ({} without them)."""

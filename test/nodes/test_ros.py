@@ -109,6 +109,16 @@ def test_thermal_model_node_in_process(ros, tmp_path):
         assert got['cells'][0].layout.dim[0].label == 's_m'
         profile = got['profile'][-1]
         assert profile.layout.dim[0].label == 'cell' and profile.layout.dim[0].size == 1800
+        # only what has a subscriber is built; one who comes later gets the same state
+        assert {pub.topic_name for pub, _ in node._output_msgs} == {
+            '/axis/thermal/temperature_profile'}
+        late: list = []
+        src.create_subscription(Float64MultiArray, '/axis/thermal/growth_profile',
+                                late.append, 10)
+        assert spin(executor, 10.0, lambda: late)
+        np.testing.assert_array_equal(late[0].data, node._outputs.growth_m)
+        assert {pub.topic_name for pub, _ in node._output_msgs} == {
+            '/axis/thermal/temperature_profile', '/axis/thermal/growth_profile'}
         inputs = node.twin.inputs
         assert spin(executor, 10.0, lambda: inputs['joint_states'].rejected
                     and inputs['nut'].rejected)

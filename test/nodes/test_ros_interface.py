@@ -101,6 +101,20 @@ def test_periodic_outputs_carry_the_stamped_line_with_the_model_time():
     assert offset.position.tolist() == [out.offset_m]
     assert '/axis/thermal/offset_stamped' not in dict(
         messages.output_messages(kit, twin.params, out))  # not asked for: not built
+    # a subset of the topics: those messages, equal to the whole batch's, in its order
+    store = jazzy_typestore()
+    every = messages.output_messages(kit, twin.params, out, {'linear_compensation': HELD})
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        some = {topic for topic, _ in every if rng.uniform() < 0.5} | {'/not/an/output'}
+        part = messages.output_messages(kit, twin.params, out, {'linear_compensation': HELD},
+                                        some)
+        assert [topic for topic, _ in part] == [topic for topic, _ in every if topic in some]
+        whole = dict(every)
+        for topic, msg in part:
+            typename = type(msg).__msgtype__
+            assert bytes(store.serialize_cdr(msg, typename)) == bytes(
+                store.serialize_cdr(whole[topic], typename))
 
 
 def test_incompatible_inputs_error_while_present_ok_once_gone():

@@ -325,10 +325,13 @@ def run_input_faults(workdir: Path, *, silence_s: float = 300.0, time_scale: flo
     but the silence lasts at least ``phase_wall_s`` of wall time
     (``/diagnostics`` comes once a wall second).
     """
+    from ballscrew_thermal.twin.params import TwinParams
+
     sim_time = time_scale != 1.0 or clock_jumps
     stale_s = 5.0
     params = {'checkpoint_file': workdir / 'faults.npz', 'use_sim_time': sim_time,
-              'temperature_stale_s': stale_s, 'joint_stale_s': 1.0, 'log_period_s': 1.0}
+              'temperature_stale_s': stale_s, 'joint_stale_s': 1.0, 'log_period_s': 1.0,
+              'profile_rate_hz': TwinParams().publish_rate_hz}  # a profile per output
     proc = thermal_model_process(params, workdir / 'thermal_model.log')
     feeder = Feeder(clock=sim_time)
     figures: dict[str, Any] = {'time_scale': time_scale, 'silence_s': silence_s}

@@ -86,6 +86,8 @@ FLUX_LABELS = ('q_front_w_per_m2', 'q_rear_w_per_m2', 'q_nut_w_per_m2',
 #: After them, when the machine file has effects that heat: the multiplier of that heat.
 EXTRA_LABELS = ('effects_heat_multiplier', 'effects_heat_multiplier_sd')
 FLUX_TOPIC = 'observer/fluxes'
+#: The outputs of a value per cell, published at ``profile_rate_hz``.
+PROFILE_TOPICS = ('temperature_profile', 'growth_profile')
 #: The stamped outputs (under the output prefix), published beside the Float64 ones.
 STAMPED_TYPES = {
     'offset_stamped': JOINT_STATE,

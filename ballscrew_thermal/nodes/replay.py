@@ -204,7 +204,7 @@ class _OutputEncoder:
     def __init__(self, params: TwinParams, s_m: np.ndarray) -> None:
         topic = params.topic
         self.joint = params.joint_name
-        self.profiles = (topic('temperature_profile'), topic('growth_profile'))
+        self.profiles = tuple(topic(name) for name in messages.PROFILE_TOPICS)
         self.offset, self.offset_stamped = topic('offset'), topic('offset_stamped')
         self.line, self.line_stamped = (topic('linear_compensation'),
                                         topic('linear_compensation_stamped'))

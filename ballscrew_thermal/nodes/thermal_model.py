@@ -18,7 +18,8 @@ The ``thermal_model`` node: the live thermal twin of the axis.
 Subscribes to the axis JointState and the sensor temperatures (raw CDR,
 decoded by :class:`~ballscrew_thermal.twin.twin.Twin`), advances the model
 on the message stamps, and publishes the outputs listed in
-:mod:`ballscrew_thermal.nodes.messages` at ``publish_rate_hz`` (wall clock),
+:mod:`ballscrew_thermal.nodes.messages` at ``publish_rate_hz`` (wall clock;
+the profiles at ``profile_rate_hz``, each only while it has a subscriber),
 the offset on every JointState (as Float64 and as ``offset_stamped``, with
 the JointState's stamp and a validity word), and ``/diagnostics`` once a
 second; with ``offset_mode: rate`` the JointStates are taken in batches and
@@ -47,6 +48,7 @@ from __future__ import annotations
 
 import functools
 import sys
+import time
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
@@ -126,8 +128,9 @@ class ThermalModel(Node):
         self._clock_handle = self.get_clock().handle
         self._validity: dict[str, str] = {}
         self._outputs: Any = None
-        self._output_msgs: list[tuple[Any, Any]] = []
-        self._heard: frozenset[str] = frozenset()  # the output topics with subscribers
+        self._built: dict[str, Any] = {}  # the periodic messages of self._outputs built so far
+        self._profile_topics = frozenset(p.topic(name) for name in messages.PROFILE_TOPICS)
+        self._profiles_due_s = 0.0  # steady clock
         self._diagnostics = self.create_publisher(
             messages.rclpy_type(messages.DIAGNOSTIC_ARRAY), '/diagnostics', 10,
             event_callbacks=QUIET_PUB)
@@ -264,16 +267,27 @@ class ThermalModel(Node):
         if outputs is None:
             return
         marks = self.output_validity(outputs)
+        if outputs is not self._outputs or marks != self._validity:  # else the same again
+            self._outputs, self._validity, self._built = outputs, marks, {}
+        now = time.monotonic()
+        profiles = now >= self._profiles_due_s
+        if profiles:  # half a tick early: 1 Hz on a 10-Hz timer is every tenth tick
+            self._profiles_due_s = now + (1.0 / self.params.profile_rate_hz
+                                          - 0.5 / self.params.publish_rate_hz)
         # nobody listens: no message built, no copy into DDS
-        heard = frozenset(topic for topic, pub in self._periodic if pub.get_subscription_count())
-        if (outputs is not self._outputs or marks != self._validity
-                or heard != self._heard):  # else the same again
-            self._outputs, self._validity, self._heard = outputs, marks, heard
-            self._output_msgs = [(self._pubs[topic], msg) for topic, msg in
-                                 messages.output_messages(self.kit, self.params, outputs,
-                                                          marks, heard)]
-        for pub, msg in self._output_msgs:
-            pub.publish(msg)
+        heard = [(topic, pub) for topic, pub in self._periodic
+                 if (profiles or topic not in self._profile_topics)
+                 and pub.get_subscription_count()]
+        built = self._built
+        missing = [topic for topic, _ in heard if topic not in built]
+        if missing:
+            built.update(dict.fromkeys(missing))  # None: not an output of this state
+            built.update(messages.output_messages(self.kit, self.params, outputs, marks,
+                                                  missing))
+        for topic, pub in heard:
+            msg = built[topic]
+            if msg is not None:
+                pub.publish(msg)
 
     def output_validity(self, outputs: Any) -> dict[str, str]:
         """Return the validity words of the periodic stamped outputs ({} without them)."""

@@ -40,7 +40,7 @@ if TYPE_CHECKING:
 
 #: Parameters that may change while the node runs (the others fix the model or topics).
 DYNAMIC_PARAMS = frozenset({
-    'publish_rate_hz', 'min_step_s', 'min_temperature_c', 'max_temperature_c',
+    'publish_rate_hz', 'profile_rate_hz', 'min_step_s', 'min_temperature_c', 'max_temperature_c',
     'travel_margin_m', 'joint_stale_s', 'temperature_stale_s', 'max_gap_s',
     'max_backward_jump_s', 'max_forward_jump_s', 'checkpoint_max_age_s', 'restart_bridge_s',
     'reference_position_m', 'log_period_s', 'max_offset_m', 'max_offset_rate_m_per_s',
@@ -92,8 +92,11 @@ class TwinParams:
     temperature_prefix: str = option('prefix of the temperature topics (+ sensor name)',
                                      '/axis/temperature/')
     output_prefix: str = option('prefix of the output topics', '/axis/thermal/')
-    publish_rate_hz: float = quantity('Hz', 0.01, 1000.0, 'rate of the profile outputs',
-                                      default=10.0)
+    publish_rate_hz: float = quantity(
+        'Hz', 0.01, 1000.0, 'rate of the periodic outputs (wall clock)', default=10.0)
+    profile_rate_hz: float = quantity(
+        'Hz', 0.01, 1000.0, 'rate of the temperature and growth profiles (wall clock; at most '
+        'one per periodic output)', default=1.0)
     min_step_s: float = quantity(
         's', 0.0, 3600.0, 'stamp time gathered before the model advances (publications in '
         'between repeat the last state; the offset follows every position)', default=1.0)

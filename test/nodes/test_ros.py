@@ -110,14 +110,14 @@ def test_thermal_model_node_in_process(ros, tmp_path):
         profile = got['profile'][-1]
         assert profile.layout.dim[0].label == 'cell' and profile.layout.dim[0].size == 1800
         # only what has a subscriber is built; one who comes later gets the same state
-        assert {pub.topic_name for pub, _ in node._output_msgs} == {
+        assert {t for t, msg in node._built.items() if msg is not None} == {
             '/axis/thermal/temperature_profile'}
         late: list = []
         src.create_subscription(Float64MultiArray, '/axis/thermal/growth_profile',
                                 late.append, 10)
         assert spin(executor, 10.0, lambda: late)
         np.testing.assert_array_equal(late[0].data, node._outputs.growth_m)
-        assert {pub.topic_name for pub, _ in node._output_msgs} == {
+        assert {t for t, msg in node._built.items() if msg is not None} == {
             '/axis/thermal/temperature_profile', '/axis/thermal/growth_profile'}
         inputs = node.twin.inputs
         assert spin(executor, 10.0, lambda: inputs['joint_states'].rejected
@@ -221,6 +221,29 @@ def test_rate_mode_publishes_the_latest_sample_offset_at_the_rate(ros, tmp_path)
         assert len(stamped) < 200  # one per timer period, not one per sample
         assert stamped[-1].position[0] == pytest.approx(node.twin.offset_m(0.3 + 0.0199),
                                                         abs=1e-9)
+
+
+def test_profiles_go_out_at_their_own_rate(ros, tmp_path):
+    """The profiles at profile_rate_hz, the other periodic outputs at publish_rate_hz."""
+    with twin_and_source(tmp_path, 'profile_source', publish_rate_hz=20.0,
+                         profile_rate_hz=2.0) as (node, src, executor):
+        profiles: list[float] = []
+        lines: list[float] = []
+        src.create_subscription(Float64MultiArray, '/axis/thermal/temperature_profile',
+                                lambda m: profiles.append(time.monotonic()), 100)
+        src.create_subscription(Float64MultiArray, '/axis/thermal/linear_compensation',
+                                lambda m: lines.append(time.monotonic()), 100)
+        pub = src.create_publisher(JointState, '/axis/joint_states', 1000)
+        assert spin(executor, 20.0, lambda: pub.get_subscription_count())
+        t0 = 1_700_000_000
+        for k in range(50):
+            pub.publish(joint_state_at(t0, k * 10_000_000, 0.3 + 1e-4 * k))
+        assert spin(executor, 30.0, lambda: len(profiles) >= 5)
+        gaps = np.diff(profiles)
+        # due every 0.5 s less half a 20-Hz tick; a loaded machine only makes gaps longer
+        assert gaps.min() > 0.4, gaps
+        between = [sum(a < t <= b for t in lines) for a, b in zip(profiles, profiles[1:])]
+        assert np.median(between) >= 5, between  # about ten lines per profile
 
 
 def test_incompatible_publisher_is_an_error_in_diagnostics(ros, tmp_path):

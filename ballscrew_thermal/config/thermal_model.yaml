@@ -18,8 +18,8 @@
     joint_topic: /axis/joint_states
     temperature_prefix: /axis/temperature/
     output_prefix: /axis/thermal/
-    publish_rate_hz: 10.0           # [dynamic] compensation, predicted sensors (wall clock)
-    profile_rate_hz: 1.0            # [dynamic] temperature and growth profiles, 14 kB each (wall clock)
+    publish_rate_hz: 10.0           # [dynamic] periodic outputs but the profiles: line, predicted sensors, ... (wall clock)
+    profile_rate_hz: 1.0            # [dynamic] temperature and growth profiles, 14 kB each (every round(10 / 1) outputs)
     min_step_s: 1.0                 # [dynamic] stamp time between model steps (the offset follows every position)
     offset_on_joint_state: true     # offset also on every JointState
     min_temperature_c: -50.0        # [dynamic] plausible sensor range; outside: rejected

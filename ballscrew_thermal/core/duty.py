@@ -275,8 +275,7 @@ def _mean_clip_m(p: FloatArray, r: FloatArray, a: FloatArray, b: FloatArray) -> 
 
     The parts of [p, r] above b and inside [a, b] enter by their shares of
     its length, ratios of differences of nearby numbers: exact to rounding
-    however short the interval, where the difference quotient of an
-    antiderivative loses digits as ``r - p`` shrinks.
+    however short the interval.
     """
     d = r - p
     lo, hi = np.maximum(p, a), np.minimum(r, b)

@@ -314,6 +314,11 @@ def output_topics(params: TwinParams, sensors: Iterable[str],
     return topics
 
 
+def latched_topics(params: TwinParams) -> tuple[str, ...]:
+    """Return the output topics published once, transient local (the others are periodic)."""
+    return (params.topic('cell_positions'),)
+
+
 def output_messages(kit: MessageKit, params: TwinParams, outputs: Outputs,
                     validity: Mapping[str, str] | None = None,
                     topics: Container[str] | None = None) -> list[tuple[str, Any]]:

@@ -19,7 +19,8 @@ Subscribes to the axis JointState and the sensor temperatures (raw CDR,
 decoded by :class:`~ballscrew_thermal.twin.twin.Twin`), advances the model
 on the message stamps, and publishes the outputs listed in
 :mod:`ballscrew_thermal.nodes.messages` at ``publish_rate_hz`` (wall clock;
-the profiles at ``profile_rate_hz``, each only while it has a subscriber),
+the profiles at ``profile_rate_hz``; each output built and sent only while it
+has a subscriber),
 the offset on every JointState (as Float64 and as ``offset_stamped``, with
 the JointState's stamp and a validity word), and ``/diagnostics`` once a
 second; with ``offset_mode: rate`` the JointStates are taken in batches and
@@ -48,7 +49,6 @@ from __future__ import annotations
 
 import functools
 import sys
-import time
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
@@ -114,13 +114,13 @@ class ThermalModel(Node):
             # the offset goes out with every JointState: as deep a history as the recorder's
             # queue, so that a reliable subscriber (a recorder) that waited for a core gets
             # them again (1000 were 0.8 s at a 120x bringup, which two CPU hogs outlast)
-            qos = LATCHED if topic == p.topic('cell_positions') else \
+            qos = LATCHED if topic in messages.latched_topics(p) else \
                 RECORD_DEPTH if topic in (p.topic('offset'), p.topic('offset_stamped')) else 10
             self._pubs[topic] = self.create_publisher(
                 messages.rclpy_type(typename), topic, qos, event_callbacks=QUIET_PUB)
         self._offset_pub = self._pubs[p.topic('offset')]
         self._periodic = [(topic, pub) for topic, pub in self._pubs.items()
-                          if topic != p.topic('cell_positions')]
+                          if topic not in messages.latched_topics(p)]
         self._stamped_pub = self._pubs.get(p.topic('offset_stamped'))
         #: the offset per JointState goes out as CDR bytes cut from templates
         self._offset_cdr = messages.OffsetCdr(jazzy_typestore(), p.joint_name, VALIDITIES)
@@ -130,7 +130,7 @@ class ThermalModel(Node):
         self._outputs: Any = None
         self._built: dict[str, Any] = {}  # the periodic messages of self._outputs built so far
         self._profile_topics = frozenset(p.topic(name) for name in messages.PROFILE_TOPICS)
-        self._profiles_due_s = 0.0  # steady clock
+        self._ticks = 0  # calls of publish_outputs
         self._diagnostics = self.create_publisher(
             messages.rclpy_type(messages.DIAGNOSTIC_ARRAY), '/diagnostics', 10,
             event_callbacks=QUIET_PUB)
@@ -269,11 +269,9 @@ class ThermalModel(Node):
         marks = self.output_validity(outputs)
         if outputs is not self._outputs or marks != self._validity:  # else the same again
             self._outputs, self._validity, self._built = outputs, marks, {}
-        now = time.monotonic()
-        profiles = now >= self._profiles_due_s
-        if profiles:  # half a tick early: 1 Hz on a 10-Hz timer is every tenth tick
-            self._profiles_due_s = now + (1.0 / self.params.profile_rate_hz
-                                          - 0.5 / self.params.publish_rate_hz)
+        every = max(1, round(self.params.publish_rate_hz / self.params.profile_rate_hz))
+        self._ticks = tick = self._ticks + 1
+        profiles = (tick - 1) % every == 0  # the first output has them
         # nobody listens: no message built, no copy into DDS
         heard = [(topic, pub) for topic, pub in self._periodic
                  if (profiles or topic not in self._profile_topics)

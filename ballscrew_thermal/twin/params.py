@@ -93,10 +93,12 @@ class TwinParams:
                                      '/axis/temperature/')
     output_prefix: str = option('prefix of the output topics', '/axis/thermal/')
     publish_rate_hz: float = quantity(
-        'Hz', 0.01, 1000.0, 'rate of the periodic outputs (wall clock)', default=10.0)
+        'Hz', 0.01, 1000.0, 'rate of the periodic outputs but the profiles (wall clock)',
+        default=10.0)
     profile_rate_hz: float = quantity(
-        'Hz', 0.01, 1000.0, 'rate of the temperature and growth profiles (wall clock; at most '
-        'one per periodic output)', default=1.0)
+        'Hz', 0.01, 1000.0, 'rate of the temperature and growth profiles: one every '
+        'round(publish_rate_hz / profile_rate_hz) outputs, at least one per output',
+        default=1.0)
     min_step_s: float = quantity(
         's', 0.0, 3600.0, 'stamp time gathered before the model advances (publications in '
         'between repeat the last state; the offset follows every position)', default=1.0)

@@ -167,38 +167,67 @@ def _exact_mean_overlap(u0: Fraction, u1: Fraction, a: Fraction, b: Fraction,
     def antiderivative(u: Fraction) -> Fraction:
         return (q(u + length) - q(u)) / 2
 
-    if abs(u1 - u0) > Fraction(1, 10 ** 9):
+    if u1 != u0:
         return (antiderivative(u1) - antiderivative(u0)) / (u1 - u0)
-    mid = (u0 + u1) / 2
-    return min(max(mid + length, a), b) - min(max(mid, a), b)
+    return min(max(u0 + length, a), b) - min(max(u0, a), b)
 
 
-def test_swept_overlap_sum_is_exact_over_random_pieces():
-    """The weighted sum over pieces matches rational arithmetic cell by cell, and keeps L."""
-    faces = np.linspace(0.0, 1.8, 1801)
+def _random_pieces(rng: np.random.Generator, size: int, on_faces: bool
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Pieces anywhere near a 1.8 m screw: resting, micrometres, longer than the nut."""
+    u0 = rng.uniform(-0.2, 1.9, size)
+    if on_faces:
+        u0 = np.round(u0, 3)
+    u1 = u0 + rng.choice([0.0, 1e-6, 1e-3, 0.05, 0.3, 1.0], size) * rng.uniform(-1, 1, size)
+    return u0, u1
+
+
+@pytest.mark.parametrize('uniform', [True, False])
+def test_swept_overlap_sum_is_exact_over_random_pieces(uniform):
+    """
+    The weighted sum over pieces, cell by cell, against the pieces one at a time.
+
+    Every cell is compared with ``weights @ swept_overlap_m`` over all cells
+    (the cells each piece covers, passes and misses found independently);
+    sampled cells with rational arithmetic; the whole screw takes exactly the
+    part of the nut that is on it.
+    """
     rng = np.random.default_rng(11)
+    faces = np.linspace(0.0, 1.8, 1801)
+    if not uniform:
+        faces = np.concatenate(([0.0], np.cumsum(rng.uniform(0.5e-3, 1.5e-3, 1800))))
     length = 0.12
     for draw in range(40):
         size = int(rng.integers(1, 40))
-        u0 = rng.uniform(-0.2, 1.9, size)
-        if draw % 3 == 0:
-            u0 = np.round(u0, 3)  # ends on faces
-        u1 = u0 + rng.choice([0.0, 1e-6, 1e-3, 0.05, 0.3, 1.0], size) * rng.uniform(-1, 1, size)
+        u0, u1 = _random_pieces(rng, size, on_faces=draw % 3 == 0)
         weights = rng.uniform(0.0, 1.0, (2, size))
         got = swept_overlap_sum_m(u0, u1, weights, length, faces)
         assert got.shape == (2, 1800)
-        # every cell with any share, and a sample of the others, against the exact sum
-        cells = np.union1d(np.flatnonzero(np.abs(got).sum(axis=0) > 0.0),
-                           rng.integers(0, 1800, 20))
-        for i in cells[rng.permutation(cells.size)[:60]]:
+        dense = weights @ swept_overlap_m(u0, u1, length, faces[:-1], faces[1:])
+        np.testing.assert_allclose(got, dense, rtol=0.0, atol=1e-12)
+        for i in rng.integers(0, 1800, 8).tolist() + np.flatnonzero(got[0])[:8].tolist():
             a, b = Fraction(faces[i]), Fraction(faces[i + 1])
             for row in range(2):
                 want = sum(Fraction(weights[row, p]) * _exact_mean_overlap(
                     Fraction(u0[p]), Fraction(u1[p]), a, b, Fraction(length))
                     for p in range(size))
                 assert abs(float(Fraction(got[row, i]) - want)) < 1e-15, (draw, i)
-        # a nut wholly on the screw puts its whole length on the cells
-        on = (np.minimum(u0, u1) >= 0.0) & (np.maximum(u0, u1) + length <= 1.8)
-        whole = swept_overlap_sum_m(u0[on], u1[on], weights[:, on], length, faces)
-        assert whole.sum(axis=1) == pytest.approx(weights[:, on].sum(axis=1) * length,
-                                                  rel=1e-12, abs=1e-15)
+        # the whole screw as one cell: what of the nut is on it, on average
+        on_screw = [float(_exact_mean_overlap(Fraction(u0[p]), Fraction(u1[p]), Fraction(0),
+                                              Fraction(faces[-1]), Fraction(length)))
+                    for p in range(size)]
+        np.testing.assert_allclose(got.sum(axis=1), weights @ on_screw, rtol=1e-12,
+                                   atol=1e-15)
+
+
+def test_swept_overlap_sum_of_no_pieces_and_of_one_weight_row():
+    faces = np.linspace(0.0, 1.0, 101)
+    empty = np.array([])
+    assert np.array_equal(swept_overlap_sum_m(empty, empty, np.zeros((2, 0)), 0.12, faces),
+                          np.zeros((2, 100)))
+    one = swept_overlap_sum_m(np.array([0.255]), np.array([0.255]), [1.0], 0.12, faces)
+    # a resting nut over [0.255, 0.375]: half of cell 25, cells 26..36 whole, half of 37
+    assert one.shape == (1, 100)
+    want = np.zeros(100)
+    want[25], want[26:37], want[37] = 0.005, 0.01, 0.005
+    np.testing.assert_allclose(one[0], want, rtol=0.0, atol=1e-15)

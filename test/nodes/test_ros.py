@@ -74,7 +74,7 @@ def spin(executor, seconds, until=None):
 def test_thermal_model_node_in_process(ros, tmp_path):
     node = ThermalModel(parameter_overrides=[
         Parameter('checkpoint_file', value=str(tmp_path / 'c.npz')),
-        Parameter('publish_rate_hz', value=20.0)])
+        Parameter('publish_rate_hz', value=20.0), Parameter('profile_rate_hz', value=20.0)])
     src = rclpy.create_node('source')
     got: dict[str, list] = {'offset': [], 'profile': [], 'cells': []}
     src.create_subscription(Float64, '/axis/thermal/offset',
@@ -109,7 +109,11 @@ def test_thermal_model_node_in_process(ros, tmp_path):
         assert got['cells'][0].layout.dim[0].label == 's_m'
         profile = got['profile'][-1]
         assert profile.layout.dim[0].label == 'cell' and profile.layout.dim[0].size == 1800
-        # only what has a subscriber is built; one who comes later gets the same state
+        # once the stamps stop moving the state: only what has a subscriber is built, and
+        # one who comes later gets that same state
+        assert spin(executor, 10.0, lambda: inputs_done(node, 51))
+        spin(executor, 0.3)
+        assert np.array_equal(got['profile'][-1].data, node._outputs.temperature_c)
         assert {t for t, msg in node._built.items() if msg is not None} == {
             '/axis/thermal/temperature_profile'}
         late: list = []
@@ -130,6 +134,12 @@ def test_thermal_model_node_in_process(ros, tmp_path):
         executor.shutdown()
         node.destroy_node()
         src.destroy_node()
+
+
+def inputs_done(node: ThermalModel, joint_states: int) -> bool:
+    """Return whether the node has taken that many JointStates, accepted or not."""
+    joint = node.twin.inputs['joint_states']
+    return joint.accepted + sum(joint.rejected.values()) >= joint_states
 
 
 def joint_state_at(sec: int, nanosec: int, x_m: float) -> JointState:
@@ -227,23 +237,32 @@ def test_profiles_go_out_at_their_own_rate(ros, tmp_path):
     """The profiles at profile_rate_hz, the other periodic outputs at publish_rate_hz."""
     with twin_and_source(tmp_path, 'profile_source', publish_rate_hz=20.0,
                          profile_rate_hz=2.0) as (node, src, executor):
-        profiles: list[float] = []
+        profiles: list[float] = []  # the publisher's clock at publication [s]
         lines: list[float] = []
-        src.create_subscription(Float64MultiArray, '/axis/thermal/temperature_profile',
-                                lambda m: profiles.append(time.monotonic()), 100)
-        src.create_subscription(Float64MultiArray, '/axis/thermal/linear_compensation',
-                                lambda m: lines.append(time.monotonic()), 100)
+        src.create_subscription(
+            Float64MultiArray, '/axis/thermal/temperature_profile',
+            lambda m, info: profiles.append(info['source_timestamp'] * 1e-9), 100)
+        src.create_subscription(
+            Float64MultiArray, '/axis/thermal/linear_compensation',
+            lambda m, info: lines.append(info['source_timestamp'] * 1e-9), 100)
         pub = src.create_publisher(JointState, '/axis/joint_states', 1000)
         assert spin(executor, 20.0, lambda: pub.get_subscription_count())
         t0 = 1_700_000_000
         for k in range(50):
             pub.publish(joint_state_at(t0, k * 10_000_000, 0.3 + 1e-4 * k))
         assert spin(executor, 30.0, lambda: len(profiles) >= 5)
-        gaps = np.diff(profiles)
-        # due every 0.5 s less half a 20-Hz tick; a loaded machine only makes gaps longer
-        assert gaps.min() > 0.4, gaps
-        between = [sum(a < t <= b for t in lines) for a, b in zip(profiles, profiles[1:])]
-        assert np.median(between) >= 5, between  # about ten lines per profile
+        # one profile every round(20 / 2) = 10 outputs, each sent before its output's line:
+        # ten lines from one profile to the next
+        between = [sum(a < t < b for t in lines) for a, b in zip(profiles, profiles[1:])]
+        assert np.median(between) == 10, between
+        assert 0.4 < np.median(np.diff(profiles)) < 0.8, profiles  # 10 ticks of 0.05 s
+        # a new rate takes at the next output: now a profile with every line
+        node.set_parameters([Parameter('profile_rate_hz', value=20.0)])
+        count = len(profiles)
+        assert spin(executor, 30.0, lambda: len(profiles) >= count + 10)
+        late = profiles[count + 1:]
+        between = [sum(a < t < b for t in lines) for a, b in zip(late, late[1:])]
+        assert np.median(between) == 1, between
 
 
 def test_incompatible_publisher_is_an_error_in_diagnostics(ros, tmp_path):

@@ -273,6 +273,24 @@ def test_reconfigure_takes_limits_and_refuses_the_model_parameters():
         twin.reconfigure(dataclasses.replace(twin.params, dx_m=0.002))
 
 
+def test_reconfigure_applies_to_the_outputs_of_the_current_state():
+    """A new reference position shows in the line of the same state, without a model step."""
+    twin, _ = make_twin()
+    for k in range(30):
+        twin.on_joint_sample(T0 + 0.1 * k, 0.2 + 0.01 * k, T0)
+    twin.update()
+    before = twin.outputs()
+    offset, slope, ref = before.compensation
+    twin.reconfigure(dataclasses.replace(twin.params, reference_position_m=0.4))
+    after = twin.outputs()
+    assert after is not before and after.stamp_s == before.stamp_s
+    # the same line told from the new reference (its offset there slew-limited from the
+    # last one published, at no stamp time since: held)
+    assert ref == 0.0 and after.compensation[2] == 0.4
+    assert after.compensation[1] == pytest.approx(slope, rel=1e-12)
+    assert after.compensation[0] == offset
+
+
 def test_config_marks_exactly_the_dynamic_parameters():
     """The shipped thermal_model.yaml says which parameters are [dynamic]: the same as the code."""
     marked = set()

@@ -231,3 +231,22 @@ def test_swept_overlap_sum_of_no_pieces_and_of_one_weight_row():
     want = np.zeros(100)
     want[25], want[26:37], want[37] = 0.005, 0.01, 0.005
     np.testing.assert_allclose(one[0], want, rtol=0.0, atol=1e-15)
+
+
+def test_pieces_shorter_than_a_nanometre_across_a_face_are_exact():
+    """Either end of the nut a picometre to a nanometre across a face: exact to rounding."""
+    faces = np.linspace(0.0, 1.8, 1801)
+    length = 0.12
+    for face in (100, 777, 1500):
+        for end in (0.0, -length):  # the rear end on the face, then the front end
+            for du in (1e-12, -1e-12, 1e-10, -3e-10, 9e-10):
+                u0 = np.array([faces[face] + end - 0.5 * du])
+                u1 = u0 + du
+                got = swept_overlap_sum_m(u0, u1, [1.0], length, faces)[0]
+                single = swept_overlap_m(u0, u1, length, faces[:-1], faces[1:])[0]
+                for i in range(face - 2, face + 2):
+                    want = _exact_mean_overlap(Fraction(u0[0]), Fraction(u1[0]),
+                                               Fraction(faces[i]), Fraction(faces[i + 1]),
+                                               Fraction(length))
+                    assert abs(float(Fraction(got[i]) - want)) < 1e-15, (face, end, du, i)
+                    assert abs(float(Fraction(single[i]) - want)) < 1e-15, (face, end, du, i)

@@ -74,7 +74,9 @@ def spin(executor, seconds, until=None):
 def test_thermal_model_node_in_process(ros, tmp_path):
     node = ThermalModel(parameter_overrides=[
         Parameter('checkpoint_file', value=str(tmp_path / 'c.npz')),
-        Parameter('publish_rate_hz', value=20.0), Parameter('profile_rate_hz', value=20.0)])
+        Parameter('publish_rate_hz', value=20.0), Parameter('profile_rate_hz', value=20.0),
+        # nothing but a new subscriber changes what is published once the stamps stop
+        Parameter('joint_stale_s', value=3600.0)])
     src = rclpy.create_node('source')
     got: dict[str, list] = {'offset': [], 'profile': [], 'cells': []}
     src.create_subscription(Float64, '/axis/thermal/offset',

@@ -16,6 +16,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -103,12 +105,18 @@ def test_periodic_outputs_carry_the_stamped_line_with_the_model_time():
         messages.output_messages(kit, twin.params, out))  # not asked for: not built
     # a subset of the topics: those messages, equal to the whole batch's, in its order
     store = jazzy_typestore()
-    every = messages.output_messages(kit, twin.params, out, {'linear_compensation': HELD})
+    out = dataclasses.replace(out, fluxes=np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3]))
+    words = {'offset': FRESH, 'linear_compensation': HELD}
+    every = messages.output_messages(kit, twin.params, out, words)
+    assert len(every) == 10  # the profiles, the line, both stamped, 3 sensors, the fluxes
+    assert messages.output_messages(kit, twin.params, out, words, ()) == []
+    for topic, _ in every:  # each alone
+        assert [t for t, _ in messages.output_messages(kit, twin.params, out, words,
+                                                       {topic})] == [topic]
     rng = np.random.default_rng(4)
     for _ in range(5):
         some = {topic for topic, _ in every if rng.uniform() < 0.5} | {'/not/an/output'}
-        part = messages.output_messages(kit, twin.params, out, {'linear_compensation': HELD},
-                                        some)
+        part = messages.output_messages(kit, twin.params, out, words, some)
         assert [topic for topic, _ in part] == [topic for topic, _ in every if topic in some]
         whole = dict(every)
         for topic, msg in part:

@@ -24,7 +24,7 @@ from ballscrew_thermal.cli import build_parser, main as cli_main
 from ballscrew_thermal.commands.argtypes import time_list
 from ballscrew_thermal.core import plant
 
-from benchmarks import node, recover, replay, solver, stress
+from benchmarks import node, recover, replay, solver, stress, twin
 
 
 def subcommands() -> dict[str, argparse.ArgumentParser]:
@@ -47,7 +47,7 @@ def test_every_command_and_option_has_help_and_an_example(name, capsys):
     assert '\nexample' in out and f'\n  ballscrew-thermal {name} ' in out
 
 
-@pytest.mark.parametrize('bench', [node, recover, replay, solver, stress],
+@pytest.mark.parametrize('bench', [node, recover, replay, solver, stress, twin],
                          ids=lambda m: m.__name__)
 def test_every_benchmark_and_option_has_help_and_an_example(bench, capsys):
     parser = bench.build_parser()

@@ -29,12 +29,28 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
+from pathlib import Path
 import sys
 import textwrap
 from typing import Callable, Sequence
 
 from ballscrew_thermal.core.errors import ThermalModelError
 from ballscrew_thermal.nodes.launch import NO_ROS_EXIT, no_ros_message, ros_available
+
+
+def package_env(package_root: str | Path | None) -> dict[str, str]:
+    """
+    Return this process's environment with ``package_root`` first on ``PYTHONPATH``.
+
+    A child run in it imports that checkout's ``ballscrew_thermal``, unless its
+    working directory holds another (``-m`` and ``-c`` put it first).
+    """
+    env = dict(os.environ)
+    if package_root:
+        env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(package_root),
+                                                          env.get('PYTHONPATH')]))
+    return env
 
 
 def make_parser(module: str, description: str, *examples: str) -> argparse.ArgumentParser:

@@ -46,7 +46,7 @@ from ballscrew_thermal.commands.argtypes import positive_float, positive_int
 from ballscrew_thermal.core.errors import ThermalModelError
 from ballscrew_thermal.io.dataset import load_dataset
 
-from benchmarks import make_parser, run
+from benchmarks import make_parser, package_env, run
 
 #: Real-time factor the default outputs must reach.
 TARGET_REALTIME_FACTOR = 1000.0
@@ -64,10 +64,7 @@ def make_dataset(folder: Path) -> Path:
 def time_replay(dataset: Path, out: Path, options: Sequence[str],
                 package_root: str | None = None) -> dict[str, Any]:
     """Run ``replay`` in a process of its own; return its wall and CPU seconds and counts."""
-    env = dict(os.environ)
-    if package_root:
-        env['PYTHONPATH'] = os.pathsep.join(filter(None, [package_root,
-                                                          env.get('PYTHONPATH')]))
+    env = package_env(package_root)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, '-m', 'ballscrew_thermal.cli', 'replay',

@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
-import os
 from pathlib import Path
 import statistics
 import subprocess
@@ -48,7 +47,7 @@ from typing import Any, Sequence
 
 from ballscrew_thermal.commands.argtypes import positive_float, positive_int
 
-from benchmarks import make_parser, run
+from benchmarks import make_parser, package_env, run
 
 ROOT = Path(__file__).resolve().parents[1]
 MODES = ('state', 'off')
@@ -128,9 +127,7 @@ def measure_in_process(root: Path, mode: str, warmup_s: float, seconds: float
     code = ('import json\nimport ballscrew_thermal\nprint(ballscrew_thermal.__path__[0])\n'
             + inspect.getsource(_measure)
             + f'print(json.dumps(_measure({mode!r}, {warmup_s!r}, {seconds!r})))\n')
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(root), *filter(None, [os.environ.get('PYTHONPATH')])]),
-        OPENBLAS_NUM_THREADS='1')
+    env = dict(package_env(root), OPENBLAS_NUM_THREADS='1')
     # in root: ``-c`` puts the working directory first on the path
     done = subprocess.run([sys.executable, '-c', code], env=env, cwd=root, capture_output=True,
                           text=True, check=False)

@@ -33,10 +33,13 @@ import os
 from pathlib import Path
 import sys
 import textwrap
-from typing import Callable, Sequence
+from typing import Callable, Sequence, TypeVar
 
 from ballscrew_thermal.core.errors import ThermalModelError
 from ballscrew_thermal.nodes.launch import NO_ROS_EXIT, no_ros_message, ros_available
+
+
+T = TypeVar('T')
 
 
 def package_env(package_root: str | Path | None) -> dict[str, str]:
@@ -51,6 +54,12 @@ def package_env(package_root: str | Path | None) -> dict[str, str]:
         env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(package_root),
                                                           env.get('PYTHONPATH')]))
     return env
+
+
+def round_order(names: Sequence[T], k: int) -> list[T]:
+    """Order of the variants in round ``k``: rotated by ``k`` (none always first or last)."""
+    shift = k % len(names)
+    return list(names[shift:]) + list(names[:shift])
 
 
 def make_parser(module: str, description: str, *examples: str) -> argparse.ArgumentParser:

@@ -74,7 +74,7 @@ import numpy as np
 from ballscrew_thermal.commands.argtypes import positive_float, positive_int
 from ballscrew_thermal.commands.progress import bar
 
-from benchmarks import make_parser, run
+from benchmarks import make_parser, round_order, run
 
 WARMUP_S = 3.0
 #: What ``--executor`` measures: the node (lean or stock spin, or rate mode) or a floor.
@@ -440,12 +440,6 @@ SUMMED_KEYS = ('duration_s', 'joint_states_sent', 'joint_states_accepted_by_node
                'joint_states_lost', 'temperatures_sent', 'temperatures_accepted_by_node',
                'temperatures_lost', 'offsets_received', 'offsets_lost_on_the_way',
                'latency_samples')
-
-
-def round_order(names: Sequence[str], k: int) -> list[str]:
-    """Order of the variants in round ``k``: rotated by ``k`` (none always first or last)."""
-    shift = k % len(names)
-    return list(names[shift:]) + list(names[:shift])
 
 
 def median_rounds(rounds: Sequence[dict[str, dict[str, Any]]]) -> dict[str, dict[str, Any]]:

@@ -47,7 +47,7 @@ from typing import Any, Sequence
 
 from ballscrew_thermal.commands.argtypes import positive_float, positive_int
 
-from benchmarks import make_parser, package_env, run
+from benchmarks import make_parser, package_env, round_order, run
 
 ROOT = Path(__file__).resolve().parents[1]
 MODES = ('state', 'off')
@@ -144,9 +144,7 @@ def run_bench(roots: dict[str, Path], repeat: int, warmup_s: float,
     """Return the medians of ``repeat`` rounds, the trees and modes taking turns."""
     rounds: dict[str, list[dict[str, float]]] = {}
     for k in range(repeat):
-        order = [(tree, mode) for tree in roots for mode in MODES]
-        order = order[k % len(order):] + order[:k % len(order)]  # each round another start
-        for tree, mode in order:
+        for tree, mode in round_order([(tree, mode) for tree in roots for mode in MODES], k):
             rounds.setdefault(f'{tree}/{mode}', []).append(
                 measure_in_process(roots[tree], mode, warmup_s, seconds))
     variants: dict[str, dict[str, Any]] = {

@@ -16,7 +16,8 @@
 
 from __future__ import annotations
 
-from benchmarks.node import median_rounds, round_order, variants_json
+from benchmarks import round_order
+from benchmarks.node import median_rounds, variants_json
 
 
 def figures(cpu: float) -> dict:
